@@ -1,0 +1,1 @@
+"""clothlab application layer: CLI, GGUI window, offscreen runner, figures, benchmarks."""

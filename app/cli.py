@@ -1,0 +1,75 @@
+"""`clothlab` command line: argparse subcommands, one module per subcommand.
+
+Each module `app/cmd_<name>.py` defines `register(subparsers)` that adds its
+parser and sets `func=run`. User errors (`app.errors.UserError`, argparse
+errors) become one line on stderr and exit code 2 — never a traceback.
+"""
+import argparse
+import importlib
+import sys
+
+from app.errors import UserError
+
+# name -> module; order is the order `clothlab --help` lists them.
+COMMANDS = {
+    "demo": "app.cmd_demo",          # the main job: window if a display exists, else offscreen demo
+    "run": "app.cmd_run",            # interactive GGUI window
+    "simulate": "app.cmd_simulate",  # offscreen simulation -> positions.npy + metrics.json
+    "render": "app.cmd_render",      # offscreen rendering (+ input scripts, video)
+    "synth": "app.cmd_synth",        # synthetic BTF materials with ground truth
+    "fit": "app.cmd_fit",            # BTF / photometric-stack fitting
+    "figures": "app.cmd_figures",    # the thesis's figures, regenerated
+    "bench": "app.cmd_bench",        # benchmarks: speed vs accuracy, stability, peers
+}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports bad arguments as a single line and exit code 2."""
+
+    def error(self, message):
+        sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        sys.exit(2)
+
+
+def add_arch(p):
+    p.add_argument("--arch", choices=["cpu", "gpu"], default="cpu",
+                   help="Taichi backend passed to ti.init (default: cpu)")
+
+
+def build_parser():
+    parser = OneLineParser(
+        prog="clothlab",
+        description="clothlab: interactive Verlet cloth sandbox on Taichi "
+                    "(Jakobsen constraints, per-pixel lighting, normal & shadow maps, BTF fitting).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    for name, modname in COMMANDS.items():
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as e:
+            if e.name != modname:
+                raise
+            continue  # subcommand not built yet
+        mod.register(sub)
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except UserError as e:
+        sys.stderr.write(f"clothlab {args.command}: error: {e}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        return 130
+    return 0 if rc is None else int(rc)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

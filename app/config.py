@@ -1,0 +1,99 @@
+"""The one place that turns TOML / CLI values into parameter dataclasses and validates them.
+
+Helpers here raise `UserError` naming the file and the field, e.g.
+"scene drape.toml: [sphere] radius must be a positive number, got -1".
+"""
+import dataclasses
+import tomllib
+from pathlib import Path
+
+from app.errors import UserError
+
+ROOT = Path(__file__).resolve().parent.parent
+ASSETS = ROOT / "assets"
+SCENES_DIR = ASSETS / "scenes"
+
+
+def read_toml(path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise UserError(f"{path}: not valid TOML ({e})") from None
+
+
+def check_keys(table: dict, allowed, where: str):
+    """Reject unknown keys so typos in configs are caught, naming the field."""
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise UserError(f"{where}: unknown field {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})")
+
+
+def get_number(table, key, where, default=None, lo=None, hi=None, integer=False, lo_open=False):
+    v = table.get(key, default)
+    if v is None:
+        raise UserError(f"{where}: field {key!r} is required")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+        kind = "an integer" if integer else "a number"
+        raise UserError(f"{where}: field {key!r} must be {kind}, got {v!r}")
+    if v != v or v in (float("inf"), float("-inf")):
+        raise UserError(f"{where}: field {key!r} must be finite, got {v!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise UserError(f"{where}: field {key!r} must be {'>' if lo_open else '>='} {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise UserError(f"{where}: field {key!r} must be <= {hi}, got {v!r}")
+    return int(v) if integer else float(v)
+
+
+def get_vec(table, key, where, n=3, default=None):
+    v = table.get(key, default)
+    if v is None:
+        raise UserError(f"{where}: field {key!r} is required")
+    if (not isinstance(v, (list, tuple)) or len(v) != n
+            or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
+        raise UserError(f"{where}: field {key!r} must be a list of {n} numbers, got {v!r}")
+    return tuple(float(c) for c in v)
+
+
+def get_bool(table, key, where, default=None):
+    v = table.get(key, default)
+    if not isinstance(v, bool):
+        raise UserError(f"{where}: field {key!r} must be true or false, got {v!r}")
+    return v
+
+
+def get_choice(table, key, where, choices, default=None):
+    v = table.get(key, default)
+    if v not in choices:
+        raise UserError(f"{where}: field {key!r} must be one of {', '.join(map(str, choices))}, got {v!r}")
+    return v
+
+
+def scene_path(name_or_path) -> Path:
+    """A scene is a name of assets/scenes/NAME.toml or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise UserError(f"scene file {p} does not exist")
+        return p
+    cand = SCENES_DIR / f"{name_or_path}.toml"
+    if not cand.is_file():
+        names = sorted(q.stem for q in SCENES_DIR.glob("*.toml"))
+        raise UserError(f"unknown scene {name_or_path!r} (known: {', '.join(names) or 'none'}; or give a path to a .toml)")
+    return cand
+
+
+def list_scenes():
+    return sorted(q.stem for q in SCENES_DIR.glob("*.toml"))
+
+
+def replace_checked(obj, where, **changes):
+    """dataclasses.replace that names the field on a bad override."""
+    names = {f.name for f in dataclasses.fields(obj)}
+    for k in changes:
+        if k not in names:
+            raise UserError(f"{where}: unknown field {k!r}")
+    return dataclasses.replace(obj, **changes)

@@ -1,0 +1,35 @@
+"""The one place that calls ti.init (library modules never do it at import)."""
+import os
+
+_state = {"arch": None}
+
+
+def init_taichi(arch: str = "cpu", debug: bool = False, **kwargs) -> str:
+    """Initialise Taichi once per process. arch is 'cpu' or 'gpu'.
+
+    Calling it again with the same arch is a no-op, so the CLI, tests and
+    library entry points can all call it safely. Returns the arch in use.
+    """
+    import taichi as ti
+
+    if arch not in ("cpu", "gpu"):
+        from app.errors import UserError
+
+        raise UserError(f"--arch must be 'cpu' or 'gpu', got {arch!r}")
+    if _state["arch"] == arch:
+        return arch
+    kwargs.setdefault("default_fp", ti.f32)
+    kwargs.setdefault("random_seed", 0)
+    kwargs.setdefault("log_level", ti.WARN)
+    # Offline cache is left on deliberately: it turns the ~0.5 s cold JIT of the
+    # large kernels into a disk load on every later run. CLOTHLAB_TI_CACHE moves it.
+    cache = os.environ.get("CLOTHLAB_TI_CACHE")
+    if cache:
+        kwargs.setdefault("offline_cache_file_path", cache)
+    ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
+    _state["arch"] = arch
+    return arch
+
+
+def current_arch():
+    return _state["arch"]

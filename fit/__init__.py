@@ -1,0 +1,1 @@
+"""BTF fitting (thesis chapter 4): normal, ambient and specular maps from photometric stacks."""

@@ -1,0 +1,1 @@
+"""Cloth simulation (thesis chapter 3): particles, Verlet, Jakobsen constraints, colliders."""
