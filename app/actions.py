@@ -1,0 +1,245 @@
+"""The sandbox controller: the one place that turns user actions into simulator/renderer calls.
+
+The GGUI window (mouse, keys, panel) and offscreen input scripts both drive a `Sandbox`, so a
+scripted `grab` does exactly what a left click does and a `set` exactly what a panel widget does.
+
+Pixels here are continuous image coordinates with y UP (what `Camera.ray` and GGUI's cursor use);
+`app.script` converts script pixels (y from the top) before calling in.
+"""
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from app.errors import UserError
+from app.picking import Picker, ray_plane, side_ids
+from app.settings_table import check_setting
+
+# settings that change the link set (World.set_params rebuilds the links; a held grab is let go)
+TOPOLOGY = ("bend_distance", "extra_ring")
+SIM_PARAMS = ("solver", "iterations", "substeps", "self_collision")
+RENDER = ("normal_map", "shadows", "pcf", "light")
+
+
+@dataclass
+class Grab:
+    ids: np.ndarray          # flat particle ids held with inverse mass 0
+    offsets: np.ndarray      # (k, 3) particle position minus the picked point
+    point: np.ndarray        # picked point (on the cloth, on the first ray)
+    normal: np.ndarray       # camera-facing plane through `point` the particles move in
+    picked: int              # the particle under the cursor
+
+
+class Sandbox:
+    """Scene + world + renderer + camera + the panel's state; see the module docstring."""
+
+    def __init__(self, scene, world, renderer, camera, lights_fn=None, material_dir=None, tear_threshold=0.5):
+        self.scene = scene
+        self.world = world
+        self.renderer = renderer
+        self.camera = camera
+        self._lights_fn = lights_fn
+        self.picker = Picker()
+        self.grab = None
+        self.paused = False
+        self.day_speed = 0.0
+        s = renderer.settings
+        self.width, self.height = int(s.width), int(s.height)
+        self.time_of_day = float(getattr(s, "time_of_day", 12.0))
+        self.material = str(material_dir) if material_dir else "plain"
+        self.holes = bool(getattr(world.cloth, "holes_enabled", False))
+        p = world.params
+        self.tear_threshold = p.tear_threshold if p.tear_threshold > 0 else tear_threshold
+        self.tearing = p.tear_threshold > 0
+        self.pins = "scene"
+        self._lights = None
+        self._refresh_lights()
+
+    # ---------------------------------------------------------------- simulation
+    @property
+    def rate(self):
+        return self.world.params.rate
+
+    def advance(self, n):
+        """n fixed steps of algorithm 3.1 (none while paused); the day-night clock moves with them."""
+        if n <= 0 or self.paused:
+            return 0
+        self.world.advance(n)
+        self._tick_day(n)
+        return n
+
+    def single_step(self):
+        self.world.advance(1)
+        self._tick_day(1)
+
+    def _tick_day(self, n):
+        if self.day_speed > 0:
+            self.time_of_day = (self.time_of_day + self.day_speed * n / self.rate) % 24.0
+            self.renderer.settings.time_of_day = self.time_of_day
+            self._refresh_lights()
+
+    def reset(self):
+        self.release()
+        self.world.reset()
+        self._apply_pins()
+
+    # ---------------------------------------------------------------- mouse dragging
+    def ray(self, px, py):
+        o, d = self.camera.ray(px, py, self.width, self.height)
+        return np.asarray(o, float), np.asarray(d, float)
+
+    def forward(self):
+        f = np.asarray(self.camera.target, float) - np.asarray(self.camera.eye, float)
+        return f / np.linalg.norm(f)
+
+    def grab_at(self, px, py, side=False):
+        """Left click at pixel (px, py) (y up): hold the particle under it, or with side=True the handle side.
+
+        The held particles get inverse mass 0 (world.grab) and from now on follow the cursor in the
+        camera-facing plane through the picked point. Returns the picked particle id or None (missed).
+        """
+        self.release()
+        o, d = self.ray(px, py)
+        hit = self.picker.pick(self.world.cloth, o, d)
+        if hit is None:
+            return None
+        pid, point, _t = hit
+        cloth = self.world.cloth
+        if side:
+            ids = side_ids(pid, cloth.nx, cloth.ny, cloth.active.to_numpy())
+            pos = cloth.x.to_numpy().reshape(-1, 3)[ids].astype(np.float64)
+            offsets = pos - point
+        else:
+            ids = np.array([pid], dtype=np.int32)
+            offsets = np.zeros((1, 3))       # the picked particle jumps onto the cursor ray
+        self.grab = Grab(ids, offsets, point, self.forward(), pid)
+        self.world.grab(ids, (point + offsets).astype(np.float32))
+        return pid
+
+    def move_to(self, px, py):
+        """Cursor moved to (px, py) while held: targets = ray ∩ grab plane (+ each particle's offset)."""
+        if self.grab is None:
+            return False
+        o, d = self.ray(px, py)
+        q = ray_plane(o, d, self.grab.point, self.grab.normal)
+        if q is None:
+            return False
+        self.world.move_grab((q + self.grab.offsets).astype(np.float32))
+        return True
+
+    def release(self):
+        if self.grab is not None:
+            self.world.release()
+            self.grab = None
+
+    # ---------------------------------------------------------------- panel values
+    def set_wind(self, strength=None, direction=None):
+        p = self.world.params
+        s = p.wind_strength if strength is None else float(strength)
+        d = p.wind_direction if direction is None else tuple(float(c) for c in direction)
+        self.world.set_wind(s, d)
+
+    def get(self, name):
+        p = self.world.params
+        rs = self.renderer.settings
+        if name in SIM_PARAMS or name in TOPOLOGY:
+            return getattr(p, name)
+        if name in RENDER:
+            return getattr(rs, name)
+        if name == "wind_strength":
+            return p.wind_strength
+        if name == "wind_direction":
+            return tuple(p.wind_direction)
+        return getattr(self, name)
+
+    def set(self, name, value, where="set"):
+        """Change one panel value (validated as in app/settings_table.py)."""
+        value = check_setting(name, value, where)
+        if name == "paused":
+            self.paused = value
+        elif name in SIM_PARAMS or name in TOPOLOGY:
+            if name in TOPOLOGY:
+                self.release()
+            self._set_params(**{name: value})
+        elif name == "tearing":
+            self.tearing = value
+            self._set_params(tear_threshold=self.tear_threshold if value else 0.0)
+        elif name == "holes":
+            self.holes = value
+            self._apply_holes()
+        elif name == "pins":
+            self.pins = value
+            self._apply_pins()
+        elif name == "material":
+            self._set_material(value, where)
+        elif name in RENDER:
+            setattr(self.renderer.settings, name, value)
+            if name == "light":
+                self._refresh_lights()
+        elif name == "day_speed":
+            self.day_speed = value
+        elif name == "time_of_day":
+            self.time_of_day = value
+            self.renderer.settings.time_of_day = value
+            self._refresh_lights()
+        elif name == "wind_strength":
+            self.set_wind(strength=value)
+        elif name == "wind_direction":
+            self.set_wind(direction=value)
+        return value
+
+    def _set_params(self, **kw):
+        self.world.set_params(**kw)     # bend_distance / extra_ring rebuild the links there
+
+    def _apply_pins(self):
+        ids = self.scene.pin_ids() if self.pins == "scene" else pin_preset(self.pins, self.world.cloth)
+        self.world.set_pins(ids)
+
+    def _apply_holes(self):
+        self.world.set_holes(self.holes)
+
+    def _set_material(self, value, where):
+        from render.material import load_material, plain_material
+
+        if value == "plain":
+            mat = plain_material()
+        else:
+            p = Path(value)
+            if not (p / "normal.png").is_file():
+                raise UserError(f"{where}.material: {value} is not a fitted material folder "
+                                f"(no normal.png; make one with `clothlab fit STACK --out DIR`)")
+            mat = load_material(p)
+        self.renderer.set_material(mat)
+        self.material = value
+
+    def _refresh_lights(self):
+        if self._lights_fn is not None:
+            self._lights = self._lights_fn(self.scene, self.renderer.settings)
+
+    # ---------------------------------------------------------------- drawing
+    def lights(self):
+        return self._lights
+
+    def render(self):
+        self.renderer.render(self.camera, self._lights)
+        return self.renderer.image
+
+
+def pin_preset(name, cloth):
+    """Particle ids for a pin preset; 'top' = the grid edge that is highest at the moment."""
+    nx, ny = cloth.nx, cloth.ny
+    grid = np.arange(nx * ny, dtype=np.int32).reshape(nx, ny)
+    if name == "none":
+        return np.zeros(0, dtype=np.int32)
+    y = cloth.x.to_numpy()[..., 1]
+    edges = {"i0": (grid[0, :], y[0, :]), "i1": (grid[-1, :], y[-1, :]),
+             "j0": (grid[:, 0], y[:, 0]), "j1": (grid[:, -1], y[:, -1])}
+    top = max(edges, key=lambda k: float(edges[k][1].mean()))
+    ids = edges[top][0]
+    if name == "top-edge":
+        return ids.copy()
+    if name == "top-corners":
+        return np.array([ids[0], ids[-1]], dtype=np.int32)
+    if name == "corners":
+        return np.array([grid[0, 0], grid[0, -1], grid[-1, 0], grid[-1, -1]], dtype=np.int32)
+    raise UserError(f"unknown pin preset {name!r}")

@@ -1,0 +1,136 @@
+"""`clothlab demo`: the main job.
+
+With a display (and Vulkan): the interactive window on the drape scene with the bundled fitted wool.
+Without: the offscreen demo — fit the bundled synthetic wool (cached), render the drape scene with it
+and a scripted drag (grab the front edge, pull it up and aside, let go, then wind), and write the
+frames and an MP4 to out/demo/.
+"""
+import json
+import sys
+import time
+from pathlib import Path
+
+from app.cli import add_arch
+
+DEMO_SCENE = "drape"
+
+
+def register(sub):
+    p = sub.add_parser("demo", help="the main job: the window if a display exists, else the offscreen demo",
+                       description="Run the sandbox window when a display and Vulkan exist; otherwise fit the "
+                                   "bundled synthetic wool, render the drape scene with it and a scripted drag, "
+                                   "and write frames + MP4 to --out.")
+    p.add_argument("--out", default="out/demo", metavar="DIR", help="offscreen demo output folder (default out/demo)")
+    p.add_argument("--offscreen", action="store_true", help="always run the offscreen demo, even with a display")
+    p.add_argument("--seconds", type=float, default=6.0, help="offscreen demo length in simulated seconds (default 6)")
+    p.add_argument("--width", type=int, default=640, help="offscreen demo width (default 640)")
+    p.add_argument("--height", type=int, default=360, help="offscreen demo height (default 360)")
+    p.add_argument("--material-size", type=int, default=128,
+                   help="texels of the bundled synthetic wool to synthesise and fit (default 128)")
+    add_arch(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from app.errors import UserError
+    from app.window import NoDisplay, check_display
+
+    if not 2.0 <= args.seconds <= 600:
+        raise UserError(f"--seconds must be in 2..600, got {args.seconds}")
+    if not args.offscreen:
+        try:
+            check_display()
+            return _window(args)
+        except NoDisplay as e:
+            print(f"clothlab demo: {e}", file=sys.stderr)
+            print("clothlab demo: running the offscreen demo instead", file=sys.stderr)
+    return offscreen_demo(args)
+
+
+def _material(args):
+    from app.tiinit import init_taichi
+
+    init_taichi(args.arch)
+    from fit.bundled import bundled_material
+
+    t0 = time.time()
+    print(f"clothlab demo: bundled synthetic wool material ({args.material_size}x{args.material_size}; "
+          "synthesised and fitted on first use, then cached)...", flush=True)
+    d = bundled_material("wool", size=args.material_size)
+    print(f"clothlab demo: material ready in {time.time() - t0:.1f} s: {d}", flush=True)
+    return d
+
+
+def _window(args):
+    from app.sandbox_setup import build_sandbox, material_choices
+    from app.window import SandboxWindow
+
+    mat = _material(args)
+    sb, rig = build_sandbox(DEMO_SCENE, 1280, 720, material=str(mat), arch=args.arch)
+    return SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {DEMO_SCENE}").run()
+
+
+def drag_script(scene_name, width, height, seconds, res=None, seed=None):
+    """A drag that starts on the settled cloth: simulate the scene without rendering to find where its
+    front edge will be at t = 2 s, and grab the pixel it projects to."""
+    import numpy as np
+
+    from app.sandbox_setup import camera_for, render_settings_for
+    from sim.scene import load_scene
+    from sim.world import World
+
+    scene = load_scene(scene_name, res=res, seed=seed)
+    world = World(scene)
+    t_grab = min(2.0, seconds / 3)
+    world.advance(int(round(t_grab * world.params.rate)))
+    x = world.cloth.x.to_numpy()
+    cam = camera_for(scene, render_settings_for(scene, width, height))
+    eye = np.asarray(cam.eye, float)
+    nx, ny = x.shape[:2]
+    # a particle a few rows inside the edge nearest the camera, in the middle of that edge
+    a, b = max(2, nx // 8), max(2, ny // 8)
+    edges = [x[nx // 2, b], x[nx // 2, -1 - b], x[a, ny // 2], x[-1 - a, ny // 2]]
+    p = min(edges, key=lambda q: np.linalg.norm(q - eye))
+    pv = cam.view_proj(width / height) @ np.r_[p, 1.0]
+    ndc = pv[:3] / pv[3]
+    px, py = (ndc[0] + 1) / 2 * width, height - (ndc[1] + 1) / 2 * height   # script pixels: y from the top
+    px, py = float(np.clip(px, 0, width - 1)), float(np.clip(py, 0, height - 1))
+    ev = [{"t": t_grab, "grab": {"pixel": [round(px), round(py)]}}]
+    n = 12
+    for k in range(1, n + 1):            # pull up and to the right over one second
+        q = (px + 0.25 * width * k / n, py - 0.35 * height * k / n)
+        ev.append({"t": round(t_grab + k / n, 4),
+                   "move": {"pixel": [round(min(q[0], width - 1)), round(max(q[1], 0))]}})
+    ev.append({"t": round(t_grab + 1.6, 4), "release": {}})
+    ev.append({"t": round(t_grab + 2.0, 4), "wind": {"strength": 6.0, "direction": [1.0, 0.0, -0.3]}})
+    return {"events": [e for e in ev if e["t"] < seconds]}
+
+
+def offscreen_demo(args):
+    from app.cli import build_parser
+    from app.cmd_render import run as render_run
+    from app.tiinit import init_taichi
+
+    t0 = time.time()
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        from app.errors import UserError
+        raise UserError(f"--out {out}: exists and is not a folder")
+    mat = _material(args)
+    init_taichi(args.arch)
+    out.mkdir(parents=True, exist_ok=True)
+    script = out / "drag.json"
+    script.write_text(json.dumps(drag_script(DEMO_SCENE, args.width, args.height, args.seconds), indent=1))
+    fps = 30
+    frames = int(round(args.seconds * fps))
+    rargs = build_parser().parse_args([
+        "render", "--scene", DEMO_SCENE, "--out", str(out / "frames") + "/", "--frames", str(frames),
+        "--fps", str(fps), "--width", str(args.width), "--height", str(args.height), "--material", str(mat),
+        "--script", str(script), "--video", str(out / "demo.mp4"), "--arch", args.arch])
+    print(f"clothlab demo: rendering {frames} frames of '{DEMO_SCENE}' with a scripted drag ({script})", flush=True)
+    render_run(rargs)
+    print(f"clothlab demo: done in {time.time() - t0:.0f} s\n"
+          f"  video:  {out / 'demo.mp4'}\n  frames: {out / 'frames'}/frame_00000.png ...\n"
+          f"  script: {script}  (replay: clothlab render --scene {DEMO_SCENE} --script {script} ...)\n"
+          f"  material: {mat}\n  interactive: clothlab run --scene {DEMO_SCENE} --material {mat}", flush=True)
+    return 0

@@ -1,0 +1,29 @@
+"""`clothlab figures --out DIR [--quick]`: the thesis's figures regenerated from the running code."""
+from app.cli import add_arch
+
+
+def register(sub):
+    p = sub.add_parser("figures", help="regenerate the thesis's figures (DIR/index.md with captions)",
+                       description="Regenerate the thesis's figures 2.3, 2.7, 2.9, 2.12, 2.14, 3.6, 3.7, 3.8, 4.7, "
+                                   "4.9-4.17, 4.11 and tables 4.1-4.3 from the running simulator, renderer and fit; "
+                                   "each has a caption naming what it shows and which equation. DIR/index.md shows "
+                                   "them side by side. The synthetic materials are fitted on first use and cached "
+                                   "($CLOTHLAB_CACHE, default ~/.cache/clothlab).")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced when complete)")
+    p.add_argument("--quick", action="store_true", help="small sizes (CI): 256x160 renders, 24x24 cloth, small fits")
+    add_arch(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    import time
+
+    from app.figures import make_figures
+    from app.tiinit import init_taichi
+
+    init_taichi(args.arch)
+    t0 = time.time()
+    index, figs = make_figures(args.out, quick=args.quick)
+    n = sum(len([p for _, p in f.panels if p]) for f in figs)
+    print(f"clothlab figures: {len(figs)} figures ({n} images) in {time.time() - t0:.0f} s -> {index}")
+    return 0

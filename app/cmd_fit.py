@@ -1,0 +1,75 @@
+"""`clothlab fit STACK --out DIR`: normal, ambient and specular maps from a BTF / photometric stack (issue 3)."""
+from pathlib import Path
+
+import numpy as np
+
+from app.errors import UserError
+
+
+def _view(s):
+    try:
+        t, p = (int(x) for x in s.split(","))
+        return t, p
+    except ValueError:
+        raise UserError(f"--view must be THETA,PHI in whole degrees (e.g. 0,0), got {s!r}") from None
+
+
+def _rings(vals):
+    out = []
+    for v in vals or []:
+        for part in str(v).split(","):
+            if part.strip():
+                try:
+                    out.append(int(part))
+                except ValueError:
+                    raise UserError(f"--exclude-rings: {part!r} is not a whole theta in degrees (e.g. 60,75)") from None
+    return tuple(sorted(set(out)))
+
+
+def register(sub):
+    from app.cli import add_arch
+
+    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder) or lights.json stack")
+    p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, or a folder with lights.json")
+    p.add_argument("--out", required=True, help="output folder (written atomically)")
+    p.add_argument("--method", choices=["thesis", "robust"], default="thesis",
+                   help="thesis least squares (eq. 4.21-4.27) or robust IRLS (shadows/highlights down-weighted)")
+    p.add_argument("--view", default="0,0", help="camera view THETA,PHI of the Bonn data (default 0,0)")
+    p.add_argument("--exclude-rings", nargs="*", default=[], metavar="THETA",
+                   help="light rings left out of the fit, e.g. 60,75")
+    p.add_argument("--normal-convention", choices=["opengl", "directx"], default="opengl",
+                   help="green channel of normal.png: +y up (opengl, default) or down (directx)")
+    p.add_argument("--linear", action="store_true", help="convert sRGB input to linear before fitting")
+    p.add_argument("--gt", help="ground-truth normals (H, W, 3) .npy -> angular_error_deg in the report")
+    p.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
+    add_arch(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from app.tiinit import init_taichi
+    from fit.loader import load_stack
+    from fit.pipeline import FitParams, fit_stack
+    from fit.report import check_out_dir, write_output
+
+    check_out_dir(args.out)
+    params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
+                       normal_convention=args.normal_convention, linear=args.linear)
+    gt = None
+    if args.gt:
+        gp = Path(args.gt)
+        try:
+            gt = np.load(gp)
+        except (OSError, ValueError) as e:
+            raise UserError(f"--gt {gp}: cannot be read as a .npy array ({e})") from None
+    stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear)
+    init_taichi(args.arch)
+    res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
+    write_output(res, args.out, params.normal_convention, figures=not args.no_figures)
+    rep = res.report
+    msg = (f"fit {rep['method']}: {rep['samples']} samples {rep['size'][0]}x{rep['size'][1]}, deviation "
+           f"{rep['total_deviation_pct']['none']:.4f}% / {rep['total_deviation_pct']['thesis']:.4f}% (n={rep['exponent']['thesis']}) / "
+           f"{rep['total_deviation_pct']['improved']:.4f}% (n={rep['exponent']['improved']})")
+    if "angular_error_deg" in rep:
+        msg += f", angular error mean {rep['angular_error_deg']['mean']:.2f} deg"
+    print(msg + f" -> {args.out}")

@@ -1,0 +1,224 @@
+"""`clothlab render`: simulate a scene offscreen for N frames and write the last frame (or every frame) as PNG.
+
+    clothlab render --scene NAME --out FILE.png [--frames N] [--width W --height H] [--material DIR]
+                    [--no-shadows] [--no-normal-map] [--pcf 1|9|16] [--shadow-size S]
+                    [--light sun|point|spot|all] [--time-of-day H] [--arch cpu|gpu]
+
+Frame k (0-based) shows the simulation at t = (k + 1)/fps; between frames the world advances by the
+steps the fixed-rate clock says are due (sim/clock.py), so the result does not depend on render speed.
+`render_frames` is the loop, with hooks for input scripts and video writers (before_frame / on_frame).
+"""
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from app.errors import UserError
+
+
+def register(sub):
+    from app.cli import add_arch
+
+    p = sub.add_parser("render", help="offscreen rendering of a scene to PNG (last frame or every frame)",
+                       description="Simulate a scene for N frames at the fixed rate and render it with the "
+                                   "per-pixel renderer (Blinn-Phong, normal maps, PCF shadow maps).")
+    p.add_argument("--scene", required=True, help="scene name (assets/scenes/NAME.toml) or path to a .toml")
+    p.add_argument("--out", required=True, help="FILE.png for the last frame, or DIR/ for frame_00000.png ...")
+    p.add_argument("--frames", type=int, default=60, help="frames to simulate (default 60)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per simulated second (default 30)")
+    p.add_argument("--width", type=int, default=None, help="image width (default: scene [render] or 1280)")
+    p.add_argument("--height", type=int, default=None, help="image height (default: scene [render] or 720)")
+    p.add_argument("--material", default=None, help="a `clothlab fit` output folder for the cloth (default: plain)")
+    p.add_argument("--no-shadows", action="store_true", help="switch shadow mapping off")
+    p.add_argument("--no-normal-map", action="store_true", help="plain texture mapping (no normal map)")
+    p.add_argument("--pcf", type=int, choices=[1, 9, 16], default=None, help="PCF taps (default 16)")
+    p.add_argument("--shadow-size", type=int, default=None, help="shadow map size in texels (default 2048)")
+    p.add_argument("--light", choices=["sun", "point", "spot", "all"], default=None,
+                   help="which of the scene's lights to use (default all)")
+    p.add_argument("--time-of-day", type=float, default=None, help="hours 0..24 for the sun and moon")
+    p.add_argument("--res", type=int, default=None, help="cloth resolution override (N x N particles)")
+    from app.scripted_render import add_arguments
+    add_arguments(p)     # --script input.json, --video out.mp4|out.gif, --seed (app issue 5)
+    add_arch(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def out_is_dir(out: str) -> bool:
+    return out.endswith(("/", os.sep)) or Path(out).is_dir()
+
+
+def check_args(args):
+    if args.frames is None or args.frames < 1:
+        raise UserError(f"--frames must be >= 1, got {args.frames}")
+    if not args.fps > 0:
+        raise UserError(f"--fps must be > 0, got {args.fps}")
+    for name in ("width", "height"):
+        v = getattr(args, name)
+        if v is not None and not 16 <= v <= 8192:
+            raise UserError(f"--{name} must be in 16..8192, got {v}")
+    if args.shadow_size is not None and not 16 <= args.shadow_size <= 8192:
+        raise UserError(f"--shadow-size must be in 16..8192, got {args.shadow_size}")
+    if args.time_of_day is not None and not 0 <= args.time_of_day <= 24:
+        raise UserError(f"--time-of-day must be in 0..24 hours, got {args.time_of_day}")
+    if not out_is_dir(args.out):
+        if Path(args.out).suffix.lower() != ".png":
+            raise UserError(f"--out {args.out}: give a .png file, or a folder ending with / for every frame")
+        parent = Path(args.out).parent
+        if parent.exists() and not parent.is_dir():
+            raise UserError(f"--out {args.out}: {parent} is not a folder")
+    elif Path(args.out.rstrip("/\\") or ".").is_file():
+        raise UserError(f"--out {args.out}: exists as a file")
+    if args.material is not None and not Path(args.material).is_dir():
+        raise UserError(f"--material {args.material}: no such folder (give the --out folder of `clothlab fit`)")
+
+
+def settings_from_args(scene, args):
+    from render.settings import settings_for_scene
+
+    s = settings_for_scene(scene)
+    if args.width is not None:
+        s.width = args.width
+    if args.height is not None:
+        s.height = args.height
+    if args.no_shadows:
+        s.shadows = False
+    if args.no_normal_map:
+        s.normal_map = False
+    if args.pcf is not None:
+        s.pcf = args.pcf
+    if args.shadow_size is not None:
+        s.shadow_size = args.shadow_size
+    if args.light is not None:
+        s.light = args.light
+    if args.time_of_day is not None:
+        s.time_of_day = args.time_of_day
+    return s.validate("command line")
+
+
+def material_for(scene, material_arg):
+    """--material DIR, else the scene's [render] material (a folder, a bundled name, or 'plain')."""
+    from render.material import load_material, plain_material
+
+    if material_arg:
+        return load_material(material_arg)
+    m = ((scene.raw or {}).get("render") or {}).get("material", "plain")
+    if not isinstance(m, str):
+        raise UserError(f"scene {scene.name}: [render] material must be a string (folder, bundled name or 'plain')")
+    if m == "plain":
+        return plain_material()
+    p = Path(m)
+    if not p.is_absolute() and scene.path is not None and (Path(scene.path).parent / p).is_dir():
+        p = Path(scene.path).parent / p
+    if p.is_dir():
+        return load_material(p)
+    try:
+        from fit.bundled import bundled_material
+    except ImportError:
+        raise UserError(f"scene {scene.name}: [render] material {m!r} is not a folder and bundled materials "
+                        "are not available") from None
+    return load_material(bundled_material(m))
+
+
+def build(args):
+    """scene, world, renderer, camera, lights from the arguments (the app's extensions reuse this)."""
+    from app.tiinit import init_taichi
+
+    init_taichi(args.arch)
+    from render.lights import lights_for
+    from render.renderer import Renderer
+    from render.scene_view import camera_for
+    from sim.scene import load_scene
+    from sim.world import World
+
+    scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
+    settings = settings_from_args(scene, args)
+    rig = lights_for(scene, settings)
+    camera = camera_for(scene, settings)
+    material = material_for(scene, args.material)
+    world = World(scene)
+    renderer = Renderer(settings)
+    renderer.set_world(world)
+    renderer.set_material(material)
+    return scene, world, renderer, camera, rig
+
+
+def render_frames(world, renderer, camera, lights, n_frames, fps=30.0, on_frame=None, before_frame=None,
+                  render_all=True, advance=None):
+    """Advance the world at its fixed rate and render frame k at t = (k + 1)/fps; yields k after each frame.
+    before_frame(k, t) runs before the steps of frame k (input scripts), on_frame(k, renderer) after its
+    render (PNG/video writers); advance(n) replaces world.advance (input scripts fire events between
+    steps). With render_all=False only the last frame is rendered (and on_frame'd).
+    `lights` may be a callable (k, t) -> LightRig (a moving sun)."""
+    from sim.clock import FixedClock
+
+    clock = FixedClock(world.params.rate, max_catchup_steps=1 << 30)
+    for k in range(n_frames):
+        t = (k + 1) / fps
+        if before_frame is not None:
+            before_frame(k, t)
+        (advance or world.advance)(clock.due(t))
+        if render_all or k == n_frames - 1:
+            rig = lights(k, t) if callable(lights) else lights
+            renderer.render(camera, rig)
+            if on_frame is not None:
+                on_frame(k, renderer)
+        yield k
+
+
+def run(args):
+    check_args(args)
+    scripted = bool(getattr(args, "script", None) or getattr(args, "video", None))
+    if scripted:
+        from app.scripted_render import ScriptHooks, check_arguments
+        check_arguments(args)
+    scene, world, renderer, camera, rig = build(args)
+    hooks = ScriptHooks(args, scene, world, renderer, camera) if scripted else None
+    wrap = hooks.wrap if hooks else (lambda f: f)
+    loop = dict(advance=hooks.advance) if hooks else {}
+    if hooks:
+        rig = hooks.lights     # the script's `set` events may change the lights
+    to_dir = out_is_dir(args.out)
+    t0 = time.perf_counter()
+    if to_dir:
+        final = Path(args.out.rstrip("/\\") or ".")
+        fresh = not final.exists()
+        if fresh:
+            final.parent.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=".render-", dir=final.parent if fresh else final))
+        try:
+            def write(k, r):
+                r.save_png(work / f"frame_{k:05d}.png")
+            for _ in render_frames(world, renderer, camera, rig, args.frames, args.fps, on_frame=wrap(write), **loop):
+                pass
+            if fresh:
+                os.replace(work, final)
+            else:
+                for f in sorted(work.iterdir()):
+                    os.replace(f, final / f.name)
+                work.rmdir()
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            if hooks:
+                hooks.abort()
+            raise
+        written = f"{args.frames} frames in {final}/"
+    else:
+        try:
+            for _ in render_frames(world, renderer, camera, rig, args.frames, args.fps, on_frame=wrap(None),
+                                   render_all=hooks.render_all if hooks else False, **loop):
+                pass
+        except BaseException:
+            if hooks:
+                hooks.abort()
+            raise
+        renderer.save_png(args.out)
+        written = args.out
+    if hooks:
+        written += hooks.finish()
+    dt = time.perf_counter() - t0
+    st = renderer.settings
+    print(f"render: {scene.name} {st.width}x{st.height}, {args.frames} frames "
+          f"(t = {args.frames / args.fps:.2f} s, {world.steps} steps) -> {written} in {dt:.1f} s")
+    return 0

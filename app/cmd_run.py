@@ -1,0 +1,59 @@
+"""`clothlab run`: the interactive GGUI window (see app/window.py for the controls)."""
+import argparse
+
+from app.cli import add_arch
+
+
+def register(sub):
+    from app.window import KEY_HELP
+
+    p = sub.add_parser(
+        "run", help="interactive window: drag the cloth, wind, lights, materials",
+        description="Interactive GGUI window. Needs a display and Vulkan (lavapipe works); "
+                    "without them it says so and exits 2 — use `clothlab render` offscreen.",
+        epilog=KEY_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scene", default="hang", help="scene name (assets/scenes/NAME.toml) or a .toml path (default: hang)")
+    p.add_argument("--material", metavar="DIR", default=None,
+                   help="fitted material folder (`clothlab fit --out DIR`); default: the bundled wool if already "
+                        "fitted, else plain texture (the panel cycles through all found)")
+    p.add_argument("--res", type=int, default=None, metavar="N", help="cloth particles per side (default: the scene's)")
+    p.add_argument("--width", type=int, default=1280, help="window width in pixels (default 1280)")
+    p.add_argument("--height", type=int, default=720, help="window height in pixels (default 720)")
+    p.add_argument("--max-fps", type=int, default=60, help="frame-rate cap (default 60; the simulation runs on its "
+                                                           "own fixed clock regardless)")
+    p.add_argument("--exit-after-frames", type=int, default=0, metavar="N", help="testing hook: quit after N frames")
+    p.add_argument("--screenshot", metavar="FILE.png", default=None, help="testing hook: save the window's image on exit")
+    p.add_argument("--dump-positions", metavar="FILE.npy", default=None,
+                   help="testing hook: save the cloth positions (nx, ny, 3) on exit")
+    add_arch(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from app.errors import UserError
+    from app.window import SandboxWindow, check_display
+
+    if args.width < 64 or args.height < 64:
+        raise UserError(f"--width/--height must be at least 64, got {args.width}x{args.height}")
+    if args.exit_after_frames < 0:
+        raise UserError(f"--exit-after-frames must be >= 0, got {args.exit_after_frames}")
+    if args.screenshot and not args.screenshot.lower().endswith(".png"):
+        raise UserError(f"--screenshot must name a .png file, got {args.screenshot}")
+    from sim.scene import load_scene
+    load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
+    check_display()   # before any Taichi work: the no-display path is instant
+    from pathlib import Path
+    for k in ("screenshot", "dump_positions", "material"):
+        v = getattr(args, k)
+        if v and v != "plain":
+            setattr(args, k, str(Path(v).resolve()))   # the window runs with another working directory
+
+    from app.sandbox_setup import build_sandbox, material_choices
+
+    sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
+                            arch=args.arch, default_material=True)
+    win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {args.scene}",
+                        exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
+                        dump_positions=args.dump_positions, fps_limit=max(1, args.max_fps) if args.max_fps else 1000,
+                        max_catchup_steps=sb.world.params.max_catchup_steps)
+    return win.run()

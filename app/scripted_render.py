@@ -1,0 +1,100 @@
+"""`clothlab render --script input.json [--video out.mp4|out.gif]`: the hooks plugged into cmd_render's frame loop.
+
+The script drives a `app.actions.Sandbox` (the controller the window uses) through `ScriptPlayer`,
+whose `advance` replaces the loop's world.advance so events fire at their exact step; every frame
+can be appended to a video. Deterministic on the CPU: same scene, seed and script -> same frames.
+"""
+import sys
+
+import numpy as np
+
+from app.errors import UserError
+
+
+def add_arguments(p):
+    p.add_argument("--script", metavar="input.json", default=None,
+                   help="input script: timeline of grab/move/release/wind/set events (see README)")
+    p.add_argument("--video", metavar="out.mp4|out.gif", default=None,
+                   help="also write every frame to an MP4 (H.264, imageio-ffmpeg) or GIF")
+    p.add_argument("--seed", type=int, default=None, help="scene seed (cloth jitter); default: the scene's")
+
+
+def check_arguments(args):
+    from app.video import check_video_path
+
+    if getattr(args, "video", None):
+        check_video_path(args.video)
+    if getattr(args, "script", None):
+        from app.script import load_script
+
+        load_script(args.script)          # syntax and fields now; pixel ranges once the size is known
+
+
+class ScriptHooks:
+    def __init__(self, args, scene, world, renderer, camera):
+        from app.actions import Sandbox
+        from app.script import ScriptPlayer, load_script
+        from render.lights import lights_for
+
+        self.sb = Sandbox(scene, world, renderer, camera, lights_fn=lights_for)
+        if getattr(args, "material", None):
+            self.sb.material = args.material
+        st = renderer.settings
+        self.player = None
+        if args.script:
+            script = load_script(args.script, st.width, st.height)
+            self.player = ScriptPlayer(script, self.sb, log=lambda m: print(m, file=sys.stderr))
+            end = args.frames / args.fps
+            late = [e for e in script.events if e.t > end]
+            if late:
+                print(f"script {script.path}: {len(late)} event(s) after the last frame (t > {end:g} s) "
+                      f"will not fire; use more --frames", file=sys.stderr)
+        self.video = None
+        if args.video:
+            from app.video import VideoWriter
+
+            self.video = VideoWriter(args.video, fps=args.fps)
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=args.frames, desc="render", unit="frame", disable=None, file=sys.stderr)
+
+    @property
+    def render_all(self):
+        return self.video is not None
+
+    def advance(self, n):
+        if self.player is not None:
+            self.player.advance(n)
+        else:
+            self.sb.advance(n)
+
+    def lights(self, k, t):
+        return self.sb.lights()
+
+    def wrap(self, on_frame):
+        def hook(k, renderer):
+            if on_frame is not None:
+                on_frame(k, renderer)
+            if self.video is not None:
+                self.video.add(to_rgb8(renderer))
+            self.bar.update(1)
+        return hook
+
+    def finish(self):
+        self.bar.close()
+        if self.video is not None:
+            path = self.video.close()
+            if path is None:
+                raise UserError(f"--video {self.video.path}: no frames were rendered")
+            return f", video {path} ({self.video.frames} frames)"
+        return ""
+
+    def abort(self):
+        self.bar.close()
+        if self.video is not None:
+            self.video.abort()
+
+
+def to_rgb8(renderer):
+    """The renderer's image as (H, W, 3) uint8 in image order, exactly as Renderer.save_png quantises it."""
+    return np.clip(renderer.pixels() * 255.0 + 0.5, 0, 255).astype(np.uint8)

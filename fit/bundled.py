@@ -1,0 +1,51 @@
+"""`bundled_material(name)`: the demo's materials, synthesised and fitted on demand, cached on disk.
+
+Cache: $CLOTHLAB_CACHE (default ~/.cache/clothlab)/materials/<name>_<size>_s<seed>_<method>_v<VERSION>/
+  synth/  UBO_<NAME><size>.zip, normal_gt.npy, albedo_gt.npy
+  fit/    the `clothlab fit` output folder (what render.material.load_material reads)  <- returned
+Nothing large is committed to the repository; a second call returns the cached folder at once.
+"""
+import fcntl
+import os
+from pathlib import Path
+
+from fit.synth import MATERIALS
+
+VERSION = 1  # bump when synth or fit output changes, so stale caches are not reused
+
+
+def cache_root() -> Path:
+    return Path(os.environ.get("CLOTHLAB_CACHE") or Path.home() / ".cache" / "clothlab")
+
+
+def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=False) -> Path:
+    """-> Path of the fitted folder for a synthetic material (normal.png, albedo.png, ..., report.json)."""
+    if name not in MATERIALS:
+        from app.errors import UserError
+
+        raise UserError(f"unknown bundled material {name!r} (choose from {', '.join(MATERIALS)})")
+    base = cache_root() / "materials" / f"{name}_{size}_s{seed}_{method}_v{VERSION}"
+    out = base / "fit"
+    if (out / "report.json").is_file():
+        return out
+    base.mkdir(parents=True, exist_ok=True)
+    with open(base / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)          # concurrent callers wait for one synthesis + fit
+        if (out / "report.json").is_file():
+            return out
+        from app.tiinit import current_arch, init_taichi
+        from fit.loader import load_stack
+        from fit.pipeline import FitParams, fit_stack
+        from fit.report import write_output
+        from fit.synth import write_bonn
+
+        if current_arch() is None:
+            init_taichi("cpu")
+        import numpy as np
+
+        zpath = write_bonn(base / "synth", name, N=size, seed=seed)
+        stack, t_load = load_stack(zpath)
+        gt = np.load(base / "synth" / "normal_gt.npy")
+        res = fit_stack(stack, FitParams(method=method), gt=gt, load_seconds=t_load)
+        write_output(res, out, figures=figures)
+    return out

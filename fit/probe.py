@@ -1,0 +1,53 @@
+"""The thesis's "Probe": error measures of a reconstruction against the original samples.
+
+total deviation % ("Gesamtabweichung") = 100 * mean over texels, channels and samples of
+(original - clip(reconstruction, 0, 1))^2 with values in [0, 1]; also per theta ring, RMSE and PSNR.
+"""
+import math
+
+import numpy as np
+
+
+def total_deviation_pct(orig, recon) -> float:
+    """Reference definition on arrays of any matching shape (used by tests and numpy_ref)."""
+    d = np.asarray(orig, np.float64) - np.clip(np.asarray(recon, np.float64), 0.0, 1.0)
+    return float(100.0 * np.mean(d * d))
+
+
+def rmse_psnr(mse: float):
+    rmse = math.sqrt(max(mse, 0.0))
+    psnr = float("inf") if mse <= 0 else 10.0 * math.log10(1.0 / mse)
+    return rmse, psnr
+
+
+def ring_summary(err_ring, ring_labels, ring_counts, used_rings, H, W):
+    """err_ring: (H, W, >=R) sums of squared errors per texel and ring.
+
+    -> (total % over the used rings, {ring label: %}, mse over the used rings)."""
+    sums = np.asarray(err_ring, np.float64).reshape(H * W, -1)[:, :len(ring_labels)].sum(axis=0)
+    per = {str(lab): float(100.0 * s / (3.0 * H * W * c)) for lab, s, c in zip(ring_labels, sums, ring_counts)}
+    used = [k for k, lab in enumerate(ring_labels) if lab in used_rings]
+    n_used = sum(ring_counts[k] for k in used)
+    mse = float(sums[used].sum() / (3.0 * H * W * n_used))
+    return 100.0 * mse, per, mse
+
+
+def angular_error_deg(normals, gt):
+    """Angle between unit normal maps (H, W, 3) -> dict(mean, median, p95) in degrees."""
+    a = np.asarray(normals, np.float64)
+    b = np.asarray(gt, np.float64)
+    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
+    ang = np.degrees(np.arccos(np.clip((a * b).sum(-1), -1.0, 1.0)))
+    return {"mean": float(ang.mean()), "median": float(np.median(ang)), "p95": float(np.percentile(ang, 95))}
+
+
+def reconstruct(T, n, amb, light, spec=None, g=None, exponent=None, clamp_ndotl=False):
+    """numpy reconstruction of one sample (H, W, 3) for the figures: T (a + n.l) [+ g^k L]."""
+    nl = n @ np.asarray(light, np.float64)
+    if clamp_ndotl:
+        nl = np.maximum(nl, 0.0)
+    rec = T * (amb + nl)[..., None]
+    if spec is not None:
+        rec = rec + (np.maximum(g, 0.0) ** exponent)[..., None] * spec
+    return rec

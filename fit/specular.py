@@ -1,0 +1,242 @@
+"""Specular map exponent: exact sweep of the total deviation over every integer n = 1..1024 (table 4.1).
+
+Variants: thesis (eq. 4.29)  P' = b + max(n^ . h_i, 0)^n L     (n^ = fitted unit normal)
+          improved (eq. 4.30) P'' = b + (n_s . h_i)^n L,  n_s = (0, 0, 1)
+with b = T (a + n . l_i) the diffuse reconstruction and L the specular map (residual of sample #1).
+
+Why not 1024 probes: that is 1024 reads of the stack (~16 G evaluations at 256^2 x 81). Instead each
+(texel, sample, channel) term (o - clip(b + g^n L, 0, 1))^2 is split into
+  * its unclipped quadratic (o - b)^2 - 2 (o - b) L g^n + L^2 g^2n, i.e. weights on the powers g^n and (g^2)^n.
+    Those are accumulated in bins of log(-log g) (relative width 1/200) with the first four moments of
+    eps = log g - log g_bin, so sum_e w_e g_e^n = sum_bins g_bin^n (M0 + n M1 + n^2 M2/2 + n^3 M3/6)
+    (relative error <~ 3e-6 wherever g^n is not negligible);
+  * an exact correction for the clipped range of n only. b + g^n L is monotone in n, so a term is clipped
+    over an interval of n; it is walked until g^n |L| < 1e-7 and the rest is a constant (suffix sum).
+One pass over the data per variant (both variants in the same pass), then a tiny evaluation per n.
+"""
+import math
+
+import numpy as np
+import taichi as ti
+
+from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, A3v, MAX_RINGS, vec3, vecR
+
+KMAX = 1024
+NBINS = 4000
+LMIN = 1e-7          # -log g below this: bin 0, g treated as 1 (+ moments)
+RHO = 1.0 / 200.0    # relative bin width in -log g
+LMAX = 30.0          # g < e^-30: g^n negligible for every n >= 1
+LOG_LMIN = math.log(LMIN)
+LOG_STEP = math.log(1.0 + RHO)
+INV_LOG_STEP = 1.0 / LOG_STEP
+
+D1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
+D2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+D3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
+D4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
+A4 = ti.types.ndarray(dtype=ti.f32, ndim=4)
+
+
+class SpecularSweep:
+    def __init__(self, fit, kmax=KMAX):
+        self.fit, self.kmax = fit, kmax
+        S, H, W = fit.S, fit.H, fit.W
+        # per-sample rows: the outer parallel loop runs over samples, so each thread owns its rows (no contention)
+        self.bins = ti.ndarray(ti.f64, shape=(2, S, NBINS, 4))
+        self.const = ti.ndarray(ti.f64, shape=(2, S))
+        self.corr = ti.ndarray(ti.f64, shape=(2, S, kmax + 2))
+        self.suffix = ti.ndarray(ti.f64, shape=(2, S, kmax + 2))
+        self.tot = ti.ndarray(ti.f64, shape=(2, NBINS, 4))
+        self.curve = ti.ndarray(ti.f64, shape=(2, kmax + 1))
+        self.err_ring = ti.ndarray(ti.f32, shape=(2, H, W, MAX_RINGS))   # per-ring squared errors, chosen n
+        self.mse = ti.ndarray(ti.f32, shape=(2, H, W))
+        self.hz_pow = ti.ndarray(ti.f32, shape=S)    # (n_s . h_i)^n for the probe, shared by all texels
+
+    def sweep(self, robust=False):
+        """-> (ns, sse_thesis, sse_improved): total squared error for every n = 1..kmax, both variants."""
+        f = self.fit
+        for a in (self.bins, self.const, self.corr, self.suffix):
+            a.fill(0)
+        _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.bins, self.const, self.corr,
+                    self.suffix, bool(robust), self.kmax)
+        _reduce(self.bins, self.tot)
+        _evaluate(self.tot, self.curve)
+        curve = self.curve.to_numpy()[:, 1:]
+        const = self.const.to_numpy().sum(axis=1)
+        corr = self.corr.to_numpy().sum(axis=1)[:, 1:self.kmax + 1]
+        suffix = np.cumsum(self.suffix.to_numpy().sum(axis=1), axis=1)[:, 1:self.kmax + 1]
+        sse = const[:, None] + curve + corr + suffix
+        return np.arange(1, self.kmax + 1), sse[0], sse[1]
+
+    def probe(self, k_thesis, k_improved, robust=False):
+        """Exact reconstruction with the specular term at the chosen exponents; per-ring squared errors."""
+        f = self.fit
+        hz = f.half.to_numpy()[:, 2].astype(np.float64)
+        self.hz_pow.from_numpy((np.maximum(hz, 0) ** float(k_improved)).astype(np.float32))
+        _probe(f.P, f.light, f.half, f.ring_onehot, f.T, f.n, f.amb, f.spec, self.hz_pow, self.err_ring, self.mse,
+               float(k_thesis), bool(robust))
+
+
+@ti.func
+def _bin(bins: ti.template(), v, i, ell, wt):
+    """Add weight wt on the power g^n with -log g = ell (moments of eps = log g - log g_bin)."""
+    if ell < LMAX and wt != 0.0:
+        b = 0
+        center = ti.f64(0.0)
+        if ell >= LMIN:
+            b = 1 + ti.cast(ti.floor(ti.log(ell / LMIN) * INV_LOG_STEP), ti.i32)
+            center = ti.exp(LOG_LMIN + (ti.cast(b, ti.f64) - 0.5) * LOG_STEP)
+        if b < NBINS:
+            e = center - ell
+            e2 = e * e
+            bins[v, i, b, 0] += wt
+            bins[v, i, b, 1] += wt * e
+            bins[v, i, b, 2] += wt * e2
+            bins[v, i, b, 3] += wt * e2 * e
+
+
+@ti.func
+def _clip_corr(corr: ti.template(), suffix: ti.template(), v, i, o, b, L, g, gK, kmax):
+    """Exact correction (o - clip(v))^2 - (o - v)^2 over the clipped n-range of one term (gK = g^kmax)."""
+    v1 = b + g * L
+    vk = b + gK * L
+    if v1 < 0.0 or v1 > 1.0 or vk < 0.0 or vk > 1.0:
+        gk = ti.f64(1.0)
+        for k in range(1, kmax + 1):
+            gk *= g
+            s = gk * L
+            if ti.abs(s) < 1e-7:
+                if b < 0.0 or b > 1.0:
+                    cb = ti.math.clamp(b, 0.0, 1.0)
+                    suffix[v, i, k] += (o - cb) ** 2 - (o - b) ** 2
+                break
+            x = b + s
+            if x < 0.0 or x > 1.0:
+                cx = ti.math.clamp(x, 0.0, 1.0)
+                corr[v, i, k] += (o - cx) ** 2 - (o - x) ** 2
+
+
+@ti.func
+def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
+    """One (texel, sample): constant part, the weights on g^n and g^2n, and the clip corrections."""
+    w1 = ti.f64(0.0)
+    w2 = ti.f64(0.0)
+    c0 = ti.f64(0.0)
+    gK = ti.f64(0.0)
+    if g > 0.0:
+        gK = ti.exp(ti.cast(kmax, ti.f64) * ti.log(g))
+    for c in ti.static(range(3)):
+        o = ti.cast(p[c], ti.f64)
+        b = ti.cast(bb[c], ti.f64)
+        Lc = ti.cast(L[c], ti.f64)
+        c0 += (o - b) ** 2
+        w1 += -2.0 * (o - b) * Lc
+        w2 += Lc * Lc
+        if g > 0.0:
+            _clip_corr(corr, suffix, v, i, o, b, Lc, g, gK, kmax)
+        elif b < 0.0 or b > 1.0:
+            cb = ti.math.clamp(b, 0.0, 1.0)
+            suffix[v, i, 1] += (o - cb) ** 2 - (o - b) ** 2
+    return c0, w1, w2
+
+
+@ti.kernel
+def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, bins: D4, const: D2,
+                corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32):
+    H, W, S = P.shape[0], P.shape[1], P.shape[2]
+    for i in range(S):
+        if wuse[i] > 0.0:
+            l = light[i]
+            h = half[i]
+            gi = ti.cast(h[2], ti.f64)                       # improved: n_s . h = h_z (eq. 4.30)
+            ell_i = ti.f64(LMAX + 1.0)
+            if gi > 0.0:
+                ell_i = -ti.log(gi)
+            ci = ti.f64(0.0)
+            w1i = ti.f64(0.0)
+            w2i = ti.f64(0.0)
+            ct = ti.f64(0.0)
+            for y, x in ti.ndrange(H, W):
+                T = Tm[y, x]
+                n = nm[y, x]
+                L = Lm[y, x]
+                p = P[y, x, i]
+                nl = n.dot(l)
+                if ti.static(robust):
+                    nl = ti.max(nl, 0.0)
+                bb = T * (am[y, x] + nl)
+                nn = n.norm()
+                nh = h[2]
+                if nn > 0.0:
+                    nh = n.dot(h) / nn
+                g = ti.cast(ti.max(nh, 0.0), ti.f64)         # thesis: fitted normal (eq. 4.29)
+                c0, w1, w2 = _term(corr, suffix, 0, i, p, bb, L, g, kmax)
+                ct += c0
+                if g > 0.0:
+                    ell = -ti.log(g)
+                    _bin(bins, 0, i, ell, w1)
+                    _bin(bins, 0, i, 2.0 * ell, w2)          # (g^2)^n
+                c0, w1, w2 = _term(corr, suffix, 1, i, p, bb, L, gi, kmax)
+                ci += c0
+                w1i += w1
+                w2i += w2
+            const[0, i] = ct
+            const[1, i] = ci
+            if gi > 0.0:                                     # g shared by all texels: bin once
+                _bin(bins, 1, i, ell_i, w1i)
+                _bin(bins, 1, i, 2.0 * ell_i, w2i)
+
+
+@ti.kernel
+def _reduce(bins: D4, tot: D3):
+    for v, b, m in ti.ndrange(2, NBINS, 4):
+        s = ti.f64(0.0)
+        for i in range(bins.shape[1]):
+            s += bins[v, i, b, m]
+        tot[v, b, m] = s
+
+
+@ti.kernel
+def _evaluate(tot: D3, curve: D2):
+    for v, k in ti.ndrange(2, curve.shape[1]):
+        if k >= 1:
+            kf = ti.cast(k, ti.f64)
+            s = ti.f64(0.0)
+            for b in range(NBINS):
+                center = ti.f64(0.0)
+                if b > 0:
+                    center = ti.exp(LOG_LMIN + (ti.cast(b, ti.f64) - 0.5) * LOG_STEP)
+                if center * kf < 60.0:
+                    s += ti.exp(-center * kf) * (tot[v, b, 0] + kf * tot[v, b, 1] + kf * kf * 0.5 * tot[v, b, 2]
+                                                 + kf * kf * kf / 6.0 * tot[v, b, 3])
+            curve[v, k] = s
+
+
+@ti.kernel
+def _probe(P: A3v, light: A1v, half: A1v, onehot: A1R, Tm: A2v, nm: A2v, am: A2, Lm: A2v, hz_pow: A1,
+           err_ring: A4, mse: A3, k_thesis: ti.f32, robust: ti.template()):
+    S = P.shape[2]
+    for y, x in ti.ndrange(P.shape[0], P.shape[1]):
+        T, n, a, L = Tm[y, x], nm[y, x], am[y, x], Lm[y, x]
+        nn = n.norm()
+        acc_t = vecR(0.0)
+        acc_i = vecR(0.0)
+        for k in range(S):
+            l, h = light[k], half[k]
+            nl = n.dot(l)
+            if ti.static(robust):
+                nl = ti.max(nl, 0.0)
+            b = T * (a + nl)
+            nh = h[2]
+            if nn > 0.0:
+                nh = n.dot(h) / nn
+            p = P[y, x, k]
+            dt = p - ti.math.clamp(b + ti.pow(ti.max(nh, 0.0), k_thesis) * L, 0.0, 1.0)   # eq. 4.29
+            di = p - ti.math.clamp(b + hz_pow[k] * L, 0.0, 1.0)                          # eq. 4.30
+            acc_t += dt.dot(dt) * onehot[k]
+            acc_i += di.dot(di) * onehot[k]
+        for r in ti.static(range(MAX_RINGS)):
+            err_ring[0, y, x, r] = acc_t[r]
+            err_ring[1, y, x, r] = acc_i[r]
+        mse[0, y, x] = acc_t.sum() / (3.0 * S)
+        mse[1, y, x] = acc_i.sum() / (3.0 * S)

@@ -1,0 +1,70 @@
+"""`Stack`: the photometric stack every fit works on (one view, many lights).
+
+Both readers (`btf_reader`, `stack_reader`) produce one; `check_stack` enforces what the least
+squares needs (>= 6 lights, equal sizes, light directions not coplanar).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.errors import UserError
+
+MIN_LIGHTS = 6
+
+
+def light_dir(theta_deg, phi_deg):
+    """eq. 4.28: (sin th cos ph, sin th sin ph, cos th); x = image columns right, y = rows up."""
+    t, p = np.radians(theta_deg), np.radians(phi_deg)
+    return np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], axis=-1)
+
+
+@dataclass
+class Stack:
+    images: np.ndarray            # float32 (S, H, W, 3), values in [0, 1]
+    lights: np.ndarray            # float64 (S, 3) unit light directions (light frame)
+    theta: np.ndarray             # float (S,) light polar angle in degrees
+    phi: np.ndarray               # float (S,) light azimuth in degrees
+    rings: np.ndarray             # int (S,) ring label (theta group, degrees)
+    names: list = field(default_factory=list)
+    source: str = ""
+    kind: str = "btf"             # "btf" | "stack"
+    view: tuple = (0, 0)
+
+    @property
+    def samples(self):
+        return self.images.shape[0]
+
+    @property
+    def size(self):
+        return self.images.shape[1], self.images.shape[2]
+
+    def frontal_index(self) -> int:
+        """Sample #1 of the thesis: the light closest to the view axis (0, 0, 1)."""
+        return int(np.argmax(self.lights[:, 2]))
+
+    def subset(self, keep: np.ndarray) -> "Stack":
+        keep = np.asarray(keep)
+        return Stack(self.images[keep], self.lights[keep], self.theta[keep], self.phi[keep], self.rings[keep],
+                     [self.names[i] for i in np.flatnonzero(keep)] if keep.dtype == bool else
+                     [self.names[i] for i in keep], self.source, self.kind, self.view)
+
+
+def rank_condition(lights: np.ndarray) -> float:
+    """Smallest/largest eigenvalue of the centred light covariance C = sum (l - lbar)(l - lbar)^T.
+
+    C is the shared 3x3 block of A^T A after eliminating the ambient unknowns (see lstsq.py); it is
+    singular exactly when the lights lie in one plane (through the origin or not), i.e. when normal
+    and ambient cannot be separated.
+    """
+    d = lights - lights.mean(axis=0)
+    ev = np.linalg.eigvalsh(d.T @ d)
+    return float(ev[0] / max(ev[-1], 1e-30))
+
+
+def check_stack(stack: Stack, where: str):
+    if stack.samples < MIN_LIGHTS:
+        raise UserError(f"{where}: only {stack.samples} light(s); the fit needs at least {MIN_LIGHTS} "
+                        "(6 unknowns per texel: normal + RGB ambient)")
+    if rank_condition(stack.lights) < 1e-6:
+        raise UserError(f"{where}: all {stack.samples} light directions lie in one plane (rank-deficient: "
+                        "normal and ambient cannot be separated); add lights at other elevations")

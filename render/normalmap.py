@@ -1,0 +1,77 @@
+"""Texture sampling and tangent-space normal mapping (SPEC §2.6, eq. 2.11–2.13).
+
+Textures are Vector fields indexed [col, row-from-bottom]; texel (c, r) sits at uv = (c/(W−1), r/(H−1))
+(docs/ARCHITECTURE.md). Sampling is bilinear and tiled (wrap), uv already multiplied by the uv scale.
+
+Normal maps are decoded at upload (render/material.py: eq. 2.11, DirectX green flipped into the
+OpenGL frame), so the kernel only interpolates. Eq. 2.12 moves l and v into tangent space with the
+matrix of rows (t, b, n); here the texel normal is moved out instead, n' = t·x + b·y + n·z, which gives
+the same dot products n'·l = n_tex·(TBN l) because TBN is orthonormal (t ⟂ n by construction, b = n × t).
+"""
+import numpy as np
+import taichi as ti
+
+
+@ti.func
+def sample_bilinear(tex: ti.template(), w, h, u, v):
+    """Bilinear, wrapping sample of the (w, h) texture held in a Vector field at (u, v) (tiled)."""
+    fu = (u - ti.floor(u)) * (w - 1)
+    fv = (v - ti.floor(v)) * (h - 1)
+    c0 = ti.cast(ti.floor(fu), ti.i32)
+    r0 = ti.cast(ti.floor(fv), ti.i32)
+    tu, tv = fu - c0, fv - r0
+    c0 = ti.math.clamp(c0, 0, w - 1)
+    r0 = ti.math.clamp(r0, 0, h - 1)
+    c1 = (c0 + 1) % w
+    r1 = (r0 + 1) % h
+    return (tex[c0, r0] * (1 - tu) + tex[c1, r0] * tu) * (1 - tv) + (tex[c0, r1] * (1 - tu) + tex[c1, r1] * tu) * tv
+
+
+@ti.func
+def perturb_normal(n, t, tex_n):
+    """eq. 2.12–2.13: texel normal (tangent space) → world with the frame t, b = n × t, n."""
+    t2 = t - n * n.dot(t)          # interpolated frames drift: re-orthogonalise per pixel
+    lt = t2.norm()
+    res = n
+    if lt > 1e-8:
+        t2 = t2 / lt
+        b = n.cross(t2)
+        m = t2 * tex_n[0] + b * tex_n[1] + n * tex_n[2]
+        lm = m.norm()
+        if lm > 1e-8:
+            res = m / lm
+    return res
+
+
+def to_field_layout(img):
+    """(H, W, C) image (row 0 = top) → (W, H, C) array for a field indexed [col, row-from-bottom]."""
+    a = np.asarray(img, np.float32)
+    if a.ndim == 2:
+        a = a[..., None]
+    return np.ascontiguousarray(a[::-1].transpose(1, 0, 2))
+
+
+class Texture:
+    """A Vector(3) field used as a texture of dims (w, h) ≤ its capacity: a new image of another size
+    reuses the field (and so the compiled kernels) unless it is larger."""
+
+    def __init__(self, img=None):
+        self.field = None
+        self.dims = (1, 1)
+        if img is not None:
+            self.upload(img)
+
+    def upload(self, img):
+        a = to_field_layout(img)
+        if a.shape[2] == 1:
+            a = np.repeat(a, 3, axis=2)
+        a = a[..., :3]
+        w, h = a.shape[:2]
+        if self.field is None or self.field.shape[0] < w or self.field.shape[1] < h:
+            cw, ch = (w, h) if self.field is None else (max(w, self.field.shape[0]), max(h, self.field.shape[1]))
+            self.field = ti.Vector.field(3, ti.f32, shape=(cw, ch))
+        full = np.zeros(self.field.shape + (3,), np.float32)
+        full[:w, :h] = a
+        self.field.from_numpy(full)
+        self.dims = (w, h)
+        return self

@@ -1,0 +1,250 @@
+"""Triangle rasterization, parallel over triangles (SPEC §2, issue 4 step 3).
+
+- Camera pass: a 64-bit visibility buffer; each covered pixel does one `atomic_min` of
+  (linear depth bits << 32 | triangle id), so concurrent triangles never race and the nearest wins
+  (ties: the lower id). Shading is deferred (render/shading.py) and recomputes everything from the id.
+- Shadow pass: the same rasterizer into i32 depth maps (positive f32 bits compare like ints).
+- Depth is the perspective-correctly interpolated *linear* view depth (metres), so one code path serves
+  perspective and orthographic projections (ortho: 1/w = 1, the interpolation is affine).
+- Perspective-correct barycentrics: β_i ∝ λ_i / w_i (λ = screen-space barycentrics).
+- Near-plane clipping in world space (a triangle crossing the near plane becomes one or two).
+- Alpha test (fig. 2.14): masked triangles look up the hole mask at the perspective-correct uv and
+  dead cloth quads (cloth.quad_alive == 0) are skipped — in both passes, so holes let light through.
+- Static geometry is rasterized once into cached buffers (per camera / light setup); every frame only
+  the cloth is rasterized after the buffers are restored from the cache inside the cloth's dirty
+  rectangle of the previous frame (one fused "clear" kernel, render/renderer.py).
+"""
+import numpy as np
+import taichi as ti
+
+EMPTY_KEY = 0xFFFFFFFFFFFFFFFF
+EMPTY_DEPTH = 0x7F800000          # +inf as i32 bits
+
+vec2, vec3, vec4 = ti.math.vec2, ti.math.vec3, ti.math.vec4
+mat4 = ti.math.mat4
+
+
+def _cap(n, lo=64):
+    """Capacity rounded up to a power of two, so that later scenes of similar size reuse the fields
+    (and the compiled kernels: Taichi specialises kernels per field)."""
+    return max(lo, 1 << int(np.ceil(np.log2(max(n, 1)))))
+
+
+@ti.data_oriented
+class GeometryBuffers:
+    """All triangles of the scene in one set of fields. The cloth (if any) comes first:
+    vertices [0, nx·ny) with id i·ny + j, triangles [0, 2(nx−1)(ny−1)), triangle 2q(+1) of quad q.
+    Fields have a capacity; counts (n_cloth_tris, n_tris) are passed to the kernels as arguments."""
+
+    MAX_OBJ = 32
+
+    def __init__(self, n_verts, n_tris):
+        self.cap_verts, self.cap_tris = _cap(n_verts), _cap(n_tris)
+        self.vpos = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
+        self.vnrm = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
+        self.vtan = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
+        self.vuv = ti.Vector.field(2, ti.f32, shape=self.cap_verts)
+        self.tri = ti.Vector.field(3, ti.i32, shape=self.cap_tris)
+        self.tri_obj = ti.field(ti.i32, shape=self.cap_tris)
+        self.obj_color = ti.Vector.field(3, ti.f32, shape=self.MAX_OBJ)
+        self.obj_k = ti.Vector.field(4, ti.f32, shape=self.MAX_OBJ)       # K_A, K_D, K_S, exponent
+        self.obj_flags = ti.Vector.field(4, ti.f32, shape=self.MAX_OBJ)   # textured, masked, two-sided, checker
+        self.obj_reflect = ti.field(ti.f32, shape=self.MAX_OBJ)
+        self.n_cloth_tris = self.n_tris = self.n_verts = 0
+
+    @staticmethod
+    def sizes(meshes, cloth_shape):
+        nv = sum(len(m.pos) for m in meshes)
+        nt = sum(len(m.tris) for m in meshes)
+        if cloth_shape is not None:
+            nx, ny = cloth_shape
+            nv += nx * ny
+            nt += 2 * (nx - 1) * (ny - 1)
+        return nv, nt
+
+    def fits(self, meshes, cloth_shape):
+        nv, nt = self.sizes(meshes, cloth_shape)
+        return nv <= self.cap_verts and nt <= self.cap_tris and len(meshes) + 1 <= self.MAX_OBJ
+
+    def upload(self, meshes, cloth_shape=None, cloth_surface=None):
+        from render.mesh import cloth_uv, grid_tris
+
+        pos, nrm, tan, uv, tris, obj, surfaces = [], [], [], [], [], [], []
+        nv = 0
+        self.cloth_shape = cloth_shape
+        if cloth_shape is not None:
+            nx, ny = cloth_shape
+            pos.append(np.zeros((nx * ny, 3)))
+            nrm.append(np.tile([0.0, 1.0, 0.0], (nx * ny, 1)))
+            tan.append(np.tile([1.0, 0.0, 0.0], (nx * ny, 1)))
+            uv.append(cloth_uv(nx, ny))
+            t = grid_tris(nx, ny)
+            tris.append(t)
+            obj.append(np.zeros(len(t), np.int32))
+            surfaces.append(cloth_surface)
+            nv = nx * ny
+        self.n_cloth_tris = sum(len(t) for t in tris)
+        for m in meshes:
+            pos.append(m.pos), nrm.append(m.nrm), tan.append(m.tan), uv.append(m.uv)
+            tris.append(m.tris + nv)
+            obj.append(np.full(len(m.tris), len(surfaces), np.int32))
+            surfaces.append(m.surface)
+            nv += len(m.pos)
+        if not tris:
+            raise ValueError("nothing to render: no meshes and no cloth")
+        P = np.concatenate(pos).astype(np.float32)
+        self.n_verts, self.n_tris = len(P), int(sum(len(t) for t in tris))
+        self.bounds = (P.min(0), P.max(0))
+
+        def put(f, a, width):
+            full = np.zeros((f.shape[0],) + ((width,) if width else ()), a.dtype)
+            full[:len(a)] = a
+            f.from_numpy(full)
+
+        put(self.vpos, P, 3)
+        put(self.vnrm, np.concatenate(nrm).astype(np.float32), 3)
+        put(self.vtan, np.concatenate(tan).astype(np.float32), 3)
+        put(self.vuv, np.concatenate(uv).astype(np.float32), 2)
+        put(self.tri, np.concatenate(tris).astype(np.int32), 3)
+        put(self.tri_obj, np.concatenate(obj).astype(np.int32), 0)
+        self.surfaces = surfaces
+        self.upload_surfaces()
+        return self
+
+    def upload_surfaces(self):
+        s = self.surfaces
+        n = self.MAX_OBJ
+
+        def pad(rows, w):
+            a = np.zeros((n, w) if w else (n,), np.float32)
+            a[:len(rows)] = rows
+            return a
+
+        self.obj_color.from_numpy(pad([x.color for x in s], 3))
+        self.obj_k.from_numpy(pad([[x.ka, x.kd, x.ks, x.exponent] for x in s], 4))
+        self.obj_flags.from_numpy(pad([[x.textured, x.masked, x.two_sided, x.checker] for x in s], 4))
+        self.obj_reflect.from_numpy(pad([x.reflect for x in s], 0))
+
+
+@ti.func
+def sample_mask(mask: ti.template(), uv):
+    """Nearest texel of the hole mask, texel (col, row-from-bottom) ↔ uv = (col/(W−1), row/(H−1))."""
+    w, h = mask.shape
+    c = ti.math.clamp(ti.cast(ti.round(uv[0] * (w - 1)), ti.i32), 0, w - 1)
+    r = ti.math.clamp(ti.cast(ti.round(uv[1] * (h - 1)), ti.i32), 0, h - 1)
+    return mask[c, r]
+
+
+@ti.func
+def edge(a, b, px, py):
+    return (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0])
+
+
+@ti.func
+def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid, uv0, uv1, uv2, alpha,
+               mask: ti.template(), target: ti.template(), slot, mode: ti.template(),
+               dirty: ti.template(), dslot, track: ti.template()):
+    """Rasterize world triangle (p0, p1, p2) (all in front of the near plane); e_i = barycentrics of
+    p_i in the original triangle (for clipped pieces). mode 0: visibility buffer, 1: shadow depth."""
+    c0 = vp @ vec4(p0, 1.0)
+    c1 = vp @ vec4(p1, 1.0)
+    c2 = vp @ vec4(p2, 1.0)
+    d0, d1, d2 = drow.dot(vec4(p0, 1.0)), drow.dot(vec4(p1, 1.0)), drow.dot(vec4(p2, 1.0))
+    iw0, iw1, iw2 = 1.0 / c0[3], 1.0 / c1[3], 1.0 / c2[3]
+    s0 = vec2((c0[0] * iw0 * 0.5 + 0.5) * W, (c0[1] * iw0 * 0.5 + 0.5) * H)
+    s1 = vec2((c1[0] * iw1 * 0.5 + 0.5) * W, (c1[1] * iw1 * 0.5 + 0.5) * H)
+    s2 = vec2((c2[0] * iw2 * 0.5 + 0.5) * W, (c2[1] * iw2 * 0.5 + 0.5) * H)
+    area = edge(s0, s1, s2[0], s2[1])
+    if ti.abs(area) > 1e-12:
+        inv_area = 1.0 / area
+        x0 = ti.max(ti.cast(ti.ceil(ti.min(s0[0], s1[0], s2[0]) - 0.5), ti.i32), 0)
+        x1 = ti.min(ti.cast(ti.floor(ti.max(s0[0], s1[0], s2[0]) - 0.5), ti.i32), W - 1)
+        y0 = ti.max(ti.cast(ti.ceil(ti.min(s0[1], s1[1], s2[1]) - 0.5), ti.i32), 0)
+        y1 = ti.min(ti.cast(ti.floor(ti.max(s0[1], s1[1], s2[1]) - 0.5), ti.i32), H - 1)
+        if ti.static(track):
+            if x0 <= x1 and y0 <= y1:
+                ti.atomic_min(dirty[dslot][0], x0)
+                ti.atomic_min(dirty[dslot][1], y0)
+                ti.atomic_max(dirty[dslot][2], x1)
+                ti.atomic_max(dirty[dslot][3], y1)
+        # Edge functions are affine in the pixel position: step them instead of re-evaluating.
+        a0x = (s1[1] - s2[1]) * inv_area
+        a1x = (s2[1] - s0[1]) * inv_area
+        for py in range(y0, y1 + 1):
+            fy = py + 0.5
+            fx = x0 + 0.5
+            l0 = edge(s1, s2, fx, fy) * inv_area
+            l1 = edge(s2, s0, fx, fy) * inv_area
+            for px in range(x0, x1 + 1):
+                l2 = 1.0 - l0 - l1
+                if l0 >= 0.0 and l1 >= 0.0 and l2 >= 0.0:
+                    q0, q1, q2 = l0 * iw0, l1 * iw1, l2 * iw2
+                    qs = 1.0 / (q0 + q1 + q2)
+                    b0, b1, b2 = q0 * qs, q1 * qs, q2 * qs          # perspective-correct
+                    depth = b0 * d0 + b1 * d1 + b2 * d2
+                    keep = True
+                    if alpha:
+                        bo = b0 * e0 + b1 * e1 + b2 * e2           # barycentrics in the original triangle
+                        uv = bo[0] * uv0 + bo[1] * uv1 + bo[2] * uv2
+                        keep = sample_mask(mask, uv) >= 0.5
+                    if keep:
+                        if ti.static(mode == 0):
+                            key = (ti.cast(ti.bit_cast(depth, ti.u32), ti.u64) << ti.u64(32)) | ti.cast(tid, ti.u64)
+                            ti.atomic_min(target[px, py], key)
+                        else:
+                            ti.atomic_min(target[slot, px, py], ti.bit_cast(depth, ti.i32))
+                l0 += a0x
+                l1 += a1x
+
+
+@ti.func
+def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_alive: ti.template(), cloth_ny,
+                    mask: ti.template(), has_mask, target: ti.template(), slot, mode: ti.template(),
+                    dirty: ti.template(), dslot, track: ti.template()):
+    """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces."""
+    alive = 1
+    if t < n_cloth:
+        q = t // 2
+        alive = quad_alive[q // (cloth_ny - 1), q % (cloth_ny - 1)]
+    if alive != 0:
+        ids = geom.tri[t]
+        ob = geom.tri_obj[t]
+        alpha = has_mask != 0 and geom.obj_flags[ob][1] > 0.5
+        p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
+        uv0, uv1, uv2 = geom.vuv[ids[0]], geom.vuv[ids[1]], geom.vuv[ids[2]]
+        d0, d1, d2 = drow.dot(vec4(p0, 1.0)), drow.dot(vec4(p1, 1.0)), drow.dot(vec4(p2, 1.0))
+        i0, i1, i2 = d0 >= near, d1 >= near, d2 >= near
+        n_in = ti.cast(i0, ti.i32) + ti.cast(i1, ti.i32) + ti.cast(i2, ti.i32)
+        E0, E1, E2 = vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0)
+        # Up to two pieces after clipping; rotate (keeping the winding) so that A is the single inside
+        # vertex (n_in = 1) or C the single outside vertex (n_in = 2). One raster_sub call site keeps
+        # the kernels small (compile time).
+        A, B, C = p0, p1, p2
+        eA, eB, eC = E0, E1, E2
+        dA, dB, dC = d0, d1, d2
+        if (n_in == 1 and i1) or (n_in == 2 and not i0):
+            A, B, C, eA, eB, eC, dA, dB, dC = p1, p2, p0, E1, E2, E0, d1, d2, d0
+        elif (n_in == 1 and i2) or (n_in == 2 and not i1):
+            A, B, C, eA, eB, eC, dA, dB, dC = p2, p0, p1, E2, E0, E1, d2, d0, d1
+        # piece 0 = (A, B, C) [n_in = 3], (A, AB, AC) [n_in = 1], (A, B, BC) [n_in = 2]; piece 1 = (A, BC, AC)
+        Q1, Q2, f1, f2 = B, C, eB, eC
+        R1, R2, g1, g2 = B, C, eB, eC
+        n_pieces = 1
+        if n_in == 1:
+            tb, tc = (near - dA) / (dB - dA), (near - dA) / (dC - dA)
+            Q1, f1 = A + tb * (B - A), eA + tb * (eB - eA)
+            Q2, f2 = A + tc * (C - A), eA + tc * (eC - eA)
+        elif n_in == 2:
+            tb, ta = (near - dB) / (dC - dB), (near - dA) / (dC - dA)
+            Q2, f2 = B + tb * (C - B), eB + tb * (eC - eB)
+            R1, g1 = Q2, f2
+            R2, g2 = A + ta * (C - A), eA + ta * (eC - eA)
+            n_pieces = 2
+        elif n_in == 0:
+            n_pieces = 0
+        for piece in range(n_pieces):
+            S1, S2, h1, h2 = Q1, Q2, f1, f2
+            if piece == 1:
+                S1, S2, h1, h2 = R1, R2, g1, g2
+            raster_sub(geom, A, S1, S2, eA, h1, h2, vp, drow, W, H, t, uv0, uv1, uv2, alpha, mask, target, slot,
+                       mode, dirty, dslot, track)

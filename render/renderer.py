@@ -1,0 +1,299 @@
+"""Renderer: ties the passes together (issue 4). One renderer for the window (GGUI shows `.image` with
+`canvas.set_image`) and for offscreen PNGs.
+
+Per frame (`render`), at most these kernel launches:
+  1. cloth vertices, normals, tangents from the simulator's fields           (mesh.update_cloth_vertices)
+  2. [only when the light setup changed]  static geometry → cached shadow maps
+  3. [only when the camera changed]       static geometry → cached visibility buffer
+  4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
+  5. cloth → every shadow map and the visibility buffer (alpha-tested holes, dead quads skipped)
+  6. deferred shading into `.image` (W, H), y up
+Static meshes are uploaded once (set_world / set_meshes); nothing goes through numpy per frame.
+"""
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import taichi as ti
+
+from render import mesh as M
+from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, LightRig
+from render.material import Material, plain_material
+from render.normalmap import Texture
+from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
+from render.settings import RenderSettings
+from render.shading import LightBuffer, shade
+from render.shadows import ShadowMaps, light_cameras
+
+MAX_SLOTS = 16
+BIG = 1 << 30
+
+
+@ti.data_oriented
+class Renderer:
+    def __init__(self, settings: RenderSettings | None = None):
+        self.settings = (settings or RenderSettings()).validate()
+        W, H = self.settings.width, self.settings.height
+        self.image = ti.Vector.field(3, ti.f32, shape=(W, H))
+        self.vis = ti.field(ti.u64, shape=(W, H))
+        self.vis_static = ti.field(ti.u64, shape=(W, H))
+        self.dirty = ti.Vector.field(4, ti.i32, shape=MAX_SLOTS + 1)   # [0] camera, [1 + s] shadow slot s
+        self._mask1 = ti.field(ti.f32, shape=(1, 1))
+        self._mask1.fill(1.0)
+        self._alive1 = ti.field(ti.i32, shape=(1, 1))
+        self._alive1.fill(1)
+        self._own_mask = None
+        self.lights = LightBuffer()
+        self.shadow = ShadowMaps(16, 1)
+        self.geom = None
+        self.cloth = None
+        self.world = None
+        self._cam_key = None
+        self._static_shadow_key = None
+        self._cloth_bounds = None
+        self._slot_lights = []
+        self.set_material(plain_material())
+        self._reset_dirty()
+
+    # ------------------------------------------------------------------ scene binding
+    def set_world(self, world):
+        """Static meshes from the world's colliders (once) and the cloth bound by reference."""
+        self.world = world
+        self.set_meshes(M.collider_meshes(world.colliders), cloth=world.cloth)
+
+    def set_meshes(self, meshes, cloth=None, cloth_surface=None):
+        """Any static meshes (render.mesh.MeshData) plus optionally a cloth with fields x, quad_alive, hole_mask."""
+        shape = None
+        if cloth is not None:
+            shape = tuple(cloth.x.shape)
+            cloth_surface = cloth_surface or M.Surface((0.8, 0.8, 0.8), 1.0, 1.0, 1.0, 32.0, textured=True,
+                                                       masked=True, two_sided=True)
+        self.cloth = cloth
+        if self.geom is None or not self.geom.fits(meshes, shape):
+            self.geom = GeometryBuffers(*GeometryBuffers.sizes(meshes, shape))
+        self.geom.upload(meshes, shape, cloth_surface)
+        self._geom_version = getattr(self, "_geom_version", 0) + 1
+        lo, hi = self.geom.bounds
+        if cloth is not None:
+            self._update_cloth()
+            x = cloth.x.to_numpy().reshape(-1, 3)
+            c_lo, c_hi = x.min(0), x.max(0)
+            ext = float(np.linalg.norm(c_hi - c_lo)) * 0.75 + 0.05   # room for the cloth to move
+            static = [m.pos for m in meshes]
+            s_lo = np.min([p.min(0) for p in static], 0) if static else c_lo
+            s_hi = np.max([p.max(0) for p in static], 0) if static else c_hi
+            lo = np.minimum(s_lo, c_lo - ext)
+            hi = np.maximum(s_hi, c_hi + ext)
+            # A huge ground plane would waste the shadow map: clip the shadowed region to near the action.
+            span = max(np.max(c_hi - c_lo) * 3.0, 4.0)
+            mid = (c_lo + c_hi) / 2
+            lo[[0, 2]] = np.maximum(lo[[0, 2]], mid[[0, 2]] - span)
+            hi[[0, 2]] = np.minimum(hi[[0, 2]], mid[[0, 2]] + span)
+        self.shadow_bounds = (np.asarray(lo, float), np.asarray(hi, float))
+        self._cam_key = None
+        self._static_shadow_key = None
+        self.shadow.key = None
+
+    def set_shadow_bounds(self, lo, hi):
+        """Region the directional shadow maps cover (default: the scene's bounds)."""
+        self.shadow_bounds = (np.asarray(lo, float), np.asarray(hi, float))
+        self.shadow.key = None
+
+    def set_mask(self, mask):
+        """Hole mask (H, W) image order, 1 = surface, for masked static meshes when no cloth mask is bound."""
+        a = np.ascontiguousarray(np.asarray(mask, np.float32)[::-1].T)
+        if self._own_mask is None or self._own_mask.shape != a.shape:
+            self._own_mask = ti.field(ti.f32, shape=a.shape)
+        self._own_mask.from_numpy(a)
+        self._cam_key = None
+        self.shadow.key = None
+
+    def set_material(self, material: Material):
+        self.material = material
+        if not hasattr(self, "textures"):
+            self.textures = [Texture(), Texture(), Texture(), Texture()]    # albedo, ambient, specular, normal
+        nm = material.normal if material.normal is not None else np.array([[[0.0, 0.0, 1.0]]], np.float32)
+        for tex, img in zip(self.textures, (material.albedo, material.ambient, material.specular, nm)):
+            tex.upload(img)
+
+    # ------------------------------------------------------------------ kernels
+    @ti.kernel
+    def _clear_vis(self, f: ti.template()):
+        for I in ti.grouped(f):
+            f[I] = ti.u64(EMPTY_KEY)
+
+    @ti.kernel
+    def _clear_depth(self, f: ti.template()):
+        for I in ti.grouped(f):
+            f[I] = EMPTY_DEPTH
+
+    @ti.kernel
+    def _raster_static(self, geom: ti.template(), vis: ti.template(), vp: ti.math.mat4, drow: ti.math.vec4,
+                       near: ti.f32, mask: ti.template(), has_mask: ti.i32, alive: ti.template(), ny: ti.i32,
+                       t0: ti.i32, t1: ti.i32):
+        W, H = vis.shape
+        for t in range(t0, t1):
+            raster_triangle(geom, t, t0, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0,
+                            False)
+
+    @ti.kernel
+    def _raster_static_shadow(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, mask: ti.template(),
+                              has_mask: ti.i32, alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32):
+        S = sm.size
+        for s, t in ti.ndrange(n_slots, (t0, t1)):
+            raster_triangle(geom, t, t0, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.static,
+                            s, 1, self.dirty, 0, False)
+
+    @ti.kernel
+    def _restore(self, vis: ti.template(), vis_static: ti.template(), smd: ti.template(), sms: ti.template(),
+                 n_slots: ti.i32):
+        """The fused clear: every buffer gets its cached static content back inside its dirty rectangle."""
+        W, H = vis.shape
+        S = smd.shape[1]
+        for s, r in ti.ndrange(n_slots + 1, ti.max(H, S)):
+            rect = self.dirty[s]
+            if r >= rect[1] and r <= rect[3]:
+                if s == 0:
+                    if r < H:
+                        for x in range(ti.max(rect[0], 0), ti.min(rect[2], W - 1) + 1):
+                            vis[x, r] = vis_static[x, r]
+                elif r < S:
+                    for x in range(ti.max(rect[0], 0), ti.min(rect[2], S - 1) + 1):
+                        smd[s - 1, x, r] = sms[s - 1, x, r]
+        for s in range(n_slots + 1):
+            self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
+
+    @ti.kernel
+    def _raster_cloth(self, geom: ti.template(), sm: ti.template(), vis: ti.template(), n_slots: ti.i32,
+                      vp: ti.math.mat4, drow: ti.math.vec4, near: ti.f32, mask: ti.template(), has_mask: ti.i32,
+                      alive: ti.template(), ny: ti.i32, nct: ti.i32):
+        W, H = vis.shape
+        S = sm.size
+        for s, t in ti.ndrange(n_slots, nct):
+            raster_triangle(geom, t, nct, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.depth,
+                            s, 1, self.dirty, s + 1, True)
+        for t in range(nct):
+            raster_triangle(geom, t, nct, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0, True)
+
+    # ------------------------------------------------------------------ frame
+    def _reset_dirty(self):
+        a = np.tile(np.array([BIG, BIG, -1, -1], np.int32), (MAX_SLOTS + 1, 1))
+        self.dirty.from_numpy(a)
+
+    def _mark_full(self, slots):
+        a = self.dirty.to_numpy()
+        for s in slots:
+            a[s] = (0, 0, BIG, BIG)
+        self.dirty.from_numpy(a)
+
+    def _bindings(self):
+        cl = self.cloth
+        if cl is not None:
+            mask = cl.hole_mask
+            has = mask is not None
+            return (mask if has else self._mask1), int(has), cl.quad_alive, int(cl.x.shape[1])
+        if self._own_mask is not None:
+            return self._own_mask, 1, self._alive1, 2
+        return self._mask1, 0, self._alive1, 2
+
+    def _update_cloth(self):
+        nx, ny = self.cloth.x.shape
+        M.update_cloth_vertices(self.cloth.x, nx, ny, self.geom.vpos, self.geom.vnrm, self.geom.vtan)
+
+    def _setup_shadows(self, lights):
+        """Assign shadow-map slots to lights; (re)allocate and re-render the static maps if needed."""
+        st = self.settings
+        slots, cams = [], []
+        lo, hi = self.shadow_bounds
+        for lt in lights:
+            want = st.shadows and lt.shadows and lt.intensity > 0 and (lt.kind != TYPE_POINT or st.point_shadows)
+            if want:
+                cs = light_cameras(lt, lo, hi)
+                if len(cams) + len(cs) > MAX_SLOTS:
+                    want = False
+            if want:
+                slots.append(len(cams))
+                cams += cs
+            else:
+                slots.append(-1)
+        n = len(cams)
+        if n and (self.shadow.size != st.shadow_size or self.shadow.n_slots < n):   # grow only
+            self.shadow = ShadowMaps(st.shadow_size, n)
+        changed = self.shadow.set_cameras(cams) if n else False
+        mask, has, alive, ny = self._bindings()
+        key = (self.shadow.key, id(self.shadow), id(mask), self._geom_version)
+        if n and (changed or key != self._static_shadow_key):
+            self._clear_depth(self.shadow.static)
+            self._raster_static_shadow(self.geom, self.shadow, n, mask, has, alive, ny, self.geom.n_cloth_tris,
+                                       self.geom.n_tris)
+            self._mark_full(range(1, n + 1))
+            self._static_shadow_key = key
+        return slots, n, cams
+
+    def render(self, camera, lights):
+        """Render one frame of the bound scene seen by `camera`, lit by a LightRig (or a list of lights)."""
+        if self.geom is None:
+            raise RuntimeError("Renderer.render: call set_world() or set_meshes() first")
+        rig = lights if isinstance(lights, LightRig) else LightRig(list(lights))
+        st = self.settings
+        W, H = st.width, st.height
+        aspect = W / H
+        if self.cloth is not None:
+            self._update_cloth()
+        slots, n_slots, cams = self._setup_shadows(rig.lights)
+        mask, has, alive, ny = self._bindings()
+        vp = camera.view_proj(aspect).astype(np.float32)
+        drow = camera.depth_row().astype(np.float32)
+        ckey = (camera.key(aspect), id(mask), id(self.geom), self._geom_version)
+        if ckey != self._cam_key:
+            self._clear_vis(self.vis_static)
+            self._raster_static(self.geom, self.vis_static, vp, drow, camera.near, mask, has, alive, ny,
+                                self.geom.n_cloth_tris, self.geom.n_tris)
+            self._mark_full([0])
+            self._cam_key = ckey
+        self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
+        if self.cloth is not None:
+            self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
+                               self.geom.n_cloth_tris)
+        spot_vps = [None] * len(rig.lights)
+        for k, lt in enumerate(rig.lights):
+            if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
+                spot_vps[k] = light_cameras(lt, *self.shadow_bounds)[0].view_proj(1.0)
+        self.lights.upload(rig.lights, slots, spot_vps)
+        r, u, f = camera.basis()
+        th = np.tan(np.radians(getattr(camera, "fov_deg", 45.0)) / 2)
+        m = self.material
+        taps, tap0, rad = {1: (1, 0, 0.0), 9: (9, 1, 1.0), 16: (16, 10, st.pcf_radius)}[st.pcf]
+        out = {"color": 0, "uv": 1, "normal": 2, "depth": 3}[st.output]
+        tx = self.textures
+        dims = [d for t in tx for d in t.dims]
+        shade(self.geom, self.lights, self.shadow, self.vis, self.image, tx[0].field, tx[1].field, tx[2].field,
+              tx[3].field, dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
+              rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
+              int(st.normal_map and m.normal is not None), int(st.shadows and n_slots > 0), taps, tap0, rad,
+              st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far)
+        return self.image
+
+    # ------------------------------------------------------------------ output
+    def pixels(self):
+        """The image as a (H, W, 3) float array in image order (row 0 = top)."""
+        return self.image.to_numpy().transpose(1, 0, 2)[::-1]
+
+    def save_png(self, path):
+        """8-bit PNG (linear values clipped to [0, 1]); written to a temp file and renamed (no half files)."""
+        from PIL import Image
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        a = np.clip(self.pixels() * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
+        os.close(fd)
+        try:
+            Image.fromarray(a).save(tmp, format="PNG")
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path

@@ -1,0 +1,207 @@
+"""Deferred per-pixel shading (SPEC §2.5, eq. 2.5–2.10), one kernel over the image.
+
+Per pixel: the visibility buffer gives the triangle; the camera ray through the pixel centre is
+intersected with it (exact, perspective-correct barycentrics and position); normal, tangent and uv are
+interpolated, the normal is re-normalised (and normal-mapped, eq. 2.11–2.13), and for every light
+    I_D += max(n·l, 0) · L · a · s,   I_S += max(n·h, 0)^e · L · a · s   (eq. 2.5, 2.8, 2.9)
+with a = attenuation (eq. 2.3/2.4, spot cone), s = shadow visibility (PCF). Then eq. 2.10:
+    P = I_A ⊗ K_A·T_amb + I_D ⊗ K_D·T_alb + I_S ⊗ K_S·T_spec.
+The specular term is taken only where n·l > 0 (no highlights on the side facing away from the light).
+Two-sided objects (the cloth) seen from behind are shaded with the flipped (normal-mapped) normal.
+"""
+import numpy as np
+import taichi as ti
+
+from render.normalmap import perturb_normal, sample_bilinear
+from render.raster import EMPTY_KEY
+from render.shadows import cube_face, shadow_visibility
+
+vec3, vec4 = ti.math.vec3, ti.math.vec4
+MAX_LIGHTS = 16
+MAX_GOBOS = 4
+GOBO_SIZE = 256
+
+
+@ti.data_oriented
+class LightBuffer:
+    """Light parameters packed for the kernel: ldata[k, row] rows =
+    0 (type, shadow slot or −1, gobo or −1, radius or 0), 1 (L = colour·intensity, -),
+    2 (position, cos inner), 3 (direction of travel, cos outer), 4 (attenuation c, l, q, -)."""
+
+    def __init__(self):
+        self.data = ti.Vector.field(4, ti.f32, shape=(MAX_LIGHTS, 5))
+        self.vp = ti.Matrix.field(4, 4, ti.f32, shape=MAX_LIGHTS)     # spot projection (gobo)
+        self.gobo = ti.Vector.field(3, ti.f32, shape=(MAX_GOBOS, GOBO_SIZE, GOBO_SIZE))
+        self.count = 0
+        self._gobo_ids = {}
+        self._key = None
+
+    def upload(self, lights, slots, spot_vps):
+        from PIL import Image
+
+        from render.normalmap import to_field_layout
+
+        if len(lights) > MAX_LIGHTS:
+            from app.errors import UserError
+            raise UserError(f"at most {MAX_LIGHTS} lights, got {len(lights)}")
+        a = np.zeros((MAX_LIGHTS, 5, 4), np.float32)
+        vp = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS, 1, 1))
+        for k, (lt, slot) in enumerate(zip(lights, slots)):
+            gob = -1
+            g = getattr(lt, "gobo", None)
+            if g is not None:
+                gid = id(g)
+                if gid not in self._gobo_ids:
+                    if len(self._gobo_ids) >= MAX_GOBOS:
+                        from app.errors import UserError
+                        raise UserError(f"at most {MAX_GOBOS} gobo textures")
+                    im = Image.fromarray(np.clip(np.asarray(g) * 255 + 0.5, 0, 255).astype(np.uint8)[..., :3])
+                    im = np.asarray(im.resize((GOBO_SIZE, GOBO_SIZE), Image.BILINEAR), np.float32) / 255.0
+                    full = self.gobo.to_numpy()
+                    full[len(self._gobo_ids)] = to_field_layout(im)
+                    self.gobo.from_numpy(full)
+                    self._gobo_ids[gid] = len(self._gobo_ids)
+                gob = self._gobo_ids[gid]
+            a[k, 0] = (lt.kind, slot, gob, getattr(lt, "radius", None) or 0.0)
+            a[k, 1, :3] = np.asarray(lt.color, np.float32) * lt.intensity
+            if hasattr(lt, "position"):
+                a[k, 2, :3] = lt.position
+            if hasattr(lt, "direction"):
+                d = np.asarray(lt.direction, np.float64)
+                a[k, 3, :3] = d / np.linalg.norm(d)
+            if hasattr(lt, "inner_deg"):
+                a[k, 2, 3] = np.cos(np.radians(lt.inner_deg))
+                a[k, 3, 3] = np.cos(np.radians(lt.outer_deg))
+            if hasattr(lt, "attenuation"):
+                a[k, 4, :3] = lt.attenuation
+            if spot_vps[k] is not None:
+                vp[k] = spot_vps[k]
+        key = (a.tobytes(), vp.tobytes())
+        if key != self._key:          # upload only when something changed
+            self.data.from_numpy(a)
+            self.vp.from_numpy(vp)
+            self._key = key
+        self.count = len(lights)
+
+
+@ti.func
+def sky_color(d, zenith, horizon):
+    t = ti.sqrt(ti.math.clamp(d[1], 0.0, 1.0))
+    c = horizon * (1 - t) + zenith * t
+    if d[1] < 0:
+        c = horizon * (1.0 - 0.5 * ti.min(-d[1] * 4, 1.0))
+    return c
+
+
+@ti.kernel
+def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
+          t_alb: ti.template(), t_amb: ti.template(), t_spec: ti.template(), t_nrm: ti.template(),
+          td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
+          ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
+          shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
+          sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32):
+    W, H = image.shape
+    for x, y in image:
+        d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
+        col = sky_color(d, zenith, horizon)
+        key = vis[x, y]
+        if key != ti.u64(EMPTY_KEY):
+            tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
+            ids = geom.tri[tid]
+            p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
+            # Möller–Trumbore: exact barycentrics of the pixel ray (perspective-correct by construction).
+            e1, e2 = p1 - p0, p2 - p0
+            pv = d.cross(e2)
+            det = e1.dot(pv)
+            b1, b2, tt = 1.0 / 3.0, 1.0 / 3.0, 0.0
+            if ti.abs(det) > 1e-20:
+                inv = 1.0 / det
+                tv = eye - p0
+                qv = tv.cross(e1)
+                b1, b2, tt = tv.dot(pv) * inv, d.dot(qv) * inv, e2.dot(qv) * inv
+            b0 = 1.0 - b1 - b2
+            p = eye + tt * d
+            ob = geom.tri_obj[tid]
+            flags = geom.obj_flags[ob]
+            n = (b0 * geom.vnrm[ids[0]] + b1 * geom.vnrm[ids[1]] + b2 * geom.vnrm[ids[2]]).normalized()
+            tg = b0 * geom.vtan[ids[0]] + b1 * geom.vtan[ids[1]] + b2 * geom.vtan[ids[2]]
+            uv = b0 * geom.vuv[ids[0]] + b1 * geom.vuv[ids[1]] + b2 * geom.vuv[ids[2]]
+            ng = e1.cross(e2).normalized()
+            v = -d
+            sgn = 1.0
+            if flags[2] > 0.5 and ng.dot(v) < 0:
+                sgn = -1.0
+            k = geom.obj_k[ob]
+            T_alb = geom.obj_color[ob]
+            if flags[3] > 0:  # checkerboard (ground)
+                par = (ti.cast(ti.floor(uv[0] / flags[3]), ti.i32) + ti.cast(ti.floor(uv[1] / flags[3]), ti.i32)) & 1
+                T_alb = T_alb * (0.82 + 0.18 * par)
+            T_amb = T_alb
+            T_spec = vec3(1.0, 1.0, 1.0)
+            if flags[0] > 0.5:  # the cloth material's maps
+                us, vs = uv[0] * uv_scale, uv[1] * uv_scale
+                T_alb = sample_bilinear(t_alb, td[0], td[1], us, vs)
+                T_amb = sample_bilinear(t_amb, td[2], td[3], us, vs)
+                T_spec = sample_bilinear(t_spec, td[4], td[5], us, vs)
+                k = mat_k
+                if use_nmap != 0:
+                    n = perturb_normal(n, tg, sample_bilinear(t_nrm, td[6], td[7], us, vs))
+            n = n * sgn
+            ngv = ng * sgn if flags[2] > 0.5 else ng
+            diff = vec3(0.0)
+            spec = vec3(0.0)
+            for li in range(n_lights):
+                r0 = lb.data[li, 0]
+                L = lb.data[li, 1].xyz
+                kind = ti.cast(r0[0], ti.i32)
+                l = -lb.data[li, 3].xyz
+                a = 1.0
+                if kind != 0:
+                    lp = lb.data[li, 2].xyz - p
+                    dist = lp.norm()
+                    l = lp / ti.max(dist, 1e-9)
+                    if r0[3] > 0:
+                        a = ti.max(1.0 - dist / r0[3], 0.0)                          # eq. 2.4
+                    else:
+                        at = lb.data[li, 4]
+                        a = 1.0 / (at[0] + at[1] * dist + at[2] * dist * dist)        # eq. 2.3
+                    if kind == 2:  # spot: smooth falloff between the outer and the inner cone
+                        cos_a = -l.dot(lb.data[li, 3].xyz)
+                        a *= ti.math.smoothstep(lb.data[li, 3][3], lb.data[li, 2][3], cos_a)
+                        if r0[2] >= 0 and a > 0:  # gobo: project p with the spot's camera
+                            c = lb.vp[li] @ vec4(p, 1.0)
+                            if c[3] > 1e-6:
+                                gu = c[0] / c[3] * 0.5 + 0.5
+                                gv = c[1] / c[3] * 0.5 + 0.5
+                                gi = ti.math.clamp(ti.cast(gu * 255.0, ti.i32), 0, 255)
+                                gj = ti.math.clamp(ti.cast(gv * 255.0, ti.i32), 0, 255)
+                                a *= lb.gobo[ti.cast(r0[2], ti.i32), gi, gj].dot(vec3(1.0)) / 3.0
+                nl = n.dot(l)
+                if nl > 0 and a > 0 and L.sum() > 0:
+                    s = 1.0
+                    slot = ti.cast(r0[1], ti.i32)
+                    if shadows_on != 0 and slot >= 0:
+                        if kind == 1:
+                            slot += cube_face(p - lb.data[li, 2].xyz)
+                        cg = ngv.dot(l)
+                        if cg > 0:
+                            s = shadow_visibility(sm, slot, p, ngv, cg, n_taps, tap0, pcf_radius, bias_c, bias_s)
+                        else:
+                            s = shadow_visibility(sm, slot, p, -ngv, -cg, n_taps, tap0, pcf_radius, bias_c, bias_s)
+                    if s > 0:
+                        diff += nl * L * a * s                                            # eq. 2.5
+                        h = (l + v).normalized()                                          # eq. 2.9
+                        spec += ti.pow(ti.max(n.dot(h), 0.0), k[3]) * L * a * s           # eq. 2.8
+            col = ambient * k[0] * T_amb + diff * k[1] * T_alb + spec * k[2] * T_spec  # eq. 2.10
+            refl = geom.obj_reflect[ob] * sky_reflect
+            if refl > 0:  # Fresnel (Schlick) sky reflection, fig. 2.8
+                cv = ti.max(n.dot(v), 0.0)
+                F = (0.04 + 0.96 * ti.pow(1.0 - cv, 5.0)) * refl
+                col = col * (1.0 - F) + F * sky_color(d - 2.0 * d.dot(n) * n, zenith, horizon)
+            if out_mode == 1:
+                col = vec3(uv[0] - ti.floor(uv[0]), uv[1] - ti.floor(uv[1]), 0.0)
+            elif out_mode == 2:
+                col = n * 0.5 + 0.5
+            elif out_mode == 3:
+                col = vec3(tt / far)
+        image[x, y] = col

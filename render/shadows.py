@@ -1,0 +1,129 @@
+"""Shadow mapping (SPEC §2.7, fig. 2.11–2.12) with percentage-closer filtering.
+
+- One depth map ("slot") per shadow-casting light: orthographic for directional lights (fitted tightly
+  to the scene's bounds), perspective for spot lights (covering the outer cone), and a cube map of six
+  perspective faces for point lights (the face is picked per pixel by the major axis of p − light).
+- Depth is linear light-space depth in metres (render/raster.py), so the bias is in metres:
+  slope-scaled, bias = texel · (bias_const + bias_slope · (1 + r) · tan θ), θ = angle(N, L), r = PCF
+  radius in texels (the taps reach r texels away, where a sloped receiver is r·texel·tan θ deeper),
+  plus a half-texel normal offset of the receiver. Self-shadowing of the cloth comes for free: the
+  cloth is in the maps like everything else (with its holes alpha-tested).
+- PCF: 1 tap, 3×3 = 9 taps (texel offsets −1, 0, 1), or a 16-tap Poisson disc of radius `pcf_radius`.
+- Maps are only re-rendered when needed: the static geometry's depth is cached per light setup, each
+  frame only the cloth is rasterized on top (after the cloth's last dirty rectangle is restored).
+"""
+import numpy as np
+import taichi as ti
+
+from render.camera import OrthoCamera, cube_face_cameras, spot_camera
+from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
+
+POISSON16 = np.array([
+    (-0.94201624, -0.39906216), (0.94558609, -0.76890725), (-0.09418410, -0.92938870), (0.34495938, 0.29387760),
+    (-0.91588581, 0.45771432), (-0.81544232, -0.87912464), (-0.38277543, 0.27676845), (0.97484398, 0.75648379),
+    (0.44323325, -0.97511554), (0.53742981, -0.47373420), (-0.26496911, -0.41893023), (0.79197514, 0.19090188),
+    (-0.24188840, 0.99706507), (-0.81409955, 0.91437590), (0.19984126, 0.78641367), (0.14383161, -0.14100790)],
+    np.float32)
+
+
+def pcf_offsets():
+    """Tap offsets in texels: [0] = 1 tap, [1:10] = 3×3, [10:26] = unit Poisson disc (× radius)."""
+    g = np.array([(x, y) for y in (-1, 0, 1) for x in (-1, 0, 1)], np.float32)
+    return np.concatenate([np.zeros((1, 2), np.float32), g, POISSON16])
+
+
+def light_cameras(light, lo, hi):
+    """The light-space cameras of one light (list; empty if it casts no shadow)."""
+    if light.kind == TYPE_DIRECTIONAL:
+        return [OrthoCamera.fit(light.direction, lo, hi)]
+    far = float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)) * 2 + 10)
+    if light.kind == TYPE_SPOT:
+        return [spot_camera(light.position, light.direction, light.outer_deg, 0.05, far)]
+    if light.kind == TYPE_POINT:
+        return cube_face_cameras(light.position, 0.05, far)
+    return []
+
+
+@ti.data_oriented
+class ShadowMaps:
+    def __init__(self, size, n_slots):
+        self.size = size
+        self.n_slots = max(n_slots, 1)
+        shape = (self.n_slots, size, size)
+        self.depth = ti.field(ti.i32, shape=shape)          # what the shading pass reads
+        self.static = ti.field(ti.i32, shape=shape)         # cached depth of the static geometry
+        self.vp = ti.Matrix.field(4, 4, ti.f32, shape=self.n_slots)
+        self.drow = ti.Vector.field(4, ti.f32, shape=self.n_slots)
+        self.par = ti.Vector.field(4, ti.f32, shape=self.n_slots)   # ortho?, texel size (ortho) or per metre, near, -
+        self.offsets = ti.Vector.field(2, ti.f32, shape=26)
+        self.offsets.from_numpy(pcf_offsets())
+        self.cameras = []
+        self.key = None
+
+    def set_cameras(self, cameras):
+        """Upload the light cameras of all slots; returns True if they changed (maps must be re-rendered)."""
+        key = tuple(c.key() for c in cameras)
+        if key == self.key:
+            return False
+        self.key, self.cameras = key, list(cameras)
+        n = self.n_slots
+        vp = np.tile(np.eye(4, dtype=np.float32), (n, 1, 1))
+        dr = np.zeros((n, 4), np.float32)
+        par = np.zeros((n, 4), np.float32)
+        for s, c in enumerate(cameras):
+            vp[s] = c.view_proj(1.0)
+            dr[s] = c.depth_row()
+            if c.orthographic:
+                par[s] = (1.0, 2 * max(c.half_width, c.half_height) / self.size, c.near, 0)
+            else:
+                par[s] = (0.0, 2 * np.tan(np.radians(c.fov_deg) / 2) / self.size, c.near, 0)
+        self.vp.from_numpy(vp)
+        self.drow.from_numpy(dr)
+        self.par.from_numpy(par)
+        return True
+
+
+@ti.func
+def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radius, bias_c, bias_s):
+    """Fraction of PCF taps that see the light at world point p (1 = lit). ng: geometric normal facing
+    the light side, cos_nl: N·L of the geometric normal."""
+    S = sm.size
+    par = sm.par[slot]
+    dr = sm.drow[slot]
+    d_lin = dr.dot(ti.math.vec4(p, 1.0))
+    texel = par[1] if par[0] > 0.5 else par[1] * ti.max(d_lin, 1e-4)
+    q = p + ng * (0.5 * texel)                                 # normal offset
+    c = sm.vp[slot] @ ti.math.vec4(q, 1.0)
+    vis = 1.0
+    if c[3] > 1e-6:
+        u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
+        v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
+        if u >= -0.5 and u <= S - 0.5 and v >= -0.5 and v <= S - 0.5:
+            d = dr.dot(ti.math.vec4(q, 1.0))
+            cn = ti.math.clamp(cos_nl, 0.05, 1.0)
+            tan_t = ti.min(ti.sqrt(1.0 - cn * cn) / cn, 10.0)
+            bias = texel * (bias_c + bias_s * (1.0 + radius) * tan_t)
+            lit = 0.0
+            for k in range(n_taps):
+                o = sm.offsets[tap0 + k] * (radius if n_taps == 16 else 1.0)
+                iu = ti.math.clamp(ti.cast(ti.round(u + o[0]), ti.i32), 0, S - 1)
+                iv = ti.math.clamp(ti.cast(ti.round(v + o[1]), ti.i32), 0, S - 1)
+                dm = ti.bit_cast(sm.depth[slot, iu, iv], ti.f32)
+                if d - bias <= dm:
+                    lit += 1.0
+            vis = lit / n_taps
+    return vis
+
+
+@ti.func
+def cube_face(dv):
+    """Cube face index (+x −x +y −y +z −z) of direction dv = p − light position."""
+    ax, ay, az = ti.abs(dv[0]), ti.abs(dv[1]), ti.abs(dv[2])
+    f = 0
+    if ax >= ay and ax >= az:
+        f = 0 if dv[0] > 0 else 1
+    elif ay >= az:
+        f = 2 if dv[1] > 0 else 3
+    else:
+        f = 4 if dv[2] > 0 else 5
+    return f

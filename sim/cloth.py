@@ -1,0 +1,284 @@
+"""The cloth model (SPEC §1 "Model", fig. 3.4): a regular grid of particles and its links, in Taichi fields.
+
+Particle (i, j), i along u, j along v, flat id = i*ny + j. Links are stored per *owning* particle and
+direction: link d of particle (i, j) joins it to (i, j) + DIRS[d]. The 12 links of fig. 3.4 per particle
+are then 6 owned directions (each link is owned by one of its two ends):
+
+    d  offset     kind                 d  offset     kind
+    0  (1, 0)     stretch              4  (k, 0)     bend, distance k
+    1  (0, 1)     stretch              5  (0, k)     bend
+    2  (1, 1)     shear                6  (k, k)     extra ring (fig. 3.8 right), optional
+    3  (1, -1)    shear                7  (k, -k)    extra ring
+
+Rest lengths are measured once from the rest shape (the initial grid) and kept per link.
+"""
+import numpy as np
+import taichi as ti
+
+NDIR = 8
+STRETCH_DIRS = (0, 1)
+
+
+def link_offsets(bend_distance: int, extra_ring: bool):
+    k = int(bend_distance)
+    offs = [(1, 0), (0, 1), (1, 1), (1, -1), (k, 0), (0, k), (k, k), (k, -k)]
+    used = [True] * 6 + [bool(extra_ring)] * 2
+    return offs, used
+
+
+@ti.data_oriented
+class Cloth:
+    """Static model + state of one cloth. `x_rest` (nx, ny, 3) numpy: the rest shape (rest lengths come from it);
+    `x_init` the start positions (rest shape + optional jitter); both in world metres."""
+
+    def __init__(self, nx: int, ny: int, x_rest: np.ndarray, x_init: np.ndarray = None,
+                 bend_distance: int = 2, extra_ring: bool = False):
+        self.nx, self.ny = int(nx), int(ny)
+        shape = (self.nx, self.ny)
+        self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
+        self.x_init_np = self.x_rest_np.copy() if x_init is None else np.asarray(x_init, np.float32).reshape(self.nx, self.ny, 3)
+        self.x = ti.Vector.field(3, ti.f32, shape=shape)
+        self.x_prev = ti.Vector.field(3, ti.f32, shape=shape)
+        self.v = ti.Vector.field(3, ti.f32, shape=shape)        # explicit Euler only (Verlet has no velocity)
+        self.x_rest = ti.Vector.field(3, ti.f32, shape=shape)
+        self.normal = ti.Vector.field(3, ti.f32, shape=shape)
+        self.inv_mass = ti.field(ti.f32, shape=shape)          # sensitivity r_i of eq. 3.4 (0 = pinned/grabbed)
+        self.pinned = ti.field(ti.i32, shape=shape)
+        self.grabbed = ti.field(ti.i32, shape=shape)
+        self.grab_target = ti.Vector.field(3, ti.f32, shape=shape)
+        self.active = ti.field(ti.i32, shape=shape)            # 0 = in a hole: left the simulation
+        self.quad_alive = ti.field(ti.i32, shape=(max(self.nx - 1, 1), max(self.ny - 1, 1)))
+        self.delta = ti.Vector.field(3, ti.f32, shape=shape)    # Jacobi / self-collision gather buffer
+        self.rest = ti.field(ti.f32, shape=(NDIR,) + shape)     # l_ij per owned link
+        self.link_on = ti.field(ti.i32, shape=(NDIR,) + shape)  # 1 = link is simulated now
+        self.torn = ti.field(ti.i32, shape=(NDIR,) + shape)     # 1 = broken for good (tearing)
+        self.just_torn = ti.field(ti.i32, shape=(2,) + shape)   # stretch links that broke this step
+        self.ch_cp = ti.field(ti.f32, shape=shape)             # scratch of the direct chain solve
+        self.ch_dp = ti.field(ti.f32, shape=shape)
+        self.ch_lam = ti.field(ti.f32, shape=shape)
+        self.ch_n = ti.Vector.field(3, ti.f32, shape=shape)
+        self.rest_spacing_f = ti.field(ti.f32, shape=())
+        self.dirs = ti.Vector.field(2, ti.i32, shape=NDIR)
+        self.dir_used = ti.field(ti.i32, shape=NDIR)
+        # Gauss-Seidel chains: the links of one direction form disjoint lines (rows, columns, diagonals);
+        # chain c of direction d starts at chain_start[d, c] and has chain_len[d, c] links.
+        self.n_chains = ti.field(ti.i32, shape=NDIR)
+        self.chain_start = ti.Vector.field(2, ti.i32, shape=(NDIR, self.nx * self.ny))
+        self.chain_len = ti.field(ti.i32, shape=(NDIR, self.nx * self.ny))
+        self.hole_mask = None      # f32 field (W, H) [col, row-from-bottom] while a mask is in effect, else None
+        self._mask_field = None
+        self.holes_enabled = True
+        self._mask_np = None       # (H, W) float32 image rows top-down, 1 = cloth
+        self.x_rest.from_numpy(self.x_rest_np)
+        self.rest_spacing = self._measure_spacing()
+        self.rest_spacing_f[None] = self.rest_spacing
+        self.set_links(bend_distance, extra_ring)
+        self.reset()
+
+    # ---- set-up -------------------------------------------------------------------------------------
+    def set_rest_shape(self, x_rest):
+        """Measure the rest lengths from another shape (nx, ny, 3) — e.g. a degenerate one in the fuzz tests."""
+        self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
+        self.x_rest.from_numpy(self.x_rest_np)
+        self.rest_spacing = self._measure_spacing()
+        self.rest_spacing_f[None] = self.rest_spacing
+        self.set_links(self.bend_distance, self.extra_ring)
+
+    def _measure_spacing(self) -> float:
+        xr = self.x_rest_np
+        d = []
+        if self.nx > 1:
+            d.append(np.linalg.norm(xr[1:, :] - xr[:-1, :], axis=-1).ravel())
+        if self.ny > 1:
+            d.append(np.linalg.norm(xr[:, 1:] - xr[:, :-1], axis=-1).ravel())
+        return float(np.mean(np.concatenate(d))) if d else 0.0
+
+    def set_links(self, bend_distance: int, extra_ring: bool):
+        """(Re)build the neighbour pattern: bend distance k and the optional extra ring (fig. 3.4, 3.8).
+        Rest lengths come from the rest shape, so a rebuild mid-simulation keeps the cloth's dimensions."""
+        self.bend_distance, self.extra_ring = int(bend_distance), bool(extra_ring)
+        offs, used = link_offsets(bend_distance, extra_ring)
+        self.dirs.from_numpy(np.array(offs, np.int32))
+        self.dir_used.from_numpy(np.array(used, np.int32))
+        self._build_chains(offs, used)
+        self._measure_rest()
+        self.refresh_links()
+
+    def _build_chains(self, offs, used):
+        nx, ny = self.nx, self.ny
+        starts = np.zeros((NDIR, nx * ny, 2), np.int32)
+        lens = np.zeros((NDIR, nx * ny), np.int32)
+        counts = np.zeros(NDIR, np.int32)
+        I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        inside = lambda a, b: (a >= 0) & (a < nx) & (b >= 0) & (b < ny)
+        for d, ((a, b), u) in enumerate(zip(offs, used)):
+            if not u:
+                continue
+            # a chain starts where the particle has a link in direction o but no predecessor
+            m = inside(I + a, J + b) & ~inside(I - a, J - b)
+            si, sj = I[m], J[m]
+            # links in the chain: largest L with start + L*o still on the grid
+            la = (nx - 1 - si) // a if a > 0 else np.full(si.shape, 1 << 30)
+            lb = (ny - 1 - sj) // b if b > 0 else (sj // -b if b < 0 else np.full(si.shape, 1 << 30))
+            n = si.size
+            starts[d, :n, 0], starts[d, :n, 1] = si, sj
+            lens[d, :n] = np.minimum(la, lb)
+            counts[d] = n
+        self.chain_start.from_numpy(starts)
+        self.chain_len.from_numpy(lens)
+        self.n_chains.from_numpy(counts)
+
+    @ti.kernel
+    def _measure_rest(self):
+        for d, i, j in self.rest:
+            o = self.dirs[d]
+            ii, jj = i + o[0], j + o[1]
+            self.rest[d, i, j] = -1.0   # -1: no such link (off the grid or ring unused)
+            if self.dir_used[d] == 1 and 0 <= ii < self.x.shape[0] and 0 <= jj < self.x.shape[1]:
+                self.rest[d, i, j] = (self.x_rest[ii, jj] - self.x_rest[i, j]).norm()
+            if d >= 4 and self.rest[d, i, j] >= 0.0:
+                self.torn[d, i, j] = 0   # a rebuilt bend/ring link starts whole
+
+    @ti.kernel
+    def refresh_links(self):
+        """link_on = exists and not torn and both ends in the simulation; quad_alive for the renderer."""
+        for d, i, j in self.rest:
+            o = self.dirs[d]
+            on = 0
+            if self.rest[d, i, j] >= 0.0 and self.torn[d, i, j] == 0:
+                if self.active[i, j] == 1 and self.active[i + o[0], j + o[1]] == 1:
+                    on = 1
+                    # a bend/ring link must not bridge a hole: every particle on its grid line is needed
+                    k = ti.max(ti.abs(o[0]), ti.abs(o[1]))
+                    for m in range(1, k):
+                        if self.active[i + m * (o[0] // k), j + m * (o[1] // k)] == 0:
+                            on = 0
+            self.link_on[d, i, j] = on
+        for i, j in self.quad_alive:
+            self.quad_alive[i, j] = self._quad_ok(i, j)
+
+    @ti.func
+    def _quad_ok(self, i, j):
+        ok = 0
+        if i + 1 < self.x.shape[0] and j + 1 < self.x.shape[1]:
+            ok = self.active[i, j] * self.active[i + 1, j] * self.active[i, j + 1] * self.active[i + 1, j + 1]
+            # its 4 stretch edges and 2 shear diagonals must be whole
+            if self.torn[0, i, j] + self.torn[0, i, j + 1] + self.torn[1, i, j] + self.torn[1, i + 1, j] \
+                    + self.torn[2, i, j] + self.torn[3, i, j + 1] > 0:
+                ok = 0
+        return ok
+
+    def reset(self):
+        """Back to the start positions; tears mended; pins and hole mask kept; grab released."""
+        self.x.from_numpy(self.x_init_np)
+        self.x_prev.from_numpy(self.x_init_np)
+        self.v.fill(0.0)
+        self.delta.fill(0.0)
+        self.grabbed.fill(0)
+        self.torn.fill(0)
+        self.just_torn.fill(0)
+        self._apply_mask()
+        self.refresh_inv_mass()
+        self.refresh_links()
+        self.update_normals()
+
+    # ---- pins, grabs, holes ----------------------------------------------------------------------------
+    def set_pins(self, ids):
+        p = np.zeros(self.nx * self.ny, np.int32)
+        ids = np.asarray(list(ids), np.int64).ravel()
+        if ids.size and (ids.min() < 0 or ids.max() >= self.nx * self.ny):
+            raise ValueError(f"pin ids must be in 0..{self.nx * self.ny - 1}")
+        p[ids] = 1
+        self.pinned.from_numpy(p.reshape(self.nx, self.ny))
+        self.refresh_inv_mass()
+
+    @ti.kernel
+    def refresh_inv_mass(self):
+        for i, j in self.inv_mass:
+            r = 0.5   # equal masses: r = 0.5 (eq. 3.4)
+            if self.pinned[i, j] == 1 or self.grabbed[i, j] == 1:
+                r = 0.0
+            self.inv_mass[i, j] = r
+
+    def set_mask(self, mask):
+        """mask: None (no holes), an (H, W) array in [0, 1] (image rows top-down, 1 = cloth), or a PNG path."""
+        if mask is not None and not isinstance(mask, np.ndarray):
+            from PIL import Image
+            img = np.asarray(Image.open(mask).convert("L"), np.float32) / 255.0
+            mask = img
+        if mask is None:
+            self._mask_np = None
+        else:
+            m = np.asarray(mask, np.float32)
+            if m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < 1:
+                raise ValueError("hole mask must be a 2-D image")
+            self._mask_np = np.clip(m, 0.0, 1.0)
+            h, w = m.shape
+            if self._mask_field is None or self._mask_field.shape != (w, h):
+                self._mask_field = ti.field(ti.f32, shape=(w, h))
+            # field is [col, row-from-bottom] (OpenGL uv, see docs/ARCHITECTURE.md)
+            self._mask_field.from_numpy(np.ascontiguousarray(self._mask_np[::-1].T))
+        self._apply_mask()
+        self.refresh_links()
+
+    def set_holes_enabled(self, on: bool):
+        self.holes_enabled = bool(on)
+        self._apply_mask()
+        self.refresh_links()
+
+    def _apply_mask(self):
+        act = np.ones((self.nx, self.ny), np.int32)
+        on = self._mask_np is not None and self.holes_enabled
+        self.hole_mask = self._mask_field if on else None     # what the renderer alpha-tests
+        if on:
+            h, w = self._mask_np.shape
+            u = np.arange(self.nx) / max(self.nx - 1, 1)
+            v = np.arange(self.ny) / max(self.ny - 1, 1)
+            cols = np.rint(u * (w - 1)).astype(int)
+            rows = np.rint((1.0 - v) * (h - 1)).astype(int)   # v up, image rows down
+            act = (self._mask_np[rows[None, :], cols[:, None]] >= 0.5).astype(np.int32)
+        self.active.from_numpy(act)
+
+    # ---- per-step helpers ------------------------------------------------------------------------------
+    @ti.kernel
+    def update_normals(self):
+        """n_i = (x_j - x_i) x (x_k - x_i), j = next along u, k = next along v (eq. 3.5; one-sided at the edges)."""
+        nx, ny = self.x.shape[0], self.x.shape[1]
+        for i, j in self.x:
+            p = self.x[i, j]
+            du = ti.Vector([1.0, 0.0, 0.0])
+            dv = ti.Vector([0.0, 0.0, -1.0])
+            if nx > 1:   # (ternaries evaluate both sides in Taichi: use if/else)
+                if i + 1 < nx:
+                    du = self.x[i + 1, j] - p
+                else:
+                    du = p - self.x[i - 1, j]
+            if ny > 1:
+                if j + 1 < ny:
+                    dv = self.x[i, j + 1] - p
+                else:
+                    dv = p - self.x[i, j - 1]
+            n = du.cross(dv)
+            ln = n.norm()
+            self.normal[i, j] = n / ln if ln > 1e-12 else ti.Vector([0.0, 1.0, 0.0])
+
+    def link_count(self) -> int:
+        return int(self.link_on.to_numpy().sum())
+
+    def stretch_stats(self):
+        """(mean %, max %) of |l/l0 - 1| over the simulated stretch links with l0 > 0."""
+        x = self.x.to_numpy()
+        on = self.link_on.to_numpy()
+        rest = self.rest.to_numpy()
+        vals = []
+        for d, (di, dj) in ((0, (1, 0)), (1, (0, 1))):
+            a = x[: self.nx - di, : self.ny - dj]
+            b = x[di:, dj:]
+            l = np.linalg.norm(b - a, axis=-1)
+            l0 = rest[d, : self.nx - di, : self.ny - dj]
+            m = (on[d, : self.nx - di, : self.ny - dj] == 1) & (l0 > 1e-9)
+            vals.append(np.abs(l[m] / l0[m] - 1.0) * 100.0)
+        v = np.concatenate(vals) if vals else np.zeros(0)
+        if v.size == 0:
+            return 0.0, 0.0
+        return float(np.mean(v)), float(np.max(v))

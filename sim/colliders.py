@@ -1,0 +1,269 @@
+"""Colliders handled by projection (SPEC §1 "Collisions", Jakobsen): a penetrating particle is moved to the
+nearest surface point (+ a small tolerance). The Python objects are what the renderer reads; `ColliderSet`
+packs them into Taichi fields for the kernels (re-uploaded when an object changes)."""
+from dataclasses import dataclass, field
+
+import numpy as np
+import taichi as ti
+
+MAX_SPHERES, MAX_BOXES, MAX_CYLINDERS = 4, 16, 16
+
+
+@dataclass
+class Sphere:
+    center: tuple
+    radius: float
+
+
+@dataclass
+class Plane:
+    """The ground: everything below height y is solid."""
+    y: float = 0.0
+
+
+@dataclass
+class Box:
+    """Axis-aligned box between corners lo and hi."""
+    lo: tuple
+    hi: tuple
+
+
+@dataclass
+class Cylinder:
+    """Capped cylinder, axis y; center = centre of the base disc."""
+    center: tuple
+    radius: float
+    height: float
+
+
+def terrain_model(origin, size):
+    """4x4 terrain-local -> world: local (x, y, z) in [0,1]^3 scaled by size (sx, height, sz), moved to origin."""
+    m = np.eye(4)
+    m[0, 0], m[1, 1], m[2, 2] = size
+    m[:3, 3] = origin
+    return m
+
+
+@dataclass
+class Terrain:
+    """Height-map terrain: heights (H, W) float32 in [0, 1]; model maps terrain-local -> world
+    (local x along columns, z along rows with row 0 at z = 0, y = height value)."""
+    heights: np.ndarray
+    model: np.ndarray = field(default_factory=lambda: np.eye(4))
+    source: str = ""
+
+    def __post_init__(self):
+        self.heights = np.ascontiguousarray(np.asarray(self.heights, np.float32))
+        self.model = np.asarray(self.model, np.float64)
+
+    @property
+    def model_inv(self):
+        return np.linalg.inv(self.model)
+
+    @classmethod
+    def from_png(cls, path, origin=(0, 0, 0), size=(1, 1, 1)):
+        from PIL import Image
+        img = Image.open(path)
+        a = np.asarray(img)
+        if a.ndim == 3:
+            a = a[..., 0]
+        scale = 65535.0 if a.dtype == np.uint16 or a.max() > 255 else 255.0
+        return cls(a.astype(np.float32) / scale, terrain_model(origin, size), str(path))
+
+    def _local_height(self, lx, lz):
+        """Bilinear lookup (pixel accurate) of the height value at local (x, z) in [0, 1]; NaN outside."""
+        h, w = self.heights.shape
+        lx, lz = np.asarray(lx, np.float64), np.asarray(lz, np.float64)
+        inside = (lx >= 0) & (lx <= 1) & (lz >= 0) & (lz <= 1)
+        fx = np.clip(lx, 0, 1) * (w - 1)
+        fz = np.clip(lz, 0, 1) * (h - 1)
+        x0 = np.clip(np.floor(fx).astype(int), 0, max(w - 2, 0))
+        z0 = np.clip(np.floor(fz).astype(int), 0, max(h - 2, 0))
+        x1, z1 = np.minimum(x0 + 1, w - 1), np.minimum(z0 + 1, h - 1)
+        tx, tz = fx - x0, fz - z0
+        hm = self.heights
+        v = (hm[z0, x0] * (1 - tx) + hm[z0, x1] * tx) * (1 - tz) + (hm[z1, x0] * (1 - tx) + hm[z1, x1] * tx) * tz
+        return np.where(inside, v, np.nan)
+
+    def surface_y(self, points):
+        """World y of the terrain surface straight 'below' each world point (local-y direction); NaN off the map."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        mi = self.model_inv
+        loc = p @ mi[:3, :3].T + mi[:3, 3]
+        hv = self._local_height(loc[:, 0], loc[:, 2])
+        surf = np.stack([loc[:, 0], hv, loc[:, 2]], 1) @ self.model[:3, :3].T + self.model[:3, 3]
+        return surf[:, 1], loc[:, 1] - hv
+
+    def height_at(self, x, z):
+        """World height of the terrain at world (x, z) for an axis-aligned model (camera following); NaN off the map."""
+        y, _ = self.surface_y(np.stack(np.broadcast_arrays(np.asarray(x, float), 0.0, np.asarray(z, float)), -1))
+        return y if np.ndim(x) or np.ndim(z) else float(y[0])
+
+
+@ti.data_oriented
+class ColliderSet:
+    """Taichi-side copy of a list of colliders (at most one ground plane and one terrain)."""
+
+    def __init__(self, colliders):
+        self.sph = ti.Vector.field(4, ti.f32, shape=MAX_SPHERES)          # centre, radius
+        self.box_lo = ti.Vector.field(3, ti.f32, shape=MAX_BOXES)
+        self.box_hi = ti.Vector.field(3, ti.f32, shape=MAX_BOXES)
+        self.cyl = ti.Vector.field(4, ti.f32, shape=MAX_CYLINDERS)        # base centre, radius
+        self.cyl_h = ti.field(ti.f32, shape=MAX_CYLINDERS)
+        self.count = ti.field(ti.i32, shape=5)    # spheres, boxes, cylinders, ground?, terrain?
+        self.ground_y = ti.field(ti.f32, shape=())
+        terr = [c for c in colliders if isinstance(c, Terrain)]
+        hshape = terr[0].heights.shape if terr else (2, 2)
+        self.heights = ti.field(ti.f32, shape=hshape)
+        self.model = ti.Matrix.field(4, 4, ti.f32, shape=())
+        self.model_inv = ti.Matrix.field(4, 4, ti.f32, shape=())
+        self._sig = None
+        self.upload(colliders)
+
+    @staticmethod
+    def _signature(colliders):
+        out = []
+        for c in colliders:
+            if isinstance(c, Terrain):
+                out.append(("T", id(c.heights), tuple(np.asarray(c.model).ravel())))
+            else:
+                out.append((type(c).__name__,) + tuple(np.ravel(np.asarray(list(vars(c).values()), dtype=object))))
+        return tuple(out)
+
+    def upload(self, colliders, force=False):
+        sig = self._signature(colliders)
+        if sig == self._sig and not force:
+            return
+        from app.errors import UserError
+        sph = [c for c in colliders if isinstance(c, Sphere)]
+        boxes = [c for c in colliders if isinstance(c, Box)]
+        cyls = [c for c in colliders if isinstance(c, Cylinder)]
+        planes = [c for c in colliders if isinstance(c, Plane)]
+        terr = [c for c in colliders if isinstance(c, Terrain)]
+        if len(sph) > MAX_SPHERES or len(boxes) > MAX_BOXES or len(cyls) > MAX_CYLINDERS or len(planes) > 1 or len(terr) > 1:
+            raise UserError(f"too many colliders (at most {MAX_SPHERES} spheres, {MAX_BOXES} boxes, "
+                            f"{MAX_CYLINDERS} cylinders, one ground, one terrain)")
+        a = np.zeros((MAX_SPHERES, 4), np.float32)
+        for k, s in enumerate(sph):
+            a[k, :3], a[k, 3] = s.center, s.radius
+        self.sph.from_numpy(a)
+        lo = np.zeros((MAX_BOXES, 3), np.float32)
+        hi = np.zeros((MAX_BOXES, 3), np.float32)
+        for k, b in enumerate(boxes):
+            lo[k], hi[k] = np.minimum(b.lo, b.hi), np.maximum(b.lo, b.hi)
+        self.box_lo.from_numpy(lo)
+        self.box_hi.from_numpy(hi)
+        cy = np.zeros((MAX_CYLINDERS, 4), np.float32)
+        ch = np.zeros(MAX_CYLINDERS, np.float32)
+        for k, c in enumerate(cyls):
+            cy[k, :3], cy[k, 3], ch[k] = c.center, c.radius, c.height
+        self.cyl.from_numpy(cy)
+        self.cyl_h.from_numpy(ch)
+        self.ground_y[None] = planes[0].y if planes else 0.0
+        if terr:
+            t = terr[0]
+            if t.heights.shape != self.heights.shape:
+                self.heights = ti.field(ti.f32, shape=t.heights.shape)   # new shape: kernels recompile once
+            self.heights.from_numpy(t.heights)
+            self.model.from_numpy(t.model.astype(np.float32))
+            self.model_inv.from_numpy(np.linalg.inv(t.model).astype(np.float32))
+        self.count.from_numpy(np.array([len(sph), len(boxes), len(cyls), len(planes), len(terr)], np.int32))
+        self._sig = sig
+
+    @ti.func
+    def terrain_height(self, lx, lz):
+        """Bilinear height value at local (x, z) in [0,1] (eq. of SPEC §1 'Terrain'); -inf off the map."""
+        h = -1e30
+        if 0.0 <= lx <= 1.0 and 0.0 <= lz <= 1.0:
+            H, W = self.heights.shape[0], self.heights.shape[1]
+            fx = lx * (W - 1)
+            fz = lz * (H - 1)
+            x0 = ti.min(ti.cast(ti.floor(fx), ti.i32), ti.max(W - 2, 0))
+            z0 = ti.min(ti.cast(ti.floor(fz), ti.i32), ti.max(H - 2, 0))
+            x1 = ti.min(x0 + 1, W - 1)
+            z1 = ti.min(z0 + 1, H - 1)
+            tx = fx - x0
+            tz = fz - z0
+            a = self.heights[z0, x0] * (1 - tx) + self.heights[z0, x1] * tx
+            b = self.heights[z1, x0] * (1 - tx) + self.heights[z1, x1] * tx
+            h = a * (1 - tz) + b * tz
+        return h
+
+    @ti.func
+    def project(self, p, tol):
+        """Move p out of every collider; returns (new p, contact normal or 0)."""
+        n_out = ti.Vector([0.0, 0.0, 0.0])
+        # ground plane
+        if self.count[3] > 0:
+            gy = self.ground_y[None] + tol
+            if p.y < gy:
+                p.y = gy
+                n_out = ti.Vector([0.0, 1.0, 0.0])
+        # spheres, eq. 3.7: x' = M + r (x - M)/|x - M|, with the tolerance added to r
+        for k in range(self.count[0]):
+            s = self.sph[k]
+            m = ti.Vector([s[0], s[1], s[2]])
+            r = s[3] + tol
+            d = p - m
+            l = d.norm()
+            if l < r:
+                n = ti.Vector([0.0, 1.0, 0.0])
+                if l > 1e-9:
+                    n = d / l
+                p = m + r * n
+                n_out = n
+        # axis-aligned boxes: out through the nearest face
+        for k in range(self.count[1]):
+            lo = self.box_lo[k] - tol
+            hi = self.box_hi[k] + tol
+            if lo.x < p.x < hi.x and lo.y < p.y < hi.y and lo.z < p.z < hi.z:
+                best = p.x - lo.x
+                axis, to = 0, lo.x
+                sgn = -1.0
+                for a in ti.static(range(3)):
+                    if p[a] - lo[a] < best:
+                        best, axis, to, sgn = p[a] - lo[a], a, lo[a], -1.0
+                    if hi[a] - p[a] < best:
+                        best, axis, to, sgn = hi[a] - p[a], a, hi[a], 1.0
+                n = ti.Vector([0.0, 0.0, 0.0])
+                for a in ti.static(range(3)):
+                    if a == axis:
+                        p[a] = to
+                        n[a] = sgn
+                n_out = n
+        # capped cylinders (axis y): out through the side or a cap, whichever is nearer
+        for k in range(self.count[2]):
+            c = self.cyl[k]
+            r = c[3] + tol
+            y0 = c[1] - tol
+            y1 = c[1] + self.cyl_h[k] + tol
+            dx, dz = p.x - c[0], p.z - c[2]
+            rho = ti.sqrt(dx * dx + dz * dz)
+            if rho < r and y0 < p.y < y1:
+                side, top, bot = r - rho, y1 - p.y, p.y - y0
+                if side <= top and side <= bot:
+                    ux, uz = 1.0, 0.0
+                    if rho > 1e-9:
+                        ux, uz = dx / rho, dz / rho
+                    p.x, p.z = c[0] + r * ux, c[2] + r * uz
+                    n_out = ti.Vector([ux, 0.0, uz])
+                elif top <= bot:
+                    p.y = y1
+                    n_out = ti.Vector([0.0, 1.0, 0.0])
+                else:
+                    p.y = y0
+                    n_out = ti.Vector([0.0, -1.0, 0.0])
+        # terrain: to terrain space, look the height up, lift, back to world (SPEC §1 'Terrain')
+        if self.count[4] > 0:
+            mi = self.model_inv[None]
+            q = mi @ ti.Vector([p.x, p.y, p.z, 1.0])
+            h = self.terrain_height(q[0], q[2])
+            mm = self.model[None]
+            sy = ti.Vector([mm[0, 1], mm[1, 1], mm[2, 1]]).norm()
+            tl = tol / ti.max(sy, 1e-9)     # the tolerance in local height units
+            if q[1] < h + tl:
+                q[1] = h + tl
+                w = mm @ q
+                p = ti.Vector([w[0], w[1], w[2]])
+                n_out = ti.Vector([mm[0, 1], mm[1, 1], mm[2, 1]]) / ti.max(sy, 1e-9)
+        return p, n_out

@@ -1,0 +1,85 @@
+"""Time integration (SPEC §1 "Integration"): Verlet (eq. 3.14) for the constraint solvers and, as the foil,
+explicit Euler with springs (eq. 3.1, 3.9-3.10).
+
+Accelerations (algorithm 3.1): a = gravity + wind, wind per particle w_i = s (n_i . r) n_i (eq. 3.5).
+Pinned / grabbed particles (r = 0) bypass gravity and wind; grabbed ones are placed at their target.
+"""
+import taichi as ti
+
+
+@ti.func
+def wind_accel(n, ws, wr):
+    """eq. 3.5: w_i = s (n_i . r) n_i — zero where the normal is perpendicular to the wind."""
+    return ws * n.dot(wr) * n
+
+
+@ti.kernel
+def verlet_predict(c: ti.template(), dt: ti.f32, damp: ti.f32, g: ti.types.vector(3, ti.f32),
+                   ws: ti.f32, wr: ti.types.vector(3, ti.f32), vmax: ti.f32):
+    """x^{n+1} = x^n + (x^n - x^{n-1}) damping + a dt^2  (eq. 3.14)."""
+    for i, j in c.x:
+        if c.active[i, j] == 1:
+            p = c.x[i, j]
+            if c.grabbed[i, j] == 1:
+                c.x_prev[i, j] = p
+                c.x[i, j] = c.grab_target[i, j]
+            elif c.inv_mass[i, j] == 0.0:
+                c.x_prev[i, j] = p          # pinned: stays exactly put
+            else:
+                v = (p - c.x_prev[i, j]) * damp
+                sp = v.norm()
+                lim = vmax * dt
+                if sp > lim:                # robustness: no step moves a particle faster than vmax
+                    v *= lim / sp
+                a = g + wind_accel(c.normal[i, j], ws, wr)
+                c.x_prev[i, j] = p
+                c.x[i, j] = p + v + a * dt * dt
+
+
+@ti.kernel
+def explicit_euler_step(c: ti.template(), cs: ti.template(), ndir: ti.i32, dt: ti.f32, damp: ti.f32,
+                        k: ti.f32, m: ti.f32, g: ti.types.vector(3, ti.f32), ws: ti.f32,
+                        wr: ti.types.vector(3, ti.f32), tol: ti.f32, fric: ti.f32):
+    """Springs f_ij = k (|x_j - x_i| - l_ij)(x_j - x_i)/|x_j - x_i| (eq. 3.1) on every link, then
+    v^{n+1} = v^n + a dt (eq. 3.9), x^{n+1} = x^n + v^{n+1} dt (eq. 3.10). Stable only for
+    dt < 2 / omega_max (omega_max^2 >= k/m): larger steps explode, which is the point."""
+    nx, ny = c.x.shape[0], c.x.shape[1]
+    for i, j in c.x:
+        if c.active[i, j] == 1 and c.inv_mass[i, j] > 0.0:
+            pi = c.x[i, j]
+            f = ti.Vector([0.0, 0.0, 0.0])
+            for d in range(ndir):
+                o = c.dirs[d]
+                if c.link_on[d, i, j] == 1:
+                    q = c.x[i + o[0], j + o[1]] - pi
+                    l = q.norm()
+                    if l > 1e-12:
+                        f += k * (l - c.rest[d, i, j]) / l * q
+                a, b = i - o[0], j - o[1]
+                if 0 <= a < nx and 0 <= b < ny:
+                    if c.link_on[d, a, b] == 1:
+                        q = c.x[a, b] - pi
+                        l = q.norm()
+                        if l > 1e-12:
+                            f += k * (l - c.rest[d, a, b]) / l * q
+            acc = f / m + g + wind_accel(c.normal[i, j], ws, wr)
+            c.v[i, j] = c.v[i, j] * damp + acc * dt
+        else:
+            c.v[i, j] = ti.Vector([0.0, 0.0, 0.0])
+    for i, j in c.x:
+        if c.active[i, j] == 1:
+            c.x_prev[i, j] = c.x[i, j]
+            if c.grabbed[i, j] == 1:
+                c.x[i, j] = c.grab_target[i, j]
+            elif c.inv_mass[i, j] > 0.0:
+                c.x[i, j] += c.v[i, j] * dt
+    for i, j in c.x:
+        if c.active[i, j] == 1 and c.inv_mass[i, j] > 0.0:
+            p, n = cs.project(c.x[i, j], tol)
+            if n.norm_sqr() > 0.0:
+                c.x[i, j] = p
+                v = c.v[i, j]
+                vn = v.dot(n)
+                if vn < 0.0:
+                    v -= vn * n
+                c.v[i, j] = v - fric * (v - v.dot(n) * n)

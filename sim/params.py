@@ -1,0 +1,69 @@
+"""Simulation parameters (thesis defaults, SPEC §1) as one dataclass.
+
+Everything here may change between steps (the window's panel edits it): `World.set_params(**changes)`
+applies a change; bend_distance / extra_ring rebuild the link set, the rest are kernel arguments.
+"""
+from dataclasses import dataclass, field
+
+SOLVERS = ("gauss-seidel", "jacobi", "xpbd", "explicit")
+
+
+@dataclass
+class SimParams:
+    # Solver of the distance constraints (eq. 3.3-3.4):
+    #   gauss-seidel: the thesis's relaxation, links coloured into independent sets (plain stores, no atomics)
+    #   jacobi:       the same projections gathered per particle (double buffered), averaged and over-relaxed
+    #   xpbd:         `substeps` small Verlet steps with one coloured Gauss-Seidel pass each, compliance below
+    #   explicit:     the foil: springs (eq. 3.1) + explicit Euler (eq. 3.9-3.10); explodes for dt > 2 sqrt(m/k)
+    solver: str = "gauss-seidel"
+    # The thesis uses 1 iteration; on a 32x32 drape that leaves a few % stretch, so the default
+    # spends 4 Gauss-Seidel iterations per step (mean stretch <= 1 % at 32^2..128^2, see README).
+    iterations: int = 4
+    substeps: int = 1            # xpbd: Verlet substeps per fixed step (1 iteration each)
+    rate: float = 100.0          # fixed steps per second (60 or 100 in the CLI); dt = 1/rate
+    damping: float = 0.99        # Verlet velocity factor per 1/100 s (eq. 3.14); 1 = no air resistance
+    gravity: tuple = (0.0, -9.81, 0.0)
+    bend_distance: int = 2       # grid distance k of the 4 bend links (fig. 3.4; 4, 6 are stiffer, fig. 3.8)
+    extra_ring: bool = False     # 4 further (diagonal) links at distance k (fig. 3.8 right)
+    tear_threshold: float = 0.0  # a stretch link breaks when l/l0 - 1 exceeds this (0 = tearing off)
+    self_collision: bool = False
+    thickness: float = 0.01      # m; self-collision distance = min(thickness, rest spacing)
+    compliance: float = 0.0      # xpbd compliance alpha (m/N); 0 = rigid rods as in Jakobsen
+    spring_k: float = 1000.0     # N/m per link for the explicit Euler spring integrator
+    mass: float = 1.0            # kg of the whole cloth (explicit Euler and xpbd compliance need masses)
+    wind_strength: float = 0.0   # s of eq. 3.5 (m/s^2)
+    wind_direction: tuple = (0.0, 0.0, -1.0)  # r of eq. 3.5 (normalised when used)
+    collision_tolerance: float = 0.005  # m kept between cloth and colliders (avoids z-fighting)
+    friction: float = 0.5        # fraction of tangential motion removed on contact with a collider
+    direct_chains: bool = True   # gauss-seidel/xpbd: solve each row/column of stretch links exactly (tridiagonal)
+    jacobi_omega: float = 1.5    # over-relaxation of the averaged Jacobi update (1 = plain average)
+    speed_limit: float = 100.0   # m/s; caps the implied Verlet velocity so a 10 m teleport cannot fling the cloth away
+    max_catchup_steps: int = 10  # FixedClock: at most this many steps per frame when behind
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate
+
+
+def check_params(p: SimParams, where: str = "sim"):
+    """Raise UserError for values the kernels cannot use (used by the scene loader and the CLI)."""
+    from app.errors import UserError
+
+    if p.solver not in SOLVERS:
+        raise UserError(f"{where}: field 'solver' must be one of {', '.join(SOLVERS)}, got {p.solver!r}")
+    checks = [
+        ("iterations", p.iterations, 1, 1000), ("substeps", p.substeps, 1, 1000),
+        ("rate", p.rate, 1e-3, 1e6), ("damping", p.damping, 0.0, 1.0),
+        ("bend_distance", p.bend_distance, 2, 64), ("tear_threshold", p.tear_threshold, 0.0, 1e6),
+        ("thickness", p.thickness, 0.0, 1e3), ("compliance", p.compliance, 0.0, 1e6),
+        ("spring_k", p.spring_k, 0.0, 1e12), ("mass", p.mass, 1e-9, 1e9),
+        ("wind_strength", p.wind_strength, -1e4, 1e4), ("collision_tolerance", p.collision_tolerance, 0.0, 1.0),
+        ("friction", p.friction, 0.0, 1.0), ("jacobi_omega", p.jacobi_omega, 0.1, 2.0),
+        ("speed_limit", p.speed_limit, 1e-3, 1e6), ("max_catchup_steps", p.max_catchup_steps, 1, 10000),
+    ]
+    for name, v, lo, hi in checks:
+        if not (lo <= v <= hi):
+            raise UserError(f"{where}: field {name!r} must be in [{lo}, {hi}], got {v!r}")
+    for name in ("iterations", "substeps", "bend_distance", "max_catchup_steps"):
+        if int(getattr(p, name)) != getattr(p, name):
+            raise UserError(f"{where}: field {name!r} must be an integer, got {getattr(p, name)!r}")

@@ -1,0 +1,268 @@
+"""The simulated world: one cloth, its colliders and parameters, and `step()` = algorithm 3.1.
+
+Algorithm 3.1 updates normals, accumulates gravity + wind, relaxes the links, applies the collision
+constraints and integrates. We run the same loop rotated by one phase — integrate (Verlet with the
+accelerations from the normals of the last step), then relax links and collisions, then update the
+normals — so that what a step hands to the renderer, the metrics and the tests satisfies the constraints.
+"""
+import dataclasses
+import time
+
+import numpy as np
+import taichi as ti
+
+from sim import constraints as K
+from sim import integrators as I
+from sim.cloth import Cloth
+from sim.colliders import ColliderSet, Sphere, Terrain
+from sim.params import SimParams, check_params
+
+
+@ti.kernel
+def _scatter_grab(c: ti.template(), ids: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                  tgt: ti.types.ndarray(dtype=ti.f32, ndim=2), flag: ti.i32):
+    ny = c.x.shape[1]
+    for k in range(ids.shape[0]):
+        i, j = ids[k] // ny, ids[k] % ny
+        if flag >= 0:
+            c.grabbed[i, j] = flag
+        c.grab_target[i, j] = ti.Vector([tgt[k, 0], tgt[k, 1], tgt[k, 2]])
+
+
+@ti.kernel
+def _release_all(c: ti.template()):
+    for i, j in c.x:
+        if c.grabbed[i, j] == 1:
+            c.grabbed[i, j] = 0
+            c.x_prev[i, j] = c.x[i, j]   # let go at rest: a teleporting grab must not fling the cloth
+
+
+@ti.kernel
+def _velocity_from_verlet(c: ti.template(), dt: ti.f32):
+    for i, j in c.x:
+        c.v[i, j] = (c.x[i, j] - c.x_prev[i, j]) / dt
+
+
+@ti.kernel
+def _verlet_from_velocity(c: ti.template(), dt: ti.f32):
+    for i, j in c.x:
+        c.x_prev[i, j] = c.x[i, j] - c.v[i, j] * dt
+
+
+class World:
+    def __init__(self, scene):
+        cs = scene.cloth
+        self.cloth = Cloth(cs.nx, cs.ny, cs.rest_positions(), scene.initial_positions(),
+                           scene.params.bend_distance, scene.params.extra_ring)
+        self._colset = ColliderSet(scene.colliders)
+        self._selfcol = None
+        self._tearing = None
+        self.load(scene)
+
+    def load(self, scene):
+        """Switch to another scene with the same grid size, reusing the Taichi fields (and so the compiled
+        kernels: no JIT pause). Everything else — shape, colliders, pins, mask, parameters — is replaced."""
+        cs, c = scene.cloth, self.cloth
+        if (cs.nx, cs.ny) != (c.nx, c.ny):
+            raise ValueError(f"World.load needs a {c.nx}x{c.ny} cloth, the scene has {cs.nx}x{cs.ny}")
+        self.scene = scene
+        self.params: SimParams = dataclasses.replace(scene.params)
+        self.colliders = list(scene.colliders)
+        self._colset.upload(self.colliders, force=True)
+        c.x_init_np = scene.initial_positions()
+        c.bend_distance, c.extra_ring = self.params.bend_distance, self.params.extra_ring
+        c.set_rest_shape(cs.rest_positions())
+        c.holes_enabled = cs.holes
+        c.set_mask(cs.mask)
+        self.pins = scene.pin_ids()
+        c.pinned.fill(0)
+        self.reset()
+        self.cloth.set_pins(self.pins)
+
+    # ---- run-time controls (the window's panel) ----------------------------------------------------------
+    def set_params(self, **changes):
+        """Change any SimParams field between steps; bend_distance / extra_ring rebuild the links."""
+        new = dataclasses.replace(self.params, **changes)
+        check_params(new, "World.set_params")
+        relink = (new.bend_distance, new.extra_ring) != (self.params.bend_distance, self.params.extra_ring)
+        self.params = new
+        if relink:
+            self.cloth.set_links(new.bend_distance, new.extra_ring)
+
+    def set_wind(self, strength, direction=None):
+        d = self.params.wind_direction if direction is None else tuple(float(c) for c in direction)
+        self.set_params(wind_strength=float(strength), wind_direction=d)
+
+    def set_pins(self, ids):
+        self.pins = sorted(int(i) for i in ids)
+        self.cloth.set_pins(self.pins)
+
+    def set_mask(self, mask):
+        """Hole mask: None, an (H, W) array (1 = cloth) or a PNG path. Particles in holes leave the simulation."""
+        self.cloth.set_mask(mask)
+
+    def set_holes(self, on: bool):
+        self.cloth.set_holes_enabled(on)
+
+    def grab(self, ids, targets):
+        """Particles `ids` (flat i*ny + j) get r = 0 and sit exactly at `targets` (n, 3) every step."""
+        ids, tg = self._grab_args(ids, targets)
+        _scatter_grab(self.cloth, ids, tg, 1)
+        self.cloth.refresh_inv_mass()
+        self._grab_ids = ids
+
+    def move_grab(self, targets):
+        ids = getattr(self, "_grab_ids", None)
+        if ids is None or ids.size == 0:
+            return
+        ids, tg = self._grab_args(ids, targets)
+        _scatter_grab(self.cloth, ids, tg, -1)
+
+    def release(self):
+        _release_all(self.cloth)
+        self.cloth.refresh_inv_mass()
+        self._grab_ids = None
+
+    def _grab_args(self, ids, targets):
+        ids = np.ascontiguousarray(np.asarray(ids, np.int64).ravel())
+        n = self.cloth.nx * self.cloth.ny
+        if ids.size and (ids.min() < 0 or ids.max() >= n):
+            raise ValueError(f"grab ids must be in 0..{n - 1}")
+        tg = np.asarray(targets, np.float32).reshape(-1, 3)
+        if tg.shape[0] == 1 and ids.size > 1:
+            tg = np.repeat(tg, ids.size, 0)
+        if tg.shape[0] != ids.size:
+            raise ValueError("grab needs one target per particle id")
+        return ids.astype(np.int32), np.ascontiguousarray(tg)
+
+    def reset(self):
+        """Back to the scene's start: positions, tears mended, grab released; pins, mask, parameters kept."""
+        self.cloth.reset()
+        self._grab_ids = None
+        self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
+        self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
+
+    # ---- the step (algorithm 3.1) ------------------------------------------------------------------------
+    def step(self):
+        t0 = time.perf_counter()
+        p, c = self.params, self.cloth
+        self._colset.upload(self.colliders)        # no-op unless a collider was moved
+        self._switch_state(p)
+        g = ti.Vector(p.gravity)
+        wr = np.asarray(p.wind_direction, float)
+        wr = ti.Vector((wr / np.linalg.norm(wr)) if np.linalg.norm(wr) > 0 else (0.0, 0.0, 0.0))
+        ndir = 8 if c.extra_ring else 6
+        tol = p.collision_tolerance
+        if p.solver == "explicit":
+            I.explicit_euler_step(c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
+                                  p.mass / (c.nx * c.ny), g, p.wind_strength, wr, tol, p.friction)
+        else:
+            nsub = p.substeps if p.solver == "xpbd" else 1
+            iters = 1 if p.solver == "xpbd" else p.iterations
+            dt = p.dt / nsub
+            damp = p.damping ** (dt * 100.0)       # damping is per 1/100 s: same air resistance at any rate
+            fric = 1.0 - (1.0 - p.friction) ** (1.0 / nsub)
+            m = p.mass / (c.nx * c.ny)
+            alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
+            for _ in range(nsub):
+                # a := gravity + wind (eq. 3.5); Verlet with a and dt (eq. 3.14)
+                I.verlet_predict(c, dt, damp, g, p.wind_strength, wr, p.speed_limit)
+                if p.self_collision:
+                    self._self_collision().apply(p.thickness)
+                # distance constraints (eq. 3.3-3.4), then the collision constraints, per iteration
+                for it in range(iters):
+                    if p.solver == "jacobi":
+                        K.relax_jacobi(c, ndir, p.jacobi_omega)
+                    else:
+                        K.relax_gauss_seidel(c, ndir, alpha_hat, int(p.direct_chains), it % 2)
+                    K.collide_only(c, self._colset, tol, fric if it == iters - 1 else 0.0)
+        if p.tear_threshold > 0:
+            self.torn_links += self._tear().apply(p.tear_threshold)
+        if self.steps == 0:
+            self.first_step_s = time.perf_counter() - t0   # includes the kernels' JIT compilation
+        c.update_normals()                         # for the next step's wind and for lighting
+        self.steps += 1
+        self.time += p.dt
+        self.wall_s += time.perf_counter() - t0
+
+    def relax(self, iterations: int = 1):
+        """Only the constraint phase (links + collisions) of the current solver, `iterations` times (tests/benchmarks)."""
+        p, c = self.params, self.cloth
+        ndir = 8 if c.extra_ring else 6
+        self._colset.upload(self.colliders)
+        for it in range(int(iterations)):
+            if p.solver == "jacobi":
+                K.relax_jacobi(c, ndir, p.jacobi_omega)
+            else:
+                K.relax_gauss_seidel(c, ndir, 0.0, int(p.direct_chains), it % 2)
+            K.collide_only(c, self._colset, p.collision_tolerance, 0.0)
+
+    def advance(self, n: int):
+        for _ in range(int(n)):
+            self.step()
+
+    def _switch_state(self, p):
+        want = "explicit" if p.solver == "explicit" else "verlet"
+        if want != self._solver_state:
+            (_velocity_from_verlet if want == "explicit" else _verlet_from_velocity)(self.cloth, p.dt)
+            self._solver_state = want
+
+    def _self_collision(self):
+        if self._selfcol is None:
+            from sim.selfcollision import SelfCollision
+            self._selfcol = SelfCollision(self.cloth)
+        return self._selfcol
+
+    def _tear(self):
+        if self._tearing is None:
+            from sim.tearing import Tearing
+            self._tearing = Tearing(self.cloth)
+        return self._tearing
+
+    # ---- metrics (metrics.json of `clothlab simulate`) ---------------------------------------------------
+    def constraint_error(self) -> float:
+        return float(K.constraint_error(self.cloth, 8 if self.cloth.extra_ring else 6))
+
+    def metrics(self) -> dict:
+        c, p = self.cloth, self.params
+        x = c.x.to_numpy()
+        act = c.active.to_numpy().astype(bool)
+        xa = x[act]
+        finite = bool(np.isfinite(x).all())
+        if p.solver == "explicit":
+            sp = np.linalg.norm(c.v.to_numpy()[act], axis=-1)
+        else:
+            dt = p.dt / (p.substeps if p.solver == "xpbd" else 1)
+            sp = np.linalg.norm(xa - c.x_prev.to_numpy()[act], axis=-1) / dt
+        with np.errstate(invalid="ignore", over="ignore"):
+            smean, smax = c.stretch_stats()
+        out = {
+            "particles": int(c.nx * c.ny),
+            "active_particles": int(act.sum()),
+            "links": c.link_count(),
+            "steps": int(self.steps),
+            "sim_time_s": float(self.time),
+            "wall_s": float(self.wall_s),
+            "first_step_s": float(self.first_step_s),
+            "rest_spacing": float(c.rest_spacing),
+            "stretch_mean_pct": _num(smean),
+            "stretch_max_pct": _num(smax),
+            "max_speed": _num(float(sp.max()) if sp.size else 0.0),
+            "finite": finite,
+            "torn_links": int(self.torn_links),
+            "solver": p.solver, "iterations": int(p.iterations), "substeps": int(p.substeps), "rate": float(p.rate),
+        }
+        for col in self.colliders:
+            if isinstance(col, Sphere) and "sphere" not in out:
+                d = np.linalg.norm(xa - np.asarray(col.center), axis=-1)
+                out["sphere"] = {"center": [float(v) for v in col.center], "radius": float(col.radius),
+                                 "min_distance": _num(float(d.min()) if d.size else float("inf"))}
+            if isinstance(col, Terrain) and "terrain" not in out:
+                _, above = col.surface_y(xa)
+                out["terrain"] = {"below_count": int(np.sum(np.nan_to_num(above, nan=1.0) < -1e-5))}
+        return out
+
+
+def _num(v):
+    """JSON has no NaN/inf: report non-finite values as null (metrics 'finite' says why)."""
+    return float(v) if np.isfinite(v) else None

@@ -1,0 +1,107 @@
+"""Clock, scene files and the `clothlab simulate` contract (files, JSON keys, exit codes)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from app.errors import UserError
+from sim.clock import FixedClock
+from sim.scene import load_scene
+
+SCENES = ["drape", "hang", "wind", "terrain", "tear"]
+
+
+def test_clock_runs_exactly_floor_elapsed_times_rate():
+    rng = np.random.default_rng(0)
+    for rate in (60, 100):
+        clk = FixedClock(rate, max_catchup_steps=1000)
+        t, total = 0.0, 0
+        for _ in range(2000):
+            t += float(rng.uniform(0, 0.05))
+            total += clk.due(t)
+            assert total == math.floor(t * rate)
+        assert clk.due(t) == 0 and clk.due(t - 1.0) == 0      # never ahead, also if time goes back
+
+
+def test_clock_caps_catch_up_and_does_not_replay_a_stall():
+    clk = FixedClock(100, max_catchup_steps=5)
+    assert clk.due(0.03) == 3
+    assert clk.due(10.0) == 5                                # a 10 s stall: 5 steps, not 997
+    assert clk.due(10.011) == 1                              # then back to real time, no backlog
+    assert clk.steps + clk.dropped == math.floor(10.011 * 100)
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_scenes_load_and_keep_renderer_tables(name):
+    s = load_scene(name)
+    assert s.cloth.nx == s.cloth.ny == 32 and s.raw["name"] == name
+    assert load_scene(name, res=16).cloth.nx == 16
+
+
+def test_scene_keeps_unknown_renderer_tables(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text('[cloth]\nres = 8\n[camera]\neye = [0, 1, 3]\nwhatever = "kept"\n[[light]]\nkind = "sun"\n[render]\nwidth = 64\n')
+    s = load_scene(p)
+    assert s.raw["camera"]["whatever"] == "kept" and s.raw["light"][0]["kind"] == "sun"
+
+
+@pytest.mark.parametrize("text,field", [
+    ("[sphere]\ncenter = [0, 1, 0]\nradius = -1\n", "radius"),
+    ("[cloth]\nress = 8\n", "ress"),
+    ("[sim]\nsolver = \"magic\"\n", "solver"),
+    ("[sim]\niterations = 0\n", "iterations"),
+    ("[terrain]\nheightmap = \"nope.png\"\n", "heightmap"),
+    ("[pins]\ncorners = [\"middle\"]\n", "corners"),
+    ("[[box]]\nlo = [0, 0, 0]\nhi = [1, -1, 1]\n", "hi"),
+    ("[wind]\ndirection = [1, 0]\n", "direction"),
+])
+def test_bad_scene_fields_name_file_and_field(tmp_path, text, field):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(UserError) as e:
+        load_scene(p)
+    msg = str(e.value)
+    assert "bad.toml" in msg and field in msg and "\n" not in msg
+
+
+def test_simulate_writes_the_contract_files(run_cli, tmp_path):
+    out = tmp_path / "o"
+    r = run_cli("simulate", "--scene", "drape", "--seconds", "0.3", "--out", out, "--res", "9", "--seed", "2")
+    assert r.returncode == 0, r.stderr
+    x = np.load(out / "positions.npy")
+    assert x.dtype == np.float32 and x.shape == (9, 9, 3) and np.isfinite(x).all()
+    m = json.loads((out / "metrics.json").read_text())
+    for k in ("particles", "links", "steps", "wall_s", "rest_spacing", "stretch_mean_pct", "stretch_max_pct",
+              "max_speed", "finite"):
+        assert k in m, k
+    assert m["particles"] == 81 and m["steps"] == 30 and m["finite"] is True
+    assert set(m["sphere"]) >= {"center", "radius", "min_distance"} and m["sphere"]["min_distance"] >= m["sphere"]["radius"]
+    assert "terrain" not in m
+    assert not [p for p in out.iterdir() if p.name not in ("positions.npy", "metrics.json")]   # no temp left
+
+
+def test_simulate_terrain_with_flags(run_cli, tmp_path):
+    r = run_cli("simulate", "--scene", "terrain", "--seconds", "0.2", "--out", tmp_path, "--res", "8",
+                "--solver", "xpbd", "--substeps", "2", "--rate", "60")
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["terrain"]["below_count"] == 0 and m["steps"] == 12 and m["solver"] == "xpbd"
+    assert "sphere" in m
+
+
+@pytest.mark.parametrize("args", [
+    ["--scene", "nope", "--seconds", "1"],
+    ["--scene", "drape", "--seconds", "-1"],
+    ["--scene", "drape", "--seconds", "1", "--rate", "50"],
+    ["--scene", "drape", "--seconds", "1", "--solver", "magic"],
+    ["--scene", "drape", "--seconds", "1", "--res", "1"],
+    ["--scene", "drape", "--seconds", "1", "--iterations", "0"],
+    ["--scene", "drape"],
+])
+def test_simulate_bad_arguments_exit_2_with_one_line(run_cli, tmp_path, args):
+    out = tmp_path / "o"
+    r = run_cli("simulate", *args, "--out", out)
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (out / "positions.npy").exists()
