@@ -47,7 +47,7 @@ class Sandbox:
         self.width, self.height = int(s.width), int(s.height)
         self.time_of_day = float(getattr(s, "time_of_day", 12.0))
         self.material = str(material_dir) if material_dir else "plain"
-        self.holes = bool(getattr(world.cloth, "holes_enabled", False))
+        self.holes = bool(getattr(world.cloth, "holes_enabled", False) and world.cloth.hole_mask is not None)
         p = world.params
         self.tear_threshold = p.tear_threshold if p.tear_threshold > 0 else tear_threshold
         self.tearing = p.tear_threshold > 0

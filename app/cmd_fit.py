@@ -63,6 +63,9 @@ def run(args):
         except (OSError, ValueError) as e:
             raise UserError(f"--gt {gp}: cannot be read as a .npy array ({e})") from None
     stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear)
+    if gt is not None and gt.shape != (*stack.size, 3):
+        raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "
+                        f"(need ({stack.size[0]}, {stack.size[1]}, 3))")
     init_taichi(args.arch)
     res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
     write_output(res, args.out, params.normal_convention, figures=not args.no_figures)

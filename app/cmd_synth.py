@@ -29,7 +29,7 @@ def run(args):
         raise UserError(f"--size must be between 8 and 2048, got {args.size}")
     out = check_out_dir(args.out)
     init_taichi(args.arch)
-    out.mkdir(exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".synth-", dir=out))
     try:
         z = write_bonn(tmp, args.material, N=args.size, seed=args.seed)

@@ -206,13 +206,20 @@ class FigureMaker:
                       "The cloth shadows the ground and the sphere and itself in its folds (self-shadowing); "
                       "percentage-closer filtering blends 16 shadow-map taps for soft edges.", panels)
 
+    @staticmethod
+    def front_light(scene, settings):
+        """A sun from the camera's side: the hanging scenes face +z, the day-night sun always stands at -z."""
+        from render.lights import DirectionalLight, LightRig
+
+        return LightRig([DirectionalLight((-0.35, -0.55, -1.0), (1.0, 0.97, 0.92), 1.0)], (0.22, 0.23, 0.26))
+
     def fig_2_14(self):
-        sb = self.sandbox("tear", "plain", tear_threshold=0.0)
+        sb = self.sandbox("tear", "plain", lights_fn=self.front_light, tear_threshold=0.0)
         sb.advance(int(0.8 * sb.rate))
         sb.set("holes", False)
         sb.world.reset()
         sb.advance(int(0.8 * sb.rate))
-        off = self.shot(sb, "fig2_14_no_holes.png", time_of_day=11.0, light="sun")
+        off = self.shot(sb, "fig2_14_no_holes.png")
         sb.set("holes", True)
         sb.world.reset()
         sb.advance(int(0.8 * sb.rate))
@@ -357,8 +364,8 @@ class FigureMaker:
             t43.append(f"| {m} | {td['none']:.4f} | {td['thesis']:.4f} (n={ex['thesis']}) | "
                        f"{td['improved']:.4f} (n={ex['improved']}) |")
         size = self.sz.table_size
-        table = ("**Table 4.1** — wool, total deviation % vs exponent n:\n\n" + "\n".join(t41)
-                 + "\n\n**Table 4.2** — wool, total and per-ring deviation %:\n\n" + "\n".join(t42)
+        table = (f"**Table 4.1** — wool ({size}×{size} texels), total deviation % vs exponent n:\n\n" + "\n".join(t41)
+                 + f"\n\n**Table 4.2** — wool ({size}×{size} texels), total and per-ring deviation %:\n\n" + "\n".join(t42)
                  + f"\n\n**Table 4.3** — all five synthetic materials ({size}×{size} texels):\n\n" + "\n".join(t43))
         sweep = self.fitted("wool", self.sz.fit_size, figures=True) / "fig_sweep.png"
         panels = [("deviation vs exponent (table 4.1)", self.copy(sweep, "table4_1_sweep.png"))] if sweep.is_file() else []

@@ -3,7 +3,7 @@
 One parallel kernel tests the ray against every drawn cloth triangle (Moeller–Trumbore, two-sided)
 and keeps the nearest hit with a single 64-bit atomic_min of (distance bits, triangle id) — positive
 f32 distances order like their bit patterns, so there is no race and no second pass over the cloth.
-A tiny serial kernel then turns the winning triangle into the nearest corner of its quad.
+A tiny serial kernel decodes the winner into the hit point and the nearest corner of its quad.
 """
 import numpy as np
 import taichi as ti
@@ -34,7 +34,7 @@ class Picker:
             u = s.dot(p) * inv
             q = s.cross(e1)
             v = d.dot(q) * inv
-            if u >= 0.0 and v >= 0.0 and u + v <= 1.0:
+            if u >= -1e-6 and v >= -1e-6 and u + v <= 1.0 + 1e-6:   # edges and vertices count as hits
                 t = e2.dot(q) * inv
         return t, u, v
 
@@ -60,21 +60,12 @@ class Picker:
     def _resolve(self, x: ti.template(), o: ti.types.vector(3, ti.f32), d: ti.types.vector(3, ti.f32),
                  ny1: ti.i32):
         key = self.best[None]
-        tri = ti.i32(key & ti.i64(0xFFFFFFFF))
-        k = tri % 2
-        q = tri // 2
+        # decode, don't re-intersect: a ray through an edge or vertex could round differently a second time
+        t = ti.bit_cast(ti.i32(key >> 32), ti.f32)
+        q = ti.i32(key & ti.i64(0xFFFFFFFF)) // 2
         i = q // ny1
         j = q % ny1
         ny = ny1 + 1
-        # corner grid offsets of the winning triangle
-        bi = 1
-        bj = k        # k = 0: b = (1, 0), c = (1, 1);  k = 1: b = (1, 1), c = (0, 1)
-        ci = 1 - k
-        cj = 1
-        a = x[i, j]
-        b = x[i + bi, j + bj]
-        c = x[i + ci, j + cj]
-        t, _u, _v = self._tri(o, d, a, b, c)
         hit = o + t * d
         # the particle nearest the hit is one of the quad's four corners
         pid = i * ny + j

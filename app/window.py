@@ -45,6 +45,31 @@ class NoDisplay(UserError):
 def check_display():
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise NoDisplay(NO_DISPLAY)
+    if not os.environ.get("WAYLAND_DISPLAY") and not _x_display_opens():
+        # GLFW would print 'cannot initialize GLFW' and exit the process: find out first
+        raise NoDisplay(f"cannot open the X display {os.environ.get('DISPLAY')!r} (is the X server running, "
+                        "XAUTHORITY set?); on a server use `xvfb-run -a clothlab run ...`, "
+                        "or render offscreen with `clothlab render`")
+
+
+def _x_display_opens():
+    """XOpenDisplay through libX11 (what GLFW uses); True if libX11 is not there to ask."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("X11") or "libX11.so.6"
+    try:
+        x11 = ctypes.CDLL(name)
+    except OSError:
+        return True
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    d = x11.XOpenDisplay(None)
+    if not d:
+        return False
+    x11.XCloseDisplay(d)
+    return True
 
 
 def ensure_vulkan_icd():
@@ -136,32 +161,36 @@ class SandboxWindow:
 
         px, py, cur = self._cursor_pixel(win)
         sb = self.sb
-        for e in win.get_events():
-            if e.type == ti.ui.PRESS:
-                if e.key == ti.ui.LMB and not in_panel(cur, self.panel_visible):
-                    side = win.is_pressed(ti.ui.SHIFT)
-                    self.dragging = sb.grab_at(px, py, side=side) is not None
-                elif e.key == ti.ui.RMB and not in_panel(cur, self.panel_visible):
-                    self.orbiting = cur
-                elif e.key == ti.ui.ESCAPE:
-                    win.running = False
-                elif e.key == ti.ui.SPACE:
-                    sb.set("paused", not sb.paused)
-                elif e.key in ("n", "N"):
-                    sb.single_step()
-                elif e.key in ("r", "R"):
-                    self.rig.reset()
-                elif e.key == ti.ui.BACKSPACE:
-                    sb.reset()
-                    self.dragging = False
-                elif e.key in ("h", "H"):
-                    self.panel_visible = not self.panel_visible
-            elif e.type == ti.ui.RELEASE:
-                if e.key == ti.ui.LMB and self.dragging:
-                    sb.release()
-                    self.dragging = False
-                elif e.key == ti.ui.RMB:
-                    self.orbiting = None
+        # GGUI events carry only a key: drain presses, then releases (a click inside one frame still pairs up)
+        while win.get_event(ti.ui.PRESS):
+            key = win.event.key
+            if key == ti.ui.LMB and not in_panel(cur, self.panel_visible):
+                side = win.is_pressed(ti.ui.SHIFT)
+                self.dragging = sb.grab_at(px, py, side=side) is not None
+                if os.environ.get("CLOTHLAB_DEBUG_INPUT"):
+                    print(f"press LMB at pixel ({px:.1f}, {py:.1f}) -> grab {self.dragging}", flush=True)
+            elif key == ti.ui.RMB and not in_panel(cur, self.panel_visible):
+                self.orbiting = cur
+            elif key == ti.ui.ESCAPE:
+                win.running = False
+            elif key == ti.ui.SPACE:
+                sb.set("paused", not sb.paused)
+            elif key in ("n", "N"):
+                sb.single_step()
+            elif key in ("r", "R"):
+                self.rig.reset()
+            elif key == ti.ui.BACKSPACE:
+                sb.reset()
+                self.dragging = False
+            elif key in ("h", "H"):
+                self.panel_visible = not self.panel_visible
+        while win.get_event(ti.ui.RELEASE):
+            key = win.event.key
+            if key == ti.ui.LMB and self.dragging:
+                sb.release()
+                self.dragging = False
+            elif key == ti.ui.RMB:
+                self.orbiting = None
         # GGUI has no motion events: follow held buttons by polling
         if self.dragging:
             if win.is_pressed(ti.ui.LMB):
@@ -266,8 +295,20 @@ class SandboxWindow:
         finally:
             os.chdir(cwd)
 
+    def _warm_up(self):
+        """Compile the render, picking and metrics kernels before the window opens, so the first
+        interactive frames do not stall (a press would otherwise be read late, after the cursor moved)."""
+        sb = self.sb
+        sb.world.advance(1)     # JIT of the step kernels; reset() puts the cloth back where it started
+        sb.world.reset()
+        sb.render()
+        sb.world.metrics()
+        sb.picker.pick(sb.world.cloth, sb.camera.eye, sb.forward())
+
     def _run(self):
         sb = self.sb
+        check_display()
+        self._warm_up()
         win = open_window(self.title, (sb.width, sb.height), self.fps_limit)
         canvas = win.get_canvas()
         gui = win.get_gui()

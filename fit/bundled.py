@@ -11,7 +11,7 @@ from pathlib import Path
 
 from fit.synth import MATERIALS
 
-VERSION = 1  # bump when synth or fit output changes, so stale caches are not reused
+VERSION = 2  # bump when synth or fit output changes, so stale caches are not reused
 
 
 def cache_root() -> Path:

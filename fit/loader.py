@@ -1,12 +1,15 @@
 """`load_stack(path)`: pick the reader (lights.json stack or Bonn layout) and validate the result."""
 import time
+
+import numpy as np
 from pathlib import Path
 
 from app.errors import UserError
 from fit.btf_reader import list_entries, parse_angles, read_btf
 from fit.images import srgb_to_linear
 from fit.stack import check_stack
-from fit.stack_reader import read_stack
+from fit.lstsq import MAX_RINGS
+from fit.stack_reader import RING_STEP_DEG, read_stack
 
 
 def load_stack(path, view=(0, 0), linear=False):
@@ -24,6 +27,8 @@ def load_stack(path, view=(0, 0), linear=False):
         parsed = [(*a, e) for e in entries if (a := parse_angles(e.basename)) is not None]
         stack = read_btf(path, view=view, parsed=parsed)
     check_stack(stack, str(path))
+    if len(np.unique(stack.rings)) > MAX_RINGS:      # unusual sampling: group into 15-degree rings
+        stack.rings = (np.round(stack.theta / RING_STEP_DEG) * RING_STEP_DEG).astype(int)
     if linear:
         stack.images = srgb_to_linear(stack.images)
     return stack, time.perf_counter() - t0

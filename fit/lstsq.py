@@ -42,7 +42,7 @@ class BTFFit:
         self.H, self.W, self.S = H, W, S
         self.P = ti.ndarray(vec3, shape=(H, W, S))       # samples, texel-major (each texel contiguous)
         self.light = ti.ndarray(vec3, shape=S)
-        self.half = ti.ndarray(vec3, shape=S)            # h_i = normalize(l_i + v), v = (0, 0, 1)
+        self.half = ti.ndarray(vec3, shape=S)            # h_i = normalize(l_i + v), v = view (frontal: (0, 0, 1))
         self.wuse = ti.ndarray(ti.f32, shape=S)          # 1 = sample enters the fit (--exclude-rings), else 0
         self.ring_onehot = ti.ndarray(vecR, shape=S)     # per-ring sums stay in registers
         self.T = ti.ndarray(vec3, shape=(H, W))          # diffuse texture (fig. 4.7)
@@ -60,13 +60,13 @@ class BTFFit:
         """Copy a Stack in (samples must be grouped by ring, as both readers sort them)."""
         assert stack.images.shape[1:3] == (self.H, self.W) and stack.samples == self.S
         self.P.from_numpy(np.ascontiguousarray(stack.images.transpose(1, 2, 0, 3), dtype=np.float32))
-        self.set_lights(stack.lights, stack.rings, use)
+        self.set_lights(stack.lights, stack.rings, use, view_dir=stack.view_dir())
 
-    def set_lights(self, lights, rings, use=None):
+    def set_lights(self, lights, rings, use=None, view_dir=(0.0, 0.0, 1.0)):
         lights = np.asarray(lights, np.float64)
         rings = np.asarray(rings)
         use = np.ones(len(lights), bool) if use is None else np.asarray(use, bool)
-        h = lights + np.array([0.0, 0.0, 1.0])
+        h = lights + np.asarray(view_dir, np.float64)          # Blinn half vectors for the camera of this view
         h /= np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12)
         self.light.from_numpy(lights.astype(np.float32))
         self.half.from_numpy(h.astype(np.float32))
@@ -92,16 +92,16 @@ class BTFFit:
     def shared_args(self):
         return (self.N, vec3(*self.lbar.astype(np.float32)), ti.math.mat3(self.Cinv.astype(np.float32).tolist()))
 
-    def _run(self, frontal, robust, iters=0, scale=0.0, shadow_cos=0.0):
+    def _run(self, frontal, robust, iters=0, scale=0.0, shadow_cos=0.0, tukey_c=4.685):
         _fit_probe(self.P, self.light, self.wuse, self.ring_onehot, self.T, self.n, self.amb, self.spec,
                    self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal), robust,
-                   int(iters), float(scale), float(shadow_cos))
+                   int(iters), float(scale), float(shadow_cos), float(tukey_c))
 
     def fit_thesis(self, frontal: int):
         self._run(frontal, False)
 
-    def fit_robust(self, frontal: int, iters=10, scale=0.1, shadow_cos=0.05):
-        self._run(frontal, True, iters, scale, shadow_cos)
+    def fit_robust(self, frontal: int, iters=10, scale=0.01, shadow_cos=0.05, tukey_c=4.685):
+        self._run(frontal, True, iters, scale, shadow_cos, tukey_c)
 
     def stream_pass(self):
         """Only reads every sample once (the bench's lower bound for the fit)."""
@@ -156,7 +156,7 @@ def _median_abs_residual(P: ti.template(), light: ti.template(), wuse: ti.templa
             rmax = ti.max(rmax, ti.abs(T.dot(P[i, j, k]) / w - a - nl))
             cnt += 1
     lo, hi = 0.0, rmax
-    for _ in range(18):
+    for _ in range(12):                   # rmax / 4096: plenty for a scale estimate
         mid = 0.5 * (lo + hi)
         below = 0
         for k in range(P.shape[2]):
@@ -173,18 +173,20 @@ def _median_abs_residual(P: ti.template(), light: ti.template(), wuse: ti.templa
 
 @ti.func
 def _irls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j, T, n0, a0, iters, scale,
-                shadow_cos):
+                shadow_cos, tukey_c):
     """Robust refit of q_k = a + max(n . l_k, 0), q = T . p / |T|^2 (mean 1; the thesis LS is exactly the plain
     regression of q on (1, l)). Samples predicted in attached shadow (n . l < shadow_cos |n|) get weight 0
-    (max() restored); the rest Tukey biweights with c = 4.685 sigma, sigma = 1.4826 MAD of the residuals
+    (max() restored); the rest Tukey biweights with c = tukey_c sigma, sigma = 1.4826 MAD of the residuals
     (at least `scale`), which reject cast shadows (r << 0) and highlights (r >> 0). One weighted 4x4
     normal-equation solve per iteration."""
     w = T.dot(T)
     n, a = n0, a0
-    for _ in range(iters):
+    sigma = scale
+    for it in range(iters):
         nn = n.norm()
-        sigma = ti.max(1.4826 * _median_abs_residual(P, light, wuse, i, j, T, w, n, a, nn, shadow_cos), scale)
-        c = 4.685 * sigma
+        if it < 3:                        # the scale settles in a few steps; later steps only reweight
+            sigma = ti.max(1.4826 * _median_abs_residual(P, light, wuse, i, j, T, w, n, a, nn, shadow_cos), scale)
+        c = tukey_c * sigma
         M = ti.math.mat4(0.0)
         rhs = ti.math.vec4(0.0)
         for k in range(P.shape[2]):
@@ -208,13 +210,13 @@ def _irls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, 
 @ti.kernel
 def _fit_probe(P: A3v, light: A1v, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2, spec: A2v, singular: A2i,
                err_ring: A3, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, frontal: ti.i32,
-               robust: ti.template(), iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32):
+               robust: ti.template(), iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32):
     S = P.shape[2]
     for i, j in ti.ndrange(P.shape[0], P.shape[1]):
         T, n, a, sing = _ls_texel(P, light, wuse, i, j, N, lbar, Cinv)
         if ti.static(robust):
             if not sing:
-                n, a = _irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos)
+                n, a = _irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos, tukey_c)
         if n.norm() < 1e-6:
             sing = 1
         if sing:

@@ -136,8 +136,9 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
         "singular_texels": sing,
         "normal_convention": params.normal_convention,
         "frame": "x = image columns right, y = image rows up, z = out of the surface (towards the camera)",
-        "shading": "P = ambient * diffuse + max(n.l, 0) * albedo + (n_s.h)^exponent.improved * specular "
-                   "(eq. 4.30; albedo = |n| diffuse, n_s = (0,0,1))",
+        "shading": "P = ambient + max(n.l, 0) * albedo + (n_s.h)^exponent.improved * specular "
+                   "(eq. 4.14/4.30 with the maps premultiplied: ambient.png = a T, albedo.png = |n| T, "
+                   "diffuse.png = T, ambient.npy = a; n_s = (0,0,1))",
     }
     if gt is not None:
         report["angular_error_deg"] = angular_error_deg(normal, gt)

@@ -19,14 +19,18 @@ TABLE_41_N = (1, 8, 16, 32, 64, 128, 256, 512, 1024)
 
 
 def check_out_dir(out):
+    """Refuse an --out that is a file, or whose nearest existing ancestor is a file or not writable
+    (missing parent folders are created later, when the output is written)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is a file; give a folder path (it is created)")
-    parent = out.resolve().parent
-    if not parent.is_dir():
-        raise UserError(f"--out {out}: parent folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"--out {out}: parent folder {parent} is not writable")
+    anc = out.resolve().parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise UserError(f"--out {out}: {anc} is a file, so the folder cannot be created")
+    if not os.access(anc, os.W_OK):
+        raise UserError(f"--out {out}: {anc} is not writable")
     return out
 
 
@@ -37,6 +41,7 @@ class AtomicDir:
         self.out = check_out_dir(out)
 
     def __enter__(self):
+        self.out.resolve().parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-", dir=self.out.resolve().parent))
         return self.tmp
 
@@ -96,7 +101,7 @@ def write_maps(res, d: Path, convention):
     _png(d / "normal.png", encode_normals(res.normal, convention))
     _png(d / "normal16.png", encode_normals(res.normal, convention), bits=16)
     np.save(d / "normal.npy", res.normal.astype(np.float32))
-    _png(d / "ambient.png", np.repeat(res.ambient[..., None], 3, axis=2))
+    _png(d / "ambient.png", res.ambient[..., None] * res.diffuse)                   # I_A (x) T of eq. 4.14
     _png(d / "diffuse.png", res.diffuse)
     albedo = np.linalg.norm(res.n_raw, axis=-1, keepdims=True) * res.diffuse      # |n| T
     _png(d / "albedo.png", albedo)
@@ -152,7 +157,7 @@ def write_figures(res, d: Path):
     first = [int(np.flatnonzero(st.rings == lab)[0]) for lab in labels]
     robust = rep["method"] == "robust"
     k_i = rep["exponent"]["improved"]
-    h = st.lights + np.array([0, 0, 1.0])
+    h = st.lights + st.view_dir()
     h /= np.linalg.norm(h, axis=1, keepdims=True)
     recs_none, recs_imp = [], []
     for k in first:

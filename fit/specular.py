@@ -19,7 +19,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, A3v, MAX_RINGS, vec3, vecR
+from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, A3v, MAX_RINGS, vecR
 
 KMAX = 1024
 NBINS = 4000
@@ -29,6 +29,9 @@ LMAX = 30.0          # g < e^-30: g^n negligible for every n >= 1
 LOG_LMIN = math.log(LMIN)
 LOG_STEP = math.log(1.0 + RHO)
 INV_LOG_STEP = 1.0 / LOG_STEP
+LOG2 = math.log(2.0)
+# -log g at the bin centres (bin 0: g = 1)
+CENTERS = np.concatenate([[0.0], np.exp(LOG_LMIN + (np.arange(1, NBINS) - 0.5) * LOG_STEP)])
 
 D1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 D2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -51,16 +54,16 @@ class SpecularSweep:
         self.err_ring = ti.ndarray(ti.f32, shape=(2, H, W, MAX_RINGS))   # per-ring squared errors, chosen n
         self.mse = ti.ndarray(ti.f32, shape=(2, H, W))
         self.hz_pow = ti.ndarray(ti.f32, shape=S)    # (n_s . h_i)^n for the probe, shared by all texels
+        self.centers = ti.ndarray(ti.f64, shape=NBINS)
+        self.centers.from_numpy(CENTERS)
 
     def sweep(self, robust=False):
         """-> (ns, sse_thesis, sse_improved): total squared error for every n = 1..kmax, both variants."""
         f = self.fit
-        for a in (self.bins, self.const, self.corr, self.suffix):
-            a.fill(0)
-        _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.bins, self.const, self.corr,
-                    self.suffix, bool(robust), self.kmax)
+        _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.centers, self.bins, self.const,
+                    self.corr, self.suffix, bool(robust), self.kmax)
         _reduce(self.bins, self.tot)
-        _evaluate(self.tot, self.curve)
+        _evaluate(self.tot, self.centers, self.curve)
         curve = self.curve.to_numpy()[:, 1:]
         const = self.const.to_numpy().sum(axis=1)
         corr = self.corr.to_numpy().sum(axis=1)[:, 1:self.kmax + 1]
@@ -78,29 +81,28 @@ class SpecularSweep:
 
 
 @ti.func
-def _bin(bins: ti.template(), v, i, ell, wt):
-    """Add weight wt on the power g^n with -log g = ell (moments of eps = log g - log g_bin)."""
+def _bin(bins: ti.template(), centers: ti.template(), v, i, ell, log_ell, wt):
+    """Add weight wt on the power g^n with -log g = ell (moments of eps = log g - log g_bin).
+    Row (v, i) belongs to one thread (outer loop over samples), so plain read-modify-write, no atomics."""
     if ell < LMAX and wt != 0.0:
         b = 0
-        center = ti.f64(0.0)
         if ell >= LMIN:
-            b = 1 + ti.cast(ti.floor(ti.log(ell / LMIN) * INV_LOG_STEP), ti.i32)
-            center = ti.exp(LOG_LMIN + (ti.cast(b, ti.f64) - 0.5) * LOG_STEP)
+            b = 1 + ti.cast(ti.floor((log_ell - LOG_LMIN) * INV_LOG_STEP), ti.i32)
         if b < NBINS:
-            e = center - ell
+            e = centers[b] - ell
             e2 = e * e
-            bins[v, i, b, 0] += wt
-            bins[v, i, b, 1] += wt * e
-            bins[v, i, b, 2] += wt * e2
-            bins[v, i, b, 3] += wt * e2 * e
+            bins[v, i, b, 0] = bins[v, i, b, 0] + wt
+            bins[v, i, b, 1] = bins[v, i, b, 1] + wt * e
+            bins[v, i, b, 2] = bins[v, i, b, 2] + wt * e2
+            bins[v, i, b, 3] = bins[v, i, b, 3] + wt * e2 * e
 
 
 @ti.func
-def _clip_corr(corr: ti.template(), suffix: ti.template(), v, i, o, b, L, g, gK, kmax):
-    """Exact correction (o - clip(v))^2 - (o - v)^2 over the clipped n-range of one term (gK = g^kmax)."""
+def _clip_corr(corr: ti.template(), suffix: ti.template(), v, i, o, b, L, g, kmax):
+    """Exact correction (o - clip(v))^2 - (o - v)^2 over the clipped n-range of one term.
+    b + g^n L lies between b and b + g L for every n, so both in [0, 1] means never clipped."""
     v1 = b + g * L
-    vk = b + gK * L
-    if v1 < 0.0 or v1 > 1.0 or vk < 0.0 or vk > 1.0:
+    if v1 < 0.0 or v1 > 1.0 or b < 0.0 or b > 1.0:
         gk = ti.f64(1.0)
         for k in range(1, kmax + 1):
             gk *= g
@@ -108,12 +110,12 @@ def _clip_corr(corr: ti.template(), suffix: ti.template(), v, i, o, b, L, g, gK,
             if ti.abs(s) < 1e-7:
                 if b < 0.0 or b > 1.0:
                     cb = ti.math.clamp(b, 0.0, 1.0)
-                    suffix[v, i, k] += (o - cb) ** 2 - (o - b) ** 2
+                    suffix[v, i, k] = suffix[v, i, k] + (o - cb) ** 2 - (o - b) ** 2
                 break
             x = b + s
             if x < 0.0 or x > 1.0:
                 cx = ti.math.clamp(x, 0.0, 1.0)
-                corr[v, i, k] += (o - cx) ** 2 - (o - x) ** 2
+                corr[v, i, k] = corr[v, i, k] + (o - cx) ** 2 - (o - x) ** 2
 
 
 @ti.func
@@ -122,9 +124,6 @@ def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
     w1 = ti.f64(0.0)
     w2 = ti.f64(0.0)
     c0 = ti.f64(0.0)
-    gK = ti.f64(0.0)
-    if g > 0.0:
-        gK = ti.exp(ti.cast(kmax, ti.f64) * ti.log(g))
     for c in ti.static(range(3)):
         o = ti.cast(p[c], ti.f64)
         b = ti.cast(bb[c], ti.f64)
@@ -133,25 +132,29 @@ def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
         w1 += -2.0 * (o - b) * Lc
         w2 += Lc * Lc
         if g > 0.0:
-            _clip_corr(corr, suffix, v, i, o, b, Lc, g, gK, kmax)
+            _clip_corr(corr, suffix, v, i, o, b, Lc, g, kmax)
         elif b < 0.0 or b > 1.0:
             cb = ti.math.clamp(b, 0.0, 1.0)
-            suffix[v, i, 1] += (o - cb) ** 2 - (o - b) ** 2
+            suffix[v, i, 1] = suffix[v, i, 1] + (o - cb) ** 2 - (o - b) ** 2
     return c0, w1, w2
 
 
 @ti.kernel
-def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, bins: D4, const: D2,
-                corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32):
+def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
+                const: D2, corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32):
     H, W, S = P.shape[0], P.shape[1], P.shape[2]
     for i in range(S):
+        for v, b, m in ti.ndrange(2, NBINS, 4):          # this thread's rows: clear them (no separate fill)
+            bins[v, i, b, m] = 0.0
+        for v, k in ti.ndrange(2, corr.shape[2]):
+            corr[v, i, k] = 0.0
+            suffix[v, i, k] = 0.0
+        const[0, i] = 0.0
+        const[1, i] = 0.0
         if wuse[i] > 0.0:
             l = light[i]
             h = half[i]
             gi = ti.cast(h[2], ti.f64)                       # improved: n_s . h = h_z (eq. 4.30)
-            ell_i = ti.f64(LMAX + 1.0)
-            if gi > 0.0:
-                ell_i = -ti.log(gi)
             ci = ti.f64(0.0)
             w1i = ti.f64(0.0)
             w2i = ti.f64(0.0)
@@ -174,8 +177,9 @@ def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A
                 ct += c0
                 if g > 0.0:
                     ell = -ti.log(g)
-                    _bin(bins, 0, i, ell, w1)
-                    _bin(bins, 0, i, 2.0 * ell, w2)          # (g^2)^n
+                    log_ell = ti.log(ti.max(ell, 1e-300))
+                    _bin(bins, centers, 0, i, ell, log_ell, w1)
+                    _bin(bins, centers, 0, i, 2.0 * ell, log_ell + LOG2, w2)     # (g^2)^n
                 c0, w1, w2 = _term(corr, suffix, 1, i, p, bb, L, gi, kmax)
                 ci += c0
                 w1i += w1
@@ -183,8 +187,10 @@ def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A
             const[0, i] = ct
             const[1, i] = ci
             if gi > 0.0:                                     # g shared by all texels: bin once
-                _bin(bins, 1, i, ell_i, w1i)
-                _bin(bins, 1, i, 2.0 * ell_i, w2i)
+                ell_i = -ti.log(gi)
+                log_i = ti.log(ti.max(ell_i, 1e-300))
+                _bin(bins, centers, 1, i, ell_i, log_i, w1i)
+                _bin(bins, centers, 1, i, 2.0 * ell_i, log_i + LOG2, w2i)
 
 
 @ti.kernel
@@ -197,18 +203,16 @@ def _reduce(bins: D4, tot: D3):
 
 
 @ti.kernel
-def _evaluate(tot: D3, curve: D2):
+def _evaluate(tot: D3, centers: D1, curve: D2):
     for v, k in ti.ndrange(2, curve.shape[1]):
         if k >= 1:
             kf = ti.cast(k, ti.f64)
             s = ti.f64(0.0)
             for b in range(NBINS):
-                center = ti.f64(0.0)
-                if b > 0:
-                    center = ti.exp(LOG_LMIN + (ti.cast(b, ti.f64) - 0.5) * LOG_STEP)
-                if center * kf < 60.0:
-                    s += ti.exp(-center * kf) * (tot[v, b, 0] + kf * tot[v, b, 1] + kf * kf * 0.5 * tot[v, b, 2]
-                                                 + kf * kf * kf / 6.0 * tot[v, b, 3])
+                m0, m1, m2, m3 = tot[v, b, 0], tot[v, b, 1], tot[v, b, 2], tot[v, b, 3]
+                c = centers[b]
+                if (m0 != 0.0 or m1 != 0.0 or m2 != 0.0 or m3 != 0.0) and c * kf < 60.0:
+                    s += ti.exp(-c * kf) * (m0 + kf * m1 + kf * kf * 0.5 * m2 + kf * kf * kf / 6.0 * m3)
             curve[v, k] = s
 
 

@@ -38,15 +38,13 @@ class Stack:
     def size(self):
         return self.images.shape[1], self.images.shape[2]
 
+    def view_dir(self):
+        """Camera direction of the selected view (eq. 4.28 on tv, pv); (0, 0, 1) for the frontal view."""
+        return light_dir(*self.view)
+
     def frontal_index(self) -> int:
         """Sample #1 of the thesis: the light closest to the view axis (0, 0, 1)."""
         return int(np.argmax(self.lights[:, 2]))
-
-    def subset(self, keep: np.ndarray) -> "Stack":
-        keep = np.asarray(keep)
-        return Stack(self.images[keep], self.lights[keep], self.theta[keep], self.phi[keep], self.rings[keep],
-                     [self.names[i] for i in np.flatnonzero(keep)] if keep.dtype == bool else
-                     [self.names[i] for i in keep], self.source, self.kind, self.view)
 
 
 def rank_condition(lights: np.ndarray) -> float:

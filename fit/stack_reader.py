@@ -44,9 +44,14 @@ def parse_lights(path: Path):
             if n < 1e-9:
                 raise UserError(f"{where}: 'direction' has zero length; give the direction towards the light")
             d = d / n
+            if d[2] <= 0.0:
+                raise UserError(f"{where}: 'direction' {it['direction']} points below the surface (z <= 0); "
+                                "z is towards the camera")
         elif "theta_deg" in it and "phi_deg" in it:
             if not (_num(it["theta_deg"]) and _num(it["phi_deg"])):
                 raise UserError(f"{where}: 'theta_deg' and 'phi_deg' must be numbers")
+            if not 0.0 <= it["theta_deg"] < 90.0:
+                raise UserError(f"{where}: 'theta_deg' must be in [0, 90), got {it['theta_deg']}")
             d = light_dir(float(it["theta_deg"]), float(it["phi_deg"]))
         else:
             raise UserError(f"{where}: needs 'direction' [x, y, z] or 'theta_deg' + 'phi_deg'")

@@ -149,7 +149,8 @@ class OrthoCamera:
         c = (lo + hi) / 2
         radius = max(np.linalg.norm(hi - lo) / 2, 1e-3)
         eye = c - d * (radius + 1.0)
-        up = (0.0, 1.0, 0.0) if abs(d[1]) < 0.99 else (0.0, 0.0, 1.0)
+        # Up along a scene axis so the square map is aligned with the (usually axis-aligned) scene.
+        up = (0.0, 1.0, 0.0) if abs(d[1]) < 0.5 else (0.0, 0.0, -1.0)
         v = look_at(eye, c, up)
         corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         pv = corners @ v.T

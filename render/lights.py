@@ -116,7 +116,7 @@ def _read_gobo(value, where, base: Path):
     from PIL import Image
 
     p = Path(value)
-    cands = [p] if p.is_absolute() else [base / p, base.parent / p, Path(__file__).resolve().parents[1] / "assets" / p]
+    cands = [p] if p.is_absolute() else [base.parent / p, Path(__file__).resolve().parents[1] / "assets" / p]
     for c in cands:
         if c.is_file():
             try:
@@ -166,8 +166,10 @@ def lights_for(scene, settings) -> LightRig:
     """The LightRig for a scene (its [[light]] tables; the day–night sun if it has none), filtered by
     settings.light (sun | point | spot | all)."""
     raw = getattr(scene, "raw", None) or {}
+    from render.settings import scene_where
+
     src = Path(getattr(scene, "path", "") or ".")
-    where0 = f"scene {src.name}" if getattr(scene, "path", None) else "scene"
+    where0 = scene_where(scene)
     tables = raw.get("light", [{"type": "sun"}])
     if isinstance(tables, dict):
         tables = [tables]

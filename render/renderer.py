@@ -18,7 +18,7 @@ import numpy as np
 import taichi as ti
 
 from render import mesh as M
-from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, LightRig
+from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
 from render.material import Material, plain_material
 from render.normalmap import Texture
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
@@ -32,6 +32,8 @@ BIG = 1 << 30
 
 @ti.data_oriented
 class Renderer:
+    min_shadow_slots = 1      # shadow-map slots allocated at least (re-allocating means recompiling kernels)
+
     def __init__(self, settings: RenderSettings | None = None):
         self.settings = (settings or RenderSettings()).validate()
         W, H = self.settings.width, self.settings.height
@@ -219,7 +221,7 @@ class Renderer:
                 slots.append(-1)
         n = len(cams)
         if n and (self.shadow.size != st.shadow_size or self.shadow.n_slots < n):   # grow only
-            self.shadow = ShadowMaps(st.shadow_size, n)
+            self.shadow = ShadowMaps(st.shadow_size, max(n, self.min_shadow_slots))
         changed = self.shadow.set_cameras(cams) if n else False
         mask, has, alive, ny = self._bindings()
         key = (self.shadow.key, id(self.shadow), id(mask), self._geom_version)

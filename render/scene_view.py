@@ -2,6 +2,7 @@
 import numpy as np
 
 from render.camera import Camera
+from render.settings import scene_where
 
 CAMERA_KEYS = {"eye", "target", "up", "fov_deg", "near", "far"}
 
@@ -12,7 +13,7 @@ def camera_for(scene, settings=None) -> Camera:
 
     raw = getattr(scene, "raw", None) or {}
     t = raw.get("camera")
-    where = f"scene {getattr(scene, 'name', '?')}: [camera]"
+    where = f"{scene_where(scene)}: [camera]"
     if t is not None:
         if not isinstance(t, dict):
             raise UserError(f"{where} must be a table")

@@ -58,7 +58,7 @@ def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSetti
 
     raw = getattr(scene, "raw", None) or {}
     t = raw.get("render", {})
-    where = f"scene {getattr(scene, 'name', '?')}: [render]"
+    where = f"{scene_where(scene)}: [render]"
     if not isinstance(t, dict):
         raise_user(f"{where} must be a table")
     check_keys(t, RENDER_KEYS, where)
@@ -85,3 +85,11 @@ def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSetti
 def raise_user(msg):
     from app.errors import UserError
     raise UserError(msg)
+
+
+def scene_where(scene):
+    """'scene FILE.toml' for error messages (the file the user can open)."""
+    from pathlib import Path
+
+    p = getattr(scene, "path", None)
+    return f"scene {Path(p).name}" if p else f"scene {getattr(scene, 'name', '?')}"

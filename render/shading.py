@@ -103,9 +103,11 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     W, H = image.shape
     for x, y in image:
         d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
-        col = sky_color(d, zenith, horizon)
+        col = vec3(0.0)
         key = vis[x, y]
-        if key != ti.u64(EMPTY_KEY):
+        if key == ti.u64(EMPTY_KEY):
+            col = sky_color(d, zenith, horizon)
+        else:
             tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
             ids = geom.tri[tid]
             p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
@@ -151,8 +153,10 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
             diff = vec3(0.0)
             spec = vec3(0.0)
             for li in range(n_lights):
-                r0 = lb.data[li, 0]
                 L = lb.data[li, 1].xyz
+                if L.sum() <= 0:          # a light switched off (the moon by day)
+                    continue
+                r0 = lb.data[li, 0]
                 kind = ti.cast(r0[0], ti.i32)
                 l = -lb.data[li, 3].xyz
                 a = 1.0
@@ -177,7 +181,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                                 gj = ti.math.clamp(ti.cast(gv * 255.0, ti.i32), 0, 255)
                                 a *= lb.gobo[ti.cast(r0[2], ti.i32), gi, gj].dot(vec3(1.0)) / 3.0
                 nl = n.dot(l)
-                if nl > 0 and a > 0 and L.sum() > 0:
+                if nl > 0 and a > 0:
                     s = 1.0
                     slot = ti.cast(r0[1], ti.i32)
                     if shadows_on != 0 and slot >= 0:

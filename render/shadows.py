@@ -27,9 +27,15 @@ POISSON16 = np.array([
 
 
 def pcf_offsets():
-    """Tap offsets in texels: [0] = 1 tap, [1:10] = 3×3, [10:26] = unit Poisson disc (× radius)."""
-    g = np.array([(x, y) for y in (-1, 0, 1) for x in (-1, 0, 1)], np.float32)
-    return np.concatenate([np.zeros((1, 2), np.float32), g, POISSON16])
+    """Tap offsets in texels: [0] = 1 tap, [1:10] = 3×3, [10:26] = unit Poisson disc (× radius).
+    Each kernel starts with four taps spanning it (early out, shadows.shadow_visibility)."""
+    g = [(-1, -1), (1, -1), (-1, 1), (1, 1), (0, -1), (-1, 0), (0, 0), (1, 0), (0, 1)]
+    far = np.argsort([np.arctan2(p[1], p[0]) for p in POISSON16])          # by angle ...
+    radial = np.linalg.norm(POISSON16, axis=1)
+    outer = [i for i in far if radial[i] > 0.8]
+    first = [outer[int(k * len(outer) / 4)] for k in range(4)]          # ... four spread outer taps first
+    rest = [i for i in range(16) if i not in first]
+    return np.concatenate([np.zeros((1, 2), np.float32), np.array(g, np.float32), POISSON16[first + rest]])
 
 
 def light_cameras(light, lo, hi):
@@ -103,15 +109,21 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radi
             cn = ti.math.clamp(cos_nl, 0.05, 1.0)
             tan_t = ti.min(ti.sqrt(1.0 - cn * cn) / cn, 10.0)
             bias = texel * (bias_c + bias_s * (1.0 + radius) * tan_t)
+            # Taps are ordered so that the first four span the kernel (corners / spread Poisson taps):
+            # if they agree the pixel is fully lit or fully shadowed and the rest is skipped.
             lit = 0.0
+            n_done = 0
             for k in range(n_taps):
+                if k == 4 and (lit == 0.0 or lit == 4.0) and n_taps > 4:
+                    break
                 o = sm.offsets[tap0 + k] * (radius if n_taps == 16 else 1.0)
                 iu = ti.math.clamp(ti.cast(ti.round(u + o[0]), ti.i32), 0, S - 1)
                 iv = ti.math.clamp(ti.cast(ti.round(v + o[1]), ti.i32), 0, S - 1)
                 dm = ti.bit_cast(sm.depth[slot, iu, iv], ti.f32)
                 if d - bias <= dm:
                     lit += 1.0
-            vis = lit / n_taps
+                n_done += 1
+            vis = lit / n_done
     return vis
 
 

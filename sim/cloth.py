@@ -33,7 +33,7 @@ class Cloth:
 
     def __init__(self, nx: int, ny: int, x_rest: np.ndarray, x_init: np.ndarray = None,
                  bend_distance: int = 2, extra_ring: bool = False):
-        self.nx, self.ny = int(nx), int(ny)
+        self.nx, self.ny = int(nx), int(ny)   # python ints: usable as loop bounds inside kernels
         shape = (self.nx, self.ny)
         self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
         self.x_init_np = self.x_rest_np.copy() if x_init is None else np.asarray(x_init, np.float32).reshape(self.nx, self.ny, 3)
@@ -55,9 +55,9 @@ class Cloth:
         self.just_torn = ti.field(ti.i32, shape=(2,) + shape)   # stretch links that broke this step
         self.ch_cp = ti.field(ti.f32, shape=shape)             # scratch of the direct chain solve
         self.ch_dp = ti.field(ti.f32, shape=shape)
-        self.ch_lam = ti.field(ti.f32, shape=shape)
         self.ch_n = ti.Vector.field(3, ti.f32, shape=shape)
         self.rest_spacing_f = ti.field(ti.f32, shape=())
+        self.accel = ti.Vector.field(3, ti.f32, shape=2)        # [gravity, unit wind direction r] (eq. 3.5)
         self.dirs = ti.Vector.field(2, ti.i32, shape=NDIR)
         self.dir_used = ti.field(ti.i32, shape=NDIR)
         # Gauss-Seidel chains: the links of one direction form disjoint lines (rows, columns, diagonals);
@@ -240,27 +240,34 @@ class Cloth:
         self.active.from_numpy(act)
 
     # ---- per-step helpers ------------------------------------------------------------------------------
-    @ti.kernel
-    def update_normals(self):
+    @ti.func
+    def normal_at(self, i, j):
         """n_i = (x_j - x_i) x (x_k - x_i), j = next along u, k = next along v (eq. 3.5; one-sided at the edges)."""
         nx, ny = self.x.shape[0], self.x.shape[1]
+        p = self.x[i, j]
+        du = ti.Vector([1.0, 0.0, 0.0])
+        dv = ti.Vector([0.0, 0.0, -1.0])
+        if nx > 1:   # (ternaries evaluate both sides in Taichi: use if/else)
+            if i + 1 < nx:
+                du = self.x[i + 1, j] - p
+            else:
+                du = p - self.x[i - 1, j]
+        if ny > 1:
+            if j + 1 < ny:
+                dv = self.x[i, j + 1] - p
+            else:
+                dv = p - self.x[i, j - 1]
+        n = du.cross(dv)
+        ln = n.norm()
+        out = ti.Vector([0.0, 1.0, 0.0])
+        if ln > 1e-12:
+            out = n / ln
+        return out
+
+    @ti.kernel
+    def update_normals(self):
         for i, j in self.x:
-            p = self.x[i, j]
-            du = ti.Vector([1.0, 0.0, 0.0])
-            dv = ti.Vector([0.0, 0.0, -1.0])
-            if nx > 1:   # (ternaries evaluate both sides in Taichi: use if/else)
-                if i + 1 < nx:
-                    du = self.x[i + 1, j] - p
-                else:
-                    du = p - self.x[i - 1, j]
-            if ny > 1:
-                if j + 1 < ny:
-                    dv = self.x[i, j + 1] - p
-                else:
-                    dv = p - self.x[i, j - 1]
-            n = du.cross(dv)
-            ln = n.norm()
-            self.normal[i, j] = n / ln if ln > 1e-12 else ti.Vector([0.0, 1.0, 0.0])
+            self.normal[i, j] = self.normal_at(i, j)
 
     def link_count(self) -> int:
         return int(self.link_on.to_numpy().sum())

@@ -18,6 +18,7 @@ averages them and over-relaxes by omega; a second loop writes them back.
 import taichi as ti
 
 from sim.cloth import NDIR
+from sim.integrators import verlet_particle
 
 
 @ti.func
@@ -41,17 +42,29 @@ def _link_correction(pi, pj, l0):
 
 
 @ti.func
-def collide_particle(c: ti.template(), cs: ti.template(), i, j, tol, fric):
-    """Collision constraint of one particle; on contact `fric` of the tangential motion since the last
-    step is removed (moving x_prev), so cloth rests on obstacles instead of sliding off forever."""
+def collide_particle(c: ti.template(), cs: ti.template(), i, j, tol, mu):
+    """Collision constraint of one particle, with Coulomb friction in position form: the tangential motion
+    since the last step is cancelled up to mu x the penetration depth (all of it when it is smaller: the
+    particle sticks), so cloth rests on a sphere instead of sliding off. A second projection pass keeps
+    the friction move from ending inside a curved or sloped collider."""
     if c.active[i, j] == 1 and c.inv_mass[i, j] > 0.0:
-        p, n = cs.project(c.x[i, j], tol)
-        if n.norm_sqr() > 0.0:
-            c.x[i, j] = p
-            if fric > 0.0:
-                disp = p - c.x_prev[i, j]
+        p = c.x[i, j]
+        hit = 0
+        for rep in range(2):
+            q, n = cs.project(p, tol)
+            if n.norm_sqr() == 0.0:
+                break                            # no contact (the common case): one pass only
+            hit = 1
+            if rep == 0 and mu > 0.0:
+                depth = (q - p).norm()
+                disp = q - c.x_prev[i, j]
                 tang = disp - disp.dot(n) * n
-                c.x_prev[i, j] += fric * tang
+                tl = tang.norm()
+                if tl > 1e-12:
+                    q -= tang * ti.min(1.0, mu * depth / tl)
+            p = q
+        if hit == 1:
+            c.x[i, j] = p
 
 
 @ti.func
@@ -84,29 +97,33 @@ def _solve_chain(c: ti.template(), d: ti.template(), ch, alpha_hat):
     prev_n = ti.Vector([0.0, 0.0, 0.0])
     prev_on = 0
     cp_prev, dp_prev = 0.0, 0.0
+    # link k joins particles k and k+1; carry particle k+1's data to the next link instead of reloading it
+    i, j = s[0], s[1]
+    xa = c.x[i, j]
+    wa = c.inv_mass[i, j]
     for k in range(n):                   # forward sweep: build row k, eliminate the sub-diagonal
-        i, j = s[0] + k * o[0], s[1] + k * o[1]
         ii, jj = i + o[0], j + o[1]
-        wk, wk1 = c.inv_mass[i, j], c.inv_mass[ii, jj]
+        xb = c.x[ii, jj]
+        wb = c.inv_mass[ii, jj]
         on = c.link_on[d, i, j]
-        q = c.x[ii, jj] - c.x[i, j]
+        q = xb - xa
         l = q.norm()
-        if l < 1e-9 or wk + wk1 <= 0.0:
+        if l < 1e-9 or wa + wb <= 0.0:
             on = 0
         nk = ti.Vector([0.0, 0.0, 0.0])
         a, b, cc, rhs = 0.0, 1.0, 0.0, 0.0
         if on == 1:
             nk = q / l
-            b = wk + wk1 + alpha_hat
+            b = wa + wb + alpha_hat
             rhs = -(l - c.rest[d, i, j])
             if prev_on == 1:
-                a = -wk * prev_n.dot(nk)
+                a = -wa * prev_n.dot(nk)
             if k + 1 < n:
                 i2, j2 = ii + o[0], jj + o[1]
-                q2 = c.x[i2, j2] - c.x[ii, jj]
+                q2 = c.x[i2, j2] - xb
                 l2 = q2.norm()
-                if c.link_on[d, ii, jj] == 1 and l2 >= 1e-9 and wk1 + c.inv_mass[i2, j2] > 0.0:
-                    cc = -wk1 * nk.dot(q2 / l2)
+                if c.link_on[d, ii, jj] == 1 and l2 >= 1e-9 and wb + c.inv_mass[i2, j2] > 0.0:
+                    cc = -wb * nk.dot(q2 / l2)
         mden = b - a * cp_prev
         if ti.abs(mden) < 1e-6:
             mden, cc, rhs, on = 1.0, 0.0, 0.0, 0
@@ -116,27 +133,30 @@ def _solve_chain(c: ti.template(), d: ti.template(), ch, alpha_hat):
         c.ch_dp[i, j] = dp_prev
         c.ch_n[i, j] = nk
         prev_n, prev_on = nk, on
+        i, j, xa, wa = ii, jj, xb, wb
+    # back substitution lambda_k = d'_k - c'_k lambda_{k+1}, applying dp_{k+1} = w_{k+1} (lambda_k n_k -
+    # lambda_{k+1} n_{k+1}) on the way (dp = W J^T lambda), and dp_0 = -w_0 lambda_0 n_0 at the end
+    lim = c.rest_spacing_f[None]          # guard for wild linearisations (folded chains)
     lam_next = 0.0
-    for t in range(n):                   # back substitution: lambda_k = d'_k - c'_k lambda_{k+1}
+    n_next = ti.Vector([0.0, 0.0, 0.0])
+    for t in range(n):
         k = n - 1 - t
         i, j = s[0] + k * o[0], s[1] + k * o[1]
         lam = c.ch_dp[i, j] - c.ch_cp[i, j] * lam_next
-        c.ch_lam[i, j] = lam
-        lam_next = lam
-    lam_prev = 0.0
-    n_prev = ti.Vector([0.0, 0.0, 0.0])
-    for m in range(n + 1):               # dp_m = w_m (lambda_{m-1} n_{m-1} - lambda_m n_m)
-        i, j = s[0] + m * o[0], s[1] + m * o[1]
-        lam, nm = 0.0, ti.Vector([0.0, 0.0, 0.0])
-        if m < n:
-            lam, nm = c.ch_lam[i, j], c.ch_n[i, j]
-        dx = c.inv_mass[i, j] * (lam_prev * n_prev - lam * nm)
-        lim = c.rest_spacing_f[None]      # guard for wild linearisations (folded chains)
-        dn = dx.norm()
-        if dn > lim:
-            dx *= lim / dn
-        c.x[i, j] += dx
-        lam_prev, n_prev = lam, nm
+        nk = c.ch_n[i, j]
+        ii, jj = i + o[0], j + o[1]
+        c.x[ii, jj] += _clamped(c.inv_mass[ii, jj] * (lam * nk - lam_next * n_next), lim)
+        lam_next, n_next = lam, nk
+    c.x[s[0], s[1]] += _clamped(-c.inv_mass[s[0], s[1]] * lam_next * n_next, lim)
+
+
+@ti.func
+def _clamped(dx, lim):
+    dn = dx.norm()
+    out = dx
+    if dn > lim:
+        out = dx * (lim / dn)
+    return out
 
 
 @ti.kernel
@@ -156,33 +176,38 @@ def relax_gauss_seidel(c: ti.template(), ndir: ti.template(), alpha_hat: ti.f32,
                 _project_chain(c, d, ch, alpha_hat, rev)
 
 
+@ti.func
+def _jacobi_gather(c: ti.template(), i, j, ndir, omega):
+    nx, ny = c.x.shape[0], c.x.shape[1]
+    acc = ti.Vector([0.0, 0.0, 0.0])
+    cnt = 0
+    ri = c.inv_mass[i, j]
+    if ri > 0.0:
+        pi = c.x[i, j]
+        for d in range(ndir):
+            o = c.dirs[d]
+            # the link this particle owns: (i, j) -> (i, j) + o
+            if c.link_on[d, i, j] == 1:
+                rj = c.inv_mass[i + o[0], j + o[1]]
+                wi, wj = _weights(ri, rj, 0.0)
+                acc += wi * _link_correction(pi, c.x[i + o[0], j + o[1]], c.rest[d, i, j])
+                cnt += 1
+            # the link owned by the neighbour: (i, j) - o -> (i, j)
+            a, b = i - o[0], j - o[1]
+            if 0 <= a < nx and 0 <= b < ny:
+                if c.link_on[d, a, b] == 1:
+                    rj = c.inv_mass[a, b]
+                    wj, wi = _weights(rj, ri, 0.0)
+                    acc -= wi * _link_correction(c.x[a, b], pi, c.rest[d, a, b])
+                    cnt += 1
+    return omega * acc / ti.max(cnt, 1)
+
+
 @ti.kernel
 def relax_jacobi(c: ti.template(), ndir: ti.i32, omega: ti.f32):
     """One Jacobi iteration: gather per particle from the old positions, then apply (collisions: collide_only)."""
-    nx, ny = c.x.shape[0], c.x.shape[1]
     for i, j in c.x:
-        acc = ti.Vector([0.0, 0.0, 0.0])
-        cnt = 0
-        ri = c.inv_mass[i, j]
-        if ri > 0.0:
-            pi = c.x[i, j]
-            for d in range(ndir):
-                o = c.dirs[d]
-                # the link this particle owns: (i, j) -> (i, j) + o
-                if c.link_on[d, i, j] == 1:
-                    rj = c.inv_mass[i + o[0], j + o[1]]
-                    wi, wj = _weights(ri, rj, 0.0)
-                    acc += wi * _link_correction(pi, c.x[i + o[0], j + o[1]], c.rest[d, i, j])
-                    cnt += 1
-                # the link owned by the neighbour: (i, j) - o -> (i, j)
-                a, b = i - o[0], j - o[1]
-                if 0 <= a < nx and 0 <= b < ny:
-                    if c.link_on[d, a, b] == 1:
-                        rj = c.inv_mass[a, b]
-                        wj, wi = _weights(rj, ri, 0.0)
-                        acc -= wi * _link_correction(c.x[a, b], pi, c.rest[d, a, b])
-                        cnt += 1
-        c.delta[i, j] = omega * acc / ti.max(cnt, 1)
+        c.delta[i, j] = _jacobi_gather(c, i, j, ndir, omega)
     for i, j in c.x:
         c.x[i, j] += c.delta[i, j]
 
@@ -204,3 +229,44 @@ def constraint_error(c: ti.template(), ndir: ti.i32) -> ti.f32:
                 l = (c.x[i + o[0], j + o[1]] - c.x[i, j]).norm()
                 err += (l - c.rest[d, i, j]) ** 2
     return err
+
+
+@ti.kernel
+def pbd_iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
+                  serial: ti.template(), predict: ti.i32, dt: ti.f32, damp: ti.f32, ws: ti.f32,
+                  vmax: ti.f32, alpha_hat: ti.f32, direct: ti.i32,
+                  omega: ti.f32, rev: ti.i32, tol: ti.f32, mu: ti.f32, normals: ti.i32):
+    """One launch = [Verlet predict] + one relaxation iteration + the collision pass [+ normals]:
+    the whole fixed step is `iterations` (or `substeps`) launches. The flags act inside the loop bodies so
+    every loop stays top-level (parallel); a loop whose flag is off costs one empty task.
+    serial = True runs every loop on the calling thread: on small grids the thread-pool dispatch of a
+    parallel loop (~15-25 us CPU) costs more than the loop itself."""
+    ti.loop_config(serialize=serial)
+    for i, j in ti.ndrange(c.nx, c.ny):
+        if predict == 1:
+            verlet_particle(c, i, j, dt, damp, ws, vmax)
+    if ti.static(jacobi):
+        ti.loop_config(serialize=serial)
+        for i, j in ti.ndrange(c.nx, c.ny):
+            c.delta[i, j] = _jacobi_gather(c, i, j, ndir, omega)
+        ti.loop_config(serialize=serial)
+        for i, j in ti.ndrange(c.nx, c.ny):
+            c.x[i, j] += c.delta[i, j]
+    else:
+        for d in ti.static(range(ndir)):
+            ti.loop_config(serialize=serial)
+            for ch in range(c.n_chains[d]):
+                if ti.static(d < 2):
+                    if direct == 1:
+                        _solve_chain(c, d, ch, alpha_hat)
+                    else:
+                        _project_chain(c, d, ch, alpha_hat, rev)
+                else:
+                    _project_chain(c, d, ch, alpha_hat, rev)
+    ti.loop_config(serialize=serial)
+    for i, j in ti.ndrange(c.nx, c.ny):
+        collide_particle(c, cs, i, j, tol, mu)
+    ti.loop_config(serialize=serial)
+    for i, j in ti.ndrange(c.nx, c.ny):
+        if normals == 1:
+            c.normal[i, j] = c.normal_at(i, j)

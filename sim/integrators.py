@@ -13,33 +13,36 @@ def wind_accel(n, ws, wr):
     return ws * n.dot(wr) * n
 
 
+@ti.func
+def verlet_particle(c: ti.template(), i, j, dt, damp, ws, vmax):
+    """x^{n+1} = x^n + (x^n - x^{n-1}) damping + a dt^2  (eq. 3.14), a = gravity + wind (eq. 3.5)."""
+    if c.active[i, j] == 1:
+        p = c.x[i, j]
+        if c.grabbed[i, j] == 1:
+            c.x_prev[i, j] = p
+            c.x[i, j] = c.grab_target[i, j]
+        elif c.inv_mass[i, j] == 0.0:
+            c.x_prev[i, j] = p          # pinned: stays exactly put
+        else:
+            v = (p - c.x_prev[i, j]) * damp
+            sp = v.norm()
+            lim = vmax * dt
+            if sp > lim:                # robustness: no step moves a particle faster than vmax
+                v *= lim / sp
+            a = c.accel[0] + wind_accel(c.normal[i, j], ws, c.accel[1])
+            c.x_prev[i, j] = p
+            c.x[i, j] = p + v + a * dt * dt
+
+
 @ti.kernel
-def verlet_predict(c: ti.template(), dt: ti.f32, damp: ti.f32, g: ti.types.vector(3, ti.f32),
-                   ws: ti.f32, wr: ti.types.vector(3, ti.f32), vmax: ti.f32):
-    """x^{n+1} = x^n + (x^n - x^{n-1}) damping + a dt^2  (eq. 3.14)."""
+def verlet_predict(c: ti.template(), dt: ti.f32, damp: ti.f32, ws: ti.f32, vmax: ti.f32):
     for i, j in c.x:
-        if c.active[i, j] == 1:
-            p = c.x[i, j]
-            if c.grabbed[i, j] == 1:
-                c.x_prev[i, j] = p
-                c.x[i, j] = c.grab_target[i, j]
-            elif c.inv_mass[i, j] == 0.0:
-                c.x_prev[i, j] = p          # pinned: stays exactly put
-            else:
-                v = (p - c.x_prev[i, j]) * damp
-                sp = v.norm()
-                lim = vmax * dt
-                if sp > lim:                # robustness: no step moves a particle faster than vmax
-                    v *= lim / sp
-                a = g + wind_accel(c.normal[i, j], ws, wr)
-                c.x_prev[i, j] = p
-                c.x[i, j] = p + v + a * dt * dt
+        verlet_particle(c, i, j, dt, damp, ws, vmax)
 
 
 @ti.kernel
 def explicit_euler_step(c: ti.template(), cs: ti.template(), ndir: ti.i32, dt: ti.f32, damp: ti.f32,
-                        k: ti.f32, m: ti.f32, g: ti.types.vector(3, ti.f32), ws: ti.f32,
-                        wr: ti.types.vector(3, ti.f32), tol: ti.f32, fric: ti.f32):
+                        k: ti.f32, m: ti.f32, ws: ti.f32, tol: ti.f32, fric: ti.f32):
     """Springs f_ij = k (|x_j - x_i| - l_ij)(x_j - x_i)/|x_j - x_i| (eq. 3.1) on every link, then
     v^{n+1} = v^n + a dt (eq. 3.9), x^{n+1} = x^n + v^{n+1} dt (eq. 3.10). Stable only for
     dt < 2 / omega_max (omega_max^2 >= k/m): larger steps explode, which is the point."""
@@ -62,7 +65,7 @@ def explicit_euler_step(c: ti.template(), cs: ti.template(), ndir: ti.i32, dt: t
                         l = q.norm()
                         if l > 1e-12:
                             f += k * (l - c.rest[d, a, b]) / l * q
-            acc = f / m + g + wind_accel(c.normal[i, j], ws, wr)
+            acc = f / m + c.accel[0] + wind_accel(c.normal[i, j], ws, c.accel[1])
             c.v[i, j] = c.v[i, j] * damp + acc * dt
         else:
             c.v[i, j] = ti.Vector([0.0, 0.0, 0.0])

@@ -15,11 +15,14 @@ class SimParams:
     #   jacobi:       the same projections gathered per particle (double buffered), averaged and over-relaxed
     #   xpbd:         `substeps` small Verlet steps with one coloured Gauss-Seidel pass each, compliance below
     #   explicit:     the foil: springs (eq. 3.1) + explicit Euler (eq. 3.9-3.10); explodes for dt > 2 sqrt(m/k)
-    solver: str = "gauss-seidel"
-    # The thesis uses 1 iteration; on a 32x32 drape that leaves a few % stretch, so the default
-    # spends 4 Gauss-Seidel iterations per step (mean stretch <= 1 % at 32^2..128^2, see README).
-    iterations: int = 4
-    substeps: int = 1            # xpbd: Verlet substeps per fixed step (1 iteration each)
+    solver: str = "xpbd"
+    # The thesis's 1 iteration of relaxation per 1/100 s step leaves ~3 % mean stretch on a 32x32 drape
+    # (cloth hanging from a sphere is loaded along long chains). Cutting the step into 3 Verlet substeps of
+    # 1 iteration each (XPBD "small steps", compliance 0 = Jakobsen's rigid rods) is the cheapest setting
+    # that reaches <= 1 % there (0.75 %; 4 Gauss-Seidel iterations reach 0.9 % at a similar cost,
+    # 3 iterations 1.05 %). The thesis setting is solver="gauss-seidel", iterations=1.
+    iterations: int = 1          # relaxation iterations per step (gauss-seidel, jacobi)
+    substeps: int = 3            # xpbd: Verlet substeps per fixed step (1 iteration each)
     rate: float = 100.0          # fixed steps per second (60 or 100 in the CLI); dt = 1/rate
     damping: float = 0.99        # Verlet velocity factor per 1/100 s (eq. 3.14); 1 = no air resistance
     gravity: tuple = (0.0, -9.81, 0.0)
@@ -34,11 +37,14 @@ class SimParams:
     wind_strength: float = 0.0   # s of eq. 3.5 (m/s^2)
     wind_direction: tuple = (0.0, 0.0, -1.0)  # r of eq. 3.5 (normalised when used)
     collision_tolerance: float = 0.005  # m kept between cloth and colliders (avoids z-fighting)
-    friction: float = 0.5        # fraction of tangential motion removed on contact with a collider
+    friction: float = 0.5        # Coulomb coefficient mu of cloth on colliders (position-based friction)
     direct_chains: bool = True   # gauss-seidel/xpbd: solve each row/column of stretch links exactly (tridiagonal)
     jacobi_omega: float = 1.5    # over-relaxation of the averaged Jacobi update (1 = plain average)
     speed_limit: float = 100.0   # m/s; caps the implied Verlet velocity so a 10 m teleport cannot fling the cloth away
     max_catchup_steps: int = 10  # FixedClock: at most this many steps per frame when behind
+    # Grids up to this many particles run each loop of a step on one thread: a parallel loop's thread-pool
+    # dispatch costs ~15-25 us of CPU, more than a whole loop over a 64x64 grid saves on 2 cores.
+    serial_max_particles: int = 8192
 
     @property
     def dt(self) -> float:
@@ -58,12 +64,12 @@ def check_params(p: SimParams, where: str = "sim"):
         ("thickness", p.thickness, 0.0, 1e3), ("compliance", p.compliance, 0.0, 1e6),
         ("spring_k", p.spring_k, 0.0, 1e12), ("mass", p.mass, 1e-9, 1e9),
         ("wind_strength", p.wind_strength, -1e4, 1e4), ("collision_tolerance", p.collision_tolerance, 0.0, 1.0),
-        ("friction", p.friction, 0.0, 1.0), ("jacobi_omega", p.jacobi_omega, 0.1, 2.0),
-        ("speed_limit", p.speed_limit, 1e-3, 1e6), ("max_catchup_steps", p.max_catchup_steps, 1, 10000),
+        ("friction", p.friction, 0.0, 10.0), ("jacobi_omega", p.jacobi_omega, 0.1, 2.0),
+        ("speed_limit", p.speed_limit, 1e-3, 1e6), ("serial_max_particles", p.serial_max_particles, 0, 1 << 30), ("max_catchup_steps", p.max_catchup_steps, 1, 10000),
     ]
     for name, v, lo, hi in checks:
         if not (lo <= v <= hi):
             raise UserError(f"{where}: field {name!r} must be in [{lo}, {hi}], got {v!r}")
-    for name in ("iterations", "substeps", "bend_distance", "max_catchup_steps"):
+    for name in ("iterations", "substeps", "bend_distance", "max_catchup_steps", "serial_max_particles"):
         if int(getattr(p, name)) != getattr(p, name):
             raise UserError(f"{where}: field {name!r} must be an integer, got {getattr(p, name)!r}")

@@ -103,8 +103,10 @@ def _sim_params(tab, where):
             kw[k] = C.get_vec(tab, k, where)
         elif k in ("extra_ring", "self_collision"):
             kw[k] = C.get_bool(tab, k, where)
-        elif k in ("iterations", "substeps", "bend_distance", "max_catchup_steps"):
-            kw[k] = C.get_number(tab, k, where, integer=True, lo=1 if k != "bend_distance" else 2)
+        elif k in ("iterations", "substeps", "bend_distance", "max_catchup_steps", "serial_max_particles"):
+            kw[k] = C.get_number(tab, k, where, integer=True, lo={"bend_distance": 2, "serial_max_particles": 0}.get(k, 1))
+        elif k == "direct_chains":
+            kw[k] = C.get_bool(tab, k, where)
         else:
             kw[k] = C.get_number(tab, k, where, lo=0.0 if k != "rate" else 1.0)
     return dataclasses.replace(d, **kw)

@@ -33,13 +33,22 @@ class SelfCollision:
         self.cell_start = ti.field(ti.i32, shape=size + 1)
         self.cell_count = ti.field(ti.i32, shape=size)
         self.sorted_ids = ti.field(ti.i32, shape=n)
+        self.h = 0.0
+
+    def build(self, thickness: float):
+        """Rebuild the hash for this step (cell size = collision distance h)."""
+        self.h = min(float(thickness), float(self.cloth.rest_spacing))
+        if self.h > 1e-9:
+            self._build(1.0 / self.h)
+
+    def separate(self):
+        """One separation pass (run after each relaxation iteration, before the collider pass)."""
+        if self.h > 1e-9:
+            self._separate(self.h, 1.0 / self.h)
 
     def apply(self, thickness: float):
-        h = min(float(thickness), float(self.cloth.rest_spacing))
-        if not (h > 1e-9):
-            return
-        self._build(1.0 / h)
-        self._separate(h, 1.0 / h)
+        self.build(thickness)
+        self.separate()
 
     @ti.kernel
     def _build(self, inv_h: ti.f32):

@@ -141,6 +141,7 @@ class World:
         self._grab_ids = None
         self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
         self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
+        self._accel_sig = None
 
     # ---- the step (algorithm 3.1) ------------------------------------------------------------------------
     def step(self):
@@ -148,39 +149,48 @@ class World:
         p, c = self.params, self.cloth
         self._colset.upload(self.colliders)        # no-op unless a collider was moved
         self._switch_state(p)
-        g = ti.Vector(p.gravity)
-        wr = np.asarray(p.wind_direction, float)
-        wr = ti.Vector((wr / np.linalg.norm(wr)) if np.linalg.norm(wr) > 0 else (0.0, 0.0, 0.0))
+        sig = (tuple(p.gravity), tuple(p.wind_direction))
+        if sig != self._accel_sig:               # gravity and wind direction live in a field: no per-launch vectors
+            wr = np.asarray(p.wind_direction, float)
+            nr = np.linalg.norm(wr)
+            c.accel.from_numpy(np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32))
+            self._accel_sig = sig
         ndir = 8 if c.extra_ring else 6
         tol = p.collision_tolerance
         if p.solver == "explicit":
             I.explicit_euler_step(c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
-                                  p.mass / (c.nx * c.ny), g, p.wind_strength, wr, tol, p.friction)
+                                  p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction)
         else:
             nsub = p.substeps if p.solver == "xpbd" else 1
             iters = 1 if p.solver == "xpbd" else p.iterations
             dt = p.dt / nsub
             damp = p.damping ** (dt * 100.0)       # damping is per 1/100 s: same air resistance at any rate
-            fric = 1.0 - (1.0 - p.friction) ** (1.0 / nsub)
             m = p.mass / (c.nx * c.ny)
             alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
-            for _ in range(nsub):
-                # a := gravity + wind (eq. 3.5); Verlet with a and dt (eq. 3.14)
-                I.verlet_predict(c, dt, damp, g, p.wind_strength, wr, p.speed_limit)
-                if p.self_collision:
-                    self._self_collision().apply(p.thickness)
-                # distance constraints (eq. 3.3-3.4), then the collision constraints, per iteration
+            sc = self._self_collision() if p.self_collision else None
+            jac = p.solver == "jacobi"
+            late_normals = sc is not None or p.tear_threshold > 0
+            for s in range(nsub):
                 for it in range(iters):
-                    if p.solver == "jacobi":
-                        K.relax_jacobi(c, ndir, p.jacobi_omega)
-                    else:
-                        K.relax_gauss_seidel(c, ndir, alpha_hat, int(p.direct_chains), it % 2)
-                    K.collide_only(c, self._colset, tol, fric if it == iters - 1 else 0.0)
+                    first, last = it == 0, (s == nsub - 1 and it == iters - 1)
+                    if first and sc is not None:
+                        # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14); then the spatial hash, once per step
+                        I.verlet_predict(c, dt, damp, p.wind_strength, p.speed_limit)
+                        sc.build(p.thickness)
+                    # [Verlet predict] + distance constraints (eq. 3.3-3.4) + collision constraints [+ normals]
+                    K.pbd_iteration(c, self._colset, ndir, jac, c.nx * c.ny <= p.serial_max_particles,
+                                    int(first and sc is None), dt, damp,
+                                    p.wind_strength, p.speed_limit, alpha_hat, int(p.direct_chains),
+                                    p.jacobi_omega, it % 2, tol, p.friction, int(last and not late_normals))
+                    if sc is not None:
+                        sc.separate()
+                        K.collide_only(c, self._colset, tol, p.friction)
         if p.tear_threshold > 0:
             self.torn_links += self._tear().apply(p.tear_threshold)
+        if p.solver == "explicit" or p.self_collision or p.tear_threshold > 0:
+            c.update_normals()                     # for the next step's wind and for lighting
         if self.steps == 0:
             self.first_step_s = time.perf_counter() - t0   # includes the kernels' JIT compilation
-        c.update_normals()                         # for the next step's wind and for lighting
         self.steps += 1
         self.time += p.dt
         self.wall_s += time.perf_counter() - t0

@@ -13,5 +13,6 @@ def get_renderer(width, height, **settings):
     r = _renderers.get((width, height))
     if r is None:
         r = _renderers[(width, height)] = Renderer(st)
+        r.min_shadow_slots = 7            # sun + a point light's cube: no re-allocation between tests
     r.settings = dataclasses.replace(st)
     return r

@@ -14,7 +14,7 @@ from conftest import VENV_BIN, clothlab
 
 LVP = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
 W, H = 320, 240
-FRAMES = 90
+FRAMES = 120
 HAVE_X = shutil.which("xvfb-run") and shutil.which("xdotool") and Path(LVP).is_file()
 needs_x = pytest.mark.skipif(not HAVE_X, reason="needs xvfb-run, xdotool and lavapipe "
                                                "(apt-get install xvfb xauth xdotool mesa-vulkan-drivers)")
@@ -27,18 +27,18 @@ def _exe():
 
 @pytest.fixture(scope="module")
 def xdisplay():
-    """An X server started by xvfb-run; yields its DISPLAY."""
-    p = subprocess.Popen(["xvfb-run", "-a", "-s", "-screen 0 800x600x24", "bash", "-c", "echo $DISPLAY; exec sleep 600"],
+    """An X server started by xvfb-run; yields (DISPLAY, XAUTHORITY)."""
+    p = subprocess.Popen(["xvfb-run", "-a", "-s", "-screen 0 800x600x24", "bash", "-c", "echo $DISPLAY $XAUTHORITY; exec sleep 600"],
                          stdout=subprocess.PIPE, text=True, start_new_session=True)
-    disp = p.stdout.readline().strip()
+    disp, auth = (p.stdout.readline().split() + [""])[:2]
     assert disp.startswith(":"), disp
-    yield disp
+    yield disp, auth
     os.killpg(p.pid, signal.SIGTERM)
     p.wait(timeout=10)
 
 
-def _env(display):
-    e = dict(os.environ, DISPLAY=display, VK_ICD_FILENAMES=LVP)
+def _env(x):
+    e = dict(os.environ, DISPLAY=x[0], XAUTHORITY=x[1], VK_ICD_FILENAMES=LVP)
     e.pop("WAYLAND_DISPLAY", None)
     return e
 
@@ -72,6 +72,9 @@ def test_no_display_exits_2_with_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "no display" in lines[0] and "clothlab render" in lines[0] and "xvfb-run" in lines[0]
     assert "Traceback" not in r.stderr + r.stdout
+    # a DISPLAY that names no running X server: the same kind of line, not GLFW's hard exit
+    r = clothlab("run", "--scene", "hang", env={"DISPLAY": ":97", "WAYLAND_DISPLAY": ""})
+    assert r.returncode == 2 and "cannot open the X display" in r.stderr and "clothlab render" in r.stderr
 
 
 @needs_x
@@ -115,10 +118,11 @@ def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
         xdo("mousemove", "--window", wid, int(p0[0]), int(p0[1]))
         time.sleep(0.2)
         xdo("mousedown", 1)
+        time.sleep(0.8)         # GGUI events carry no position: let a few frames see the press where it happened
         for k in range(1, 11):
             q = p0 + (p1 - p0) * k / 10
             xdo("mousemove", "--window", wid, int(q[0]), int(q[1]))
-            time.sleep(0.05)
+            time.sleep(0.1)
         out, err = proc.communicate(timeout=240)       # exits after FRAMES frames, button still held
         xdo("mouseup", 1)
     finally:

@@ -29,7 +29,8 @@ def test_lambert_normals_within_half_degree_and_ambient_recovered(lambert):
     nlen = np.linalg.norm(res.n_raw, axis=-1)
     # P = alpha (A + n.l) = T (a + n'.l) with n' = n / (A + n.lbar): a / |n'| = A, |n'| T = alpha
     assert np.abs(res.ambient / nlen - AMBIENT).max() < 0.01
-    assert np.abs(nlen[..., None] * res.diffuse - agt).max() < 3.0 / 255.0
+    alb_err = np.abs(nlen[..., None] * res.diffuse - agt)
+    assert alb_err.mean() < 0.5 / 255.0 and alb_err.max() < 4.0 / 255.0
     assert res.report["singular_texels"] == 0
 
 

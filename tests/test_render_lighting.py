@@ -9,7 +9,7 @@ from render.lights import DirectionalLight, LightRig, PointLight, SpotLight, att
 from render.material import decode_normal_map, flat_normal_map, plain_material
 from render_testutil import get_renderer
 
-W, H = 96, 72
+W, H = 128, 96
 TOL = 1.0 / 255
 CAM = Camera((0.3, 2.6, 2.2), (0.0, 0.0, -0.2), fov_deg=50.0)
 COLOR = np.array([0.8, 0.6, 0.4])
@@ -24,7 +24,7 @@ def quad(textured=False):
 
 
 def render(lights, textured=False, material=None, **kw):
-    r = get_renderer(W, H, shadow_size=512, sky_reflection=0.0, **kw)
+    r = get_renderer(W, H, shadow_size=1024, sky_reflection=0.0, **kw)
     r.set_meshes([quad(textured)])
     r.set_material(material if material is not None else plain_material())
     r.render(CAM, LightRig(lights, tuple(AMBIENT)))

@@ -7,7 +7,7 @@ from render.lights import LightRig
 from render.material import plain_material
 from render_testutil import get_renderer
 
-W, H = 96, 72
+W, H = 128, 96
 
 
 def unlit(color):

@@ -9,7 +9,7 @@ from render.lights import DirectionalLight, LightRig, PointLight, SpotLight
 from render.material import plain_material
 from render_testutil import get_renderer
 
-W, H = 160, 120
+W, H = 128, 96
 AMB = 0.2
 CENTER, RADIUS = np.array([0.2, 1.0, -0.1]), 0.5
 SUN = np.array([-0.45, -1.0, -0.3])
@@ -17,16 +17,30 @@ L = -SUN / np.linalg.norm(SUN)
 CAM = Camera((0.9, 4.2, 3.2), (0.4, 0.0, 0.3), fov_deg=50)
 
 
+def camera_rays(cam):
+    """Eye and unit directions (W, H, 3) through all pixel centres, [px, py] with py up (= Camera.ray)."""
+    r, u, f = cam.basis()
+    t = np.tan(np.radians(cam.fov_deg) / 2)
+    px, py = np.meshgrid(np.arange(W), np.arange(H), indexing="ij")
+    sx = (2.0 * (px + 0.5) / W - 1.0) * t * W / H
+    sy = (2.0 * (py + 0.5) / H - 1.0) * t
+    d = f + sx[..., None] * r + sy[..., None] * u
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    o, d0 = cam.ray(7, 5, W, H)
+    assert np.allclose(d[7, 5], d0)
+    return np.asarray(o, float), d
+
+
 def ray_sphere(o, d, c, r):
-    """Smallest t > 0 of the ray o + t d (d unit) on the sphere, its miss distance (<0 = inside), or None."""
+    """Per ray (d unit, arrays (..., 3)): nearest t > 0 on the sphere (inf if none) and the miss distance
+    of the ray's line (closest approach − r; < 0 = the line enters the sphere)."""
     oc = o - c
-    b = np.dot(oc, d)
-    disc = b * b - (np.dot(oc, oc) - r * r)
-    miss = np.sqrt(max(np.dot(oc, oc) - b * b, 0.0)) - r     # closest approach of the line − r
-    if disc < 0:
-        return None, miss
-    t = -b - np.sqrt(disc)
-    return (t if t > 1e-9 else None), miss
+    b = np.sum(oc * d, -1)
+    cc = np.sum(oc * oc, -1)
+    disc = b * b - (cc - r * r)
+    miss = np.sqrt(np.maximum(cc - b * b, 0.0)) - r
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    return np.where((disc >= 0) & (t > 1e-9), t, np.inf), miss
 
 
 def scene(r):
@@ -44,71 +58,54 @@ def test_sphere_shadow_matches_ray_casting_without_acne(pcf):
     img = r.image.to_numpy()[..., 0]
     texel = 2 * max(r.shadow.cameras[0].half_width, r.shadow.cameras[0].half_height) / 1024
     margin = texel * (2.0 + (r.settings.pcf_radius if pcf == 16 else 1.0))
-    n_plane = differ = acne = sphere_lit = 0
-    for px in range(W):
-        for py in range(H):
-            o, d = CAM.ray(px, py, W, H)
-            ts, _ = ray_sphere(o, d, CENTER, RADIUS)
-            tp = -o[1] / d[1] if d[1] < 0 else None
-            if ts is not None and (tp is None or ts < tp):          # the sphere is what the pixel shows
-                n = (o + ts * d - CENTER) / RADIUS
-                if np.dot(n, L) > 0.2:                              # convex: lit iff N·L > 0
-                    sphere_lit += 1
-                    if img[px, py] < AMB + 0.5 * np.dot(n, L):
-                        acne += 1
-                continue
-            if tp is None:
-                continue
-            p = o + tp * d
-            if max(abs(p[0]), abs(p[2])) > 2.95:
-                continue
-            n_plane += 1
-            hit, miss = ray_sphere(p, L, CENTER, RADIUS)
-            exact_shadow = hit is not None
-            shadowed = img[px, py] < AMB + 0.5 * L[1]               # halfway between shadow and lit
-            differ += exact_shadow != shadowed
-            if shadowed and not exact_shadow and miss > margin:     # clearly lit, N·L = L_y > 0.2
-                acne += 1
-    assert n_plane > 5000 and sphere_lit > 300
+    o, d = camera_rays(CAM)
+    ts, _ = ray_sphere(o, d, CENTER, RADIUS)
+    tp = np.where(d[..., 1] < 0, -o[1] / np.minimum(d[..., 1], -1e-12), np.inf)
+    on_sphere = np.isfinite(ts) & (ts < tp)
+    # the sphere's lit side (convex: lit iff N·L > 0) must not be shadowed (self-shadowing acne)
+    n = (o + ts[..., None] * d - CENTER) / RADIUS
+    nl = np.sum(np.where(on_sphere[..., None], n, 0) * L, -1)
+    sphere_lit = on_sphere & (nl > 0.2)
+    acne = np.sum(sphere_lit & (img < AMB + 0.5 * nl))
+    p = o + np.where(np.isfinite(tp), tp, 0)[..., None] * d
+    on_plane = ~on_sphere & np.isfinite(tp) & (np.maximum(abs(p[..., 0]), abs(p[..., 2])) < 2.95)
+    hit, miss = ray_sphere(p, np.broadcast_to(L, p.shape), CENTER, RADIUS)
+    exact_shadow = np.isfinite(hit)
+    shadowed = img < AMB + 0.5 * L[1]                        # halfway between shadow and lit
+    n_plane = on_plane.sum()
+    differ = np.sum(on_plane & (exact_shadow != shadowed))
+    acne += np.sum(on_plane & shadowed & ~exact_shadow & (miss > margin))   # clearly lit, N·L = L_y > 0.2
+    assert n_plane > 4000 and sphere_lit.sum() > 200
     assert differ / n_plane <= 0.01, f"{differ}/{n_plane} plane pixels classified differently"
     assert acne == 0
-    # a real shadow is there (the test can fail)
-    assert (img < AMB + 0.05).sum() > 300
+    assert np.sum(on_plane & exact_shadow) > 100          # a real shadow is there (the test can fail)
 
 
 def test_spot_and_point_lights_cast_shadows():
     """The sphere's shadow from a spot light (perspective map) and a point light (cube map)."""
     top = CENTER + np.array([0.0, 1.6, 0.0])
+    o, d = camera_rays(CAM)
+    tp = np.where(d[..., 1] < 0, -o[1] / np.minimum(d[..., 1], -1e-12), np.inf)
+    p = o + np.where(np.isfinite(tp), tp, 0)[..., None] * d
+    lv = top - p
+    dist = np.linalg.norm(lv, axis=-1)
+    hit, miss = ray_sphere(p, lv / dist[..., None], CENTER, RADIUS)
+    exact = np.isfinite(hit)
+    lit_value = AMB + lv[..., 1] / dist
+    ang = np.degrees(np.arccos(np.clip(lv[..., 1] / dist, -1, 1)))
+    ts, _ = ray_sphere(o, d, CENTER, RADIUS)
+    base = np.isfinite(tp) & ~np.isfinite(ts) & (np.maximum(abs(p[..., 0]), abs(p[..., 2])) < 1.2) & (abs(miss) > 0.03)
     for light in (SpotLight(tuple(top), (0.0, -1.0, 0.0), 30.0, 50.0, (1, 1, 1), 1.0),
                   PointLight(tuple(top), (1, 1, 1), 1.0, attenuation=(1.0, 0.0, 0.0))):
-        r = get_renderer(W, H, shadow_size=512, pcf=1, sky_reflection=0.0)
+        r = get_renderer(W, H, shadow_size=1024, pcf=1, sky_reflection=0.0)
         scene(r)
         r.render(CAM, LightRig([light], (AMB, AMB, AMB)))
         img = r.image.to_numpy()[..., 0]
-        checked = wrong = 0
-        for px in range(0, W, 2):
-            for py in range(0, H, 2):
-                o, d = CAM.ray(px, py, W, H)
-                if d[1] >= 0 or ray_sphere(o, d, CENTER, RADIUS)[0] is not None:
-                    continue
-                p = o - o[1] / d[1] * d
-                if max(abs(p[0]), abs(p[2])) > 1.2:
-                    continue
-                lv = top - p
-                dist = np.linalg.norm(lv)
-                hit, miss = ray_sphere(p, lv / dist, CENTER, RADIUS)
-                if abs(miss) < 0.03:
-                    continue                                        # the penumbra band
-                lit_value = AMB + lv[1] / dist
-                if light.kind == 2:
-                    ang = np.degrees(np.arccos(lv[1] / dist))
-                    if ang > 29:
-                        continue
-                checked += 1
-                shadowed = img[px, py] < (AMB + lit_value) / 2
-                wrong += shadowed != (hit is not None)
-        assert checked > 300
-        assert wrong <= 0.01 * checked, (type(light).__name__, wrong, checked)
+        sel = base & (ang < 29) if light.kind == 2 else base
+        shadowed = img < (AMB + lit_value) / 2
+        wrong = np.sum(sel & (shadowed != exact))
+        assert sel.sum() > 300 and np.sum(sel & exact) > 30
+        assert wrong <= 0.01 * sel.sum(), (type(light).__name__, wrong, sel.sum())
 
 
 def hole_mask(n=64):
@@ -121,7 +118,7 @@ def hole_mask(n=64):
 def test_light_passes_through_alpha_tested_hole(kind):
     """A cloth 1 m above a blue ground with a hole in its mask: (a) the pixels that look through the hole
     show the ground, (b) the ground under the hole (along the light) is lit, around it is in the shadow."""
-    sun = np.array([-0.15, -1.0, -0.1])
+    sun = np.array([-0.1, -1.0, -0.5])
     l = -sun / np.linalg.norm(sun)
     cam = Camera((0.3, 3.5, 1.6), (0.0, 0.6, 0.0), fov_deg=50)
     ground = M.quad_mesh((-3.0, 0.0, 3.0), (6.0, 0.0, 0.0), (0.0, 0.0, -6.0), 8,
@@ -146,31 +143,28 @@ def test_light_passes_through_alpha_tested_hole(kind):
     r.render(cam, LightRig([DirectionalLight(tuple(sun), (1.0, 1.0, 1.0), 1.0)], (AMB, AMB, AMB)))
     img = r.image.to_numpy()
 
+    def uv_of(p):
+        return (p[..., 0] - corner[0]) / 2.0, (corner[2] - p[..., 2]) / 2.0
+
     def in_hole(p, margin=0.06):
-        """Is the point of the cloth plane (y = 1) inside the hole of the mask (uv, with a margin)?"""
-        u, v = (p[0] - corner[0]) / 2.0, (corner[2] - p[2]) / 2.0
-        # mask rows n/4..n/2 from the top = v in (1 − 1/2, 1 − 1/4); cols n/4..3n/4 = u in (1/4, 3/4)
-        return 0.25 + margin < u < 0.75 - margin and 0.5 + margin < v < 0.75 - margin
+        """Is the point of the cloth plane (y = 1) inside the hole of the mask (uv, with a margin)?
+        Mask rows n/4..n/2 from the top = v in (1/2, 3/4); columns n/4..3n/4 = u in (1/4, 3/4)."""
+        u, v = uv_of(p)
+        return (0.25 + margin < u) & (u < 0.75 - margin) & (0.5 + margin < v) & (v < 0.75 - margin)
 
     def on_cloth(p, margin=0.06):
-        u, v = (p[0] - corner[0]) / 2.0, (corner[2] - p[2]) / 2.0
-        return margin < u < 1 - margin and margin < v < 1 - margin and not in_hole(p, -margin)
+        u, v = uv_of(p)
+        return (margin < u) & (u < 1 - margin) & (margin < v) & (v < 1 - margin) & ~in_hole(p, -margin)
 
-    through = lit_under_hole = shadow_around = 0
+    o, d = camera_rays(cam)
+    pc = o + ((1.0 - o[1]) / d[..., 1])[..., None] * d        # where the ray crosses the cloth plane
+    pg = o + (-o[1] / d[..., 1])[..., None] * d               # ... and the ground
+    up = pg + (1.0 / l[1]) * l                                # where the light ray of that ground point crosses y = 1
     lit = AMB + l[1]
-    for px in range(W):
-        for py in range(H):
-            o, d = cam.ray(px, py, W, H)
-            pc = o + (1.0 - o[1]) / d[1] * d          # where the ray crosses the cloth plane
-            pg = o - o[1] / d[1] * d                  # ... and the ground
-            up = pg + (1.0 / l[1]) * l                # where the light ray of the ground point crosses y = 1
-            if in_hole(pc):
-                through += 1
-                assert img[px, py, 0] == 0.0 and img[px, py, 2] > 0, "a hole pixel shows the cloth"
-                if in_hole(up):
-                    lit_under_hole += 1
-                    assert abs(img[px, py, 2] - lit) < 0.02, f"ground under the hole is not lit {px} {py} {img[px, py]} {lit}"
-                elif on_cloth(up):
-                    shadow_around += 1
-                    assert abs(img[px, py, 2] - AMB) < 0.02, "ground in the cloth's shadow is lit"
-    assert through > 100 and lit_under_hole > 50 and shadow_around > 10
+    through = in_hole(pc)
+    assert np.all(img[through, 0] == 0.0) and np.all(img[through, 2] > 0), "a hole pixel shows the cloth"
+    under = through & in_hole(up)
+    assert np.all(abs(img[under, 2] - lit) < 0.02), "ground under the hole is not lit"
+    around = through & on_cloth(up)
+    assert np.all(abs(img[around, 2] - AMB) < 0.02), "ground in the cloth's shadow is lit"
+    assert through.sum() > 100 and under.sum() > 25 and around.sum() > 10

@@ -127,7 +127,7 @@ def test_grabbed_particles_sit_at_their_targets():
 
 
 def test_wind_is_zero_where_the_normal_is_perpendicular():
-    w = make_world(nx=12, ny=12, gravity=(0.0, 0.0, 0.0), damping=1.0)   # flat in xz: normals +y
+    w = make_world(nx=12, ny=12, gravity=(0.0, 0.0, 0.0), damping=1.0, solver="gauss-seidel")   # normals +y
     x0 = w.cloth.x.to_numpy()
     w.set_wind(100.0, (1.0, 0.0, 0.5))                       # r in the cloth plane: n . r = 0
     w.advance(20)

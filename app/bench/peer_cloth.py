@@ -50,7 +50,7 @@ def spring_count(dim):
 @ti.data_oriented
 class TaichiCloth:
     """Gather formulation: one thread per particle sums its 12 springs (no atomics),
-    writing the next state into a second buffer; one launch runs all substeps of a frame."""
+    writing the next state into a second buffer (double buffering instead of atomics)."""
 
     def __init__(self, dim, substeps=SUBSTEPS):
         self.dim = dim
@@ -67,41 +67,49 @@ class TaichiCloth:
         self.w.from_numpy(w)
 
     @ti.func
+    def _spring_force(self, xi, vi, xj, vj, rest):
+        xij = xi - xj
+        l2 = xij.dot(xij)
+        li = ti.rsqrt(l2)
+        d = xij * li
+        return -d * (K_SPRING * (l2 * li - rest) + K_DAMP * d.dot(vi - vj))
+
+    @ti.kernel
     def _substep(self, xs: ti.template(), vs: ti.template(), xd: ti.template(), vd: ti.template(), dt: ti.f32):
         n = self.dim
-        for i, j in xs:
+        for i, j in ti.ndrange(n, n):
             xi = xs[i, j]
             vi = vs[i, j]
             f = ti.Vector([0.0, 0.0, 0.0])
-            for s in ti.static(range(len(STENCIL))):
-                a, b = ti.static(STENCIL[s])
-                rest = ti.static(SPACING * (a * a + b * b) ** 0.5)
-                ni, nj = i + a, j + b
-                if 0 <= ni < n and 0 <= nj < n:
-                    xij = xi - xs[ni, nj]
-                    vij = vi - vs[ni, nj]
-                    l = xij.norm()
-                    d = xij / l
-                    f -= d * (K_SPRING * (l - rest) + K_DAMP * d.dot(vij))
+            if 2 <= i < n - 2 and 2 <= j < n - 2:
+                # interior: straight-line code, no bounds tests (most particles)
+                for s in ti.static(range(len(STENCIL))):
+                    a, b = ti.static(STENCIL[s])
+                    f += self._spring_force(xi, vi, xs[i + a, j + b], vs[i + a, j + b],
+                                            ti.static(SPACING * (a * a + b * b) ** 0.5))
+            else:
+                for s in ti.static(range(len(STENCIL))):
+                    a, b = ti.static(STENCIL[s])
+                    ni, nj = i + a, j + b
+                    if 0 <= ni < n and 0 <= nj < n:
+                        f += self._spring_force(xi, vi, xs[ni, nj], vs[ni, nj],
+                                                ti.static(SPACING * (a * a + b * b) ** 0.5))
             wi = self.w[i, j]
             g = ti.Vector([0.0, ti.select(wi > 0.0, GRAVITY, 0.0), 0.0])  # pinned: kinematic
             v1 = vi + (f * wi + g) * dt
             vd[i, j] = v1
             xd[i, j] = xi + v1 * dt
 
-    @ti.kernel
-    def _frame(self, dt: ti.f32):
-        # Even substep count: buffer 0 -> 1 -> 0 ...; each loop is one parallel task.
-        for s in ti.static(range(self.substeps)):
-            if ti.static(s % 2 == 0):
-                self._substep(self.x[0], self.v[0], self.x[1], self.v[1], dt)
-            else:
-                self._substep(self.x[1], self.v[1], self.x[0], self.v[0], dt)
-
     def frame(self, dt=1.0 / FPS):
+        # Ping-pong 0 -> 1 -> 0: two compiled instances of one substep kernel (unrolling all
+        # 16 substeps into one launch saves ~0.2 ms of launches but costs minutes of JIT).
         assert self.substeps % 2 == 0
-        self._frame(dt / self.substeps)
-        return self.x[0].to_numpy()
+        h = dt / self.substeps
+        x, v = self.x, self.v
+        for _ in range(self.substeps // 2):
+            self._substep(x[0], v[0], x[1], v[1], h)
+            self._substep(x[1], v[1], x[0], v[0], h)
+        return x[0].to_numpy()
 
 
 class NumpyCloth:

@@ -1,0 +1,144 @@
+"""Fit benchmarks on the synthetic materials (ground truth known): seconds vs angular error and
+total deviation for the thesis least squares (Taichi), the vectorised numpy baseline, robust and
+ring exclusion; the memory bound (one pass that only reads every sample); the exponent sweep."""
+import numpy as np
+
+from app.bench import common as B
+
+EXCLUDE = (60, 75)
+
+
+def _stack(material, N, seed=0):
+    """Synthesise once (cached next to the bundled materials) and read it back like `clothlab fit` does."""
+    from fit.bundled import cache_root
+    from fit.loader import load_stack
+    from fit.synth import write_bonn
+
+    d = cache_root() / "bench" / f"{material}_{N}_s{seed}"
+    z = d / f"UBO_{material.upper()}{N}.zip"
+    if not (z.is_file() and (d / "normal_gt.npy").is_file()):
+        B.log(f"fit: synthesising {material} {N}^2 into {d}")
+        write_bonn(d, material, N, seed)
+    stack, _ = load_stack(z)
+    return stack, np.load(d / "normal_gt.npy")
+
+
+def _errors(fit, stack, gt, use):
+    from fit.pipeline import _unit
+    from fit.probe import angular_error_deg, ring_summary
+
+    H, W = stack.size
+    labels = fit.ring_labels
+    counts = [int((stack.rings == lab).sum()) for lab in labels]
+    used = sorted(set(int(r) for r in stack.rings[use]))
+    pct, _, _ = ring_summary(fit.err_ring.to_numpy(), labels, counts, used, H, W)
+    ang = angular_error_deg(_unit(fit.n.to_numpy()), gt)
+    return ang["mean"], pct
+
+
+def bench_material(material, N, runs):
+    from fit.lstsq import BTFFit
+    from fit.numpy_ref import fit_probe_numpy
+    from fit.pipeline import FitParams, _unit
+    from fit.probe import angular_error_deg
+    from fit.specular import SpecularSweep
+
+    stack, gt = _stack(material, N)
+    H, W = stack.size
+    fr = stack.frontal_index()
+    all_use = np.ones(stack.samples, bool)
+    fp = FitParams()
+    fit = BTFFit(H, W, stack.samples)
+    fit.load(stack)
+    sec, ang, dev = {}, {}, {}
+
+    def ls_probe_errors():
+        # least squares + reconstruction + errors, what the target counts (one kernel, then the sums)
+        fit.fit_thesis(fr)
+        fit.err_ring.to_numpy()
+
+    sec["stream"] = B.time_runs(fit.stream_pass, runs, sync=B.ti_sync).median_s
+    sec["thesis"] = B.time_runs(ls_probe_errors, runs, sync=B.ti_sync).median_s
+    ang["thesis"], dev["thesis"] = _errors(fit, stack, gt, all_use)
+    sw = SpecularSweep(fit, fp.kmax)
+    sec["exponent_sweep"] = B.time_runs(lambda: sw.sweep(False), runs, sync=B.ti_sync).median_s
+
+    sec["robust"] = B.time_runs(lambda: (fit.fit_robust(fr, fp.robust_iters, fp.robust_scale, fp.shadow_cos),
+                                         fit.err_ring.to_numpy()), runs, sync=B.ti_sync).median_s
+    ang["robust"], dev["robust"] = _errors(fit, stack, gt, all_use)
+
+    use = ~np.isin(stack.rings, EXCLUDE)
+    fit.set_lights(stack.lights, stack.rings, use)
+    sec["exclude_rings"] = B.time_runs(ls_probe_errors, runs, sync=B.ti_sync).median_s
+    ang["exclude_rings"], dev["exclude_rings"] = _errors(fit, stack, gt, use)
+
+    # numpy baseline: same maths (structured normal equations), vectorised; fewer runs would be unfair to it
+    res = {}
+
+    def np_fit():
+        res["fit"], res["sse"], _ = fit_probe_numpy(stack.images, stack.lights, stack.rings)
+
+    sec["numpy"] = B.time_runs(np_fit, runs, warmup=1).median_s
+    ang["numpy"] = angular_error_deg(_unit(res["fit"]["n"].astype(np.float32)), gt)["mean"]
+    dev["numpy"] = 100.0 * sum(res["sse"].values()) / (3.0 * H * W * stack.samples)
+    B.log(f"fit {material} {N}^2x{stack.samples}: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in sec.items()))
+    return {"size": [H, W], "samples": int(stack.samples), "seconds": sec, "angular_error_deg": ang,
+            "total_deviation_pct": dev}
+
+
+def run(mode, out_dir):
+    from fit.synth import MATERIALS
+
+    N = mode.pick(256, 256, 32)
+    mats = list(mode.pick(MATERIALS, MATERIALS[:2], MATERIALS[:1]))
+    runs = B.MIN_RUNS
+    per = {m: bench_material(m, N, runs) for m in mats}
+    methods = ["thesis", "numpy", "robust", "exclude_rings"]
+
+    def med(key, sub):
+        return {k: float(np.median([per[m][key][k] for m in mats])) for k in sub}
+
+    fit = {"size": [N, N], "samples": per[mats[0]]["samples"], "materials": mats,
+           "seconds": med("seconds", methods + ["exponent_sweep"]),
+           "angular_error_deg": med("angular_error_deg", methods),
+           "total_deviation_pct": med("total_deviation_pct", methods),
+           "stream_seconds": float(np.median([per[m]["seconds"]["stream"] for m in mats])),
+           "aggregate": "median over materials of medians of >= 5 runs",
+           "per_material": per, "exclude_rings": list(EXCLUDE),
+           "thesis_label": "Taichi least squares + reconstruction + per-ring errors (fit/lstsq.py)",
+           "numpy_label": "fit/numpy_ref.py: vectorised numpy, structured normal equations"}
+    s = fit["seconds"]
+    fit["ratio_thesis_over_stream"] = s["thesis"] / fit["stream_seconds"]
+    fit["speedup_numpy_over_thesis"] = s["numpy"] / s["thesis"]
+    t = {"fit_ls_le_2x_stream": {"value": fit["ratio_thesis_over_stream"], "met": fit["ratio_thesis_over_stream"] <= 2.0},
+         "fit_ge_10x_faster_than_numpy": {"value": fit["speedup_numpy_over_thesis"],
+                                          "met": fit["speedup_numpy_over_thesis"] >= 10.0},
+         "exponent_sweep_le_1s": {"value": s["exponent_sweep"], "met": s["exponent_sweep"] <= 1.0}}
+    chart(fit, out_dir / "fit_speed_accuracy.png")
+    out = {"machine": B.machine_info(), "mode": mode.name, "fit": fit, "targets": t,
+           "charts": ["fit_speed_accuracy.png"]}
+    if N != 256:
+        out["note"] = f"{N}^2 (tiny mode): targets are defined at 256^2 x 81"
+    B.write_json(out_dir / "fit.json", out)
+    return out
+
+
+def chart(fit, path):
+    fig, axes = B.new_figure(2, 1, size=(5.2, 4.0))
+    mk = {"thesis": "o", "numpy": "s", "robust": "^", "exclude_rings": "D"}
+    for col, (key, label) in enumerate([("angular_error_deg", "mean angular error vs ground truth (deg)"),
+                                        ("total_deviation_pct", "total deviation % (no specular)")]):
+        a = axes[0, col]
+        for i, m in enumerate(fit["materials"]):
+            r = fit["per_material"][m]
+            for meth, marker in mk.items():
+                a.plot(r["seconds"][meth], r[key][meth], marker, color=f"C{i}", ms=6,
+                       label=meth if i == 0 else None, mfc="none" if meth == "numpy" else None)
+        a.axvline(fit["stream_seconds"], color="grey", ls=":", lw=0.8, label="stream pass (reads only)")
+        a.set_xscale("log")
+        a.set_xlabel("seconds (256² x 81)" if fit["size"][0] == 256 else "seconds")
+        a.set_ylabel(label)
+        a.grid(True, which="both", alpha=0.3)
+        if col == 0:
+            a.legend(fontsize=7, title="colour = material: " + ", ".join(fit["materials"]), title_fontsize=6)
+    B.save_chart(fig, path)

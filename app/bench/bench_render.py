@@ -1,0 +1,230 @@
+"""Renderer benchmarks: ms per frame over shadow-map size x PCF taps x normal mapping, against the
+shadow error (vs a 4096², 16-tap reference), and GGUI's own Lambert-only `scene.mesh` frame on the
+same meshes, measured in the same run (issue 6, render)."""
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+from app.bench import common as B
+
+SCENE = "terrain"            # the drape over the sphere, on the 256² height-map terrain
+SHADOW_DIFF = 0.10           # a pixel's shadow differs: |s - s_ref| > 10 % of its unshadowed brightness
+SHADOW_LIMIT_PCT = 1.0       # defaults rule: <= 1 % of receiver pixels differ
+TIE_PCT = 5.0                # timings within 5 % count as equal (then the smaller map / fewer taps wins)
+
+
+def _lum(img):
+    return img @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+class Bench:
+    def __init__(self, mode):
+        from render.lights import lights_for
+        from render.material import load_material
+        from render.renderer import Renderer
+        from render.scene_view import camera_for
+        from render.settings import settings_for_scene
+        from sim.scene import load_scene
+        from sim.world import World
+
+        self.mode = mode
+        self.res = mode.pick(64, 64, 16)
+        self.scene = load_scene(SCENE, res=self.res)
+        self.base = settings_for_scene(self.scene)
+        if mode.tiny:
+            self.base = dataclasses.replace(self.base, width=160, height=90)
+        self.world = World(self.scene)
+        self.world.advance(int(mode.pick(1.5, 1.5, 0.3) * self.world.params.rate))   # cloth lying on the sphere
+        self.snap = (self.world.cloth.x.to_numpy(), self.world.cloth.x_prev.to_numpy())
+        self.rig = lights_for(self.scene, self.base)
+        self.camera = camera_for(self.scene, self.base)
+        from fit.bundled import bundled_material
+
+        self.material = load_material(bundled_material("wool", size=mode.pick(256, 256, 32)))
+        self.r = Renderer(dataclasses.replace(self.base))
+        self.r.set_world(self.world)
+        self.r.set_material(self.material)
+
+    def restore(self):
+        self.world.cloth.x.from_numpy(self.snap[0])
+        self.world.cloth.x_prev.from_numpy(self.snap[1])
+
+    def render(self, **kw):
+        self.r.settings = dataclasses.replace(self.base, **kw)
+        self.r.render(self.camera, self.rig)
+        B.ti_sync()
+
+    def still(self, **kw):
+        """Image (H, W, 3) and geometry mask at the frozen cloth state."""
+        from render.raster import EMPTY_KEY
+
+        self.restore()
+        self.render(**kw)
+        self.render(**kw)
+        return self.r.pixels().copy(), (self.r.vis.to_numpy() != EMPTY_KEY).T[::-1]
+
+    def timed(self, runs, **kw):
+        """ms per frame: the cloth moves between frames (untimed sim step), as in the app."""
+        self.restore()
+        self.render(**kw)                       # warm-up: JIT, shadow-map allocation, static caches
+
+        def frame():
+            self.world.step()
+            B.ti_sync()
+            import time
+            t0 = time.perf_counter()
+            self.render(**kw)
+            return time.perf_counter() - t0
+
+        ts = [frame() for _ in range(max(runs, B.MIN_RUNS))]
+        self.restore()
+        return 1e3 * float(np.median(ts))
+
+
+def shadow_error(on, off, ref_on, geom):
+    """Fraction (%) of receiver pixels whose shadow term s = L_on / L_off differs from the reference by
+    more than SHADOW_DIFF. Receivers: geometry pixels with direct light (L_off > 0.02)."""
+    lo = _lum(off)
+    recv = geom & (lo > 0.02)
+    if not recv.any():
+        return 0.0
+    s = _lum(on)[recv] / lo[recv]
+    s_ref = _lum(ref_on)[recv] / lo[recv]
+    return 100.0 * float(np.mean(np.abs(s - s_ref) > SHADOW_DIFF))
+
+
+def ggui_frame(bench, runs):
+    """GGUI's scene.mesh (Lambert) on the same cloth (moving), sphere and terrain, in a subprocess."""
+    from render.mesh import collider_meshes, grid_tris
+
+    w = bench.world
+    bench.restore()
+    frames = []
+    for _ in range(8):
+        w.step()
+        frames.append(w.cloth.x.to_numpy().reshape(-1, 3))
+    bench.restore()
+    stat = collider_meshes(w.colliders)
+    offs = np.cumsum([0] + [len(m.pos) for m in stat])
+    sun = next((lt for lt in bench.rig.lights if getattr(lt, "direction", None) is not None), None)
+    light_pos = (np.asarray(bench.camera.target) - 20.0 * np.asarray(sun.direction)) if sun is not None \
+        else np.array([3.0, 6.0, 3.0])
+    c = bench.camera
+    with tempfile.TemporaryDirectory() as td:
+        path = os.path.join(td, "meshes.npz")
+        np.savez(path, cloth_frames=np.stack(frames), cloth_tris=grid_tris(w.cloth.nx, w.cloth.ny),
+                 static_pos=np.concatenate([m.pos for m in stat]),
+                 static_tris=np.concatenate([m.tris + o for m, o in zip(stat, offs)]),
+                 eye=np.asarray(c.eye, float), target=np.asarray(c.target, float), up=np.asarray(c.up, float),
+                 fov=float(c.fov_deg), width=bench.base.width, height=bench.base.height, light_pos=light_pos)
+        env = dict(os.environ)
+        env.setdefault("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
+        p = subprocess.run([sys.executable, "-m", "app.bench.ggui_frame", path, str(runs)], capture_output=True,
+                           text=True, env=env, timeout=600)
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith("{"):
+            out = json.loads(line)
+            out["triangles"] = int(len(grid_tris(w.cloth.nx, w.cloth.ny)) + sum(len(m.tris) for m in stat))
+            return out
+    return {"ms_per_frame": None, "error": (p.stderr.strip().splitlines() or ["no output"])[-1]}
+
+
+def choose_defaults(grid):
+    """Cheapest (shadow_size, pcf) with normal mapping on whose shadow error <= SHADOW_LIMIT_PCT;
+    timings within TIE_PCT of the fastest passing one tie, and then the smaller map / fewer taps wins."""
+    ok = [g for g in grid if g["normal_map"] and g["shadow_error_pct"] <= SHADOW_LIMIT_PCT]
+    if not ok:
+        return None
+    best = min(g["ms_per_frame"] for g in ok)
+    tied = [g for g in ok if g["ms_per_frame"] <= best * (1 + TIE_PCT / 100)]
+    g = min(tied, key=lambda g: (g["shadow_size"], g["pcf"]))
+    return {"rule": f"cheapest shadow_size x pcf (normal mapping on) with <= {SHADOW_LIMIT_PCT} % of receiver pixels "
+                    f"whose shadow differs by > {int(SHADOW_DIFF * 100)} % from the 4096² 16-tap reference "
+                    f"(timings within {TIE_PCT:g} % tie -> smaller map, fewer taps)",
+            "shadow_size": g["shadow_size"], "pcf": g["pcf"], "normal_map": True,
+            "ms_per_frame": g["ms_per_frame"], "shadow_error_pct": g["shadow_error_pct"]}
+
+
+def run(mode, out_dir):
+    from render.settings import RenderSettings
+
+    b = Bench(mode)
+    runs = B.MIN_RUNS
+    sizes = mode.pick([512, 1024, 2048, 4096], [512, 2048, 4096], [512, 4096])
+    pcfs = mode.pick([1, 9, 16], [1, 16], [1, 16])
+    # shadow error at one frozen cloth state: references per normal-map setting
+    refs = {}
+    for nm in (True, False):
+        ref_on, geom = b.still(shadow_size=4096, pcf=16, normal_map=nm)
+        off, _ = b.still(shadows=False, normal_map=nm)
+        refs[nm] = (ref_on, off, geom)
+    grid = []
+    for size in sizes:                      # size outermost: one shadow-map allocation (and JIT) per size
+        for pcf in pcfs:
+            for nm in (True, False):
+                ms = b.timed(runs, shadow_size=size, pcf=pcf, normal_map=nm)
+                on, _ = b.still(shadow_size=size, pcf=pcf, normal_map=nm)
+                ref_on, off, geom = refs[nm]
+                err = shadow_error(on, off, ref_on, geom)
+                grid.append({"shadow_size": size, "pcf": pcf, "normal_map": nm, "ms_per_frame": ms,
+                             "shadow_error_pct": err})
+                B.log(f"render {size}² pcf {pcf} nm {int(nm)}: {ms:.1f} ms, shadow error {err:.2f} %")
+    no_shadow = b.timed(runs, shadows=False)
+    d = RenderSettings()
+    default_ms = b.timed(runs, shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
+    gg = ggui_frame(b, mode.pick(10, 5, 5))
+    B.log(f"render default {default_ms:.1f} ms, GGUI scene.mesh {gg.get('ms_per_frame')} ms")
+    out = {"machine": B.machine_info(), "mode": mode.name,
+           "setup": {"scene": SCENE, "cloth": f"{b.res}²", "width": b.base.width, "height": b.base.height,
+                     "light": b.base.light, "material": "bundled wool (synthesised + fitted)",
+                     "colliders": "sphere + 256² height-map terrain", "reference": "shadow_size 4096, pcf 16",
+                     "shadow_diff": SHADOW_DIFF},
+           "grid": grid, "no_shadows_ms": no_shadow,
+           "default": {"shadow_size": d.shadow_size, "pcf": d.pcf, "normal_map": d.normal_map, "ms_per_frame": default_ms},
+           "ggui": gg}
+    t = {"render_default_le_16.7ms": {"value": default_ms, "met": default_ms <= 16.7}}
+    if gg.get("ms_per_frame"):
+        r = default_ms / gg["ms_per_frame"]
+        out["ratio_default_over_ggui"] = r
+        t["render_default_le_0.75x_ggui"] = {"value": r, "met": r <= 0.75}
+    out["targets"] = t
+    out["defaults"] = choose_defaults(grid)
+    chart(out, out_dir / "render_speed_shadow_error.png")
+    out["charts"] = ["render_speed_shadow_error.png"]
+    B.write_json(out_dir / "render.json", out)
+    if out["defaults"]:
+        B.merge_defaults(out_dir, "render", out["defaults"])
+    return out
+
+
+def chart(out, path):
+    fig, ax = B.new_figure(size=(7.0, 4.6))
+    a = ax[0, 0]
+    mk = {1: "o", 9: "s", 16: "^"}
+    sizes = sorted({g["shadow_size"] for g in out["grid"]})
+    for g in out["grid"]:
+        a.plot(g["ms_per_frame"], max(g["shadow_error_pct"], 1e-3), mk[g["pcf"]], color=f"C{sizes.index(g['shadow_size'])}",
+               mfc=None if g["normal_map"] else "none", ms=7)
+    for i, s in enumerate(sizes):
+        a.plot([], [], "o", color=f"C{i}", label=f"shadow map {s}²")
+    for p, m in mk.items():
+        a.plot([], [], m, color="k", label=f"PCF {p}")
+    a.plot([], [], "o", color="k", mfc="none", label="normal map off (hollow)")
+    a.axhline(SHADOW_LIMIT_PCT, color="grey", ls="--", lw=0.8)
+    a.axvline(16.7, color="grey", ls=":", lw=0.8, label="16.7 ms (60 Hz)")
+    if out["ggui"].get("ms_per_frame"):
+        a.axvline(out["ggui"]["ms_per_frame"], color="C3", ls="-.", lw=1.0, label="GGUI scene.mesh (Lambert)")
+    dflt = out["default"]
+    a.plot([dflt["ms_per_frame"]], [SHADOW_LIMIT_PCT * 0.5], "*", color="k", ms=12, label="code default (x only)")
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel(f"ms per frame ({out['setup']['width']}x{out['setup']['height']})")
+    a.set_ylabel("% receiver pixels whose shadow differs from the reference")
+    a.grid(True, which="both", alpha=0.3)
+    a.legend(fontsize=7, ncol=2)
+    B.save_chart(fig, path)

@@ -1,0 +1,452 @@
+"""Simulator benchmarks: peers side by side, speed vs accuracy, stability maps, scaling (issue 6, sim)."""
+import time
+
+import numpy as np
+
+from app.bench import common as B
+from app.bench import peer_cloth
+
+METHODS = ("gauss-seidel", "jacobi", "xpbd")
+STRETCH_LIMIT_PCT = 1.0          # the visible threshold of the defaults rule (mean stretch)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# 1. peer comparison (Warp's benchmark_cloth)
+# ---------------------------------------------------------------------------------------------------------
+def _time_frames(cloth, frames):
+    cloth.frame()                     # warm-up: JIT / module build, caches
+    cloth.reset()
+    ts = []
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        x = cloth.frame()             # every peer ends a frame with host numpy positions
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)) * 1e3, x
+
+
+def bench_peer(mode):
+    dims = mode.pick([32, 64, 128], [32, 64, 128], [8, 16])
+    frames = mode.pick(peer_cloth.FRAMES, 30, 6)
+    peers = {"clothlab": peer_cloth.TaichiCloth, "numpy": peer_cloth.NumpyCloth}
+    warp_note = None
+    try:
+        from app.bench.peer_warp import WarpCloth
+        peers["warp_cpu"] = WarpCloth
+    except ImportError as e:
+        warp_note = f"warp-lang not importable ({e}); install with pip install -e .[peers]"
+    ms = {k: [] for k in peers}
+    diff = []
+    for dim in dims:
+        finals = {}
+        for name, cls in peers.items():
+            m, x = _time_frames(cls(dim), frames)
+            ms[name].append(m)
+            finals[name] = x
+            B.log(f"peer {dim}^2 {name}: {m:.2f} ms/frame")
+        ref = finals["clothlab"]
+        diff.append({k: float(np.abs(v - ref).max()) for k, v in finals.items() if k != "clothlab"})
+    out = {"dims": dims, "ms_per_frame": ms, "frames": frames, "substeps": peer_cloth.SUBSTEPS,
+           "springs": [peer_cloth.spring_count(d) for d in dims],
+           "setup": "Warp benchmark_cloth: spacing 0.1, mass 0.1, 2 corners pinned, 12-link stencil, k=1000, kd=10, "
+                    "semi-implicit Euler, 16 substeps per 1/60 s frame; time per frame incl. positions to host",
+           "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth (gather, one launch per frame)",
+           "max_abs_diff_vs_clothlab_m": diff}
+    if "warp_cpu" in ms:
+        out["ratio_clothlab_over_warp_cpu"] = [a / b for a, b in zip(ms["clothlab"], ms["warp_cpu"])]
+    else:
+        out["warp_note"] = warp_note
+    out["ratio_numpy_over_clothlab"] = [a / b for a, b in zip(ms["numpy"], ms["clothlab"])]
+    return out
+
+
+def chart_peer(peer, path):
+    fig, ax = B.new_figure()
+    a = ax[0, 0]
+    for name, vals in peer["ms_per_frame"].items():
+        a.plot(peer["dims"], vals, "o-", label=name)
+    a.set_xscale("log", base=2)
+    a.set_yscale("log")
+    a.set_xticks(peer["dims"], [f"{d}²" for d in peer["dims"]])
+    a.set_xlabel("cloth grid")
+    a.set_ylabel("ms per frame (16 substeps)")
+    a.set_title("Warp benchmark_cloth set-up, CPU")
+    a.grid(True, which="both", alpha=0.3)
+    a.legend()
+    B.save_chart(fig, path)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# helpers around sim.World
+# ---------------------------------------------------------------------------------------------------------
+_WORLDS = {}
+
+
+def make_world(scene, res):
+    """One World per (scene, res), reused (reset + set_params) across configurations: a new World means
+    new Taichi fields and so a fresh JIT of every kernel."""
+    from sim.scene import load_scene
+    from sim.world import World
+
+    key = (scene, res)
+    if key not in _WORLDS:
+        _WORLDS[key] = World(load_scene(scene, res=res))
+    return _WORLDS[key]
+
+
+def configure(world, **params):
+    from sim.params import SimParams
+
+    base = {k: getattr(SimParams(), k) for k in ("solver", "iterations", "substeps", "rate", "spring_k")}
+    base.update(params)
+    world.set_params(**base)
+    world.reset()
+
+
+def timed_run(world, steps, chunks=5, each_step=None):
+    """Advance `steps` steps in >= 5 timed chunks; returns median seconds per step (chunk-wise)."""
+    B.ti_sync()
+    per = max(1, steps // max(chunks, B.MIN_RUNS))
+    times, done = [], 0
+    while done < steps:
+        n = min(per, steps - done)
+        t0 = time.perf_counter()
+        if each_step is None:
+            world.advance(n)
+        else:
+            for _ in range(n):
+                each_step(world)
+                world.step()
+        B.ti_sync()
+        times.append((time.perf_counter() - t0) / n)
+        done += n
+    return float(np.median(times))
+
+
+def warm(world, **params):
+    configure(world, **params)
+    world.advance(2)
+
+
+def k_eff(k):
+    """Largest in-plane eigenvalue of the 12-link stencil's stiffness (per particle), for springs of
+    stiffness k at rest: omega_max^2 = k_eff / m, explicit Euler is stable for dt < 2 sqrt(m / k_eff)."""
+    q = np.linspace(-np.pi, np.pi, 513)
+    qx, qy = np.meshgrid(q, q, indexing="ij")
+    D = np.zeros(qx.shape + (2, 2))
+    for a, b in [(1, 0), (0, 1), (1, 1), (1, -1), (2, 0), (0, 2)]:
+        d = np.array([a, b], float) / np.hypot(a, b)
+        D += (2.0 * k * (1.0 - np.cos(qx * a + qy * b)))[..., None, None] * np.outer(d, d)
+    return float(np.linalg.eigvalsh(D).max())
+
+
+def explicit_bound_dt(k, m):
+    return 2.0 * np.sqrt(m / k_eff(k))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# 2. speed vs accuracy
+# ---------------------------------------------------------------------------------------------------------
+def _measure(world, steps, ref_x=None):
+    s = timed_run(world, steps)
+    m = world.metrics()
+    x = world.cloth.x.to_numpy()
+    rms = float(np.sqrt(np.mean(np.sum((x - ref_x) ** 2, -1)))) * 1e3 if ref_x is not None and m["finite"] else None
+    rate = world.params.rate
+    return {"ms_per_step": s * 1e3, "ms_per_sim_s": s * 1e3 * rate, "realtime_factor": 1.0 / (s * rate),
+            "stretch_mean_pct": m["stretch_mean_pct"], "stretch_max_pct": m["stretch_max_pct"],
+            "rms_dev_mm": rms, "finite": m["finite"], "max_speed": m["max_speed"], "rate": rate}, x
+
+
+def bench_accuracy(mode):
+    from sim.params import SimParams
+
+    d = SimParams()
+    scenes = mode.pick(["drape", "hang"], ["drape", "hang"], ["hang"])
+    resolutions = mode.pick([64, 128], [64], [16])
+    levels = mode.pick([1, 2, 4, 8, 16, 32, 64], [1, 2, 4, 16], [1, 4])
+    seconds = mode.pick(2.0, 1.0, 0.1)
+    ref_sub = mode.pick(128, 32, 8)
+    out = {"seconds": seconds, "levels": levels, "reference": {"solver": "xpbd", "substeps": ref_sub},
+           "default": {"solver": d.solver, "iterations": d.iterations, "substeps": d.substeps, "rate": d.rate},
+           "results": {}}
+    steps = int(round(seconds * d.rate))
+    for scene in scenes:
+        for res in resolutions:
+            w = make_world(scene, res)
+            warm(w, solver="xpbd", substeps=ref_sub)
+            configure(w, solver="xpbd", substeps=ref_sub)
+            ref, ref_x = _measure(w, steps)
+            r = {"reference": ref, "curves": {}}
+            for method in METHODS:
+                key = "substeps" if method == "xpbd" else "iterations"
+                warm(w, solver=method)
+                pts = []
+                for lv in levels:
+                    configure(w, solver=method, **{key: lv})
+                    p, _ = _measure(w, steps, ref_x)
+                    p[key] = lv
+                    pts.append(p)
+                    B.log(f"accuracy {scene} {res}^2 {method} {key}={lv}: {p['ms_per_sim_s']:.0f} ms/sim-s, "
+                          f"stretch {p['stretch_mean_pct']}% rms {p['rms_dev_mm']} mm")
+                r["curves"][method] = pts
+            r["curves"]["explicit"] = [_explicit_point(w, steps, ref_x, seconds)]
+            configure(w)   # the code's defaults
+            p, _ = _measure(w, steps, ref_x)
+            r["default"] = p
+            out["results"].setdefault(scene, {})[str(res)] = r
+    return out
+
+
+def _explicit_point(w, steps, ref_x, seconds):
+    """Explicit Euler at its largest stable dt: try fractions of the analytic bound, keep the first stable."""
+    from sim.params import SimParams
+
+    d = SimParams()
+    m = d.mass / (w.cloth.nx * w.cloth.ny)
+    bound = explicit_bound_dt(d.spring_k, m)
+    warm(w, solver="explicit", rate=1.0 / (0.5 * bound))
+    for frac in (1.0, 0.9, 0.75, 0.5, 0.25):
+        rate = 1.0 / (frac * bound)
+        configure(w, solver="explicit", rate=rate)
+        p, _ = _measure(w, int(round(seconds * rate)), ref_x)
+        ok = p["finite"] and p["stretch_max_pct"] is not None and p["stretch_max_pct"] < 100.0
+        if ok:
+            p.update(dt=1.0 / rate, bound_dt=bound, fraction_of_bound=frac, spring_k=d.spring_k)
+            B.log(f"accuracy explicit dt={1 / rate:.2e} ({frac} x bound): {p['ms_per_sim_s']:.0f} ms/sim-s")
+            return p
+    return {"dt": None, "bound_dt": bound, "note": "unstable down to 0.25 x bound"}
+
+
+def chart_accuracy(acc, out_dir):
+    paths = []
+    colours = {"gauss-seidel": "C0", "jacobi": "C1", "xpbd": "C2", "explicit": "C3"}
+    for scene, by_res in acc["results"].items():
+        fig, axes = B.new_figure(3, len(by_res), size=(4.6, 3.6))
+        for row, (res, r) in enumerate(by_res.items()):
+            for col, (key, label) in enumerate([("stretch_mean_pct", "mean stretch %"),
+                                                ("stretch_max_pct", "max stretch %"),
+                                                ("rms_dev_mm", "RMS deviation from reference, mm")]):
+                a = axes[row, col]
+                for method, pts in r["curves"].items():
+                    xs = [p.get("ms_per_sim_s") for p in pts if p.get(key) is not None]
+                    ys = [p.get(key) for p in pts if p.get(key) is not None]
+                    if not xs:
+                        continue
+                    a.plot(xs, ys, "o-" if len(xs) > 1 else "s", color=colours[method], label=method, ms=4)
+                    for p in pts:
+                        lv = p.get("iterations", p.get("substeps"))
+                        if lv is not None and p.get(key) is not None and method != "explicit":
+                            a.annotate(str(lv), (p["ms_per_sim_s"], p[key]), fontsize=6, alpha=0.7)
+                dp = r["default"]
+                if dp.get(key) is not None:
+                    a.plot([dp["ms_per_sim_s"]], [dp[key]], "*", color="k", ms=12, label="default")
+                if key == "stretch_mean_pct":
+                    a.axhline(STRETCH_LIMIT_PCT, color="grey", ls="--", lw=0.8)
+                a.axvline(1000.0, color="grey", ls=":", lw=0.8)   # real time: 1000 ms per simulated second
+                a.set_xscale("log")
+                a.set_yscale("log")
+                a.set_xlabel("wall ms per simulated second")
+                a.set_ylabel(label)
+                a.set_title(f"{scene} {res}²")
+                a.grid(True, which="both", alpha=0.3)
+                if row == 0 and col == 0:
+                    a.legend(fontsize=7)
+        path = out_dir / f"sim_speed_accuracy_{scene}.png"
+        B.save_chart(fig, path)
+        paths.append(path.name)
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------------------
+# 3. stability map with a fast drag
+# ---------------------------------------------------------------------------------------------------------
+def _drag(world, ids, start, t_hold):
+    """Move the pinned corners sideways at up to ~6 m/s (0.5 m amplitude, 2 Hz)."""
+    t = world.time
+    off = np.array([0.5 * np.sin(2 * np.pi * 2.0 * t), 0.0, 0.0], np.float32)
+    world.move_grab(start + off)
+
+
+def _stable_after(world, seconds, check_every=50):
+    ids = np.asarray(world.pins, np.int64)
+    x0 = world.cloth.x.to_numpy().reshape(-1, 3)
+    start = x0[ids]
+    world.grab(ids, start)
+    centre = start.mean(0)
+    steps = int(round(seconds * world.params.rate))
+    done = 0
+    while done < steps:
+        n = min(check_every, steps - done)
+        for _ in range(n):
+            _drag(world, ids, start, seconds)
+            world.step()
+        done += n
+        x = world.cloth.x.to_numpy()
+        if not np.isfinite(x).all() or np.abs(x - centre).max() > 10.0:
+            return False
+    _, smax = world.cloth.stretch_stats()
+    return bool(np.isfinite(smax) and smax < 100.0)
+
+
+def bench_stability(mode):
+    from sim.params import SimParams
+
+    d = SimParams()
+    res = mode.pick(32, 32, 16)
+    seconds = mode.pick(1.0, 0.5, 0.1)
+    n_dt = mode.pick(9, 6, 3)
+    w = make_world("hang", res)
+    m = d.mass / (res * res)
+    ks = list(np.geomspace(10.0, 1e5, mode.pick(9, 5, 3)))
+    dts = list(np.geomspace(1e-4, 1e-2, n_dt))
+    warm(w, solver="explicit")
+    expl = []
+    for k in ks:
+        row = []
+        for dt in dts:
+            configure(w, solver="explicit", spring_k=float(k), rate=1.0 / dt)
+            row.append(_stable_after(w, seconds))
+        expl.append(row)
+        B.log(f"stability explicit k={k:.0f}: {''.join('.' if s else 'X' for s in row)}")
+    iters = mode.pick([1, 2, 4, 8, 16, 32, 64], [1, 4, 16], [1, 4])
+    vdts = list(mode.pick([1 / 400, 1 / 200, 1 / 100, 1 / 60, 1 / 30, 1 / 15, 1 / 10], [1 / 100, 1 / 30, 1 / 10],
+                          [1 / 100, 1 / 10]))
+    warm(w)
+    verlet = []
+    for it in iters:
+        row = []
+        for dt in vdts:
+            configure(w, iterations=it, rate=1.0 / dt)
+            row.append(_stable_after(w, seconds))
+        verlet.append(row)
+        B.log(f"stability verlet iterations={it}: {''.join('.' if s else 'X' for s in row)}")
+    return {"scene": "hang", "res": res, "seconds": seconds, "particle_mass": m,
+            "drag": "pinned corners grabbed and moved 0.5 m sin(2 pi 2 Hz t) sideways (peak 6.3 m/s)",
+            "criterion": "stable = finite, every particle within 10 m, max stretch < 100 % at the end",
+            "explicit": {"spring_k": ks, "dt": dts, "stable": expl,
+                         "bound_dt": [explicit_bound_dt(k, m) for k in ks],
+                         "k_eff_over_k": k_eff(1.0)},
+            "verlet": {"solver": d.solver, "iterations": iters, "dt": vdts, "stable": verlet}}
+
+
+def chart_stability(st, path):
+    fig, axes = B.new_figure(2, 1, size=(5.4, 4.2))
+    e = st["explicit"]
+    a = axes[0, 0]
+    S = np.array(e["stable"], bool)
+    for i, k in enumerate(e["spring_k"]):
+        for j, dt in enumerate(e["dt"]):
+            a.plot(dt, k, "o" if S[i, j] else "x", color="C2" if S[i, j] else "C3", ms=6)
+    a.plot(e["bound_dt"], e["spring_k"], "k-", label="analytic bound dt = 2 sqrt(m / k_eff)")
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel("dt (s)")
+    a.set_ylabel("spring k (N/m per link)")
+    a.set_title(f"explicit Euler, hang {st['res']}², fast drag (o stable, x exploded)")
+    a.legend(fontsize=7)
+    v = st["verlet"]
+    a = axes[0, 1]
+    S = np.array(v["stable"], bool)
+    for i, it in enumerate(v["iterations"]):
+        for j, dt in enumerate(v["dt"]):
+            a.plot(dt, it, "o" if S[i, j] else "x", color="C2" if S[i, j] else "C3", ms=6)
+    a.set_xscale("log")
+    a.set_yscale("log", base=2)
+    a.set_xlabel("dt (s)")
+    a.set_ylabel("Gauss-Seidel iterations")
+    a.set_title("Verlet + constraints (default solver), same drag")
+    B.save_chart(fig, path)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# 4. scaling
+# ---------------------------------------------------------------------------------------------------------
+def bench_scaling(mode):
+    res_list = mode.pick([32, 64, 128, 192, 256], [32, 64, 128], [16])
+    scene = mode.pick("drape", "drape", "hang")       # tiny: reuse the accuracy run's world (no extra JIT)
+    steps = mode.pick(100, 50, 10)
+    ms, ppl = [], []
+    for res in res_list:
+        w = make_world(scene, res)
+        warm(w)
+        configure(w)
+        ms.append(timed_run(w, steps) * 1e3)
+        ppl.append(res * res)
+        B.log(f"scaling {res}^2: {ms[-1]:.2f} ms/step")
+    return {"scene": scene, "res": res_list, "particles": ppl, "ms_per_step": ms,
+            "us_per_particle_step": [1e3 * t / n for t, n in zip(ms, ppl)]}
+
+
+def chart_scaling(sc, path):
+    fig, ax = B.new_figure()
+    a = ax[0, 0]
+    a.plot(sc["particles"], sc["ms_per_step"], "o-", label="default solver, drape")
+    p = np.array(sc["particles"], float)
+    a.plot(p, sc["ms_per_step"][-1] * p / p[-1], "k--", lw=0.8, label="linear in particles")
+    a.axhline(10.0, color="grey", ls=":", lw=0.8, label="real time at 100 Hz (10 ms)")
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel("particles")
+    a.set_ylabel("ms per step")
+    a.grid(True, which="both", alpha=0.3)
+    a.legend(fontsize=8)
+    B.save_chart(fig, path)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# defaults rule and targets
+# ---------------------------------------------------------------------------------------------------------
+def choose_defaults(acc):
+    """Rule: the thesis's Gauss-Seidel relaxation with the fewest iterations whose mean stretch is
+    <= 1 % in every benchmarked scene and resolution (cost grows with iterations, so fewest = cheapest);
+    xpbd / jacobi minima are recorded for comparison."""
+    def minimal(method, key):
+        ok = None
+        for lv in acc["levels"]:
+            pts = [p for r in acc["results"].values() for rr in r.values() for p in rr["curves"][method]
+                   if p[key] == lv]
+            if pts and all(p["finite"] and p["stretch_mean_pct"] is not None
+                           and p["stretch_mean_pct"] <= STRETCH_LIMIT_PCT for p in pts):
+                ok = lv
+                break
+        return ok
+
+    return {"rule": f"fewest Gauss-Seidel iterations with mean stretch <= {STRETCH_LIMIT_PCT} % on "
+                    f"{', '.join(acc['results'])} at {', '.join(next(iter(acc['results'].values())))}² "
+                    f"after {acc['seconds']} s (fewest = cheapest)",
+            "solver": "gauss-seidel", "iterations": minimal("gauss-seidel", "iterations"),
+            "comparison": {"jacobi_iterations": minimal("jacobi", "iterations"),
+                           "xpbd_substeps": minimal("xpbd", "substeps")}}
+
+
+def targets(acc, peer):
+    t = {}
+    if "ratio_clothlab_over_warp_cpu" in peer and 128 in peer["dims"]:
+        r = peer["ratio_clothlab_over_warp_cpu"][peer["dims"].index(128)]
+        t["peer_128_clothlab_over_warp_le_0.5"] = {"value": r, "met": r <= 0.5}
+    drape = acc["results"].get("drape", {})
+    for res, need in (("64", 10.0), ("128", 1.0)):
+        if res in drape:
+            p = drape[res]["default"]
+            t[f"drape_{res}_realtime_ge_{need:g}x"] = {"value": p["realtime_factor"], "met": p["realtime_factor"] >= need}
+            t[f"drape_{res}_stretch_mean_le_1pct"] = {"value": p["stretch_mean_pct"],
+                                                       "met": p["stretch_mean_pct"] is not None and p["stretch_mean_pct"] <= 1.0}
+    return t
+
+
+def run(mode, out_dir):
+    out = {"machine": B.machine_info(), "mode": mode.name}
+    out["peer"] = bench_peer(mode)
+    chart_peer(out["peer"], out_dir / "sim_peer.png")
+    out["speed_accuracy"] = bench_accuracy(mode)
+    charts = ["sim_peer.png"] + chart_accuracy(out["speed_accuracy"], out_dir)
+    out["stability"] = bench_stability(mode)
+    chart_stability(out["stability"], out_dir / "sim_stability.png")
+    out["scaling"] = bench_scaling(mode)
+    chart_scaling(out["scaling"], out_dir / "sim_scaling.png")
+    out["charts"] = charts + ["sim_stability.png", "sim_scaling.png"]
+    out["targets"] = targets(out["speed_accuracy"], out["peer"])
+    out["defaults"] = choose_defaults(out["speed_accuracy"])
+    B.write_json(out_dir / "sim.json", out)
+    B.merge_defaults(out_dir, "sim", out["defaults"])
+    return out

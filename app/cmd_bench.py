@@ -1,0 +1,50 @@
+"""`clothlab bench sim|fit|render|all [--quick] --out DIR`: speed charted against accuracy.
+
+Writes DIR/<part>.json, DIR/<part>_*.png charts and DIR/defaults.json (the defaults rule and the
+values it picks from the measurements). All ratios are measured in the same run.
+"""
+import argparse
+import importlib
+import sys
+import time
+from pathlib import Path
+
+from app.cli import add_arch
+from app.errors import UserError
+
+PARTS = ("sim", "fit", "render")
+
+
+def register(sub):
+    p = sub.add_parser("bench", help="benchmarks: speed vs accuracy, stability maps, peers side by side",
+                       description="Benchmarks of the simulator, the fit and the renderer. Writes DIR/<part>.json, "
+                                   "DIR/<part>_*.png and DIR/defaults.json.")
+    p.add_argument("part", choices=PARTS + ("all",), help="which part to benchmark")
+    p.add_argument("--quick", action="store_true", help="reduced grid (a few minutes; what CI runs)")
+    p.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # seconds: the contract test
+    p.add_argument("--out", default="out/bench", metavar="DIR", help="output folder (default out/bench)")
+    add_arch(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from app.bench.common import Mode, log
+    from app.tiinit import init_taichi
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} exists and is not a folder; give a folder path")
+    out.mkdir(parents=True, exist_ok=True)
+    mode = Mode("tiny" if args.tiny else "quick" if args.quick else "full")
+    init_taichi(args.arch)
+    parts = PARTS if args.part == "all" else (args.part,)
+    t0 = time.perf_counter()
+    for part in parts:
+        log(f"{part} ({mode.name}) -> {out}/{part}.json")
+        mod = importlib.import_module(f"app.bench.bench_{part}")
+        res = mod.run(mode, out)
+        for name, t in res.get("targets", {}).items():
+            log(f"target {name}: {t['value']:.3g} -> {'met' if t['met'] else 'NOT met'}"
+                if isinstance(t.get("value"), (int, float)) else f"target {name}: {t}")
+    log(f"done in {time.perf_counter() - t0:.0f} s; command: clothlab {' '.join(sys.argv[1:])}")
+    return 0
