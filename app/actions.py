@@ -204,11 +204,7 @@ class Sandbox:
         if value == "plain":
             mat = plain_material()
         else:
-            p = Path(value)
-            if not (p / "normal.png").is_file():
-                raise UserError(f"{where}.material: {value} is not a fitted material folder "
-                                f"(no normal.png; make one with `clothlab fit STACK --out DIR`)")
-            mat = load_material(p)
+            mat = load_material(Path(value))     # check_setting made sure it is a fit folder
         self.renderer.set_material(mat)
         self.material = value
 

@@ -46,5 +46,7 @@ def run(args):
         for name, t in res.get("targets", {}).items():
             log(f"target {name}: {t['value']:.3g} -> {'met' if t['met'] else 'NOT met'}"
                 if isinstance(t.get("value"), (int, float)) else f"target {name}: {t}")
+        from app.bench.summary import summary
+        summary(out)                 # DIR/summary.md: the README's tables
     log(f"done in {time.perf_counter() - t0:.0f} s; command: clothlab {' '.join(sys.argv[1:])}")
     return 0

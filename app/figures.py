@@ -201,7 +201,7 @@ class FigureMaker:
         panels = [("no shadows", self.shot(sb, "fig2_12_off.png", shadows=False, time_of_day=10.0, light="sun")),
                   ("shadow map, 1 tap", self.shot(sb, "fig2_12_pcf1.png", shadows=True, pcf=1)),
                   ("shadow map, PCF 16-tap Poisson", self.shot(sb, "fig2_12_pcf16.png", shadows=True, pcf=16))]
-        return Figure("2.12", "Shadow mapping", "Without and with shadow mapping (two passes: depth from the sun's "
+        return Figure("2.12", "Shadow mapping", "Without and with shadow mapping (fig. 2.11: two passes, depth from the sun's "
                       "orthographic camera, then each pixel's light-space depth compared with it, slope-scaled bias). "
                       "The cloth shadows the ground and the sphere and itself in its folds (self-shadowing); "
                       "percentage-closer filtering blends 16 shadow-map taps for soft edges.", panels)
@@ -231,7 +231,7 @@ class FigureMaker:
 
             Image.open(mask).convert("RGB").resize((self.sz.height, self.sz.height)).save(self.out / "fig2_14_mask.png")
             panels.append(("the mask texture (white = cloth)", "fig2_14_mask.png"))
-        return Figure("2.14", "Holes from a mask texture", "The hanging cloth without and with the hole mask: particles "
+        return Figure("2.14", "Holes from a mask texture", "The hanging cloth without and with the hole mask (thesis fig. 2.14): particles "
                       "in black texels leave the simulation (their links and collisions are skipped), and the renderer "
                       "alpha-tests the mask per pixel in the camera pass and in the shadow pass, so the holes show "
                       "what is behind them and cast correct shadows.", panels)
@@ -334,7 +334,8 @@ class FigureMaker:
                    "without and with the specular term (eq. 4.29/4.30).",
                    [("MSE per texel", c(wool / "fig_mse_hist.png", "fig4_14_mse_hist.png"))]),
             Figure("4.16", "One pixel over all light directions", "One texel's values over the 81 light directions "
-                   "drawn as a disc (rings = theta, position on a ring = phi), original vs reconstruction.",
+                   "l = (sin θ cos φ, sin θ sin φ, cos θ) (eq. 4.28) drawn as a disc (rings = theta, position "
+                   "on a ring = phi), original vs reconstruction.",
                    [("light disc", c(wool / "fig_light_disc.png", "fig4_16_light_disc.png"))]),
         ]
 

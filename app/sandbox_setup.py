@@ -1,5 +1,4 @@
 """Builds a `Sandbox` (scene -> World, Renderer, Camera, lights, material) for the window, the demo and the figures."""
-import math
 import os
 from pathlib import Path
 
@@ -61,7 +60,6 @@ def build_sandbox(scene_name, width, height, material=None, res=None, arch="cpu"
     from app.camera_rig import CameraRig, ground_height_fn
     from render.lights import lights_for
     from render.renderer import Renderer
-    from render.settings import RenderSettings
     from sim.scene import load_scene
     from sim.world import World
 
@@ -75,6 +73,9 @@ def build_sandbox(scene_name, width, height, material=None, res=None, arch="cpu"
         found = bundled_materials_found()
         material = next((m for m in found if "wool" in m), found[0] if found else None)
     material = str(Path(material).resolve()) if material and material != "plain" else (material or "plain")
+    if material != "plain" and not (Path(material) / "normal.png").is_file():
+        raise UserError(f"--material {material}: not a fitted material folder (no normal.png); "
+                        "give the --out folder of `clothlab fit`, or 'plain'")
     sb = Sandbox(scene, world, renderer, camera, lights_fn=lights_for, material_dir=None)
     sb.set("material", material, where="--material")
     rig = CameraRig(camera, ground_height_fn(world.colliders))

@@ -83,5 +83,11 @@ def check_setting(name, value, where):
     if s.kind == "str":
         if not isinstance(value, str) or not value:
             raise UserError(f"{field} must be a non-empty string, got {value!r}")
+        if name == "material" and value != "plain":
+            from pathlib import Path
+
+            if not (Path(value) / "normal.png").is_file():
+                raise UserError(f"{field}: {value} is not a fitted material folder (no normal.png; "
+                                "make one with `clothlab fit STACK --out DIR`, or use \"plain\")")
         return value
     raise AssertionError(s.kind)

@@ -6,7 +6,6 @@ controller the input scripts drive.
 """
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -18,10 +17,10 @@ KEY_HELP = """\
 controls:
   left drag        grab the cloth particle under the cursor (moves in the camera-facing plane)
   shift+left drag  grab the whole handle side of the cloth nearest the picked particle
-  right drag       orbit the camera around its target;  mouse wheel is not used by GGUI
+  right drag       orbit the camera around its target
   W/S A/D Q/E      fly forward/back, left/right, down/up (height follows the terrain)
   R                reset the camera        Z/X   zoom in / out
-  space            pause / resume          N     single step (while paused)
+  space            pause / resume          N     single simulation step
   backspace        reset the cloth         H     hide / show the panel
   esc              quit
 panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins, material,

@@ -81,11 +81,12 @@ def _mix(a, b, t):
 
 
 def day_night(time_of_day: float, tilt_deg: float = 30.0) -> LightRig:
-    """Sun and moon for a time of day in hours (sunrise 6 h in +x, noon at 90° − tilt elevation,
+    """Sun and moon for a time of day in hours (sunrise 6 h in +x, noon at 90° − tilt elevation towards +z
+    (the side the scene cameras look from),
     sunset 18 h in −x; the moon opposite). Colours warm towards the horizon, the moon is faint and blue."""
     th = 2 * math.pi * (float(time_of_day) - 6.0) / 24.0
     phi = math.radians(tilt_deg)
-    to_sun = np.array([math.cos(th), math.sin(th) * math.cos(phi), -math.sin(th) * math.sin(phi)])
+    to_sun = np.array([math.cos(th), math.sin(th) * math.cos(phi), math.sin(th) * math.sin(phi)])
     sun_up = to_sun[1]
     day = _smoothstep(-0.05, 0.2, sun_up)
     warm = _smoothstep(0.0, 0.5, sun_up)

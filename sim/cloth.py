@@ -58,6 +58,7 @@ class Cloth:
         self.ch_n = ti.Vector.field(3, ti.f32, shape=shape)
         self.rest_spacing_f = ti.field(ti.f32, shape=())
         self.accel = ti.Vector.field(3, ti.f32, shape=2)        # [gravity, unit wind direction r] (eq. 3.5)
+        self.step_args = ti.field(ti.f32, shape=16)             # per-step scalars of the solver kernels
         self.dirs = ti.Vector.field(2, ti.i32, shape=NDIR)
         self.dir_used = ti.field(ti.i32, shape=NDIR)
         # Gauss-Seidel chains: the links of one direction form disjoint lines (rows, columns, diagonals);

@@ -231,24 +231,26 @@ def constraint_error(c: ti.template(), ndir: ti.i32) -> ti.f32:
     return err
 
 
+# slots of Cloth.step_args (set once per step by World.step: fewer kernel arguments = cheaper launches)
+A_DT, A_DAMP, A_WIND, A_VMAX, A_ALPHA, A_DIRECT, A_OMEGA, A_TOL, A_MU = range(9)
+
+
 @ti.kernel
 def pbd_iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
-                  serial: ti.template(), predict: ti.i32, dt: ti.f32, damp: ti.f32, ws: ti.f32,
-                  vmax: ti.f32, alpha_hat: ti.f32, direct: ti.i32,
-                  omega: ti.f32, rev: ti.i32, tol: ti.f32, mu: ti.f32, normals: ti.i32):
+                  serial: ti.template(), predict: ti.i32, rev: ti.i32, normals: ti.i32):
     """One launch = [Verlet predict] + one relaxation iteration + the collision pass [+ normals]:
     the whole fixed step is `iterations` (or `substeps`) launches. The flags act inside the loop bodies so
     every loop stays top-level (parallel); a loop whose flag is off costs one empty task.
     serial = True runs every loop on the calling thread: on small grids the thread-pool dispatch of a
-    parallel loop (~15-25 us CPU) costs more than the loop itself."""
+    parallel loop (~15-25 us CPU) costs more than the loop itself. Scalars come from c.step_args."""
     ti.loop_config(serialize=serial)
     for i, j in ti.ndrange(c.nx, c.ny):
         if predict == 1:
-            verlet_particle(c, i, j, dt, damp, ws, vmax)
+            verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
     if ti.static(jacobi):
         ti.loop_config(serialize=serial)
         for i, j in ti.ndrange(c.nx, c.ny):
-            c.delta[i, j] = _jacobi_gather(c, i, j, ndir, omega)
+            c.delta[i, j] = _jacobi_gather(c, i, j, ndir, c.step_args[A_OMEGA])
         ti.loop_config(serialize=serial)
         for i, j in ti.ndrange(c.nx, c.ny):
             c.x[i, j] += c.delta[i, j]
@@ -256,8 +258,9 @@ def pbd_iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jaco
         for d in ti.static(range(ndir)):
             ti.loop_config(serialize=serial)
             for ch in range(c.n_chains[d]):
+                alpha_hat = c.step_args[A_ALPHA]
                 if ti.static(d < 2):
-                    if direct == 1:
+                    if c.step_args[A_DIRECT] > 0.5:
                         _solve_chain(c, d, ch, alpha_hat)
                     else:
                         _project_chain(c, d, ch, alpha_hat, rev)
@@ -265,7 +268,7 @@ def pbd_iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jaco
                     _project_chain(c, d, ch, alpha_hat, rev)
     ti.loop_config(serialize=serial)
     for i, j in ti.ndrange(c.nx, c.ny):
-        collide_particle(c, cs, i, j, tol, mu)
+        collide_particle(c, cs, i, j, c.step_args[A_TOL], c.step_args[A_MU])
     ti.loop_config(serialize=serial)
     for i, j in ti.ndrange(c.nx, c.ny):
         if normals == 1:

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import taichi as ti
 
+from app.tiinit import current_arch
 from sim import constraints as K
 from sim import integrators as I
 from sim.cloth import Cloth
@@ -142,6 +143,7 @@ class World:
         self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
         self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
         self._accel_sig = None
+        self._args_sig = None
 
     # ---- the step (algorithm 3.1) ------------------------------------------------------------------------
     def step(self):
@@ -167,8 +169,15 @@ class World:
             damp = p.damping ** (dt * 100.0)       # damping is per 1/100 s: same air resistance at any rate
             m = p.mass / (c.nx * c.ny)
             alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
+            args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega,
+                    tol, p.friction)
+            if args != self._args_sig:             # upload the step's scalars only when they change
+                c.step_args.from_numpy(np.array(args + (0.0,) * (16 - len(args)), np.float32))
+                self._args_sig = args
             sc = self._self_collision() if p.self_collision else None
             jac = p.solver == "jacobi"
+            # small grids on the CPU: one thread per loop is cheaper than the thread pool (never on a GPU)
+            serial = c.nx * c.ny <= p.serial_max_particles and current_arch() != "gpu"
             late_normals = sc is not None or p.tear_threshold > 0
             for s in range(nsub):
                 for it in range(iters):
@@ -178,10 +187,8 @@ class World:
                         I.verlet_predict(c, dt, damp, p.wind_strength, p.speed_limit)
                         sc.build(p.thickness)
                     # [Verlet predict] + distance constraints (eq. 3.3-3.4) + collision constraints [+ normals]
-                    K.pbd_iteration(c, self._colset, ndir, jac, c.nx * c.ny <= p.serial_max_particles,
-                                    int(first and sc is None), dt, damp,
-                                    p.wind_strength, p.speed_limit, alpha_hat, int(p.direct_chains),
-                                    p.jacobi_omega, it % 2, tol, p.friction, int(last and not late_normals))
+                    K.pbd_iteration(c, self._colset, ndir, jac, serial,
+                                    int(first and sc is None), it % 2, int(last and not late_normals))
                     if sc is not None:
                         sc.separate()
                         K.collide_only(c, self._colset, tol, p.friction)

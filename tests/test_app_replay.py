@@ -115,8 +115,8 @@ def test_replay_is_deterministic_frame_for_frame(run_cli, tmp_path):
         outs.append(sorted((tmp_path / f"run{k}").glob("frame_*.png")))
     assert len(outs[0]) == len(outs[1]) == 21
     frames = [[np.asarray(Image.open(f)) for f in o] for o in outs]
-    for a, b in zip(*frames):
-        assert np.array_equal(a, b)
+    for k, (a, b) in enumerate(zip(*frames)):
+        assert np.array_equal(a, b), f"frame {k} differs in {(a != b).any(-1).sum()} pixels"
     # the script changed the picture: the grab moved the cloth, shadows went off
     assert not np.array_equal(frames[0][1], frames[0][10])
     gif = Image.open(tmp_path / "run0.gif")
@@ -149,3 +149,25 @@ def test_bad_scene_and_video_exit_2_naming_them(run_cli, tmp_path):
     assert r.returncode == 2 and "bad.toml" in r.stderr and "radius" in r.stderr, r.stderr
     r = run_cli("render", "--scene", "hang", "--out", tmp_path / "a.png", "--video", tmp_path / "v.avi")
     assert r.returncode == 2 and "--video" in r.stderr and ".mp4 or .gif" in r.stderr
+
+
+def test_demo_drag_script_grabs_the_settled_cloth():
+    """The offscreen demo's script starts its drag on the cloth (it is computed from a dry run)."""
+    from app.cmd_demo import drag_script
+    from app.sandbox_setup import camera_for, render_settings_for
+    from app.picking import Picker
+    from app.script import parse_script, to_upward_pixel
+    from sim.scene import load_scene
+    from sim.world import World
+
+    w, h = 160, 90
+    data = drag_script("drape", w, h, 6.0, res=16)
+    script = parse_script(data, "drag.json", w, h)          # valid against its own image size
+    grab = script.events[0]
+    assert grab.kind == "grab" and [e.kind for e in script.events].count("release") == 1
+    scene = load_scene("drape", res=16)
+    world = World(scene)
+    world.advance(script.step_index(grab, world.params.rate))
+    cam = camera_for(scene, render_settings_for(scene, w, h))
+    o, d = cam.ray(*to_upward_pixel(grab.args["pixel"], h), w, h)
+    assert Picker().pick(world.cloth, o, d) is not None

@@ -144,3 +144,12 @@ def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
     assert a.shape == b.shape == (H, W, 3)
     view = slice(int(0.35 * W), W)                   # right of the panel (its HUD text differs run to run)
     assert np.abs(a[:, view] - b[:, view]).mean() > 2.0
+
+
+def test_panel_hit_test_uses_top_left_panel_rect_and_bottom_left_cursor():
+    from app.window import PANEL, in_panel
+
+    x, y, w, h = PANEL
+    assert in_panel((x + w / 2, 1.0 - (y + h / 2)))          # cursor origin bottom-left, panel origin top-left
+    assert not in_panel((x + w + 0.05, 0.5))
+    assert not in_panel((x + w / 2, 0.5), visible=False)      # hidden panel (H) takes no clicks

@@ -83,11 +83,11 @@ def _run(seed, nx, ny, steps=6):
 
 
 def test_fuzz_default_suite():
-    for seed in range(220):                                  # >= 200 scenarios, two grid shapes
-        _run(seed, *((6, 6) if seed % 2 else (5, 9)))
+    for seed in range(220):                                  # >= 200 scenarios on one (non-square) grid: one JIT
+        _run(seed, 6, 7)
 
 
 @pytest.mark.slow
 def test_fuzz_long():
     for seed in range(1000, 4000):
-        _run(seed, *((6, 6) if seed % 3 else (12, 7)), steps=20)
+        _run(seed, *((6, 7) if seed % 3 else (12, 5)), steps=20)

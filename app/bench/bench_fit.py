@@ -119,6 +119,7 @@ def run(mode, out_dir):
            "charts": ["fit_speed_accuracy.png"]}
     if N != 256:
         out["note"] = f"{N}^2 (tiny mode): targets are defined at 256^2 x 81"
+    out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "fit.json", out)
     return out
 

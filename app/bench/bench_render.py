@@ -196,6 +196,7 @@ def run(mode, out_dir):
     out["defaults"] = choose_defaults(grid)
     chart(out, out_dir / "render_speed_shadow_error.png")
     out["charts"] = ["render_speed_shadow_error.png"]
+    out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "render.json", out)
     if out["defaults"]:
         B.merge_defaults(out_dir, "render", out["defaults"])

@@ -94,9 +94,8 @@ def make_world(scene, res):
 
 
 def configure(world, **params):
-    from sim.params import SimParams
-
-    base = {k: getattr(SimParams(), k) for k in ("solver", "iterations", "substeps", "rate", "spring_k")}
+    """The scene's own settings (= what `clothlab simulate` runs), with `params` on top; then reset."""
+    base = {k: getattr(world.scene.params, k) for k in ("solver", "iterations", "substeps", "rate", "spring_k")}
     base.update(params)
     world.set_params(**base)
     world.reset()
@@ -163,8 +162,8 @@ def bench_accuracy(mode):
     d = SimParams()
     scenes = mode.pick(["drape", "hang"], ["drape", "hang"], ["hang"])
     resolutions = mode.pick([64, 128], [64], [16])
-    levels = mode.pick([1, 2, 4, 8, 16, 32, 64], [1, 2, 4, 16], [1, 4])
-    seconds = mode.pick(2.0, 1.0, 0.1)
+    levels = mode.pick([1, 2, 3, 4, 6, 8, 16, 32, 64], [1, 2, 3, 4, 8, 16], [1, 4])
+    seconds = mode.pick(1.0, 1.0, 0.1)
     ref_sub = mode.pick(128, 32, 8)
     out = {"seconds": seconds, "levels": levels, "reference": {"solver": "xpbd", "substeps": ref_sub},
            "default": {"solver": d.solver, "iterations": d.iterations, "substeps": d.substeps, "rate": d.rate},
@@ -394,29 +393,89 @@ def chart_scaling(sc, path):
 
 
 # ---------------------------------------------------------------------------------------------------------
+# 5. cloth resolution per scene
+# ---------------------------------------------------------------------------------------------------------
+RES_LIMIT = 0.01             # RMS shape deviation <= 1 % of the cloth's size counts as "looks the same"
+
+
+def resample(x_fine, n):
+    """Bilinear sample of an (nf, nf, 3) grid at the uv of an n x n grid (u = i/(n-1))."""
+    nf = x_fine.shape[0]
+    t = np.linspace(0.0, nf - 1.0, n)
+    i0 = np.minimum(np.floor(t).astype(int), nf - 2)
+    f = (t - i0)[:, None, None]
+    rows = x_fine[i0] * (1 - f) + x_fine[i0 + 1] * f                    # (n, nf, 3)
+    g = (t - i0)[None, :, None]
+    return rows[:, i0] * (1 - g) + rows[:, i0 + 1] * g
+
+
+def bench_resolution(mode):
+    from sim.scene import load_scene
+
+    scenes = mode.pick(["drape", "hang", "wind", "terrain", "tear"], ["drape", "hang"], ["hang"])
+    res_list = mode.pick([32, 64, 128], [32, 64, 128], [16])
+    seconds = mode.pick(1.5, 1.0, 0.1)
+    out = {"seconds": seconds, "res": res_list, "limit_rel": RES_LIMIT, "scenes": {}}
+    for scene in scenes:
+        size = max(load_scene(scene).cloth.size)
+        shapes, cost = {}, {}
+        for res in res_list:
+            w = make_world(scene, res)
+            warm(w)
+            configure(w)
+            s = timed_run(w, int(round(seconds * w.params.rate)))
+            shapes[res] = w.cloth.x.to_numpy()
+            cost[res] = s * 1e3
+        finest = res_list[-1]
+        dev = {r: float(np.sqrt(np.mean(np.sum((shapes[r] - resample(shapes[finest], r)) ** 2, -1))))
+               for r in res_list}
+        chosen = next(r for r in res_list if dev[r] <= RES_LIMIT * size or r == finest)
+        out["scenes"][scene] = {"rms_dev_vs_finest_m": dev, "ms_per_step": cost, "cloth_size_m": size,
+                                "chosen": chosen, "current": load_scene(scene).cloth.nx}
+        B.log(f"resolution {scene}: " + ", ".join(f"{r}² {dev[r] * 1e3:.1f} mm" for r in res_list) + f" -> {chosen}²")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
 # defaults rule and targets
 # ---------------------------------------------------------------------------------------------------------
-def choose_defaults(acc):
-    """Rule: the thesis's Gauss-Seidel relaxation with the fewest iterations whose mean stretch is
-    <= 1 % in every benchmarked scene and resolution (cost grows with iterations, so fewest = cheapest);
-    xpbd / jacobi minima are recorded for comparison."""
-    def minimal(method, key):
-        ok = None
+PASS_KEY = {"gauss-seidel": "iterations", "jacobi": "iterations", "xpbd": "substeps"}
+TIE = 0.10                   # costs within 10 % tie; then fewer constraint passes per step wins
+
+
+def choose_defaults(acc, reso=None):
+    """Rule: for each solver the fewest iterations (gauss-seidel, jacobi) or substeps (xpbd) whose mean
+    stretch is <= 1 % in every benchmarked scene and resolution; of those, the one with the lowest summed
+    wall time per simulated second; costs within 10 % tie and then the fewer constraint passes per step wins
+    (timing noise must not flip the choice)."""
+    cells = [rr for r in acc["results"].values() for rr in r.values()]
+    cand = []
+    for method, key in PASS_KEY.items():
         for lv in acc["levels"]:
-            pts = [p for r in acc["results"].values() for rr in r.values() for p in rr["curves"][method]
-                   if p[key] == lv]
+            pts = [p for rr in cells for p in rr["curves"][method] if p[key] == lv]
             if pts and all(p["finite"] and p["stretch_mean_pct"] is not None
                            and p["stretch_mean_pct"] <= STRETCH_LIMIT_PCT for p in pts):
-                ok = lv
+                cand.append({"solver": method, key: lv, "passes": lv,
+                             "ms_per_sim_s": float(sum(p.get("ms_per_sim_s", 0.0) for p in pts))})
                 break
-        return ok
-
-    return {"rule": f"fewest Gauss-Seidel iterations with mean stretch <= {STRETCH_LIMIT_PCT} % on "
-                    f"{', '.join(acc['results'])} at {', '.join(next(iter(acc['results'].values())))}² "
-                    f"after {acc['seconds']} s (fewest = cheapest)",
-            "solver": "gauss-seidel", "iterations": minimal("gauss-seidel", "iterations"),
-            "comparison": {"jacobi_iterations": minimal("jacobi", "iterations"),
-                           "xpbd_substeps": minimal("xpbd", "substeps")}}
+    rec = {"rule": f"cheapest solver setting (fewest iterations / substeps per solver, then lowest wall time; "
+                   f"within {TIE * 100:g} % -> fewer passes) with mean stretch <= {STRETCH_LIMIT_PCT} % on "
+                   f"{', '.join(acc['results'])} at {', '.join(next(iter(acc['results'].values())))}² "
+                   f"after {acc['seconds']} s",
+           "candidates": cand}
+    if cand:
+        best = min(c["ms_per_sim_s"] for c in cand)
+        pick = min((c for c in cand if c["ms_per_sim_s"] <= best * (1 + TIE)), key=lambda c: (c["passes"], c["ms_per_sim_s"]))
+        rec["solver"] = pick["solver"]
+        rec[PASS_KEY[pick["solver"]]] = pick[PASS_KEY[pick["solver"]]]
+    else:
+        rec["solver"] = None
+    if reso:
+        rec["scene_res"] = {k: v["chosen"] for k, v in reso["scenes"].items()}
+        rec["scene_res_rule"] = (f"smallest of {reso['res']} whose settled shape after {reso['seconds']} s is within "
+                                 f"RMS {RES_LIMIT * 100:g} % of the cloth size of the {reso['res'][-1]}² shape "
+                                 "(bilinear at the same uv)")
+    return rec
 
 
 def targets(acc, peer):
@@ -444,9 +503,11 @@ def run(mode, out_dir):
     chart_stability(out["stability"], out_dir / "sim_stability.png")
     out["scaling"] = bench_scaling(mode)
     chart_scaling(out["scaling"], out_dir / "sim_scaling.png")
+    out["resolution"] = bench_resolution(mode)
     out["charts"] = charts + ["sim_stability.png", "sim_scaling.png"]
     out["targets"] = targets(out["speed_accuracy"], out["peer"])
-    out["defaults"] = choose_defaults(out["speed_accuracy"])
+    out["defaults"] = choose_defaults(out["speed_accuracy"], out["resolution"])
+    out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "sim.json", out)
     B.merge_defaults(out_dir, "sim", out["defaults"])
     return out

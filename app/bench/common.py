@@ -83,6 +83,13 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
+def load_avg():
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
+
+
 def machine_info(arch="cpu"):
     import numpy as np
     import taichi as ti
@@ -97,6 +104,8 @@ def machine_info(arch="cpu"):
         "numpy": np.__version__,
         "platform": platform.platform(),
         "timing": f"median of >= {MIN_RUNS} runs after warm-up",
+        # the machine is shared: the load average says how much of its 2 cores others were using
+        "load_avg_1min": load_avg(),
     }
     return info
 
