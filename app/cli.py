@@ -6,7 +6,11 @@ errors) become one line on stderr and exit code 2 — never a traceback.
 """
 import argparse
 import importlib
+import os
 import sys
+
+# Taichi prints a version banner to stdout at import; keep the CLI's output to what it says.
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
 from app.errors import UserError
 

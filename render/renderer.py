@@ -40,6 +40,10 @@ class Renderer:
         self.image = ti.Vector.field(3, ti.f32, shape=(W, H))
         self.vis = ti.field(ti.u64, shape=(W, H))
         self.vis_static = ti.field(ti.u64, shape=(W, H))
+        self.img_static = ti.Vector.field(3, ti.f32, shape=(W, H))    # the static scene shaded (shade mode 1)
+        self._static_version = 0     # bumped whenever anything the static shading depends on is re-made
+        self._shade_key = None       # shade arguments of the last frame ...
+        self._cache_ok = False       # ... and whether img_static was shaded with them
         self.dirty = ti.Vector.field(4, ti.i32, shape=MAX_SLOTS + 1)   # [0] camera, [1 + s] shadow slot s
         self._mask1 = ti.field(ti.f32, shape=(1, 1))
         self._mask1.fill(1.0)
@@ -118,6 +122,7 @@ class Renderer:
         nm = material.normal if material.normal is not None else np.array([[[0.0, 0.0, 1.0]]], np.float32)
         for tex, img in zip(self.textures, (material.albedo, material.ambient, material.specular, nm)):
             tex.upload(img)
+        self._static_version = getattr(self, "_static_version", 0) + 1
 
     # ------------------------------------------------------------------ kernels
     @ti.kernel
@@ -231,6 +236,7 @@ class Renderer:
                                        self.geom.n_tris)
             self._mark_full(range(1, n + 1))
             self._static_shadow_key = key
+            self._static_version += 1
         return slots, n, cams
 
     def render(self, camera, lights):
@@ -254,6 +260,7 @@ class Renderer:
                                 self.geom.n_cloth_tris, self.geom.n_tris)
             self._mark_full([0])
             self._cam_key = ckey
+            self._static_version += 1
         self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
         if self.cloth is not None:
             self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
@@ -270,11 +277,28 @@ class Renderer:
         out = {"color": 0, "uv": 1, "normal": 2, "depth": 3}[st.output]
         tx = self.textures
         dims = [d for t in tx for d in t.dims]
-        shade(self.geom, self.lights, self.shadow, self.vis, self.image, tx[0].field, tx[1].field, tx[2].field,
-              tx[3].field, dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
-              rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
-              int(st.normal_map and m.normal is not None), int(st.shadows and n_slots > 0), taps, tap0, rad,
-              st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far)
+        args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
+                rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
+                int(st.normal_map and m.normal is not None), int(st.shadows and n_slots > 0), taps, tap0, rad,
+                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far)
+        # Static pixels are shaded once into img_static and copied while nothing they depend on changes
+        # (shade mode 2 re-shades only the cloth and the pixels its shadow can reach). A frame whose
+        # arguments changed (a moving camera, the day-night cycle) is shaded directly (mode 0); the cache
+        # is built on the first frame that repeats them.
+        key = (np.asarray(args[0], np.float64).tobytes(), tuple(np.asarray(a, np.float64).tobytes() for a in args[1:]),
+               self.lights._key, self._static_version, id(self.shadow), id(self.geom), id(self.textures[0].field),
+               n_slots, tuple(slots))
+        mode = 2
+        if key != self._shade_key:
+            self._shade_key, self._cache_ok, mode = key, False, 0
+        margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
+        fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx[0].field, tx[1].field, tx[2].field,
+                  tx[3].field)
+        extra = (self.vis_static, self.img_static, self.dirty)
+        if mode == 2 and not self._cache_ok:
+            shade(*fields, *args, *extra, 1, n_slots, margin)
+            self._cache_ok = True
+        shade(*fields, *args, *extra, mode, n_slots, margin)
         return self.image
 
     # ------------------------------------------------------------------ output

@@ -93,119 +93,171 @@ def sky_color(d, zenith, horizon):
     return c
 
 
+@ti.func
+def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
+    """Could a shadow lookup at p read a texel the cloth changed this frame? Conservative: p projected into
+    every used slot, tested against that slot's dirty rectangle (the cloth's bounding box in the map)
+    grown by `margin` texels (PCF radius, rounding, the normal offset)."""
+    S = sm.size
+    hit = False
+    for s in range(n_slots):
+        rect = dirty[s + 1]
+        if rect[0] <= rect[2] and not hit:
+            c = sm.vp[s] @ vec4(p, 1.0)
+            if c[3] < 1e-3:
+                hit = c[3] > -1e-3            # at the light's eye plane: let the exact path decide
+            else:
+                u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
+                v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
+                hit = u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin
+    return hit
+
+
 @ti.kernel
 def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
           t_alb: ti.template(), t_amb: ti.template(), t_spec: ti.template(), t_nrm: ti.template(),
           td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
           ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
           shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
-          sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32):
+          sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
+          vis_static: ti.template(), img_static: ti.template(), dirty: ti.template(), mode: ti.i32, n_slots: ti.i32,
+          margin: ti.f32):
+    """mode 0: shade every pixel of `vis` into `image`. mode 1: shade the static scene (`vis_static`, the static
+    shadow maps) into the cache `img_static`. mode 2: like mode 0, but a pixel showing static geometry whose
+    shadow lookups cannot reach the cloth's dirty shadow-map rectangles is copied from the cache — the same
+    numbers, since it shades the same triangle against the same depth texels."""
     W, H = image.shape
     for x, y in image:
-        d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
-        col = vec3(0.0)
         key = vis[x, y]
-        if key == ti.u64(EMPTY_KEY):
-            col = sky_color(d, zenith, horizon)
+        if mode == 1:
+            key = vis_static[x, y]
+        reuse = False
+        if mode == 2 and key == vis_static[x, y]:
+            reuse = True
+            if key != ti.u64(EMPTY_KEY) and shadows_on != 0:
+                depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
+                D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
+                reuse = not shadow_touched(sm, dirty, eye + depth * D, n_slots, margin)   # D·fwd = 1
+        if reuse:
+            image[x, y] = img_static[x, y]
         else:
-            tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
-            ids = geom.tri[tid]
-            p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
-            # Möller–Trumbore: exact barycentrics of the pixel ray (perspective-correct by construction).
-            e1, e2 = p1 - p0, p2 - p0
-            pv = d.cross(e2)
-            det = e1.dot(pv)
-            b1, b2, tt = 1.0 / 3.0, 1.0 / 3.0, 0.0
-            if ti.abs(det) > 1e-20:
-                inv = 1.0 / det
-                tv = eye - p0
-                qv = tv.cross(e1)
-                b1, b2, tt = tv.dot(pv) * inv, d.dot(qv) * inv, e2.dot(qv) * inv
-            b0 = 1.0 - b1 - b2
-            p = eye + tt * d
-            ob = geom.tri_obj[tid]
-            flags = geom.obj_flags[ob]
-            n = (b0 * geom.vnrm[ids[0]] + b1 * geom.vnrm[ids[1]] + b2 * geom.vnrm[ids[2]]).normalized()
-            tg = b0 * geom.vtan[ids[0]] + b1 * geom.vtan[ids[1]] + b2 * geom.vtan[ids[2]]
-            uv = b0 * geom.vuv[ids[0]] + b1 * geom.vuv[ids[1]] + b2 * geom.vuv[ids[2]]
-            ng = e1.cross(e2).normalized()
-            v = -d
-            sgn = 1.0
-            if flags[2] > 0.5 and ng.dot(v) < 0:
-                sgn = -1.0
-            k = geom.obj_k[ob]
-            T_alb = geom.obj_color[ob]
-            if flags[3] > 0:  # checkerboard (ground)
-                par = (ti.cast(ti.floor(uv[0] / flags[3]), ti.i32) + ti.cast(ti.floor(uv[1] / flags[3]), ti.i32)) & 1
-                T_alb = T_alb * (0.82 + 0.18 * par)
-            T_amb = T_alb
-            T_spec = vec3(1.0, 1.0, 1.0)
-            if flags[0] > 0.5:  # the cloth material's maps
-                us, vs = uv[0] * uv_scale, uv[1] * uv_scale
-                T_alb = sample_bilinear(t_alb, td[0], td[1], us, vs)
-                T_amb = sample_bilinear(t_amb, td[2], td[3], us, vs)
-                T_spec = sample_bilinear(t_spec, td[4], td[5], us, vs)
-                k = mat_k
-                if use_nmap != 0:
-                    n = perturb_normal(n, tg, sample_bilinear(t_nrm, td[6], td[7], us, vs))
-            n = n * sgn
-            ngv = ng * sgn if flags[2] > 0.5 else ng
-            diff = vec3(0.0)
-            spec = vec3(0.0)
-            for li in range(n_lights):
-                L = lb.data[li, 1].xyz
-                if L.sum() <= 0:          # a light switched off (the moon by day)
-                    continue
-                r0 = lb.data[li, 0]
-                kind = ti.cast(r0[0], ti.i32)
-                l = -lb.data[li, 3].xyz
-                a = 1.0
-                if kind != 0:
-                    lp = lb.data[li, 2].xyz - p
-                    dist = lp.norm()
-                    l = lp / ti.max(dist, 1e-9)
-                    if r0[3] > 0:
-                        a = ti.max(1.0 - dist / r0[3], 0.0)                          # eq. 2.4
-                    else:
-                        at = lb.data[li, 4]
-                        a = 1.0 / (at[0] + at[1] * dist + at[2] * dist * dist)        # eq. 2.3
-                    if kind == 2:  # spot: smooth falloff between the outer and the inner cone
-                        cos_a = -l.dot(lb.data[li, 3].xyz)
-                        a *= ti.math.smoothstep(lb.data[li, 3][3], lb.data[li, 2][3], cos_a)
-                        if r0[2] >= 0 and a > 0:  # gobo: project p with the spot's camera
-                            c = lb.vp[li] @ vec4(p, 1.0)
-                            if c[3] > 1e-6:
-                                gu = c[0] / c[3] * 0.5 + 0.5
-                                gv = c[1] / c[3] * 0.5 + 0.5
-                                gi = ti.math.clamp(ti.cast(gu * 255.0, ti.i32), 0, 255)
-                                gj = ti.math.clamp(ti.cast(gv * 255.0, ti.i32), 0, 255)
-                                a *= lb.gobo[ti.cast(r0[2], ti.i32), gi, gj].dot(vec3(1.0)) / 3.0
-                nl = n.dot(l)
-                if nl > 0 and a > 0:
-                    s = 1.0
-                    slot = ti.cast(r0[1], ti.i32)
-                    if shadows_on != 0 and slot >= 0:
-                        if kind == 1:
-                            slot += cube_face(p - lb.data[li, 2].xyz)
-                        cg = ngv.dot(l)
-                        if cg > 0:
-                            s = shadow_visibility(sm, slot, p, ngv, cg, n_taps, tap0, pcf_radius, bias_c, bias_s)
-                        else:
-                            s = shadow_visibility(sm, slot, p, -ngv, -cg, n_taps, tap0, pcf_radius, bias_c, bias_s)
-                    if s > 0:
-                        diff += nl * L * a * s                                            # eq. 2.5
-                        h = (l + v).normalized()                                          # eq. 2.9
-                        spec += ti.pow(ti.max(n.dot(h), 0.0), k[3]) * L * a * s           # eq. 2.8
-            col = ambient * k[0] * T_amb + diff * k[1] * T_alb + spec * k[2] * T_spec  # eq. 2.10
-            refl = geom.obj_reflect[ob] * sky_reflect
-            if refl > 0:  # Fresnel (Schlick) sky reflection, fig. 2.8
-                cv = ti.max(n.dot(v), 0.0)
-                F = (0.04 + 0.96 * ti.pow(1.0 - cv, 5.0)) * refl
-                col = col * (1.0 - F) + F * sky_color(d - 2.0 * d.dot(n) * n, zenith, horizon)
-            if out_mode == 1:
-                col = vec3(uv[0] - ti.floor(uv[0]), uv[1] - ti.floor(uv[1]), 0.0)
-            elif out_mode == 2:
-                col = n * 0.5 + 0.5
-            elif out_mode == 3:
-                col = vec3(tt / far)
-        image[x, y] = col
+            col = shade_pixel(geom, lb, sm, key, x, y, W, H, t_alb, t_amb, t_spec, t_nrm, td, eye, right, up, fwd, sx,
+                              sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
+                              tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1)
+            if mode == 1:
+                img_static[x, y] = col
+            else:
+                image[x, y] = col
+
+
+@ti.func
+def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
+                t_alb: ti.template(), t_amb: ti.template(), t_spec: ti.template(), t_nrm: ti.template(),
+                td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
+                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static):
+    """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty)."""
+    d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
+    col = vec3(0.0)
+    if key == ti.u64(EMPTY_KEY):
+        col = sky_color(d, zenith, horizon)
+    else:
+        tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
+        ids = geom.tri[tid]
+        p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
+        # Möller–Trumbore: exact barycentrics of the pixel ray (perspective-correct by construction).
+        e1, e2 = p1 - p0, p2 - p0
+        pv = d.cross(e2)
+        det = e1.dot(pv)
+        b1, b2, tt = 1.0 / 3.0, 1.0 / 3.0, 0.0
+        if ti.abs(det) > 1e-20:
+            inv = 1.0 / det
+            tv = eye - p0
+            qv = tv.cross(e1)
+            b1, b2, tt = tv.dot(pv) * inv, d.dot(qv) * inv, e2.dot(qv) * inv
+        b0 = 1.0 - b1 - b2
+        p = eye + tt * d
+        ob = geom.tri_obj[tid]
+        flags = geom.obj_flags[ob]
+        n = (b0 * geom.vnrm[ids[0]] + b1 * geom.vnrm[ids[1]] + b2 * geom.vnrm[ids[2]]).normalized()
+        tg = b0 * geom.vtan[ids[0]] + b1 * geom.vtan[ids[1]] + b2 * geom.vtan[ids[2]]
+        uv = b0 * geom.vuv[ids[0]] + b1 * geom.vuv[ids[1]] + b2 * geom.vuv[ids[2]]
+        ng = e1.cross(e2).normalized()
+        v = -d
+        sgn = 1.0
+        if flags[2] > 0.5 and ng.dot(v) < 0:
+            sgn = -1.0
+        k = geom.obj_k[ob]
+        T_alb = geom.obj_color[ob]
+        if flags[3] > 0:  # checkerboard (ground)
+            par = (ti.cast(ti.floor(uv[0] / flags[3]), ti.i32) + ti.cast(ti.floor(uv[1] / flags[3]), ti.i32)) & 1
+            T_alb = T_alb * (0.82 + 0.18 * par)
+        T_amb = T_alb
+        T_spec = vec3(1.0, 1.0, 1.0)
+        if flags[0] > 0.5:  # the cloth material's maps
+            us, vs = uv[0] * uv_scale, uv[1] * uv_scale
+            T_alb = sample_bilinear(t_alb, td[0], td[1], us, vs)
+            T_amb = sample_bilinear(t_amb, td[2], td[3], us, vs)
+            T_spec = sample_bilinear(t_spec, td[4], td[5], us, vs)
+            k = mat_k
+            if use_nmap != 0:
+                n = perturb_normal(n, tg, sample_bilinear(t_nrm, td[6], td[7], us, vs))
+        n = n * sgn
+        ngv = ng * sgn if flags[2] > 0.5 else ng
+        diff = vec3(0.0)
+        spec = vec3(0.0)
+        for li in range(n_lights):
+            L = lb.data[li, 1].xyz
+            if L.sum() <= 0:          # a light switched off (the moon by day)
+                continue
+            r0 = lb.data[li, 0]
+            kind = ti.cast(r0[0], ti.i32)
+            l = -lb.data[li, 3].xyz
+            a = 1.0
+            if kind != 0:
+                lp = lb.data[li, 2].xyz - p
+                dist = lp.norm()
+                l = lp / ti.max(dist, 1e-9)
+                if r0[3] > 0:
+                    a = ti.max(1.0 - dist / r0[3], 0.0)                          # eq. 2.4
+                else:
+                    at = lb.data[li, 4]
+                    a = 1.0 / (at[0] + at[1] * dist + at[2] * dist * dist)        # eq. 2.3
+                if kind == 2:  # spot: smooth falloff between the outer and the inner cone
+                    cos_a = -l.dot(lb.data[li, 3].xyz)
+                    a *= ti.math.smoothstep(lb.data[li, 3][3], lb.data[li, 2][3], cos_a)
+                    if r0[2] >= 0 and a > 0:  # gobo: project p with the spot's camera
+                        c = lb.vp[li] @ vec4(p, 1.0)
+                        if c[3] > 1e-6:
+                            gu = c[0] / c[3] * 0.5 + 0.5
+                            gv = c[1] / c[3] * 0.5 + 0.5
+                            gi = ti.math.clamp(ti.cast(gu * 255.0, ti.i32), 0, 255)
+                            gj = ti.math.clamp(ti.cast(gv * 255.0, ti.i32), 0, 255)
+                            a *= lb.gobo[ti.cast(r0[2], ti.i32), gi, gj].dot(vec3(1.0)) / 3.0
+            nl = n.dot(l)
+            if nl > 0 and a > 0:
+                s = 1.0
+                slot = ti.cast(r0[1], ti.i32)
+                if shadows_on != 0 and slot >= 0:
+                    if kind == 1:
+                        slot += cube_face(p - lb.data[li, 2].xyz)
+                    cg = ngv.dot(l)
+                    sg = 1.0 if cg > 0 else -1.0         # the side of the surface the light is on
+                    s = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c, bias_s,
+                                          use_static)
+                if s > 0:
+                    diff += nl * L * a * s                                            # eq. 2.5
+                    h = (l + v).normalized()                                          # eq. 2.9
+                    spec += ti.pow(ti.max(n.dot(h), 0.0), k[3]) * L * a * s           # eq. 2.8
+        col = ambient * k[0] * T_amb + diff * k[1] * T_alb + spec * k[2] * T_spec  # eq. 2.10
+        refl = geom.obj_reflect[ob] * sky_reflect
+        if refl > 0:  # Fresnel (Schlick) sky reflection, fig. 2.8
+            cv = ti.max(n.dot(v), 0.0)
+            F = (0.04 + 0.96 * ti.pow(1.0 - cv, 5.0)) * refl
+            col = col * (1.0 - F) + F * sky_color(d - 2.0 * d.dot(n) * n, zenith, horizon)
+        if out_mode == 1:
+            col = vec3(uv[0] - ti.floor(uv[0]), uv[1] - ti.floor(uv[1]), 0.0)
+        elif out_mode == 2:
+            col = n * 0.5 + 0.5
+        elif out_mode == 3:
+            col = vec3(tt / far)
+    return col

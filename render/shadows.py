@@ -90,9 +90,9 @@ class ShadowMaps:
 
 
 @ti.func
-def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radius, bias_c, bias_s):
+def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radius, bias_c, bias_s, use_static):
     """Fraction of PCF taps that see the light at world point p (1 = lit). ng: geometric normal facing
-    the light side, cos_nl: N·L of the geometric normal."""
+    the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps."""
     S = sm.size
     par = sm.par[slot]
     dr = sm.drow[slot]
@@ -119,7 +119,12 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radi
                 o = sm.offsets[tap0 + k] * (radius if n_taps == 16 else 1.0)
                 iu = ti.math.clamp(ti.cast(ti.round(u + o[0]), ti.i32), 0, S - 1)
                 iv = ti.math.clamp(ti.cast(ti.round(v + o[1]), ti.i32), 0, S - 1)
-                dm = ti.bit_cast(sm.depth[slot, iu, iv], ti.f32)
+                di = 0
+                if use_static:
+                    di = sm.static[slot, iu, iv]
+                else:
+                    di = sm.depth[slot, iu, iv]
+                dm = ti.bit_cast(di, ti.f32)
                 if d - bias <= dm:
                     lit += 1.0
                 n_done += 1

@@ -261,6 +261,9 @@ class World:
             "sim_time_s": float(self.time),
             "wall_s": float(self.wall_s),
             "first_step_s": float(self.first_step_s),
+            # steps per wall second after the first (JIT) step: what a benchmark wants
+            "steady_steps_per_s": (float((self.steps - 1) / (self.wall_s - self.first_step_s))
+                                   if self.steps > 1 and self.wall_s > self.first_step_s else None),
             "rest_spacing": float(c.rest_spacing),
             "stretch_mean_pct": _num(smean),
             "stretch_max_pct": _num(smax),
