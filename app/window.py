@@ -115,6 +115,14 @@ def in_panel(cursor, visible=True):
     return px <= x <= px + pw and py <= y <= py + ph
 
 
+def material_label(m):
+    """'plain', or the fitted folder's name (its parent's for fit.bundled's .../<name>/fit folders)."""
+    if m == "plain":
+        return m
+    p = Path(m)
+    return p.parent.name if p.name == "fit" else p.name
+
+
 def _cycle(options, current):
     opts = list(options)
     i = opts.index(current) if current in opts else -1
@@ -225,8 +233,8 @@ class SandboxWindow:
                 g.text(self.status[:80])
             g.text("wind (eq. 3.5)")
             s = g.slider_float("strength", float(sb.get("wind_strength")), 0.0, 50.0)
-            az = g.slider_float("azimuth deg", self._wind_az, 0.0, 360.0)
-            el = g.slider_float("elevation deg", self._wind_el, -90.0, 90.0)
+            az = g.slider_float("azimuth", self._wind_az, 0.0, 360.0)
+            el = g.slider_float("elevation", self._wind_el, -90.0, 90.0)
             if s != sb.get("wind_strength"):
                 sb.set("wind_strength", s)
             if (az, el) != (self._wind_az, self._wind_el):
@@ -253,7 +261,7 @@ class SandboxWindow:
             self._toggle(g, "tearing", "tearing")
             self._toggle(g, "self-collision", "self_collision")
             g.text("rendering")
-            if g.button(f"material: {Path(sb.material).name if sb.material != 'plain' else 'plain'}"):
+            if g.button(f"material: {material_label(sb.material)}"):
                 sb.set("material", _cycle(self.materials, sb.material))
             self._toggle(g, "normal mapping", "normal_map")
             self._toggle(g, "shadows", "shadows")

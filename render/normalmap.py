@@ -28,6 +28,27 @@ def sample_bilinear(tex: ti.template(), w, h, u, v):
 
 
 @ti.func
+def texel3(tex: ti.template(), o: ti.template(), c, r):
+    return ti.Vector([tex[c, r][o], tex[c, r][o + 1], tex[c, r][o + 2]])
+
+
+@ti.func
+def sample_packed(tex: ti.template(), o: ti.template(), w, h, u, v):
+    """sample_bilinear of the map stored in components o..o+2 of a PackedTextures field (same arithmetic)."""
+    fu = (u - ti.floor(u)) * (w - 1)
+    fv = (v - ti.floor(v)) * (h - 1)
+    c0 = ti.cast(ti.floor(fu), ti.i32)
+    r0 = ti.cast(ti.floor(fv), ti.i32)
+    tu, tv = fu - c0, fv - r0
+    c0 = ti.math.clamp(c0, 0, w - 1)
+    r0 = ti.math.clamp(r0, 0, h - 1)
+    c1 = (c0 + 1) % w
+    r1 = (r0 + 1) % h
+    return ((texel3(tex, o, c0, r0) * (1 - tu) + texel3(tex, o, c1, r0) * tu) * (1 - tv)
+            + (texel3(tex, o, c0, r1) * (1 - tu) + texel3(tex, o, c1, r1) * tu) * tv)
+
+
+@ti.func
 def perturb_normal(n, t, tex_n):
     """eq. 2.12–2.13: texel normal (tangent space) → world with the frame t, b = n × t, n."""
     t2 = t - n * n.dot(t)          # interpolated frames drift: re-orthogonalise per pixel
@@ -51,27 +72,31 @@ def to_field_layout(img):
     return np.ascontiguousarray(a[::-1].transpose(1, 0, 2))
 
 
-class Texture:
-    """A Vector(3) field used as a texture of dims (w, h) ≤ its capacity: a new image of another size
-    reuses the field (and so the compiled kernels) unless it is larger."""
+class PackedTextures:
+    """The cloth material's four maps (albedo, ambient, specular, normal) interleaved in one Vector(12) field:
+    map k of dims (w_k, h_k) in components 3k..3k+2 of texels [0, w_k) × [0, h_k). Maps of equal size (the
+    fit writes them so) then share cache lines: a pixel's bilinear taps touch 4 texels instead of 16
+    scattered over four fields (the textures are minified on screen, so every tap is a cache miss)."""
 
-    def __init__(self, img=None):
+    def __init__(self):
         self.field = None
-        self.dims = (1, 1)
-        if img is not None:
-            self.upload(img)
+        self.dims = (1, 1) * 4
 
-    def upload(self, img):
-        a = to_field_layout(img)
-        if a.shape[2] == 1:
-            a = np.repeat(a, 3, axis=2)
-        a = a[..., :3]
-        w, h = a.shape[:2]
+    def upload(self, imgs):
+        arrs = []
+        for img in imgs:
+            a = to_field_layout(img)
+            if a.shape[2] == 1:
+                a = np.repeat(a, 3, axis=2)
+            arrs.append(a[..., :3])
+        w = max(a.shape[0] for a in arrs)
+        h = max(a.shape[1] for a in arrs)
         if self.field is None or self.field.shape[0] < w or self.field.shape[1] < h:
             cw, ch = (w, h) if self.field is None else (max(w, self.field.shape[0]), max(h, self.field.shape[1]))
-            self.field = ti.Vector.field(3, ti.f32, shape=(cw, ch))
-        full = np.zeros(self.field.shape + (3,), np.float32)
-        full[:w, :h] = a
+            self.field = ti.Vector.field(12, ti.f32, shape=(cw, ch))
+        full = np.zeros(self.field.shape + (12,), np.float32)
+        for k, a in enumerate(arrs):
+            full[:a.shape[0], :a.shape[1], 3 * k:3 * k + 3] = a
         self.field.from_numpy(full)
-        self.dims = (w, h)
+        self.dims = tuple(d for a in arrs for d in a.shape[:2])
         return self

@@ -143,7 +143,7 @@ def edge(a, b, px, py):
 @ti.func
 def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid, uv0, uv1, uv2, alpha,
                mask: ti.template(), target: ti.template(), slot, mode: ti.template(),
-               dirty: ti.template(), dslot, track: ti.template()):
+               dirty: ti.template(), dslot, track: ti.template(), trackf: ti.template()):
     """Rasterize world triangle (p0, p1, p2) (all in front of the near plane); e_i = barycentrics of
     p_i in the original triangle (for clipped pieces). mode 0: visibility buffer, 1: shadow depth."""
     c0 = vp @ vec4(p0, 1.0)
@@ -161,21 +161,22 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
         x1 = ti.min(ti.cast(ti.floor(ti.max(s0[0], s1[0], s2[0]) - 0.5), ti.i32), W - 1)
         y0 = ti.max(ti.cast(ti.ceil(ti.min(s0[1], s1[1], s2[1]) - 0.5), ti.i32), 0)
         y1 = ti.min(ti.cast(ti.floor(ti.max(s0[1], s1[1], s2[1]) - 0.5), ti.i32), H - 1)
-        if ti.static(track):
-            if x0 <= x1 and y0 <= y1:
+        if ti.static(track):   # per triangle, only for buffers whose vertex bound does not hold (trackf)
+            if x0 <= x1 and y0 <= y1 and trackf[dslot] != 0:
                 ti.atomic_min(dirty[dslot][0], x0)
                 ti.atomic_min(dirty[dslot][1], y0)
                 ti.atomic_max(dirty[dslot][2], x1)
                 ti.atomic_max(dirty[dslot][3], y1)
-        # Edge functions are affine in the pixel position: step them instead of re-evaluating.
-        a0x = (s1[1] - s2[1]) * inv_area
-        a1x = (s2[1] - s0[1]) * inv_area
-        for py in range(y0, y1 + 1):
-            fy = py + 0.5
-            fx = x0 + 0.5
+        # Edge functions are affine in the pixel position: step them instead of re-evaluating. Columns
+        # outside, rows inside: y is the contiguous index of the buffers ([x, y] and [slot, x, y]).
+        a0y = (s2[0] - s1[0]) * inv_area
+        a1y = (s0[0] - s2[0]) * inv_area
+        for px in range(x0, x1 + 1):
+            fx = px + 0.5
+            fy = y0 + 0.5
             l0 = edge(s1, s2, fx, fy) * inv_area
             l1 = edge(s2, s0, fx, fy) * inv_area
-            for px in range(x0, x1 + 1):
+            for py in range(y0, y1 + 1):
                 l2 = 1.0 - l0 - l1
                 if l0 >= 0.0 and l1 >= 0.0 and l2 >= 0.0:
                     q0, q1, q2 = l0 * iw0, l1 * iw1, l2 * iw2
@@ -193,14 +194,14 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
                             ti.atomic_min(target[px, py], key)
                         else:
                             ti.atomic_min(target[slot, px, py], ti.bit_cast(depth, ti.i32))
-                l0 += a0x
-                l1 += a1x
+                l0 += a0y
+                l1 += a1y
 
 
 @ti.func
 def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_alive: ti.template(), cloth_ny,
                     mask: ti.template(), has_mask, target: ti.template(), slot, mode: ti.template(),
-                    dirty: ti.template(), dslot, track: ti.template()):
+                    dirty: ti.template(), dslot, track: ti.template(), trackf: ti.template()):
     """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces."""
     alive = 1
     if t < n_cloth:
@@ -247,4 +248,4 @@ def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_
             if piece == 1:
                 S1, S2, h1, h2 = R1, R2, g1, g2
             raster_sub(geom, A, S1, S2, eA, h1, h2, vp, drow, W, H, t, uv0, uv1, uv2, alpha, mask, target, slot,
-                       mode, dirty, dslot, track)
+                       mode, dirty, dslot, track, trackf)

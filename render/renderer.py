@@ -6,8 +6,11 @@ Per frame (`render`), at most these kernel launches:
   2. [only when the light setup changed]  static geometry → cached shadow maps
   3. [only when the camera changed]       static geometry → cached visibility buffer
   4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
-  5. cloth → every shadow map and the visibility buffer (alpha-tested holes, dead quads skipped)
-  6. deferred shading into `.image` (W, H), y up
+  5. this frame's dirty rectangles (cloth vertex bounds), then the cloth → every shadow map and the
+     visibility buffer (alpha-tested holes, dead quads skipped)
+  6. deferred shading into `.image` (W, H), y up: in full when the shading arguments changed; else
+     [once] the static scene into the cache `img_static`, `classify` (cached pixels copied, the rest
+     listed) and `shade` over the list only
 Static meshes are uploaded once (set_world / set_meshes); nothing goes through numpy per frame.
 """
 import os
@@ -20,10 +23,10 @@ import taichi as ti
 from render import mesh as M
 from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
 from render.material import Material, plain_material
-from render.normalmap import Texture
+from render.normalmap import PackedTextures
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
 from render.settings import RenderSettings
-from render.shading import LightBuffer, shade
+from render.shading import LightBuffer, classify, shade
 from render.shadows import ShadowMaps, light_cameras
 
 MAX_SLOTS = 16
@@ -44,7 +47,11 @@ class Renderer:
         self._static_version = 0     # bumped whenever anything the static shading depends on is re-made
         self._shade_key = None       # shade arguments of the last frame ...
         self._cache_ok = False       # ... and whether img_static was shaded with them
+        self.col_buf = ti.field(ti.i32, shape=(W, H))                   # shading.classify: per-column scratch
+        self.todo = ti.field(ti.i32, shape=W * H)                       # pixels to re-shade (x·H + y)
+        self.todo_n = ti.field(ti.i32, shape=())
         self.dirty = ti.Vector.field(4, ti.i32, shape=MAX_SLOTS + 1)   # [0] camera, [1 + s] shadow slot s
+        self.trackf = ti.field(ti.i32, shape=MAX_SLOTS + 1)            # 1: grow dirty[k] per triangle
         self._mask1 = ti.field(ti.f32, shape=(1, 1))
         self._mask1.fill(1.0)
         self._alive1 = ti.field(ti.i32, shape=(1, 1))
@@ -118,10 +125,9 @@ class Renderer:
     def set_material(self, material: Material):
         self.material = material
         if not hasattr(self, "textures"):
-            self.textures = [Texture(), Texture(), Texture(), Texture()]    # albedo, ambient, specular, normal
+            self.textures = PackedTextures()    # albedo, ambient, specular, normal in one field
         nm = material.normal if material.normal is not None else np.array([[[0.0, 0.0, 1.0]]], np.float32)
-        for tex, img in zip(self.textures, (material.albedo, material.ambient, material.specular, nm)):
-            tex.upload(img)
+        self.textures.upload((material.albedo, material.ambient, material.specular, nm))
         self._static_version = getattr(self, "_static_version", 0) + 1
 
     # ------------------------------------------------------------------ kernels
@@ -142,7 +148,7 @@ class Renderer:
         W, H = vis.shape
         for t in range(t0, t1):
             raster_triangle(geom, t, t0, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0,
-                            False)
+                            False, self.trackf)
 
     @ti.kernel
     def _raster_static_shadow(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, mask: ti.template(),
@@ -150,7 +156,7 @@ class Renderer:
         S = sm.size
         for s, t in ti.ndrange(n_slots, (t0, t1)):
             raster_triangle(geom, t, t0, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.static,
-                            s, 1, self.dirty, 0, False)
+                            s, 1, self.dirty, 0, False, self.trackf)
 
     @ti.kernel
     def _restore(self, vis: ti.template(), vis_static: ti.template(), smd: ti.template(), sms: ti.template(),
@@ -158,16 +164,16 @@ class Renderer:
         """The fused clear: every buffer gets its cached static content back inside its dirty rectangle."""
         W, H = vis.shape
         S = smd.shape[1]
-        for s, r in ti.ndrange(n_slots + 1, ti.max(H, S)):
+        for s, c in ti.ndrange(n_slots + 1, ti.max(W, S)):     # columns: the inner loop runs along y (contiguous)
             rect = self.dirty[s]
-            if r >= rect[1] and r <= rect[3]:
+            if c >= rect[0] and c <= rect[2]:
                 if s == 0:
-                    if r < H:
-                        for x in range(ti.max(rect[0], 0), ti.min(rect[2], W - 1) + 1):
-                            vis[x, r] = vis_static[x, r]
-                elif r < S:
-                    for x in range(ti.max(rect[0], 0), ti.min(rect[2], S - 1) + 1):
-                        smd[s - 1, x, r] = sms[s - 1, x, r]
+                    if c < W:
+                        for y in range(ti.max(rect[1], 0), ti.min(rect[3], H - 1) + 1):
+                            vis[c, y] = vis_static[c, y]
+                elif c < S:
+                    for y in range(ti.max(rect[1], 0), ti.min(rect[3], S - 1) + 1):
+                        smd[s - 1, c, y] = sms[s - 1, c, y]
         for s in range(n_slots + 1):
             self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
 
@@ -179,9 +185,44 @@ class Renderer:
         S = sm.size
         for s, t in ti.ndrange(n_slots, nct):
             raster_triangle(geom, t, nct, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.depth,
-                            s, 1, self.dirty, s + 1, True)
+                            s, 1, self.dirty, s + 1, True, self.trackf)
         for t in range(nct):
-            raster_triangle(geom, t, nct, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0, True)
+            raster_triangle(geom, t, nct, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0, True,
+                            self.trackf)
+
+    @ti.kernel
+    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, vp: ti.math.mat4,
+                     drow: ti.math.vec4, near: ti.f32, W: ti.i32, H: ti.i32, nv: ti.i32):
+        """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
+        and in every shadow map [1 + s] (a superset of the covered pixels; whole buffer if a vertex is
+        in front of the near plane). One pass per buffer over the vertices, no per-triangle atomics."""
+        S = sm.size
+        for s in range(n_slots + 1):
+            M = vp
+            dr = drow
+            nr = near
+            w, h = W, H
+            if s > 0:
+                M, dr, nr, w, h = sm.vp[s - 1], sm.drow[s - 1], sm.par[s - 1][2], S, S
+            x0, y0, x1, y1 = BIG, BIG, -1, -1
+            full = False
+            for i in range(nv):
+                p = ti.math.vec4(geom.vpos[i], 1.0)
+                if dr.dot(p) < nr:
+                    full = True
+                else:
+                    c = M @ p
+                    sx = (c[0] / c[3] * 0.5 + 0.5) * w
+                    sy = (c[1] / c[3] * 0.5 + 0.5) * h
+                    x0 = ti.min(x0, ti.cast(ti.ceil(sx - 0.5), ti.i32))
+                    x1 = ti.max(x1, ti.cast(ti.floor(sx - 0.5), ti.i32))
+                    y0 = ti.min(y0, ti.cast(ti.ceil(sy - 0.5), ti.i32))
+                    y1 = ti.max(y1, ti.cast(ti.floor(sy - 0.5), ti.i32))
+            self.trackf[s] = 0
+            if full:
+                x0, y0, x1, y1 = BIG, BIG, -1, -1
+                self.trackf[s] = 1
+            self.dirty[s] = ti.Vector([x0, y0, x1, y1])
 
     # ------------------------------------------------------------------ frame
     def _reset_dirty(self):
@@ -263,6 +304,8 @@ class Renderer:
             self._static_version += 1
         self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
         if self.cloth is not None:
+            self._cloth_rects(self.geom, self.shadow, n_slots, vp, drow, camera.near, W, H, self.geom.cloth_shape[0] *
+                              self.geom.cloth_shape[1])
             self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
                                self.geom.n_cloth_tris)
         spot_vps = [None] * len(rig.lights)
@@ -276,7 +319,7 @@ class Renderer:
         taps, tap0, rad = {1: (1, 0, 0.0), 9: (9, 1, 1.0), 16: (16, 10, st.pcf_radius)}[st.pcf]
         out = {"color": 0, "uv": 1, "normal": 2, "depth": 3}[st.output]
         tx = self.textures
-        dims = [d for t in tx for d in t.dims]
+        dims = list(tx.dims)
         args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
                 rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
                 int(st.normal_map and m.normal is not None), int(st.shadows and n_slots > 0), taps, tap0, rad,
@@ -286,20 +329,27 @@ class Renderer:
         # arguments changed (a moving camera, the day-night cycle) is shaded directly (mode 0); the cache
         # is built on the first frame that repeats them.
         key = (np.asarray(args[0], np.float64).tobytes(), tuple(np.asarray(a, np.float64).tobytes() for a in args[1:]),
-               self.lights._key, self._static_version, id(self.shadow), id(self.geom), id(self.textures[0].field),
+               self.lights._key, self._static_version, id(self.shadow), id(self.geom), id(self.textures.field),
                n_slots, tuple(slots))
         mode = 2
         if key != self._shade_key:
             self._shade_key, self._cache_ok, mode = key, False, 0
         margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
-        fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx[0].field, tx[1].field, tx[2].field,
-                  tx[3].field)
-        extra = (self.vis_static, self.img_static, self.dirty)
+        fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
+        extra = (self.vis_static, self.img_static, self.todo, self.todo_n)
         if mode == 2 and not self._cache_ok:
-            shade(*fields, *args, *extra, 1, n_slots, margin)
+            shade(*fields, *args, *extra, 1)
             self._cache_ok = True
-        shade(*fields, *args, *extra, mode, n_slots, margin)
+        if mode == 2:
+            classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.dirty, self.col_buf,
+                     self.todo, self.todo_n, camera.eye, r, u, f, th * aspect, th, args[14], n_slots, margin)
+        shade(*fields, *args, *extra, mode)
         return self.image
+
+    def invalidate_cache(self):
+        """Forget the cached static shading: the next frame is shaded in full (e.g. after writing to
+        the static meshes' fields directly)."""
+        self._shade_key, self._cache_ok = None, False
 
     # ------------------------------------------------------------------ output
     def pixels(self):

@@ -12,7 +12,7 @@ Two-sided objects (the cloth) seen from behind are shaded with the flipped (norm
 import numpy as np
 import taichi as ti
 
-from render.normalmap import perturb_normal, sample_bilinear
+from render.normalmap import perturb_normal, sample_packed
 from render.raster import EMPTY_KEY
 from render.shadows import cube_face, shadow_visibility
 
@@ -114,46 +114,73 @@ def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
 
 
 @ti.kernel
+def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
+             img_static: ti.template(), dirty: ti.template(), col_buf: ti.template(), todo: ti.template(),
+             todo_n: ti.template(), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32,
+             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
+    """Incremental frame, step 1: a pixel showing the same static triangle (or sky) as the cache, whose shadow
+    lookups cannot reach the cloth's dirty shadow-map rectangles, gets the cached colour — the same numbers,
+    since it would shade the same triangle against the same depth texels. The others are appended to `todo`
+    (pixel id x·H + y) for `shade` mode 2. Parallel over columns (y is the contiguous index); one atomic per
+    column reserves its slice of the list."""
+    W, H = image.shape
+    todo_n[None] = 0
+    for x in range(W):
+        n = 0
+        for y in range(H):
+            key = vis[x, y]
+            reuse = False
+            if key == vis_static[x, y]:
+                reuse = True
+                if key != ti.u64(EMPTY_KEY) and shadows_on != 0:
+                    depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
+                    D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
+                    reuse = not shadow_touched(sm, dirty, eye + depth * D, n_slots, margin)   # D·fwd = 1
+            if reuse:
+                image[x, y] = img_static[x, y]
+            else:
+                col_buf[x, n] = y
+                n += 1
+        base = ti.atomic_add(todo_n[None], n)
+        for i in range(n):
+            todo[base + i] = x * H + col_buf[x, i]
+
+
+@ti.kernel
 def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
-          t_alb: ti.template(), t_amb: ti.template(), t_spec: ti.template(), t_nrm: ti.template(),
-          td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
+          tex: ti.template(), td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
           ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
           shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
           sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
-          vis_static: ti.template(), img_static: ti.template(), dirty: ti.template(), mode: ti.i32, n_slots: ti.i32,
-          margin: ti.f32):
+          vis_static: ti.template(), img_static: ti.template(), todo: ti.template(), todo_n: ti.template(),
+          mode: ti.i32):
     """mode 0: shade every pixel of `vis` into `image`. mode 1: shade the static scene (`vis_static`, the static
-    shadow maps) into the cache `img_static`. mode 2: like mode 0, but a pixel showing static geometry whose
-    shadow lookups cannot reach the cloth's dirty shadow-map rectangles is copied from the cache — the same
-    numbers, since it shades the same triangle against the same depth texels."""
+    shadow maps) into the cache `img_static`. mode 2: shade only the pixels `classify` listed in `todo`
+    (the pixel list balances the work: the cloth's pixels are few and clustered)."""
     W, H = image.shape
-    for x, y in image:
+    n_items = W * H
+    if mode == 2:
+        n_items = todo_n[None]
+    for k in range(n_items):
+        pid = k
+        if mode == 2:
+            pid = todo[k]
+        x, y = pid // H, pid % H
         key = vis[x, y]
         if mode == 1:
             key = vis_static[x, y]
-        reuse = False
-        if mode == 2 and key == vis_static[x, y]:
-            reuse = True
-            if key != ti.u64(EMPTY_KEY) and shadows_on != 0:
-                depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
-                D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
-                reuse = not shadow_touched(sm, dirty, eye + depth * D, n_slots, margin)   # D·fwd = 1
-        if reuse:
-            image[x, y] = img_static[x, y]
+        col = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
+                          sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
+                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1)
+        if mode == 1:
+            img_static[x, y] = col
         else:
-            col = shade_pixel(geom, lb, sm, key, x, y, W, H, t_alb, t_amb, t_spec, t_nrm, td, eye, right, up, fwd, sx,
-                              sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
-                              tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1)
-            if mode == 1:
-                img_static[x, y] = col
-            else:
-                image[x, y] = col
+            image[x, y] = col
 
 
 @ti.func
 def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
-                t_alb: ti.template(), t_amb: ti.template(), t_spec: ti.template(), t_nrm: ti.template(),
-                td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
+                tex: ti.template(), td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
                 shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static):
     """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty)."""
     d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
@@ -195,12 +222,12 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
         T_spec = vec3(1.0, 1.0, 1.0)
         if flags[0] > 0.5:  # the cloth material's maps
             us, vs = uv[0] * uv_scale, uv[1] * uv_scale
-            T_alb = sample_bilinear(t_alb, td[0], td[1], us, vs)
-            T_amb = sample_bilinear(t_amb, td[2], td[3], us, vs)
-            T_spec = sample_bilinear(t_spec, td[4], td[5], us, vs)
+            T_alb = sample_packed(tex, 0, td[0], td[1], us, vs)
+            T_amb = sample_packed(tex, 3, td[2], td[3], us, vs)
+            T_spec = sample_packed(tex, 6, td[4], td[5], us, vs)
             k = mat_k
             if use_nmap != 0:
-                n = perturb_normal(n, tg, sample_bilinear(t_nrm, td[6], td[7], us, vs))
+                n = perturb_normal(n, tg, sample_packed(tex, 9, td[6], td[7], us, vs))
         n = n * sgn
         ngv = ng * sgn if flags[2] > 0.5 else ng
         diff = vec3(0.0)

@@ -61,11 +61,6 @@ class Cloth:
         self.step_args = ti.field(ti.f32, shape=16)             # per-step scalars of the solver kernels
         self.dirs = ti.Vector.field(2, ti.i32, shape=NDIR)
         self.dir_used = ti.field(ti.i32, shape=NDIR)
-        # Gauss-Seidel chains: the links of one direction form disjoint lines (rows, columns, diagonals);
-        # chain c of direction d starts at chain_start[d, c] and has chain_len[d, c] links.
-        self.n_chains = ti.field(ti.i32, shape=NDIR)
-        self.chain_start = ti.Vector.field(2, ti.i32, shape=(NDIR, self.nx * self.ny))
-        self.chain_len = ti.field(ti.i32, shape=(NDIR, self.nx * self.ny))
         self.hole_mask = None      # f32 field (W, H) [col, row-from-bottom] while a mask is in effect, else None
         self._mask_field = None
         self.holes_enabled = True
@@ -101,33 +96,8 @@ class Cloth:
         offs, used = link_offsets(bend_distance, extra_ring)
         self.dirs.from_numpy(np.array(offs, np.int32))
         self.dir_used.from_numpy(np.array(used, np.int32))
-        self._build_chains(offs, used)
         self._measure_rest()
         self.refresh_links()
-
-    def _build_chains(self, offs, used):
-        nx, ny = self.nx, self.ny
-        starts = np.zeros((NDIR, nx * ny, 2), np.int32)
-        lens = np.zeros((NDIR, nx * ny), np.int32)
-        counts = np.zeros(NDIR, np.int32)
-        I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-        inside = lambda a, b: (a >= 0) & (a < nx) & (b >= 0) & (b < ny)
-        for d, ((a, b), u) in enumerate(zip(offs, used)):
-            if not u:
-                continue
-            # a chain starts where the particle has a link in direction o but no predecessor
-            m = inside(I + a, J + b) & ~inside(I - a, J - b)
-            si, sj = I[m], J[m]
-            # links in the chain: largest L with start + L*o still on the grid
-            la = (nx - 1 - si) // a if a > 0 else np.full(si.shape, 1 << 30)
-            lb = (ny - 1 - sj) // b if b > 0 else (sj // -b if b < 0 else np.full(si.shape, 1 << 30))
-            n = si.size
-            starts[d, :n, 0], starts[d, :n, 1] = si, sj
-            lens[d, :n] = np.minimum(la, lb)
-            counts[d] = n
-        self.chain_start.from_numpy(starts)
-        self.chain_len.from_numpy(lens)
-        self.n_chains.from_numpy(counts)
 
     @ti.kernel
     def _measure_rest(self):

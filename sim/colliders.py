@@ -205,8 +205,8 @@ class ColliderSet:
             m = ti.Vector([s[0], s[1], s[2]])
             r = s[3] + tol
             d = p - m
-            l = d.norm()
-            if l < r:
+            if d.norm_sqr() < r * r:           # (no square root for the particles outside)
+                l = d.norm()
                 n = ti.Vector([0.0, 1.0, 0.0])
                 if l > 1e-9:
                     n = d / l

@@ -25,10 +25,10 @@ def verlet_particle(c: ti.template(), i, j, dt, damp, ws, vmax):
             c.x_prev[i, j] = p          # pinned: stays exactly put
         else:
             v = (p - c.x_prev[i, j]) * damp
-            sp = v.norm()
             lim = vmax * dt
-            if sp > lim:                # robustness: no step moves a particle faster than vmax
-                v *= lim / sp
+            sp2 = v.norm_sqr()
+            if sp2 > lim * lim:         # robustness: no step moves a particle faster than vmax
+                v *= lim / ti.sqrt(sp2)
             a = c.accel[0] + wind_accel(c.normal[i, j], ws, c.accel[1])
             c.x_prev[i, j] = p
             c.x[i, j] = p + v + a * dt * dt

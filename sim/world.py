@@ -6,6 +6,7 @@ accelerations from the normals of the last step), then relax links and collision
 normals — so that what a step hands to the renderer, the metrics and the tests satisfies the constraints.
 """
 import dataclasses
+import os
 import time
 
 import numpy as np
@@ -13,6 +14,8 @@ import taichi as ti
 
 from app.tiinit import current_arch
 from sim import constraints as K
+from sim import gauss_seidel as GS
+from sim import solver as S
 from sim import integrators as I
 from sim.cloth import Cloth
 from sim.colliders import ColliderSet, Sphere, Terrain
@@ -176,22 +179,27 @@ class World:
                 self._args_sig = args
             sc = self._self_collision() if p.self_collision else None
             jac = p.solver == "jacobi"
-            # small grids on the CPU: one thread per loop is cheaper than the thread pool (never on a GPU)
+            # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
             serial = c.nx * c.ny <= p.serial_max_particles and current_arch() != "gpu"
             late_normals = sc is not None or p.tear_threshold > 0
-            for s in range(nsub):
-                for it in range(iters):
-                    first, last = it == 0, (s == nsub - 1 and it == iters - 1)
-                    if first and sc is not None:
-                        # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14); then the spatial hash, once per step
-                        I.verlet_predict(c, dt, damp, p.wind_strength, p.speed_limit)
-                        sc.build(p.thickness)
-                    # [Verlet predict] + distance constraints (eq. 3.3-3.4) + collision constraints [+ normals]
-                    K.pbd_iteration(c, self._colset, ndir, jac, serial,
+            if serial and not jac and sc is None:
+                # the whole step in one launch (sim/solver.py)
+                S.step_serial(c, self._colset, ndir, nsub, iters, int(not late_normals))
+            else:
+                parts = self._parts()
+                for s in range(nsub):
+                    for it in range(iters):
+                        first, last = it == 0, (s == nsub - 1 and it == iters - 1)
+                        if first and sc is not None:
+                            # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14); then the spatial hash, once per step
+                            I.verlet_predict(c, dt, damp, p.wind_strength, p.speed_limit)
+                            sc.build(p.thickness)
+                        # [Verlet predict] + distance constraints (eq. 3.3-3.4) + collision constraints [+ normals]
+                        S.iteration(c, self._colset, ndir, jac, serial, parts,
                                     int(first and sc is None), it % 2, int(last and not late_normals))
-                    if sc is not None:
-                        sc.separate()
-                        K.collide_only(c, self._colset, tol, p.friction)
+                        if sc is not None:
+                            sc.separate()
+                            K.collide_only(c, self._colset, tol, p.friction)
         if p.tear_threshold > 0:
             self.torn_links += self._tear().apply(p.tear_threshold)
         if p.solver == "explicit" or p.self_collision or p.tear_threshold > 0:
@@ -211,7 +219,7 @@ class World:
             if p.solver == "jacobi":
                 K.relax_jacobi(c, ndir, p.jacobi_omega)
             else:
-                K.relax_gauss_seidel(c, ndir, 0.0, int(p.direct_chains), it % 2)
+                GS.relax_gauss_seidel(c, ndir, 0.0, int(p.direct_chains), it % 2)
             K.collide_only(c, self._colset, p.collision_tolerance, 0.0)
 
     def advance(self, n: int):
@@ -223,6 +231,13 @@ class World:
         if want != self._solver_state:
             (_velocity_from_verlet if want == "explicit" else _verlet_from_velocity)(self.cloth, p.dt)
             self._solver_state = want
+
+    def _parts(self):
+        """Disjoint ranges of chains per link direction in a parallel sweep: one per CPU thread; on a GPU
+        (about) one chain each."""
+        if current_arch() == "gpu":
+            return self.cloth.nx + self.cloth.ny
+        return max(1, min(os.cpu_count() or 1, 64))
 
     def _self_collision(self):
         if self._selfcol is None:

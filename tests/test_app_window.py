@@ -153,3 +153,51 @@ def test_panel_hit_test_uses_top_left_panel_rect_and_bottom_left_cursor():
     assert in_panel((x + w / 2, 1.0 - (y + h / 2)))          # cursor origin bottom-left, panel origin top-left
     assert not in_panel((x + w + 0.05, 0.5))
     assert not in_panel((x + w / 2, 0.5), visible=False)      # hidden panel (H) takes no clicks
+
+
+class _ScriptedWindow:
+    """Stands in for ti.ui.Window in the input handler only: one LMB press at a fixed cursor."""
+
+    def __init__(self, cursor):
+        import taichi as ti
+
+        self.cursor, self.pending, self.running = cursor, [ti.ui.LMB], True
+        self.event = None
+
+    def get_cursor_pos(self):
+        return self.cursor
+
+    def get_event(self, tag):
+        import taichi as ti
+
+        if tag == ti.ui.PRESS and self.pending:
+            self.event = type("E", (), {"key": self.pending.pop()})()
+            return True
+        return False
+
+    def is_pressed(self, key):
+        import taichi as ti
+
+        return key == ti.ui.LMB
+
+
+def test_a_press_on_the_panel_never_grabs_the_cloth_behind_it():
+    from app.sandbox_setup import build_sandbox
+    from app.window import PANEL, SandboxWindow
+
+    w, h = 200, 240
+    sb, rig = build_sandbox("hang", w, h, material="plain", res=16)
+    win = SandboxWindow(sb, rig, ["plain"])
+    x = sb.world.cloth.x.to_numpy().reshape(-1, 3)
+    p = np.c_[x, np.ones(len(x))] @ sb.camera.view_proj(w / h).T
+    ndc = p[:, :3] / p[:, 3:]
+    cx, cy = (ndc[:, 0] + 1) / 2, (ndc[:, 1] + 1) / 2             # GGUI cursor coordinates of every particle
+    inside = np.flatnonzero((cx < PANEL[0] + PANEL[2] - 0.02) & (cx > 0.02) & (cy > 0.3) & (cy < 0.7))
+    assert inside.size, "no cloth behind the panel in this view"
+    cursor = (float(cx[inside[0]]), float(cy[inside[0]]))
+    win._mouse_and_keys(_ScriptedWindow(cursor), 0.016)
+    assert sb.grab is None and not win.dragging                    # the panel took the click
+    win.panel_visible = False                                      # H: panel hidden -> the same click grabs
+    win._mouse_and_keys(_ScriptedWindow(cursor), 0.016)
+    assert sb.grab is not None and win.dragging
+    sb.release()

@@ -158,3 +158,12 @@ def test_bench_sim_tiny_writes_the_contract(run_cli, tmp_path):
         assert (out / c).stat().st_size > 1000
     d = json.loads((out / "defaults.json").read_text())
     assert d["sim"]["solver"] in ("gauss-seidel", "jacobi", "xpbd", None) and "rule" in d["sim"]
+
+
+def test_bench_out_that_is_a_file_is_one_line_error(run_cli, tmp_path):
+    f = tmp_path / "taken"
+    f.write_text("x")
+    r = run_cli("bench", "sim", "--tiny", "--out", f)
+    assert r.returncode == 2
+    assert "--out" in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert f.read_text() == "x"

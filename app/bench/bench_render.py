@@ -68,22 +68,25 @@ class Bench:
         self.render(**kw)
         return self.r.pixels().copy(), (self.r.vis.to_numpy() != EMPTY_KEY).T[::-1]
 
-    def timed(self, runs, **kw):
-        """ms per frame: the cloth moves between frames (untimed sim step), as in the app."""
-        self.restore()
-        self.render(**kw)                       # warm-up: JIT, shadow-map allocation, static caches
+    def timed(self, configs, rounds):
+        """ms per frame of each config (dict of render kwargs). Configs are interleaved round-robin and the
+        cloth moves between rounds (an untimed sim step), as in the app: a load spike from other processes
+        on the shared machine hits every config alike. Median over rounds."""
+        import time
 
-        def frame():
+        self.restore()
+        for kw in configs.values():
+            self.render(**kw)                   # warm-up: JIT, static caches
+        ts = {k: [] for k in configs}
+        for _ in range(max(rounds, B.MIN_RUNS)):
             self.world.step()
             B.ti_sync()
-            import time
-            t0 = time.perf_counter()
-            self.render(**kw)
-            return time.perf_counter() - t0
-
-        ts = [frame() for _ in range(max(runs, B.MIN_RUNS))]
+            for k, kw in configs.items():
+                t0 = time.perf_counter()
+                self.render(**kw)
+                ts[k].append(time.perf_counter() - t0)
         self.restore()
-        return 1e3 * float(np.median(ts))
+        return {k: 1e3 * float(np.median(v)) for k, v in ts.items()}
 
 
 def shadow_error(on, off, ref_on, geom):
@@ -154,7 +157,6 @@ def run(mode, out_dir):
     from render.settings import RenderSettings
 
     b = Bench(mode)
-    runs = B.MIN_RUNS
     sizes = mode.pick([512, 1024, 2048, 4096], [512, 2048, 4096], [512, 4096])
     pcfs = mode.pick([1, 9, 16], [1, 16], [1, 16])
     # shadow error at one frozen cloth state: references per normal-map setting
@@ -163,21 +165,29 @@ def run(mode, out_dir):
         ref_on, geom = b.still(shadow_size=4096, pcf=16, normal_map=nm)
         off, _ = b.still(shadows=False, normal_map=nm)
         refs[nm] = (ref_on, off, geom)
-    grid = []
-    for size in sizes:                      # size outermost: one shadow-map allocation (and JIT) per size
-        for pcf in pcfs:
-            for nm in (True, False):
-                ms = b.timed(runs, shadow_size=size, pcf=pcf, normal_map=nm)
-                on, _ = b.still(shadow_size=size, pcf=pcf, normal_map=nm)
-                ref_on, off, geom = refs[nm]
-                err = shadow_error(on, off, ref_on, geom)
-                grid.append({"shadow_size": size, "pcf": pcf, "normal_map": nm, "ms_per_frame": ms,
-                             "shadow_error_pct": err})
-                B.log(f"render {size}² pcf {pcf} nm {int(nm)}: {ms:.1f} ms, shadow error {err:.2f} %")
-    no_shadow = b.timed(runs, shadows=False)
     d = RenderSettings()
-    default_ms = b.timed(runs, shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
-    gg = ggui_frame(b, mode.pick(10, 5, 5))
+    rounds = mode.pick(15, 7, 5)
+    grid, no_shadow, default_ms = [], None, None
+    for size in sizes:                      # size outermost: one shadow-map allocation (and JIT) per size
+        configs = {(pcf, nm): dict(shadow_size=size, pcf=pcf, normal_map=nm) for pcf in pcfs for nm in (True, False)}
+        if size == d.shadow_size:
+            configs["off"] = dict(shadow_size=size, shadows=False)
+            configs["default"] = dict(shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
+        ms = b.timed(configs, rounds)
+        no_shadow = ms.pop("off", no_shadow)
+        default_ms = ms.pop("default", default_ms)
+        for (pcf, nm), t in ms.items():
+            on, _ = b.still(shadow_size=size, pcf=pcf, normal_map=nm)
+            ref_on, off, geom = refs[nm]
+            err = shadow_error(on, off, ref_on, geom)
+            grid.append({"shadow_size": size, "pcf": pcf, "normal_map": nm, "ms_per_frame": t,
+                         "shadow_error_pct": err})
+            B.log(f"render {size}² pcf {pcf} nm {int(nm)}: {t:.1f} ms, shadow error {err:.2f} %")
+    if default_ms is None:                  # the code's default size is not in this (reduced) grid
+        m = b.timed({"off": dict(shadows=False), "default": dict(shadow_size=d.shadow_size, pcf=d.pcf,
+                                                                  normal_map=d.normal_map)}, rounds)
+        no_shadow, default_ms = m["off"], m["default"]
+    gg = ggui_frame(b, mode.pick(15, 7, 5))
     B.log(f"render default {default_ms:.1f} ms, GGUI scene.mesh {gg.get('ms_per_frame')} ms")
     out = {"machine": B.machine_info(), "mode": mode.name,
            "setup": {"scene": SCENE, "cloth": f"{b.res}²", "width": b.base.width, "height": b.base.height,

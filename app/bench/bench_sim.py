@@ -13,15 +13,20 @@ STRETCH_LIMIT_PCT = 1.0          # the visible threshold of the defaults rule (m
 # ---------------------------------------------------------------------------------------------------------
 # 1. peer comparison (Warp's benchmark_cloth)
 # ---------------------------------------------------------------------------------------------------------
-def _time_frames(cloth, frames):
-    cloth.frame()                     # warm-up: JIT / module build, caches
-    cloth.reset()
-    ts = []
+def _time_interleaved(cloths, frames):
+    """ms per frame of each peer, frames interleaved round-robin (clothlab, numpy, warp, clothlab, ...) so a
+    load spike from other processes on the shared machine hits every peer alike; median over frames."""
+    for c in cloths.values():
+        c.frame()                     # warm-up: JIT / module build, caches
+        c.reset()
+    ts = {k: [] for k in cloths}
+    last = {}
     for _ in range(frames):
-        t0 = time.perf_counter()
-        x = cloth.frame()             # every peer ends a frame with host numpy positions
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)) * 1e3, x
+        for k, c in cloths.items():
+            t0 = time.perf_counter()
+            last[k] = c.frame()       # every peer ends a frame with host numpy positions
+            ts[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) * 1e3 for k, v in ts.items()}, last
 
 
 def bench_peer(mode):
@@ -37,18 +42,17 @@ def bench_peer(mode):
     ms = {k: [] for k in peers}
     diff = []
     for dim in dims:
-        finals = {}
-        for name, cls in peers.items():
-            m, x = _time_frames(cls(dim), frames)
-            ms[name].append(m)
-            finals[name] = x
-            B.log(f"peer {dim}^2 {name}: {m:.2f} ms/frame")
+        m, finals = _time_interleaved({name: cls(dim) for name, cls in peers.items()}, frames)
+        for name in peers:
+            ms[name].append(m[name])
+        B.log(f"peer {dim}^2: " + ", ".join(f"{k} {v:.2f} ms/frame" for k, v in m.items()))
         ref = finals["clothlab"]
         diff.append({k: float(np.abs(v - ref).max()) for k, v in finals.items() if k != "clothlab"})
     out = {"dims": dims, "ms_per_frame": ms, "frames": frames, "substeps": peer_cloth.SUBSTEPS,
            "springs": [peer_cloth.spring_count(d) for d in dims],
            "setup": "Warp benchmark_cloth: spacing 0.1, mass 0.1, 2 corners pinned, 12-link stencil, k=1000, kd=10, "
-                    "semi-implicit Euler, 16 substeps per 1/60 s frame; time per frame incl. positions to host",
+                    "semi-implicit Euler, 16 substeps per 1/60 s frame; time per frame incl. positions to host; "
+                    "peers interleaved frame by frame, median over frames",
            "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth (gather, one launch per frame)",
            "max_abs_diff_vs_clothlab_m": diff}
     if "warp_cpu" in ms:
@@ -266,7 +270,12 @@ def _drag(world, ids, start, t_hold):
     world.move_grab(start + off)
 
 
+MAX_SPEED = 50.0   # m/s: the drag peaks at 6.3 m/s, a cloth flung faster than this has blown up
+
+
 def _stable_after(world, seconds, check_every=50):
+    """Exploded = non-finite, a particle > 10 m from the handles, or faster than MAX_SPEED (checked every
+    `check_every` steps, so a blow-up ends the cell early). Soft springs that merely sag are stable."""
     ids = np.asarray(world.pins, np.int64)
     x0 = world.cloth.x.to_numpy().reshape(-1, 3)
     start = x0[ids]
@@ -283,8 +292,10 @@ def _stable_after(world, seconds, check_every=50):
         x = world.cloth.x.to_numpy()
         if not np.isfinite(x).all() or np.abs(x - centre).max() > 10.0:
             return False
-    _, smax = world.cloth.stretch_stats()
-    return bool(np.isfinite(smax) and smax < 100.0)
+        v = world.metrics()["max_speed"]
+        if v is None or v > MAX_SPEED:
+            return False
+    return True
 
 
 def bench_stability(mode):
@@ -321,7 +332,7 @@ def bench_stability(mode):
         B.log(f"stability verlet iterations={it}: {''.join('.' if s else 'X' for s in row)}")
     return {"scene": "hang", "res": res, "seconds": seconds, "particle_mass": m,
             "drag": "pinned corners grabbed and moved 0.5 m sin(2 pi 2 Hz t) sideways (peak 6.3 m/s)",
-            "criterion": "stable = finite, every particle within 10 m, max stretch < 100 % at the end",
+            "criterion": f"exploded = non-finite, a particle > 10 m from the handles or faster than {MAX_SPEED:g} m/s",
             "explicit": {"spring_k": ks, "dt": dts, "stable": expl,
                          "bound_dt": [explicit_bound_dt(k, m) for k in ks],
                          "k_eff_over_k": k_eff(1.0)},

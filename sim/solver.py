@@ -1,0 +1,85 @@
+"""The fused step kernels of the Verlet/constraint solvers (algorithm 3.1, rotated: integrate, relax, collide).
+
+A kernel launch costs ~15-20 us of CPU here, so the work of a step is fused:
+- `step_serial`: the whole fixed step — every substep's Verlet predict (eq. 3.14), every iteration's link
+  sweeps (eq. 3.3-3.4, sim/gauss_seidel.py) and collider pass, the normals (eq. 3.5) — is ONE launch
+  running on the calling thread. Grids up to `serial_max_particles` use it: on 2 shared cores a parallel
+  loop's thread-pool hand-off costs more than it saves on a small grid.
+- `iteration`: one relaxation iteration (or XPBD substep) per launch, each phase a parallel top-level loop
+  (link directions split into `parts` disjoint ranges of chains); larger grids, the GPU, Jacobi and
+  self-collision (whose spatial hash runs between iterations) use it.
+Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch passes only a few flags.
+"""
+import taichi as ti
+
+from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TOL, A_VMAX, A_WIND,
+                             _jacobi_gather, collide_particle)
+from sim.gauss_seidel import sweep
+from sim.integrators import verlet_particle
+
+
+@ti.func
+def _predict(c: ti.template(), i, j):
+    verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
+
+
+@ti.kernel
+def step_serial(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub: ti.i32, iters: ti.i32,
+                normals: ti.i32):
+    """One fixed step of gauss-seidel (nsub = 1, `iters` iterations) or xpbd (`nsub` substeps x 1 iteration)
+    on one thread, in one launch."""
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        alpha_hat = c.step_args[A_ALPHA]
+        direct = 0
+        if c.step_args[A_DIRECT] > 0.5:
+            direct = 1
+        tol, mu = c.step_args[A_TOL], c.step_args[A_MU]
+        for s in range(nsub):
+            for i in range(c.nx):                       # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14)
+                for j in range(c.ny):
+                    _predict(c, i, j)
+            for it in range(iters):
+                for d in ti.static(range(ndir)):        # distance constraints (eq. 3.3-3.4)
+                    sweep(c, d, 0, 1, it % 2, alpha_hat, direct)
+                for i in range(c.nx):                   # collision constraints (eq. 3.7 ...)
+                    for j in range(c.ny):
+                        collide_particle(c, cs, i, j, tol, mu)
+        if normals == 1:                                # for the next step's wind and for lighting
+            for i in range(c.nx):
+                for j in range(c.ny):
+                    c.normal[i, j] = c.normal_at(i, j)
+
+
+@ti.kernel
+def iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
+              serial: ti.template(), parts: ti.template(), predict: ti.i32, rev: ti.i32, normals: ti.i32):
+    """One launch = [Verlet predict] + one relaxation iteration + the collision pass [+ normals].
+    The flags act inside the loop bodies so every loop stays top-level (parallel); a loop whose flag is off
+    costs one empty task. serial = True runs every loop on the calling thread."""
+    ti.loop_config(serialize=serial)
+    for i, j in ti.ndrange(c.nx, c.ny):
+        if predict == 1:
+            _predict(c, i, j)
+    if ti.static(jacobi):
+        ti.loop_config(serialize=serial)
+        for i, j in ti.ndrange(c.nx, c.ny):
+            c.delta[i, j] = _jacobi_gather(c, i, j, ndir, c.step_args[A_OMEGA])
+        ti.loop_config(serialize=serial)
+        for i, j in ti.ndrange(c.nx, c.ny):
+            c.x[i, j] += c.delta[i, j]
+    else:
+        for d in ti.static(range(ndir)):
+            ti.loop_config(serialize=serial, block_dim=1)   # one task per part (the default groups 32)
+            for p in range(parts):
+                direct = 0
+                if c.step_args[A_DIRECT] > 0.5:
+                    direct = 1
+                sweep(c, d, p, parts, rev, c.step_args[A_ALPHA], direct)
+    ti.loop_config(serialize=serial)
+    for i, j in ti.ndrange(c.nx, c.ny):
+        collide_particle(c, cs, i, j, c.step_args[A_TOL], c.step_args[A_MU])
+    ti.loop_config(serialize=serial)
+    for i, j in ti.ndrange(c.nx, c.ny):
+        if normals == 1:
+            c.normal[i, j] = c.normal_at(i, j)

@@ -1,0 +1,36 @@
+"""Incremental shading (render/shading.py classify + shade mode 2) must draw exactly what full shading
+draws: static pixels are copied from the cached static image only where the moving cloth cannot change
+them (not covering them, its shadow-map texels out of their PCF reach)."""
+import numpy as np
+
+from render_testutil import get_renderer
+
+W, H = 128, 96
+
+
+def test_incremental_frames_equal_full_frames(light="all", pcf=16):
+    """Sun (orthographic map), spot (perspective) and point light (cube faces) together."""
+    from render.lights import lights_for
+    from render.scene_view import camera_for
+    from render.settings import settings_for_scene
+    from sim.scene import load_scene
+    from sim.world import World
+
+    scene = load_scene("drape", res=16)
+    world = World(scene)
+    world.advance(30)
+    r = get_renderer(W, H, shadow_size=512, pcf=pcf, light=light)
+    st = settings_for_scene(scene)
+    st.light = light
+    rig, cam = lights_for(scene, st), camera_for(scene, st)
+    r.set_world(world)
+    for _ in range(3):                     # frame 1 full, frame 2 builds the cache, then incremental
+        world.advance(4)                   # the cloth falls: its pixels and its shadows move
+        r.render(cam, rig)
+    inc = r.image.to_numpy()
+    n_shaded = r.todo_n[None]
+    r.invalidate_cache()
+    r.render(cam, rig)                     # the same frame shaded in full
+    full = r.image.to_numpy()
+    assert 0 < n_shaded < W * H            # the incremental path ran: some pixels came from the cache
+    assert np.array_equal(inc, full)
