@@ -131,7 +131,7 @@ def _cycle(options, current):
 
 class SandboxWindow:
     def __init__(self, sandbox, rig, materials, title="clothlab", exit_after_frames=0,
-                 screenshot=None, dump_positions=None, fps_limit=60, max_catchup_steps=10):
+                 screenshot=None, dump_positions=None, fps_limit=60, max_catchup_steps=10, key_help=True):
         from sim.clock import FixedClock
 
         self.sb = sandbox
@@ -143,6 +143,7 @@ class SandboxWindow:
         self.dump_positions = dump_positions
         self.clock = FixedClock(sandbox.rate, max_catchup_steps)
         self.fps_limit = fps_limit
+        self.key_help = key_help
         self.panel_visible = True
         self.dragging = False
         self.orbiting = None
@@ -291,14 +292,17 @@ class SandboxWindow:
             self.sb.set(name, v)
 
     # ------------------------------------------------------------------ main loop
-    def run(self):
+    def run(self, win=None):
+        """Main loop; `win` may be a window opened beforehand (open_window), so a missing Vulkan
+        fails before the scene is built."""
         sb = self.sb
-        print(KEY_HELP, flush=True)
+        if self.key_help:
+            print(KEY_HELP, flush=True)
         # ImGui writes imgui.ini into the working directory: keep it in the cache, not in the user's folder
         cwd = os.getcwd()
         os.chdir(_ui_state_dir())
         try:
-            return self._run()
+            return self._run(win)
         finally:
             os.chdir(cwd)
 
@@ -312,11 +316,11 @@ class SandboxWindow:
         sb.world.metrics()
         sb.picker.pick(sb.world.cloth, sb.camera.eye, sb.forward())
 
-    def _run(self):
+    def _run(self, win=None):
         sb = self.sb
-        check_display()
+        if win is None:
+            win = open_window(self.title, (sb.width, sb.height), self.fps_limit)
         self._warm_up()
-        win = open_window(self.title, (sb.width, sb.height), self.fps_limit)
         canvas = win.get_canvas()
         gui = win.get_gui()
         t0 = last = time.perf_counter()

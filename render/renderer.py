@@ -194,8 +194,10 @@ class Renderer:
     def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, vp: ti.math.mat4,
                      drow: ti.math.vec4, near: ti.f32, W: ti.i32, H: ti.i32, nv: ti.i32):
         """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
-        and in every shadow map [1 + s] (a superset of the covered pixels; whole buffer if a vertex is
-        in front of the near plane). One pass per buffer over the vertices, no per-triangle atomics."""
+        and in every shadow map [1 + s] (a superset of the covered pixels), one pass per buffer over the
+        vertices instead of four atomics per triangle. Where a vertex is in front of the near plane (e.g. a
+        cube face of a point light) clipping breaks the vertex bound: trackf[k] = 1 makes the rasterizer
+        grow that rectangle per triangle instead."""
         S = sm.size
         for s in range(n_slots + 1):
             M = vp
@@ -320,9 +322,10 @@ class Renderer:
         out = {"color": 0, "uv": 1, "normal": 2, "depth": 3}[st.output]
         tx = self.textures
         dims = list(tx.dims)
+        shadows_on = int(st.shadows and n_slots > 0)
         args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
                 rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
-                int(st.normal_map and m.normal is not None), int(st.shadows and n_slots > 0), taps, tap0, rad,
+                int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
                 st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far)
         # Static pixels are shaded once into img_static and copied while nothing they depend on changes
         # (shade mode 2 re-shades only the cloth and the pixels its shadow can reach). A frame whose
@@ -342,14 +345,15 @@ class Renderer:
             self._cache_ok = True
         if mode == 2:
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.dirty, self.col_buf,
-                     self.todo, self.todo_n, camera.eye, r, u, f, th * aspect, th, args[14], n_slots, margin)
+                     self.todo, self.todo_n, camera.eye, r, u, f, th * aspect, th, shadows_on, n_slots, margin)
         shade(*fields, *args, *extra, mode)
         return self.image
 
     def invalidate_cache(self):
-        """Forget the cached static shading: the next frame is shaded in full (e.g. after writing to
-        the static meshes' fields directly)."""
+        """Forget every cache (static visibility buffer and shadow maps, static shading): the next frame
+        is rasterized and shaded in full (e.g. after writing to the static meshes' fields directly)."""
         self._shade_key, self._cache_ok = None, False
+        self._cam_key = self._static_shadow_key = None
 
     # ------------------------------------------------------------------ output
     def pixels(self):

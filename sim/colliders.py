@@ -118,16 +118,19 @@ class ColliderSet:
         self.model = ti.Matrix.field(4, 4, ti.f32, shape=())
         self.model_inv = ti.Matrix.field(4, 4, ti.f32, shape=())
         self._sig = None
+        self.generation = 0       # bumped when a field is replaced (kernels that captured the old one rebuild)
         self.upload(colliders)
 
     @staticmethod
     def _signature(colliders):
+        """Copies of every collider's numbers (checked each step: a moved sphere is re-uploaded)."""
         out = []
         for c in colliders:
             if isinstance(c, Terrain):
-                out.append(("T", id(c.heights), tuple(np.asarray(c.model).ravel())))
-            else:
-                out.append((type(c).__name__,) + tuple(np.ravel(np.asarray(list(vars(c).values()), dtype=object))))
+                out.append(("T", id(c.heights), np.asarray(c.model, np.float64).tobytes()))
+            else:   # one level of copying: a list centre mutated in place must still differ
+                out.append((type(c),) + tuple(tuple(v) if isinstance(v, (list, tuple, np.ndarray)) else v
+                                               for v in vars(c).values()))
         return tuple(out)
 
     def upload(self, colliders, force=False):
@@ -164,6 +167,7 @@ class ColliderSet:
             t = terr[0]
             if t.heights.shape != self.heights.shape:
                 self.heights = ti.field(ti.f32, shape=t.heights.shape)   # new shape: kernels recompile once
+                self.generation += 1                                      # (World rebuilds its step kernels)
             self.heights.from_numpy(t.heights)
             self.model.from_numpy(t.model.astype(np.float32))
             self.model_inv.from_numpy(np.linalg.inv(t.model).astype(np.float32))

@@ -62,10 +62,11 @@ def collide_particle(c: ti.template(), cs: ti.template(), i, j, tol, mu):
 
 @ti.func
 def _clamped(dx, lim):
-    dn = dx.norm()
+    """dx shortened to length lim if longer (the square root only then)."""
+    d2 = dx.norm_sqr()
     out = dx
-    if dn > lim:
-        out = dx * (lim / dn)
+    if d2 > lim * lim:
+        out = dx * (lim / ti.sqrt(d2))
     return out
 
 

@@ -98,31 +98,42 @@ def _at(d: ti.template(), k, m):
 
 
 @ti.func
+def _link_row(c: ti.template(), d: ti.template(), k, m):
+    """Unit direction n_k (0 = link left out of the system) and -(l_k - l0_k) of link k of stretch chain m,
+    into ch_n / ch_dp; returns n_k."""
+    i, j = _at(d, k, m)
+    ii, jj = _at(d, k + 1, m)
+    q = c.x[ii, jj] - c.x[i, j]
+    l = q.norm()
+    nk = ti.Vector([0.0, 0.0, 0.0])
+    rhs = 0.0
+    if c.link_on[d, i, j] == 1 and l >= 1e-9 and c.inv_mass[i, j] + c.inv_mass[ii, jj] > 0.0:
+        nk = q / l
+        rhs = c.rest[d, i, j] - l
+    c.ch_n[i, j] = nk
+    c.ch_dp[i, j] = rhs
+    return nk
+
+
+@ti.func
 def sweep_direct(c: ti.template(), d: ti.template(), p, parts, alpha_hat):
     """Solve the stretch chains (d = 0 rows, d = 1 columns) of part p exactly (linearised, Thomas algorithm)."""
     lo, hi = _chain_range(c, d, p, parts)
     n = c.nx - 1                               # links per chain
     if ti.static(d == 1):
         n = c.ny - 1
-    # 1. link normals n_k and right-hand sides -(l_k - l0_k); n_k = 0 marks a link left out of the system
+    # forward sweep over rows k = (a_k, b_k, c_k | rhs_k), eliminating the sub-diagonal; the link normal
+    # n_k and right-hand side -(l_k - l0_k) of link k + 1 are computed one step ahead (c_k needs n_{k+1})
+    if n > 0:
+        for m in range(lo, hi):
+            _link_row(c, d, 0, m)
     for k in range(n):
         for m in range(lo, hi):
             i, j = _at(d, k, m)
             ii, jj = _at(d, k + 1, m)
-            q = c.x[ii, jj] - c.x[i, j]
-            l = q.norm()
-            nk = ti.Vector([0.0, 0.0, 0.0])
-            rhs = 0.0
-            if c.link_on[d, i, j] == 1 and l >= 1e-9 and c.inv_mass[i, j] + c.inv_mass[ii, jj] > 0.0:
-                nk = q / l
-                rhs = c.rest[d, i, j] - l
-            c.ch_n[i, j] = nk
-            c.ch_dp[i, j] = rhs
-    # 2. forward sweep: row k = (a_k, b_k, c_k | rhs_k), eliminate the sub-diagonal
-    for k in range(n):
-        for m in range(lo, hi):
-            i, j = _at(d, k, m)
-            ii, jj = _at(d, k + 1, m)
+            n_ahead = ti.Vector([0.0, 0.0, 0.0])
+            if k + 1 < n:
+                n_ahead = _link_row(c, d, k + 1, m)
             nk = c.ch_n[i, j]
             rhs = c.ch_dp[i, j]
             a, b, cc = 0.0, 1.0, 0.0
@@ -134,15 +145,15 @@ def sweep_direct(c: ti.template(), d: ti.template(), p, parts, alpha_hat):
             if nk.norm_sqr() > 0.0:
                 wb = c.inv_mass[ii, jj]
                 b = c.inv_mass[i, j] + wb + alpha_hat
-                if k + 1 < n:
-                    cc = -wb * nk.dot(c.ch_n[ii, jj])
+                cc = -wb * nk.dot(n_ahead)
             mden = b - a * cp_prev
             if ti.abs(mden) < 1e-6:           # degenerate (folded) chain: leave this link out
                 mden, cc, rhs, a = 1.0, 0.0, 0.0, 0.0
                 c.ch_n[i, j] = ti.Vector([0.0, 0.0, 0.0])
-            c.ch_cp[i, j] = cc / mden
-            c.ch_dp[i, j] = (rhs - a * dp_prev) / mden
-    # 3. back substitution lambda_k = d'_k - c'_k lambda_{k+1} (kept in ch_dp), applying dp = W J^T lambda:
+            inv = 1.0 / mden
+            c.ch_cp[i, j] = cc * inv
+            c.ch_dp[i, j] = (rhs - a * dp_prev) * inv
+    # back substitution lambda_k = d'_k - c'_k lambda_{k+1} (kept in ch_dp), applying dp = W J^T lambda:
     # dp_{k+1} = w_{k+1} (lambda_k n_k - lambda_{k+1} n_{k+1}), dp_0 = -w_0 lambda_0 n_0
     lim = c.rest_spacing_f[None]               # guard for wild linearisations (folded chains)
     for t in range(n):
@@ -174,9 +185,18 @@ def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
         sweep_projected(c, d, p, parts, rev, alpha_hat)
 
 
+def order(ndir):
+    """The order of the link directions in one iteration: bend (and ring), shear, then stretch. Gauss-Seidel
+    satisfies best what it projects last; projecting the stretch links last — what makes cloth look like
+    cloth (it bends and shears easily but hardly stretches) — cuts the mean stretch of the drape 3-6x at
+    the same cost (0.9 % -> 0.15 % at 64², 1.3 % -> 0.5 % at 128², 3 substeps), for ~15 % more shear/bend
+    error (see README)."""
+    return tuple(d for d in (4, 5, 6, 7, 2, 3, 1, 0) if d < ndir)
+
+
 @ti.kernel
 def relax_gauss_seidel(c: ti.template(), ndir: ti.template(), alpha_hat: ti.f32, direct: ti.i32, rev: ti.i32):
     """One relaxation iteration over all links (tests / World.relax); collisions follow in collide_only."""
-    for d in ti.static(range(ndir)):
+    for d in ti.static(order(ndir)):
         for p in range(2):
             sweep(c, d, p, 2, rev, alpha_hat, direct)

@@ -1,11 +1,11 @@
 """The fused step kernels of the Verlet/constraint solvers (algorithm 3.1, rotated: integrate, relax, collide).
 
 A kernel launch costs ~15-20 us of CPU here, so the work of a step is fused:
-- `step_serial`: the whole fixed step — every substep's Verlet predict (eq. 3.14), every iteration's link
+- `serial_step_kernel`: the whole fixed step — every substep's Verlet predict (eq. 3.14), every iteration's link
   sweeps (eq. 3.3-3.4, sim/gauss_seidel.py) and collider pass, the normals (eq. 3.5) — is ONE launch
   running on the calling thread. Grids up to `serial_max_particles` use it: on 2 shared cores a parallel
   loop's thread-pool hand-off costs more than it saves on a small grid.
-- `iteration`: one relaxation iteration (or XPBD substep) per launch, each phase a parallel top-level loop
+- `iteration_kernel`: one relaxation iteration (or XPBD substep) per launch, each phase a parallel top-level loop
   (link directions split into `parts` disjoint ranges of chains); larger grids, the GPU, Jacobi and
   self-collision (whose spatial hash runs between iterations) use it.
 Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch passes only a few flags.
@@ -14,7 +14,7 @@ import taichi as ti
 
 from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TOL, A_VMAX, A_WIND,
                              _jacobi_gather, collide_particle)
-from sim.gauss_seidel import sweep
+from sim.gauss_seidel import order, sweep
 from sim.integrators import verlet_particle
 
 
@@ -23,11 +23,26 @@ def _predict(c: ti.template(), i, j):
     verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
 
 
-@ti.kernel
-def step_serial(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub: ti.i32, iters: ti.i32,
-                normals: ti.i32):
-    """One fixed step of gauss-seidel (nsub = 1, `iters` iterations) or xpbd (`nsub` substeps x 1 iteration)
-    on one thread, in one launch."""
+def serial_step_kernel(c, cs, ndir):
+    """Kernel(nsub, iters, normals): one fixed step of gauss-seidel (nsub = 1, `iters` iterations) or xpbd
+    (`nsub` substeps x 1 iteration) on one thread, in one launch. It closes over the fields of cloth c and
+    colliders cs (a template argument would cost ~20 us of Python per launch)."""
+    @ti.kernel
+    def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32):
+        _step_body(c, cs, ndir, nsub, iters, normals)
+    return step_serial
+
+
+def iteration_kernel(c, cs, ndir, jacobi, serial, parts):
+    """Kernel(predict, rev, normals): one iteration (see _iteration_body), closing over c and cs."""
+    @ti.kernel
+    def iteration(predict: ti.i32, rev: ti.i32, normals: ti.i32):
+        _iteration_body(c, cs, ndir, jacobi, serial, parts, predict, rev, normals)
+    return iteration
+
+
+@ti.func
+def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub, iters, normals):
     ti.loop_config(serialize=True)
     for _ in range(1):
         alpha_hat = c.step_args[A_ALPHA]
@@ -40,7 +55,7 @@ def step_serial(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub: 
                 for j in range(c.ny):
                     _predict(c, i, j)
             for it in range(iters):
-                for d in ti.static(range(ndir)):        # distance constraints (eq. 3.3-3.4)
+                for d in ti.static(order(ndir)):        # distance constraints (eq. 3.3-3.4)
                     sweep(c, d, 0, 1, it % 2, alpha_hat, direct)
                 for i in range(c.nx):                   # collision constraints (eq. 3.7 ...)
                     for j in range(c.ny):
@@ -51,9 +66,9 @@ def step_serial(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub: 
                     c.normal[i, j] = c.normal_at(i, j)
 
 
-@ti.kernel
-def iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
-              serial: ti.template(), parts: ti.template(), predict: ti.i32, rev: ti.i32, normals: ti.i32):
+@ti.func
+def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
+                    serial: ti.template(), parts: ti.template(), predict, rev, normals):
     """One launch = [Verlet predict] + one relaxation iteration + the collision pass [+ normals].
     The flags act inside the loop bodies so every loop stays top-level (parallel); a loop whose flag is off
     costs one empty task. serial = True runs every loop on the calling thread."""
@@ -69,7 +84,7 @@ def iteration(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: 
         for i, j in ti.ndrange(c.nx, c.ny):
             c.x[i, j] += c.delta[i, j]
     else:
-        for d in ti.static(range(ndir)):
+        for d in ti.static(order(ndir)):
             ti.loop_config(serialize=serial, block_dim=1)   # one task per part (the default groups 32)
             for p in range(parts):
                 direct = 0

@@ -61,6 +61,7 @@ class World:
         self._colset = ColliderSet(scene.colliders)
         self._selfcol = None
         self._tearing = None
+        self._kernels = {}
         self.load(scene)
 
     def load(self, scene):
@@ -145,8 +146,7 @@ class World:
         self._grab_ids = None
         self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
         self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
-        self._accel_sig = None
-        self._args_sig = None
+        self._plan_key = None
 
     # ---- the step (algorithm 3.1) ------------------------------------------------------------------------
     def step(self):
@@ -154,52 +154,17 @@ class World:
         p, c = self.params, self.cloth
         self._colset.upload(self.colliders)        # no-op unless a collider was moved
         self._switch_state(p)
-        sig = (tuple(p.gravity), tuple(p.wind_direction))
-        if sig != self._accel_sig:               # gravity and wind direction live in a field: no per-launch vectors
-            wr = np.asarray(p.wind_direction, float)
-            nr = np.linalg.norm(wr)
-            c.accel.from_numpy(np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32))
-            self._accel_sig = sig
-        ndir = 8 if c.extra_ring else 6
-        tol = p.collision_tolerance
-        if p.solver == "explicit":
-            I.explicit_euler_step(c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
-                                  p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction)
+        key = (tuple(vars(p).values()), c.extra_ring, self._colset.generation)
+        if key != self._plan_key:                  # parameters changed: upload scalars, pick the kernels
+            self._plan = self._make_plan(p)
+            self._plan_key = key
+        kind, a = self._plan
+        if kind == "serial":                       # the whole step in one launch (sim/solver.py)
+            a[0](*a[1:])
+        elif kind == "explicit":
+            I.explicit_euler_step(*a)
         else:
-            nsub = p.substeps if p.solver == "xpbd" else 1
-            iters = 1 if p.solver == "xpbd" else p.iterations
-            dt = p.dt / nsub
-            damp = p.damping ** (dt * 100.0)       # damping is per 1/100 s: same air resistance at any rate
-            m = p.mass / (c.nx * c.ny)
-            alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
-            args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega,
-                    tol, p.friction)
-            if args != self._args_sig:             # upload the step's scalars only when they change
-                c.step_args.from_numpy(np.array(args + (0.0,) * (16 - len(args)), np.float32))
-                self._args_sig = args
-            sc = self._self_collision() if p.self_collision else None
-            jac = p.solver == "jacobi"
-            # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
-            serial = c.nx * c.ny <= p.serial_max_particles and current_arch() != "gpu"
-            late_normals = sc is not None or p.tear_threshold > 0
-            if serial and not jac and sc is None:
-                # the whole step in one launch (sim/solver.py)
-                S.step_serial(c, self._colset, ndir, nsub, iters, int(not late_normals))
-            else:
-                parts = self._parts()
-                for s in range(nsub):
-                    for it in range(iters):
-                        first, last = it == 0, (s == nsub - 1 and it == iters - 1)
-                        if first and sc is not None:
-                            # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14); then the spatial hash, once per step
-                            I.verlet_predict(c, dt, damp, p.wind_strength, p.speed_limit)
-                            sc.build(p.thickness)
-                        # [Verlet predict] + distance constraints (eq. 3.3-3.4) + collision constraints [+ normals]
-                        S.iteration(c, self._colset, ndir, jac, serial, parts,
-                                    int(first and sc is None), it % 2, int(last and not late_normals))
-                        if sc is not None:
-                            sc.separate()
-                            K.collide_only(c, self._colset, tol, p.friction)
+            self._parallel_step(p, *a)
         if p.tear_threshold > 0:
             self.torn_links += self._tear().apply(p.tear_threshold)
         if p.solver == "explicit" or p.self_collision or p.tear_threshold > 0:
@@ -209,6 +174,62 @@ class World:
         self.steps += 1
         self.time += p.dt
         self.wall_s += time.perf_counter() - t0
+
+    def _make_plan(self, p):
+        """What a step with parameters p runs; the scalars go to fields once, not into every launch."""
+        c = self.cloth
+        wr = np.asarray(p.wind_direction, float)
+        nr = np.linalg.norm(wr)
+        # gravity and the unit wind direction r (eq. 3.5) live in a field
+        c.accel.from_numpy(np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32))
+        ndir = 8 if c.extra_ring else 6
+        tol = p.collision_tolerance
+        if p.solver == "explicit":
+            return "explicit", (c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
+                                p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction)
+        nsub = p.substeps if p.solver == "xpbd" else 1
+        iters = 1 if p.solver == "xpbd" else p.iterations
+        dt = p.dt / nsub
+        damp = p.damping ** (dt * 100.0)           # damping is per 1/100 s: same air resistance at any rate
+        m = p.mass / (c.nx * c.ny)
+        alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
+        args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega, tol, p.friction)
+        c.step_args.from_numpy(np.array(args + (0.0,) * (16 - len(args)), np.float32))
+        jac = p.solver == "jacobi"
+        # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
+        serial = c.nx * c.ny <= p.serial_max_particles and current_arch() != "gpu"
+        late_normals = p.self_collision or p.tear_threshold > 0
+        if serial and not jac and not p.self_collision:
+            return "serial", (self._kernel("serial", ndir), nsub, iters, int(not late_normals))
+        return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts()), nsub, iters, dt, damp,
+                            int(not late_normals))
+
+    def _parallel_step(self, p, kern, nsub, iters, dt, damp, normals):
+        """One launch per iteration (or substep), each phase a parallel loop; self-collision in between."""
+        c, tol = self.cloth, p.collision_tolerance
+        sc = self._self_collision() if p.self_collision else None
+        for s in range(nsub):
+            for it in range(iters):
+                first, last = it == 0, (s == nsub - 1 and it == iters - 1)
+                if first and sc is not None:
+                    # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14); then the spatial hash, once per step
+                    I.verlet_predict(c, dt, damp, p.wind_strength, p.speed_limit)
+                    sc.build(p.thickness)
+                # [Verlet predict] + distance constraints (eq. 3.3-3.4) + collision constraints [+ normals]
+                kern(int(first and sc is None), it % 2, int(last and normals == 1))
+                if sc is not None:
+                    sc.separate()
+                    K.collide_only(c, self._colset, tol, p.friction)
+
+    def _kernel(self, kind, *static):
+        """The step kernels close over this world's fields (no per-launch walk over template objects,
+        ~20 us a launch); built once per world and variant, rebuilt if the colliders replaced a field."""
+        key = (kind, self._colset.generation) + static
+        k = self._kernels.get(key)
+        if k is None:
+            make = S.serial_step_kernel if kind == "serial" else S.iteration_kernel
+            k = self._kernels[key] = make(self.cloth, self._colset, *static)
+        return k
 
     def relax(self, iterations: int = 1):
         """Only the constraint phase (links + collisions) of the current solver, `iterations` times (tests/benchmarks)."""

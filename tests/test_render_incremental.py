@@ -1,6 +1,7 @@
 """Incremental shading (render/shading.py classify + shade mode 2) must draw exactly what full shading
 draws: static pixels are copied from the cached static image only where the moving cloth cannot change
-them (not covering them, its shadow-map texels out of their PCF reach)."""
+them (not covering them, its shadow-map texels out of their PCF reach), and the buffers restored from
+the static caches inside the cloth's dirty rectangles hold no trace of the cloth's earlier positions."""
 import numpy as np
 
 from render_testutil import get_renderer
@@ -30,7 +31,7 @@ def test_incremental_frames_equal_full_frames(light="all", pcf=16):
     inc = r.image.to_numpy()
     n_shaded = r.todo_n[None]
     r.invalidate_cache()
-    r.render(cam, rig)                     # the same frame shaded in full
+    r.render(cam, rig)                     # the same frame from scratch: every buffer re-made, shaded in full
     full = r.image.to_numpy()
     assert 0 < n_shaded < W * H            # the incremental path ran: some pixels came from the cache
     assert np.array_equal(inc, full)
