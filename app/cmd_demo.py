@@ -72,9 +72,10 @@ def _window(args):
 
 def drag_script(scene_name, width, height, seconds, res=None, seed=None):
     """A drag that starts on the settled cloth: simulate the scene without rendering to find where its
-    front edge will be at t = 2 s, and grab the pixel it projects to."""
+    front edge will be at t = 2 s, and grab a pixel whose ray hits the cloth there."""
     import numpy as np
 
+    from app.picking import Picker
     from app.sandbox_setup import camera_for, render_settings_for
     from sim.scene import load_scene
     from sim.world import World
@@ -87,14 +88,23 @@ def drag_script(scene_name, width, height, seconds, res=None, seed=None):
     cam = camera_for(scene, render_settings_for(scene, width, height))
     eye = np.asarray(cam.eye, float)
     nx, ny = x.shape[:2]
-    # a particle a few rows inside the edge nearest the camera, in the middle of that edge
+    # a particle a few rows inside the edge nearest the camera, whose pixel's ray really hits the cloth
     a, b = max(2, nx // 8), max(2, ny // 8)
-    edges = [x[nx // 2, b], x[nx // 2, -1 - b], x[a, ny // 2], x[-1 - a, ny // 2]]
-    p = min(edges, key=lambda q: np.linalg.norm(q - eye))
-    pv = cam.view_proj(width / height) @ np.r_[p, 1.0]
-    ndc = pv[:3] / pv[3]
-    px, py = (ndc[0] + 1) / 2 * width, height - (ndc[1] + 1) / 2 * height   # script pixels: y from the top
-    px, py = float(np.clip(px, 0, width - 1)), float(np.clip(py, 0, height - 1))
+    cands = [x[nx // 2, b], x[nx // 2, -1 - b], x[a, ny // 2], x[-1 - a, ny // 2], x[nx // 2, ny // 2]]
+    cands.sort(key=lambda q: np.linalg.norm(q - eye))
+    picker = Picker()
+    px = py = None
+    for p in cands:
+        pv = cam.view_proj(width / height) @ np.r_[p, 1.0]
+        ndc = pv[:3] / pv[3]
+        qx = float(np.clip(round((ndc[0] + 1) / 2 * width - 0.5), 0, width - 1))
+        qy = float(np.clip(round(height - (ndc[1] + 1) / 2 * height - 0.5), 0, height - 1))  # y from the top
+        o, d = cam.ray(qx, (height - 1) - qy, width, height)
+        if picker.pick(world.cloth, o, d) is not None:
+            px, py = qx, qy
+            break
+    if px is None:
+        px, py = (width - 1) / 2, (height - 1) / 2
     ev = [{"t": t_grab, "grab": {"pixel": [round(px), round(py)]}}]
     n = 12
     for k in range(1, n + 1):            # pull up and to the right over one second

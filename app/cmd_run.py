@@ -53,17 +53,22 @@ def run(args):
 
     from app.sandbox_setup import build_sandbox, material_choices
     from app.tiinit import init_taichi
-    from app.window import KEY_HELP, open_window
+    from app.window import KEY_HELP, open_window, ui_workdir
 
     init_taichi(args.arch)
     fps_limit = max(1, args.max_fps) if args.max_fps else 1000
-    # open the window first: no Vulkan is reported at once, before the scene is built
-    window = open_window(f"clothlab - {Path(args.scene).stem}", (args.width, args.height), fps_limit)
-    print(KEY_HELP, flush=True)
-    sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
-                            arch=args.arch, default_material=True)
-    win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {Path(args.scene).stem}",
-                        exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
-                        dump_positions=args.dump_positions, fps_limit=fps_limit,
-                        max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
-    return win.run(window)
+    with ui_workdir():
+        # open the window first: no Vulkan is reported at once, before the scene is built
+        window = open_window(f"clothlab - {Path(args.scene).stem}", (args.width, args.height), fps_limit)
+        print(KEY_HELP, flush=True)
+        try:
+            sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
+                                    arch=args.arch, default_material=True)
+        except BaseException:
+            window.destroy()
+            raise
+        win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {Path(args.scene).stem}",
+                            exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
+                            dump_positions=args.dump_positions, fps_limit=fps_limit,
+                            max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
+        return win.run(window)

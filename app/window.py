@@ -4,6 +4,7 @@ Each frame: read input -> run the steps the fixed-rate clock says are due (sim.c
 render once -> set_image -> panel -> show. All actions go through `app.actions.Sandbox`, the same
 controller the input scripts drive.
 """
+import contextlib
 import math
 import os
 import time
@@ -295,16 +296,15 @@ class SandboxWindow:
     def run(self, win=None):
         """Main loop; `win` may be a window opened beforehand (open_window), so a missing Vulkan
         fails before the scene is built."""
-        sb = self.sb
         if self.key_help:
             print(KEY_HELP, flush=True)
-        # ImGui writes imgui.ini into the working directory: keep it in the cache, not in the user's folder
-        cwd = os.getcwd()
-        os.chdir(_ui_state_dir())
-        try:
-            return self._run(win)
-        finally:
-            os.chdir(cwd)
+        with ui_workdir():
+            if win is None:
+                win = open_window(self.title, (self.sb.width, self.sb.height), self.fps_limit)
+            try:
+                return self._run(win)
+            finally:
+                win.destroy()     # ImGui saves imgui.ini now, while still in the cache folder
 
     def _warm_up(self):
         """Compile the render, picking and metrics kernels before the window opens, so the first
@@ -316,10 +316,8 @@ class SandboxWindow:
         sb.world.metrics()
         sb.picker.pick(sb.world.cloth, sb.camera.eye, sb.forward())
 
-    def _run(self, win=None):
+    def _run(self, win):
         sb = self.sb
-        if win is None:
-            win = open_window(self.title, (sb.width, sb.height), self.fps_limit)
         self._warm_up()
         canvas = win.get_canvas()
         gui = win.get_gui()
@@ -376,6 +374,18 @@ class SandboxWindow:
               f"{sb.world.steps} simulation steps; per frame after the first: simulation {1e3 * cost[0] / k:.1f} ms, "
               f"render+set_image {1e3 * cost[1] / k:.1f} ms, panel+show {1e3 * cost[2] / k:.1f} ms", flush=True)
         return 0
+
+
+@contextlib.contextmanager
+def ui_workdir():
+    """ImGui reads and writes imgui.ini in the working directory: keep it in the cache, not the user's folder.
+    Open the window and destroy it inside this block (paths given by the user must be absolute by then)."""
+    cwd = os.getcwd()
+    os.chdir(_ui_state_dir())
+    try:
+        yield
+    finally:
+        os.chdir(cwd)
 
 
 def _ui_state_dir():

@@ -369,6 +369,9 @@ class Renderer:
         a = np.clip(self.pixels() * 255.0 + 0.5, 0, 255).astype(np.uint8)
         fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
         os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a PNG should get normal file permissions
         try:
             Image.fromarray(a).save(tmp, format="PNG")
             os.replace(tmp, path)

@@ -13,7 +13,6 @@ averages them and over-relaxes by omega; a second loop writes them back.
 import taichi as ti
 
 
-
 @ti.func
 def _weights(ri, rj, alpha_hat):
     den = ri + rj + alpha_hat

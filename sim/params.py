@@ -18,9 +18,10 @@ class SimParams:
     solver: str = "xpbd"
     # The thesis's 1 iteration of relaxation per 1/100 s step leaves ~3 % mean stretch on a 32x32 drape
     # (cloth hanging from a sphere is loaded along long chains). Cutting the step into 3 Verlet substeps of
-    # 1 iteration each (XPBD "small steps", compliance 0 = Jakobsen's rigid rods) is the cheapest setting
-    # that reaches <= 1 % there (0.75 %; 4 Gauss-Seidel iterations reach 0.9 % at a similar cost,
-    # 3 iterations 1.05 %). The thesis setting is solver="gauss-seidel", iterations=1.
+    # 1 iteration each (XPBD "small steps", compliance 0 = Jakobsen's rigid rods), with the stretch links
+    # projected last (sim/gauss_seidel.py `order`), is the cheapest setting reaching <= 1 % at 32², 64² and
+    # 128² (0.09 / 0.15-0.18 / 0.46 %; 2 substeps: 0.17 / 0.27 / 2.8 %; Gauss-Seidel with 3 iterations:
+    # 1.4 % at 64²). The thesis setting is solver="gauss-seidel", iterations=1.
     iterations: int = 1          # relaxation iterations per step (gauss-seidel, jacobi)
     substeps: int = 3            # xpbd: Verlet substeps per fixed step (1 iteration each)
     rate: float = 100.0          # fixed steps per second (60 or 100 in the CLI); dt = 1/rate
@@ -42,9 +43,10 @@ class SimParams:
     jacobi_omega: float = 1.5    # over-relaxation of the averaged Jacobi update (1 = plain average)
     speed_limit: float = 100.0   # m/s; caps the implied Verlet velocity so a 10 m teleport cannot fling the cloth away
     max_catchup_steps: int = 10  # FixedClock: at most this many steps per frame when behind
-    # Grids up to this many particles run each loop of a step on one thread: a parallel loop's thread-pool
-    # dispatch costs ~15-25 us of CPU, more than a whole loop over a 64x64 grid saves on 2 cores.
-    serial_max_particles: int = 8192
+    # Grids up to this many particles (128²) run the whole step on one thread in one launch: on these 2
+    # shared cores the thread-pool hand-off and cache traffic cost more than the second core gives
+    # (measured, same process: 64² 525 vs 325 steps/s, 128² 182 vs 133, serial vs parallel).
+    serial_max_particles: int = 16384
 
     @property
     def dt(self) -> float:

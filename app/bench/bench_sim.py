@@ -270,7 +270,7 @@ def _drag(world, ids, start, t_hold):
     world.move_grab(start + off)
 
 
-MAX_SPEED = 50.0   # m/s: the drag peaks at 6.3 m/s, a cloth flung faster than this has blown up
+MAX_SPEED = 1000.0  # m/s: the drag peaks at 6.3 m/s (grab-stretched links briefly reach ~50 m/s); blow-ups go far beyond
 
 
 def _stable_after(world, seconds, check_every=50):
@@ -321,22 +321,24 @@ def bench_stability(mode):
     iters = mode.pick([1, 2, 4, 8, 16, 32, 64], [1, 4, 16], [1, 4])
     vdts = list(mode.pick([1 / 400, 1 / 200, 1 / 100, 1 / 60, 1 / 30, 1 / 15, 1 / 10], [1 / 100, 1 / 30, 1 / 10],
                           [1 / 100, 1 / 10]))
+    vkey = PASS_KEY.get(w.scene.params.solver, "iterations")   # what the default solver repeats per step
     warm(w)
     verlet = []
     for it in iters:
         row = []
         for dt in vdts:
-            configure(w, iterations=it, rate=1.0 / dt)
+            configure(w, rate=1.0 / dt, **{vkey: it})
             row.append(_stable_after(w, seconds))
         verlet.append(row)
-        B.log(f"stability verlet iterations={it}: {''.join('.' if s else 'X' for s in row)}")
+        B.log(f"stability verlet {vkey}={it}: {''.join('.' if s else 'X' for s in row)}")
     return {"scene": "hang", "res": res, "seconds": seconds, "particle_mass": m,
             "drag": "pinned corners grabbed and moved 0.5 m sin(2 pi 2 Hz t) sideways (peak 6.3 m/s)",
             "criterion": f"exploded = non-finite, a particle > 10 m from the handles or faster than {MAX_SPEED:g} m/s",
             "explicit": {"spring_k": ks, "dt": dts, "stable": expl,
                          "bound_dt": [explicit_bound_dt(k, m) for k in ks],
                          "k_eff_over_k": k_eff(1.0)},
-            "verlet": {"solver": d.solver, "iterations": iters, "dt": vdts, "stable": verlet}}
+            "verlet": {"solver": w.scene.params.solver, "pass_key": vkey, "iterations": iters, "dt": vdts,
+                       "stable": verlet}}
 
 
 def chart_stability(st, path):
@@ -363,8 +365,8 @@ def chart_stability(st, path):
     a.set_xscale("log")
     a.set_yscale("log", base=2)
     a.set_xlabel("dt (s)")
-    a.set_ylabel("Gauss-Seidel iterations")
-    a.set_title("Verlet + constraints (default solver), same drag")
+    a.set_ylabel(f"{v['solver']} {v.get('pass_key', 'iterations')}")
+    a.set_title(f"Verlet + constraints (default: {v['solver']}), same drag")
     B.save_chart(fig, path)
 
 
@@ -420,28 +422,35 @@ def resample(x_fine, n):
     return rows[:, i0] * (1 - g) + rows[:, i0 + 1] * g
 
 
+RES_SOLVER = {"solver": "xpbd", "substeps": 16}   # converged (hang 128²: 0.004 % stretch): only the mesh differs
+
+
 def bench_resolution(mode):
+    """Per scene: the settled shape at 32², 64², 128² with a converged solve, compared with the finest at the
+    same uv. With the default solver the comparison would measure its stretch (which grows with resolution),
+    not what the mesh can represent."""
     from sim.scene import load_scene
 
     scenes = mode.pick(["drape", "hang", "wind", "terrain", "tear"], ["drape", "hang"], ["hang"])
     res_list = mode.pick([32, 64, 128], [32, 64, 128], [16])
-    seconds = mode.pick(1.5, 1.0, 0.1)
-    out = {"seconds": seconds, "res": res_list, "limit_rel": RES_LIMIT, "scenes": {}}
+    seconds = mode.pick(3.0, 1.0, 0.1)
+    out = {"seconds": seconds, "res": res_list, "limit_rel": RES_LIMIT, "solver": RES_SOLVER, "scenes": {}}
     for scene in scenes:
         size = max(load_scene(scene).cloth.size)
         shapes, cost = {}, {}
         for res in res_list:
             w = make_world(scene, res)
-            warm(w)
-            configure(w)
-            s = timed_run(w, int(round(seconds * w.params.rate)))
+            warm(w, **RES_SOLVER)
+            configure(w, **RES_SOLVER)
+            w.advance(int(round(seconds * w.params.rate)))
             shapes[res] = w.cloth.x.to_numpy()
-            cost[res] = s * 1e3
+            configure(w)                           # and what the scene's own default costs at this size
+            cost[res] = timed_run(w, mode.pick(50, 20, 5)) * 1e3
         finest = res_list[-1]
         dev = {r: float(np.sqrt(np.mean(np.sum((shapes[r] - resample(shapes[finest], r)) ** 2, -1))))
                for r in res_list}
         chosen = next(r for r in res_list if dev[r] <= RES_LIMIT * size or r == finest)
-        out["scenes"][scene] = {"rms_dev_vs_finest_m": dev, "ms_per_step": cost, "cloth_size_m": size,
+        out["scenes"][scene] = {"rms_dev_vs_finest_m": dev, "default_ms_per_step": cost, "cloth_size_m": size,
                                 "chosen": chosen, "current": load_scene(scene).cloth.nx}
         B.log(f"resolution {scene}: " + ", ".join(f"{r}² {dev[r] * 1e3:.1f} mm" for r in res_list) + f" -> {chosen}²")
     return out
@@ -483,9 +492,9 @@ def choose_defaults(acc, reso=None):
         rec["solver"] = None
     if reso:
         rec["scene_res"] = {k: v["chosen"] for k, v in reso["scenes"].items()}
-        rec["scene_res_rule"] = (f"smallest of {reso['res']} whose settled shape after {reso['seconds']} s is within "
-                                 f"RMS {RES_LIMIT * 100:g} % of the cloth size of the {reso['res'][-1]}² shape "
-                                 "(bilinear at the same uv)")
+        rec["scene_res_rule"] = (f"smallest of {reso['res']} whose shape after {reso['seconds']} s (converged solve: "
+                                 f"xpbd {RES_SOLVER['substeps']} substeps) is within RMS {RES_LIMIT * 100:g} % of the "
+                                 f"cloth size of the {reso['res'][-1]}² shape (bilinear at the same uv)")
     return rec
 
 

@@ -158,6 +158,8 @@ def write_json(path, obj):
 def save_chart(fig, path):
     import matplotlib.pyplot as plt
 
+    fig.tight_layout()
+
     def w(tmp):
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
 

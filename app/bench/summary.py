@@ -37,9 +37,12 @@ def sim_md(j):
         out.append(f"| {d}² | " + " | ".join(_f(p["ms_per_frame"][n][k], 2) for n in names)
                    + f" | {_f(r[k], 2) if r else '—'} | {_f(p['ratio_numpy_over_clothlab'][k], 1)} |")
     acc = j["speed_accuracy"]
+    dflt = acc["default"]
+    setting = (f"{dflt['substeps']} substeps" if dflt["solver"] == "xpbd" else
+               f"{dflt['iterations']} iterations" if dflt["solver"] != "explicit" else "springs")
     out += ["", f"**Speed vs accuracy** after {acc['seconds']} s simulated (reference: xpbd with "
                 f"{acc['reference']['substeps']} substeps); the code's default "
-                f"({acc['default']['solver']}, {acc['default']['iterations']} iterations, {acc['default']['rate']:g} Hz):", "",
+                f"({dflt['solver']}, {setting}, {dflt['rate']:g} Hz):", "",
             "| scene | ms per simulated s | real-time factor | mean stretch % | max stretch % | RMS dev. mm |",
             "|---|---|---|---|---|---|"]
     for scene, by in acc["results"].items():
