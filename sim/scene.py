@@ -63,9 +63,17 @@ class Scene:
         nx, ny = self.cloth.nx, self.cloth.ny
         ids = set(int(i) for i in self.pins.get("ids", []))
         corner = {"bottom-left": (0, 0), "bottom-right": (nx - 1, 0), "top-left": (0, ny - 1), "top-right": (nx - 1, ny - 1)}
+        # A corner pin holds a k x k patch (corner_size k, default 1): a clip rather than a single particle.
+        # Why: the whole cloth's weight hanging on the 3 links of one particle is a stress singularity that
+        # a few relaxation passes cannot resolve (links next to a one-particle pin stretch by 100 %+ at 64^2).
+        k = int(self.pins.get("corner_size", 1))
         for name in self.pins.get("corners", []):
-            i, j = corner[name]
-            ids.add(i * ny + j)
+            ci, cj = corner[name]
+            si = 1 if ci == 0 else -1
+            sj = 1 if cj == 0 else -1
+            for a in range(min(k, nx)):
+                for b in range(min(k, ny)):
+                    ids.add((ci + si * a) * ny + (cj + sj * b))
         for e in self.pins.get("edges", []):
             if e in ("bottom", "top"):
                 j = 0 if e == "bottom" else ny - 1
@@ -187,7 +195,7 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
     # [pins]
     pt = raw.get("pins", {})
     w = f"{label}: [pins]"
-    C.check_keys(pt, {"corners", "edges", "ids"}, w)
+    C.check_keys(pt, {"corners", "edges", "ids", "corner_size"}, w)
     pins = {}
     for key, choices in (("corners", CORNERS), ("edges", EDGES)):
         vals = pt.get(key, [])
@@ -198,6 +206,7 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
     if not isinstance(ids, list) or any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in ids):
         raise UserError(f"{w}: field 'ids' must be a list of particle ids (i*ny + j), got {ids!r}")
     pins["ids"] = ids
+    pins["corner_size"] = C.get_number(pt, "corner_size", w, default=1, lo=1, hi=64, integer=True)
     scene = Scene(name=str(raw.get("name", name)), path=path, cloth=cloth, params=params,
                   colliders=colliders, pins=pins, raw=raw)
     return apply_overrides(scene, **overrides)
