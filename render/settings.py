@@ -11,7 +11,7 @@ class RenderSettings:
     height: int = 720
     shadows: bool = True
     shadow_size: int = 2048        # texels per side of every shadow map (and cube face)
-    pcf: int = 16                  # 1 tap, 3×3 = 9, or 16-tap Poisson disc
+    pcf: int = 1                   # 1 tap, 3×3 = 9, or 16-tap Poisson disc; 1 = the bench rule's pick (assets/defaults.json)
     pcf_radius: float = 1.5        # PCF footprint radius in shadow-map texels
     normal_map: bool = True
     light: str = "all"             # which of the scene's lights: sun (+moon), point, spot, all

@@ -73,8 +73,8 @@ def sim_md(j):
     n_v = sum(map(sum, v["stable"]))
     out += ["", f"**Stability** (hang {st['res']}², {st['seconds']} s with a fast drag): explicit Euler stable in "
                 f"{n_e}/{len(e['dt']) * len(e['spring_k'])} cells of dt × k (bound dt = 2√(m/k_eff), "
-                f"k_eff = {e['k_eff_over_k']:.2f} k); Verlet + constraints stable in {n_v}/"
-                f"{len(v['dt']) * len(v['iterations'])} cells of dt × iterations."]
+                f"k_eff = {e['k_eff_over_k']:.2f} k); Verlet + constraints ({v['solver']}) stable in {n_v}/"
+                f"{len(v['dt']) * len(v['iterations'])} cells of dt × {v.get('pass_key', 'iterations')}."]
     if "resolution" in j:
         out += ["", "**Cloth resolution per scene** (RMS shape deviation from the finest run, mm):", "",
                 "| scene | " + " | ".join(f"{r}²" for r in j["resolution"]["res"]) + " | chosen | current |",
@@ -137,7 +137,7 @@ def summary(out_dir):
         d = json.loads(dp.read_text())
         lines += ["**Defaults chosen by the rules** (`defaults.json`):", ""]
         for part, rec in d.items():
-            vals = {k: v for k, v in rec.items() if "rule" not in k}
+            vals = {k: v for k, v in rec.items() if "rule" not in k and k != "candidates"}
             lines.append(f"- {part}: {json.dumps(vals)} — rule: {rec.get('rule')}"
                          + (f"; scenes: {rec['scene_res_rule']}" if "scene_res_rule" in rec else ""))
     text = "\n".join(lines) + "\n"
