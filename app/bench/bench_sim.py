@@ -408,6 +408,7 @@ def chart_scaling(sc, path):
 # ---------------------------------------------------------------------------------------------------------
 # 5. cloth resolution per scene
 # ---------------------------------------------------------------------------------------------------------
+REALTIME_NEED = 10.0         # the resolution rule: default solver at >= 10x real time on this machine
 RES_LIMIT = 0.01             # RMS shape deviation <= 1 % of the cloth's size counts as "looks the same"
 
 
@@ -449,10 +450,45 @@ def bench_resolution(mode):
         finest = res_list[-1]
         dev = {r: float(np.sqrt(np.mean(np.sum((shapes[r] - resample(shapes[finest], r)) ** 2, -1))))
                for r in res_list}
-        chosen = next(r for r in res_list if dev[r] <= RES_LIMIT * size or r == finest)
+        # Rule: the largest resolution at which the scene's default solver still runs >= REALTIME_NEED x real
+        # time. Shape error cannot choose: the folds of drape/wind/terrain/tear bifurcate, so no coarser mesh
+        # comes within RES_LIMIT of the finest (dev is reported to show that); never below the smallest size.
+        rate = load_scene(scene).params.rate
+        fast = [r for r in res_list if 1000.0 / (cost[r] * rate) >= REALTIME_NEED]
+        chosen = max(fast) if fast else res_list[0]
         out["scenes"][scene] = {"rms_dev_vs_finest_m": dev, "default_ms_per_step": cost, "cloth_size_m": size,
                                 "chosen": chosen, "current": load_scene(scene).cloth.nx}
         B.log(f"resolution {scene}: " + ", ".join(f"{r}² {dev[r] * 1e3:.1f} mm" for r in res_list) + f" -> {chosen}²")
+    return out
+
+
+def bench_settled(mode):
+    """The solver rule's measurement: mean stretch of the SETTLED drape (5 s; the cloth has come to rest) per
+    solver and pass count, at each resolution. Levels rise until a method first reaches the threshold (the rule
+    only needs the first passing level), so the cost stays bounded."""
+    res_list = mode.pick([32, 64, 128], [32, 64], [16])
+    levels = mode.pick([1, 2, 3, 4, 6, 8, 16], [1, 2, 3, 4, 6], [1, 3])
+    seconds = mode.pick(5.0, 5.0, 0.2)
+    out = {"seconds": seconds, "levels": levels, "scene": "drape", "results": {"drape": {}}}
+    for res in res_list:
+        w = make_world("drape", res)
+        steps = int(round(seconds * w.params.rate))
+        curves = {}
+        for method in METHODS:
+            key = PASS_KEY[method]
+            warm(w, solver=method)
+            pts = []
+            for lv in levels:
+                configure(w, solver=method, **{key: lv})
+                p, _ = _measure(w, steps)
+                p[key] = lv
+                pts.append(p)
+                B.log(f"settled drape {res}^2 {method} {key}={lv}: stretch {p['stretch_mean_pct']}% "
+                      f"max speed {p['max_speed']} m/s, {p['ms_per_sim_s']:.0f} ms/sim-s")
+                if p["finite"] and p["stretch_mean_pct"] is not None and p["stretch_mean_pct"] <= STRETCH_LIMIT_PCT:
+                    break
+            curves[method] = pts
+        out["results"]["drape"][str(res)] = {"curves": curves}
     return out
 
 
@@ -481,7 +517,7 @@ def choose_defaults(acc, reso=None):
     rec = {"rule": f"cheapest solver setting (fewest iterations / substeps per solver, then lowest wall time; "
                    f"within {TIE * 100:g} % -> fewer passes) with mean stretch <= {STRETCH_LIMIT_PCT} % on "
                    f"{', '.join(acc['results'])} at {', '.join(next(iter(acc['results'].values())))}² "
-                   f"after {acc['seconds']} s",
+                   f"after {acc['seconds']} s{' (settled)' if acc.get('seconds', 0) >= 5 else ''}",
            "candidates": cand}
     if cand:
         best = min(c["ms_per_sim_s"] for c in cand)
@@ -492,9 +528,10 @@ def choose_defaults(acc, reso=None):
         rec["solver"] = None
     if reso:
         rec["scene_res"] = {k: v["chosen"] for k, v in reso["scenes"].items()}
-        rec["scene_res_rule"] = (f"smallest of {reso['res']} whose shape after {reso['seconds']} s (converged solve: "
-                                 f"xpbd {RES_SOLVER['substeps']} substeps) is within RMS {RES_LIMIT * 100:g} % of the "
-                                 f"cloth size of the {reso['res'][-1]}² shape (bilinear at the same uv)")
+        rec["scene_res_rule"] = (f"largest of {reso['res']} at which the scene's default solver runs >= "
+                                 f"{REALTIME_NEED:g}x real time (shape error cannot choose: folds bifurcate, so no "
+                                 f"coarser mesh comes within RMS {RES_LIMIT * 100:g} % of the cloth size of the "
+                                 f"{reso['res'][-1]}² shape; see rms_dev_vs_finest_m)")
     return rec
 
 
@@ -526,7 +563,8 @@ def run(mode, out_dir):
     out["resolution"] = bench_resolution(mode)
     out["charts"] = charts + ["sim_stability.png", "sim_scaling.png"]
     out["targets"] = targets(out["speed_accuracy"], out["peer"])
-    out["defaults"] = choose_defaults(out["speed_accuracy"], out["resolution"])
+    out["settled"] = bench_settled(mode)
+    out["defaults"] = choose_defaults(out["settled"], out["resolution"])
     out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "sim.json", out)
     B.merge_defaults(out_dir, "sim", out["defaults"])
