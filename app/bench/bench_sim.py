@@ -450,9 +450,9 @@ def bench_resolution(mode):
         finest = res_list[-1]
         dev = {r: float(np.sqrt(np.mean(np.sum((shapes[r] - resample(shapes[finest], r)) ** 2, -1))))
                for r in res_list}
-        # Rule: the largest resolution at which the scene's default solver still runs >= REALTIME_NEED x real
-        # time. Shape error cannot choose: the folds of drape/wind/terrain/tear bifurcate, so no coarser mesh
-        # comes within RES_LIMIT of the finest (dev is reported to show that); never below the smallest size.
+        # Per scene: the largest resolution at which its default solver still runs >= REALTIME_NEED x real time
+        # (choose_defaults then takes one size for all scenes). Shape error cannot choose: the folds of
+        # drape/wind/terrain/tear bifurcate, so no coarser mesh comes within RES_LIMIT of the finest (dev shows it).
         rate = load_scene(scene).params.rate
         fast = [r for r in res_list if 1000.0 / (cost[r] * rate) >= REALTIME_NEED]
         chosen = max(fast) if fast else res_list[0]
@@ -527,8 +527,11 @@ def choose_defaults(acc, reso=None):
     else:
         rec["solver"] = None
     if reso:
-        rec["scene_res"] = {k: v["chosen"] for k, v in reso["scenes"].items()}
-        rec["scene_res_rule"] = (f"largest of {reso['res']} at which the scene's default solver runs >= "
+        # One size for every scene, so the sandbox behaves alike when the user switches scenes: the largest
+        # that every scene affords.
+        common = min(v["chosen"] for v in reso["scenes"].values())
+        rec["scene_res"] = {k: common for k in reso["scenes"]}
+        rec["scene_res_rule"] = (f"one size for all scenes: the largest of {reso['res']} at which every scene's default solver runs >= "
                                  f"{REALTIME_NEED:g}x real time (shape error cannot choose: folds bifurcate, so no "
                                  f"coarser mesh comes within RMS {RES_LIMIT * 100:g} % of the cloth size of the "
                                  f"{reso['res'][-1]}² shape; see rms_dev_vs_finest_m)")
