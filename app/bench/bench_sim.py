@@ -463,8 +463,8 @@ def bench_resolution(mode):
 
 
 def bench_settled(mode):
-    """The solver rule's measurement: mean stretch of the SETTLED drape (5 s; the cloth has come to rest) per
-    solver and pass count, at each resolution. Levels rise until a method first reaches the threshold (the rule
+    """The solver rule's measurement: mean stretch of the drape after 5 s (the fall is over; at 64²/128² it may
+    still slide slowly) per solver and pass count, at each resolution. Levels rise until a method first reaches the threshold (the rule
     only needs the first passing level), so the cost stays bounded."""
     res_list = mode.pick([32, 64, 128], [32, 64], [16])
     levels = mode.pick([1, 2, 3, 4, 6, 8, 16], [1, 2, 3, 4, 6], [1, 3])
@@ -517,7 +517,7 @@ def choose_defaults(acc, reso=None):
     rec = {"rule": f"cheapest solver setting (fewest iterations / substeps per solver, then lowest wall time; "
                    f"within {TIE * 100:g} % -> fewer passes) with mean stretch <= {STRETCH_LIMIT_PCT} % on "
                    f"{', '.join(acc['results'])} at {', '.join(next(iter(acc['results'].values())))}² "
-                   f"after {acc['seconds']} s{' (settled)' if acc.get('seconds', 0) >= 5 else ''}",
+                   f"after {acc['seconds']} s",
            "candidates": cand}
     if cand:
         best = min(c["ms_per_sim_s"] for c in cand)
