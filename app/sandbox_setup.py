@@ -2,36 +2,14 @@
 import os
 from pathlib import Path
 
-import numpy as np
-
 from app.errors import UserError
 
 
 def camera_for(scene, settings):
-    """The scene's [camera] (through the renderer's helper when it has one), else a view framing the cloth."""
-    from render.camera import Camera
+    """The scene's [camera], else a view framing the cloth (the renderer's reader: one place for both)."""
+    from render import scene_view
 
-    try:
-        from render import scene_view          # the renderer's own scene -> camera reader, if present
-        return scene_view.camera_for(scene, settings)
-    except (ImportError, AttributeError):
-        pass
-    cam = (scene.raw or {}).get("camera")
-    if isinstance(cam, dict) and "eye" in cam:
-        from app.config import get_number, get_vec
-
-        where = f"scene {scene.name}: [camera]"
-        return Camera(get_vec(cam, "eye", where), get_vec(cam, "target", where, default=(0.0, 0.8, 0.0)),
-                      fov_deg=get_number(cam, "fov_deg", where, 45.0, 5.0, 150.0))
-    c = np.asarray(scene.cloth.center, float)
-    size = max(scene.cloth.size)
-    if scene.cloth.plane == "xz":       # lying cloth (drape): look at it from the front and above
-        target = c - [0.0, 0.35 * size, 0.0]
-        eye = target + np.array([0.0, 0.75, 1.9]) * size
-    else:                               # hanging cloth: straight on, a little above
-        target = c
-        eye = target + np.array([0.0, 0.25, 2.1]) * size
-    return Camera(tuple(eye), tuple(target), fov_deg=45.0)
+    return scene_view.camera_for(scene, settings)
 
 
 def bundled_materials_found():
