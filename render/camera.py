@@ -59,8 +59,24 @@ def orthographic(half_w, half_h, near, far):
     return m
 
 
+class _LookAt:
+    """What every look-at camera shares: the view matrix and its world-space basis (fields eye, target, up)."""
+
+    def view(self):
+        return look_at(self.eye, self.target, self.up)
+
+    def depth_row(self):
+        """Row r with r·(p,1) = linear depth in front of the camera."""
+        return -self.view()[2]
+
+    def basis(self):
+        """(right, up, forward) unit vectors in world space."""
+        v = self.view()
+        return v[0, :3], v[1, :3], -v[2, :3]
+
+
 @dataclass
-class Camera:
+class Camera(_LookAt):
     """Perspective look-at camera. fov_deg is the vertical field of view."""
     eye: tuple = (0.0, 1.5, 3.0)
     target: tuple = (0.0, 0.5, 0.0)
@@ -71,23 +87,11 @@ class Camera:
 
     orthographic = False
 
-    def view(self):
-        return look_at(self.eye, self.target, self.up)
-
     def proj(self, aspect):
         return perspective(self.fov_deg, aspect, self.near, self.far)
 
     def view_proj(self, aspect):
         return self.proj(aspect) @ self.view()
-
-    def depth_row(self):
-        """Row r with r·(p,1) = linear depth in front of the camera."""
-        return -self.view()[2]
-
-    def basis(self):
-        """(right, up, forward) unit vectors in world space."""
-        v = self.view()
-        return v[0, :3], v[1, :3], -v[2, :3]
 
     def key(self, aspect=1.0):
         """Hashable state, used by the renderer to know when cached passes are stale."""
@@ -104,7 +108,7 @@ class Camera:
 
 
 @dataclass
-class OrthoCamera:
+class OrthoCamera(_LookAt):
     """Orthographic camera (the sun's and moon's shadow pass); half extents in metres."""
     eye: tuple = (0.0, 10.0, 0.0)
     target: tuple = (0.0, 0.0, 0.0)
@@ -116,21 +120,11 @@ class OrthoCamera:
 
     orthographic = True
 
-    def view(self):
-        return look_at(self.eye, self.target, self.up)
-
     def proj(self, aspect=None):
         return orthographic(self.half_width, self.half_height, self.near, self.far)
 
     def view_proj(self, aspect=None):
         return self.proj() @ self.view()
-
-    def depth_row(self):
-        return -self.view()[2]
-
-    def basis(self):
-        v = self.view()
-        return v[0, :3], v[1, :3], -v[2, :3]
 
     def key(self, aspect=1.0):
         return ("ortho", tuple(np.round(self.view_proj().ravel(), 9)))

@@ -13,28 +13,13 @@ import taichi as ti
 
 
 @ti.func
-def sample_bilinear(tex: ti.template(), w, h, u, v):
-    """Bilinear, wrapping sample of the (w, h) texture held in a Vector field at (u, v) (tiled)."""
-    fu = (u - ti.floor(u)) * (w - 1)
-    fv = (v - ti.floor(v)) * (h - 1)
-    c0 = ti.cast(ti.floor(fu), ti.i32)
-    r0 = ti.cast(ti.floor(fv), ti.i32)
-    tu, tv = fu - c0, fv - r0
-    c0 = ti.math.clamp(c0, 0, w - 1)
-    r0 = ti.math.clamp(r0, 0, h - 1)
-    c1 = (c0 + 1) % w
-    r1 = (r0 + 1) % h
-    return (tex[c0, r0] * (1 - tu) + tex[c1, r0] * tu) * (1 - tv) + (tex[c0, r1] * (1 - tu) + tex[c1, r1] * tu) * tv
-
-
-@ti.func
 def texel3(tex: ti.template(), o: ti.template(), c, r):
     return ti.Vector([tex[c, r][o], tex[c, r][o + 1], tex[c, r][o + 2]])
 
 
 @ti.func
 def sample_packed(tex: ti.template(), o: ti.template(), w, h, u, v):
-    """sample_bilinear of the map stored in components o..o+2 of a PackedTextures field (same arithmetic)."""
+    """Bilinear, wrapping (tiled) sample at (u, v) of the (w, h) map stored in components o..o+2 of a PackedTextures field."""
     fu = (u - ti.floor(u)) * (w - 1)
     fv = (v - ti.floor(v)) * (h - 1)
     c0 = ti.cast(ti.floor(fu), ti.i32)

@@ -341,14 +341,19 @@ def bench_stability(mode):
                        "stable": verlet}}
 
 
+def _plot_cells(a, dts, ys, stable):
+    """One marker per grid cell: o = stable, x = exploded (rows = ys, columns = dts)."""
+    S = np.array(stable, bool)
+    for i, y in enumerate(ys):
+        for j, dt in enumerate(dts):
+            a.plot(dt, y, "o" if S[i, j] else "x", color="C2" if S[i, j] else "C3", ms=6)
+
+
 def chart_stability(st, path):
     fig, axes = B.new_figure(2, 1, size=(5.4, 4.2))
     e = st["explicit"]
     a = axes[0, 0]
-    S = np.array(e["stable"], bool)
-    for i, k in enumerate(e["spring_k"]):
-        for j, dt in enumerate(e["dt"]):
-            a.plot(dt, k, "o" if S[i, j] else "x", color="C2" if S[i, j] else "C3", ms=6)
+    _plot_cells(a, e["dt"], e["spring_k"], e["stable"])
     a.plot(e["bound_dt"], e["spring_k"], "k-", label="analytic bound dt = 2 sqrt(m / k_eff)")
     a.set_xscale("log")
     a.set_yscale("log")
@@ -358,10 +363,7 @@ def chart_stability(st, path):
     a.legend(fontsize=7)
     v = st["verlet"]
     a = axes[0, 1]
-    S = np.array(v["stable"], bool)
-    for i, it in enumerate(v["iterations"]):
-        for j, dt in enumerate(v["dt"]):
-            a.plot(dt, it, "o" if S[i, j] else "x", color="C2" if S[i, j] else "C3", ms=6)
+    _plot_cells(a, v["dt"], v["iterations"], v["stable"])
     a.set_xscale("log")
     a.set_yscale("log", base=2)
     a.set_xlabel("dt (s)")
