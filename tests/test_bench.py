@@ -16,8 +16,8 @@ def _run(cloth, frames):
     return x
 
 
-def test_peer_taichi_equals_numpy_and_pins_hold():
-    dim = 10
+@pytest.mark.parametrize("dim", [10, 19])      # lane layout: 2 blocks with 6 absent lanes; 3 blocks, 5 absent
+def test_peer_taichi_equals_numpy_and_pins_hold(dim):
     x0, _, w = P.initial_state(dim)
     xt = _run(P.TaichiCloth(dim), 4)
     xn = _run(P.NumpyCloth(dim), 4)

@@ -53,7 +53,7 @@ def bench_peer(mode):
            "setup": "Warp benchmark_cloth: spacing 0.1, mass 0.1, 2 corners pinned, 12-link stencil, k=1000, kd=10, "
                     "semi-implicit Euler, 16 substeps per 1/60 s frame; time per frame incl. positions to host; "
                     "peers interleaved frame by frame, median over frames",
-           "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth (gather, one launch per frame)",
+           "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth (gather of 12 springs per particle, 8 particles per thread in AVX lanes nb columns apart, one launch per substep, no atomics)",
            "max_abs_diff_vs_clothlab_m": diff}
     if "warp_cpu" in ms:
         out["ratio_clothlab_over_warp_cpu"] = [a / b for a, b in zip(ms["clothlab"], ms["warp_cpu"])]

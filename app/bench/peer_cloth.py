@@ -47,69 +47,139 @@ def spring_count(dim):
     return sum((dim - abs(a)) * (dim - abs(b)) for a, b in HALF_STENCIL)
 
 
+LANES = 8                      # one AVX register of f32
+FAR = 1.0e15                   # stand-in position of absent neighbours: finite force, masked to exactly 0
+vecL = ti.types.vector(LANES, ti.f32)
+
+
 @ti.data_oriented
 class TaichiCloth:
-    """Gather formulation: one thread per particle sums its 12 springs (no atomics),
-    writing the next state into a second buffer (double buffering instead of atomics)."""
+    """Gather formulation, eight particles per thread in SIMD lanes, no atomics, double-buffered state.
+
+    Layout (why): a field element is a vector of LANES floats of one component; lane l of block
+    (i, jb) is particle (i, l * nb + jb), so lanes are nb columns apart. The neighbour (i + a, j + b)
+    of every lane is then the same lane of block (i + a, jb + b): one aligned vector load per spring
+    end and no shuffles, and LLVM's SLP pass turns each spring into 8-wide AVX arithmetic. Blocks
+    jb + b outside 0..nb-1 are ghost blocks holding the lane-shifted copy of the far edge (written
+    after each substep); rows outside the grid, columns past dim and lanes past the grid edge hold
+    FAR stand-ins and are masked. Each spring is evaluated from both ends (12 per particle): the
+    gather needs no scatter, so no atomics and no colouring.
+    """
 
     def __init__(self, dim, substeps=SUBSTEPS):
         self.dim = dim
         self.substeps = substeps
-        self.x = [ti.Vector.field(3, ti.f32, shape=(dim, dim)) for _ in range(2)]
-        self.v = [ti.Vector.field(3, ti.f32, shape=(dim, dim)) for _ in range(2)]
-        self.w = ti.field(ti.f32, shape=(dim, dim))
+        self.nb = nb = max(2, -(-dim // LANES))           # >= 2: ghost blocks reach two columns
+        shape, offset = (2, 3, dim + 4, nb + 4), (0, 0, -2, -2)
+        self.X = ti.Vector.field(LANES, ti.f32, shape=shape, offset=offset)   # [buffer, xyz, i, jb][lane]
+        self.V = ti.Vector.field(LANES, ti.f32, shape=shape, offset=offset)
+        self.W = ti.Vector.field(LANES, ti.f32, shape=(dim, nb))             # inverse masses
+        self.out = ti.Vector.field(3, ti.f32, shape=(dim, dim))
+        self.cur = 0
         self.reset()
+
+    def _to_lanes(self, a, fill):
+        """(dim, dim, ...) grid array -> (..., dim, nb, LANES) lane layout (absent columns = fill)."""
+        n, nb = self.dim, self.nb
+        pad = np.full((n, nb * LANES) + a.shape[2:], fill, np.float32)
+        pad[:, :n] = a
+        pad = pad.reshape(n, LANES, nb, *a.shape[2:])          # column l * nb + jb
+        return np.ascontiguousarray(np.moveaxis(pad, (0, 2, 1), (-3, -2, -1)))
 
     def reset(self):
         x, v, w = initial_state(self.dim)
-        self.x[0].from_numpy(x)
-        self.v[0].from_numpy(v)
-        self.w.from_numpy(w)
+        n, nb = self.dim, self.nb
+        X = np.full((2, 3, n + 4, nb + 4, LANES), FAR, np.float32)
+        X[0, :, 2:n + 2, 2:nb + 2] = self._to_lanes(x, FAR)
+        V = np.zeros_like(X)
+        V[0, :, 2:n + 2, 2:nb + 2] = self._to_lanes(v, 0.0)
+        self.X.from_numpy(X)
+        self.V.from_numpy(V)
+        self.W.from_numpy(self._to_lanes(w, 0.0))
+        self.cur = 0
+        self._ghosts(0)
 
     @ti.func
-    def _spring_force(self, xi, vi, xj, vj, rest):
-        xij = xi - xj
-        l2 = xij.dot(xij)
-        li = ti.rsqrt(l2)
-        d = xij * li
-        return -d * (K_SPRING * (l2 * li - rest) + K_DAMP * d.dot(vi - vj))
+    def _ghost_blocks(self, d, i, jb):
+        """Ghost copies of block jb near an edge: column j - nb of lane l is lane l - 1 (and j + nb is l + 1)."""
+        nb = self.nb
+        for c in ti.static(range(3)):
+            x, v = self.X[d, c, i, jb], self.V[d, c, i, jb]
+            if jb >= nb - 2:
+                xs, vs = vecL(FAR), vecL(0.0)
+                for l in ti.static(range(1, LANES)):
+                    xs[l], vs[l] = x[l - 1], v[l - 1]
+                self.X[d, c, i, jb - nb], self.V[d, c, i, jb - nb] = xs, vs
+            if jb < 2:
+                xs, vs = vecL(FAR), vecL(0.0)
+                for l in ti.static(range(LANES - 1)):
+                    xs[l], vs[l] = x[l + 1], v[l + 1]
+                self.X[d, c, i, jb + nb], self.V[d, c, i, jb + nb] = xs, vs
 
     @ti.kernel
-    def _substep(self, xs: ti.template(), vs: ti.template(), xd: ti.template(), vd: ti.template(), dt: ti.f32):
-        n = self.dim
-        for i, j in ti.ndrange(n, n):
-            xi = xs[i, j]
-            vi = vs[i, j]
-            f = ti.Vector([0.0, 0.0, 0.0])
-            if 2 <= i < n - 2 and 2 <= j < n - 2:
-                # interior: straight-line code, no bounds tests (most particles)
-                for s in ti.static(range(len(STENCIL))):
-                    a, b = ti.static(STENCIL[s])
-                    f += self._spring_force(xi, vi, xs[i + a, j + b], vs[i + a, j + b],
-                                            ti.static(SPACING * (a * a + b * b) ** 0.5))
-            else:
-                for s in ti.static(range(len(STENCIL))):
-                    a, b = ti.static(STENCIL[s])
-                    ni, nj = i + a, j + b
-                    if 0 <= ni < n and 0 <= nj < n:
-                        f += self._spring_force(xi, vi, xs[ni, nj], vs[ni, nj],
-                                                ti.static(SPACING * (a * a + b * b) ** 0.5))
-            wi = self.w[i, j]
-            g = ti.Vector([0.0, ti.select(wi > 0.0, GRAVITY, 0.0), 0.0])  # pinned: kinematic
-            v1 = vi + (f * wi + g) * dt
-            vd[i, j] = v1
-            xd[i, j] = xi + v1 * dt
+    def _ghosts(self, d: ti.i32):
+        for i, k in ti.ndrange(self.dim, 4):
+            self._ghost_blocks(d, i, ti.select(k < 2, k, self.nb - 4 + k))
+
+    @ti.kernel
+    def _substep(self, s: ti.i32, dt: ti.f32):
+        n, nb = self.dim, self.nb
+        d = 1 - s
+        col0 = vecL([l for l in range(LANES)]) * nb             # column of lane l in block 0
+        for i, jb in ti.ndrange(n, nb):
+            x0, x1, x2 = self.X[s, 0, i, jb], self.X[s, 1, i, jb], self.X[s, 2, i, jb]
+            v0, v1, v2 = self.V[s, 0, i, jb], self.V[s, 1, i, jb], self.V[s, 2, i, jb]
+            f0, f1, f2 = vecL(0.0), vecL(0.0), vecL(0.0)
+            for q in ti.static(range(len(STENCIL))):
+                a, b = ti.static(STENCIL[q])
+                rest = ti.static(SPACING * (a * a + b * b) ** 0.5)
+                ia, jn = i + a, jb + b
+                col = col0 + (jb + b)
+                ok = (col >= 0) & (col < n) & (0 <= ia < n)            # per lane: the neighbour exists
+                d0 = x0 - self.X[s, 0, ia, jn]
+                d1 = x1 - self.X[s, 1, ia, jn]
+                d2 = x2 - self.X[s, 2, ia, jn]
+                l2 = d0 * d0 + d1 * d1 + d2 * d2
+                inv2 = 1.0 / l2
+                li = ti.sqrt(l2) * inv2
+                dv = d0 * (v0 - self.V[s, 0, ia, jn]) + d1 * (v1 - self.V[s, 1, ia, jn]) \
+                    + d2 * (v2 - self.V[s, 2, ia, jn])
+                # f = -u (k (l - l0) + kd u.dv) with u = x / l, as -x (k (1 - l0 / l) + kd x.dv / l^2):
+                # one square root and one division per spring
+                # (select, not a product with 0/1: two stand-ins at one place give 0 * inf)
+                mag = ti.select(ok, K_SPRING * (1.0 - rest * li) + K_DAMP * inv2 * dv, 0.0)
+                f0 -= d0 * mag
+                f1 -= d1 * mag
+                f2 -= d2 * mag
+            w = self.W[i, jb]
+            u0 = v0 + f0 * w * dt                                # semi-implicit Euler; pinned: w = 0, no gravity
+            u1 = v1 + (f1 * w + ti.select(w > 0.0, GRAVITY, 0.0)) * dt
+            u2 = v2 + f2 * w * dt
+            # stores last and in one block: a store between the loads could alias them and stop the vectoriser
+            self.X[d, 0, i, jb] = x0 + u0 * dt
+            self.X[d, 1, i, jb] = x1 + u1 * dt
+            self.X[d, 2, i, jb] = x2 + u2 * dt
+            self.V[d, 0, i, jb] = u0
+            self.V[d, 1, i, jb] = u1
+            self.V[d, 2, i, jb] = u2
+        for i, k in ti.ndrange(n, 4):                             # second task of the same launch
+            self._ghost_blocks(d, i, ti.select(k < 2, k, nb - 4 + k))
+
+    @ti.kernel
+    def _gather_out(self, s: ti.i32):
+        for i, jb in ti.ndrange(self.dim, self.nb):
+            for l in ti.static(range(LANES)):
+                j = l * self.nb + jb
+                if j < self.dim:
+                    self.out[i, j] = ti.Vector([self.X[s, 0, i, jb][l], self.X[s, 1, i, jb][l], self.X[s, 2, i, jb][l]])
 
     def frame(self, dt=1.0 / FPS):
-        # Ping-pong 0 -> 1 -> 0: two compiled instances of one substep kernel (unrolling all
-        # 16 substeps into one launch saves ~0.2 ms of launches but costs minutes of JIT).
-        assert self.substeps % 2 == 0
         h = dt / self.substeps
-        x, v = self.x, self.v
-        for _ in range(self.substeps // 2):
-            self._substep(x[0], v[0], x[1], v[1], h)
-            self._substep(x[1], v[1], x[0], v[0], h)
-        return x[0].to_numpy()
+        for _ in range(self.substeps):
+            self._substep(self.cur, h)
+            self.cur = 1 - self.cur
+        self._gather_out(self.cur)
+        return self.out.to_numpy()
 
 
 class NumpyCloth:
