@@ -16,10 +16,11 @@ def _run(cloth, frames):
     return x
 
 
-@pytest.mark.parametrize("dim", [10, 19])      # lane layout: 2 blocks with 6 absent lanes; 3 blocks, 5 absent
-def test_peer_taichi_equals_numpy_and_pins_hold(dim):
+# lane layout: 2 blocks with 6 absent lanes / 3 blocks with 5; both modes (one launch per frame / per substep)
+@pytest.mark.parametrize("dim,serial", [(10, True), (19, False)])
+def test_peer_taichi_equals_numpy_and_pins_hold(dim, serial):
     x0, _, w = P.initial_state(dim)
-    xt = _run(P.TaichiCloth(dim), 4)
+    xt = _run(P.TaichiCloth(dim, serial=serial), 4)
     xn = _run(P.NumpyCloth(dim), 4)
     assert np.abs(xt - xn).max() < 1e-4                    # same update, f32 summation order aside
     pinned = w == 0

@@ -32,20 +32,26 @@ def _time_interleaved(cloths, frames):
 def bench_peer(mode):
     dims = mode.pick([32, 64, 128], [32, 64, 128], [8, 16])
     frames = mode.pick(peer_cloth.FRAMES, 30, 6)
-    peers = {"clothlab": peer_cloth.TaichiCloth, "numpy": peer_cloth.NumpyCloth}
+    # our kernel in both of its modes (one thread, all substeps in one launch / all cores, one launch per
+    # substep); "clothlab" is the mode its size rule (peer_cloth.SERIAL_BELOW) picks
+    peers = {"clothlab_serial": lambda d: peer_cloth.TaichiCloth(d, serial=True),
+             "clothlab_parallel": lambda d: peer_cloth.TaichiCloth(d, serial=False),
+             "numpy": peer_cloth.NumpyCloth}
     warp_note = None
     try:
         from app.bench.peer_warp import WarpCloth
         peers["warp_cpu"] = WarpCloth
     except ImportError as e:
         warp_note = f"warp-lang not importable ({e}); install with pip install -e .[peers]"
-    ms = {k: [] for k in peers}
+    ms = {k: [] for k in ["clothlab"] + list(peers)}
     diff = []
     for dim in dims:
-        m, finals = _time_interleaved({name: cls(dim) for name, cls in peers.items()}, frames)
-        for name in peers:
+        m, finals = _time_interleaved({name: make(dim) for name, make in peers.items()}, frames)
+        own = "clothlab_serial" if dim < peer_cloth.SERIAL_BELOW else "clothlab_parallel"
+        m["clothlab"], finals["clothlab"] = m[own], finals[own]
+        for name in ms:
             ms[name].append(m[name])
-        B.log(f"peer {dim}^2: " + ", ".join(f"{k} {v:.2f} ms/frame" for k, v in m.items()))
+        B.log(f"peer {dim}^2: " + ", ".join(f"{k} {m[k]:.2f} ms/frame" for k in ms))
         ref = finals["clothlab"]
         diff.append({k: float(np.abs(v - ref).max()) for k, v in finals.items() if k != "clothlab"})
     out = {"dims": dims, "ms_per_frame": ms, "frames": frames, "substeps": peer_cloth.SUBSTEPS,
@@ -53,7 +59,11 @@ def bench_peer(mode):
            "setup": "Warp benchmark_cloth: spacing 0.1, mass 0.1, 2 corners pinned, 12-link stencil, k=1000, kd=10, "
                     "semi-implicit Euler, 16 substeps per 1/60 s frame; time per frame incl. positions to host; "
                     "peers interleaved frame by frame, median over frames",
-           "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth (gather of 12 springs per particle, 8 particles per thread in AVX lanes nb columns apart, one launch per substep, no atomics)",
+           "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth: gather of 12 springs per particle, "
+                             "8 particles per thread in AVX lanes nb columns apart, no atomics; grids below "
+                             f"{peer_cloth.SERIAL_BELOW}^2 run serial (one thread, one launch per frame), larger "
+                             "ones parallel (all cores, one launch per substep); both modes are timed",
+           "serial_below": peer_cloth.SERIAL_BELOW,
            "max_abs_diff_vs_clothlab_m": diff}
     if "warp_cpu" in ms:
         out["ratio_clothlab_over_warp_cpu"] = [a / b for a, b in zip(ms["clothlab"], ms["warp_cpu"])]
@@ -67,7 +77,8 @@ def chart_peer(peer, path):
     fig, ax = B.new_figure()
     a = ax[0, 0]
     for name, vals in peer["ms_per_frame"].items():
-        a.plot(peer["dims"], vals, "o-", label=name)
+        mode = name.startswith("clothlab_")           # the two modes behind "clothlab": thin, dashed
+        a.plot(peer["dims"], vals, "--" if mode else "o-", lw=0.8 if mode else 1.5, label=name)
     a.set_xscale("log", base=2)
     a.set_yscale("log")
     a.set_xticks(peer["dims"], [f"{d}²" for d in peer["dims"]])

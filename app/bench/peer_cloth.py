@@ -48,6 +48,7 @@ def spring_count(dim):
 
 
 LANES = 8                      # one AVX register of f32
+SERIAL_BELOW = 96              # smaller grids run one thread (see frame)
 FAR = 1.0e15                   # stand-in position of absent neighbours: finite force, masked to exactly 0
 vecL = ti.types.vector(LANES, ti.f32)
 
@@ -66,9 +67,10 @@ class TaichiCloth:
     gather needs no scatter, so no atomics and no colouring.
     """
 
-    def __init__(self, dim, substeps=SUBSTEPS):
+    def __init__(self, dim, substeps=SUBSTEPS, serial=None):
         self.dim = dim
         self.substeps = substeps
+        self.serial = dim < SERIAL_BELOW if serial is None else bool(serial)
         self.nb = nb = max(2, -(-dim // LANES))           # >= 2: ghost blocks reach two columns
         shape, offset = (2, 3, dim + 4, nb + 4), (0, 0, -2, -2)
         self.X = ti.Vector.field(LANES, ti.f32, shape=shape, offset=offset)   # [buffer, xyz, i, jb][lane]
@@ -121,49 +123,65 @@ class TaichiCloth:
         for i, k in ti.ndrange(self.dim, 4):
             self._ghost_blocks(d, i, ti.select(k < 2, k, self.nb - 4 + k))
 
-    @ti.kernel
-    def _substep(self, s: ti.i32, dt: ti.f32):
+    @ti.func
+    def _block(self, s, i, jb, dt):
+        """One substep of the LANES particles of block (i, jb): read buffer s, write buffer 1 - s."""
         n, nb = self.dim, self.nb
         d = 1 - s
         col0 = vecL([l for l in range(LANES)]) * nb             # column of lane l in block 0
-        for i, jb in ti.ndrange(n, nb):
-            x0, x1, x2 = self.X[s, 0, i, jb], self.X[s, 1, i, jb], self.X[s, 2, i, jb]
-            v0, v1, v2 = self.V[s, 0, i, jb], self.V[s, 1, i, jb], self.V[s, 2, i, jb]
-            f0, f1, f2 = vecL(0.0), vecL(0.0), vecL(0.0)
-            for q in ti.static(range(len(STENCIL))):
-                a, b = ti.static(STENCIL[q])
-                rest = ti.static(SPACING * (a * a + b * b) ** 0.5)
-                ia, jn = i + a, jb + b
-                col = col0 + (jb + b)
-                ok = (col >= 0) & (col < n) & (0 <= ia < n)            # per lane: the neighbour exists
-                d0 = x0 - self.X[s, 0, ia, jn]
-                d1 = x1 - self.X[s, 1, ia, jn]
-                d2 = x2 - self.X[s, 2, ia, jn]
-                l2 = d0 * d0 + d1 * d1 + d2 * d2
-                inv2 = 1.0 / l2
-                li = ti.sqrt(l2) * inv2
-                dv = d0 * (v0 - self.V[s, 0, ia, jn]) + d1 * (v1 - self.V[s, 1, ia, jn]) \
-                    + d2 * (v2 - self.V[s, 2, ia, jn])
-                # f = -u (k (l - l0) + kd u.dv) with u = x / l, as -x (k (1 - l0 / l) + kd x.dv / l^2):
-                # one square root and one division per spring
-                # (select, not a product with 0/1: two stand-ins at one place give 0 * inf)
-                mag = ti.select(ok, K_SPRING * (1.0 - rest * li) + K_DAMP * inv2 * dv, 0.0)
-                f0 -= d0 * mag
-                f1 -= d1 * mag
-                f2 -= d2 * mag
-            w = self.W[i, jb]
-            u0 = v0 + f0 * w * dt                                # semi-implicit Euler; pinned: w = 0, no gravity
-            u1 = v1 + (f1 * w + ti.select(w > 0.0, GRAVITY, 0.0)) * dt
-            u2 = v2 + f2 * w * dt
-            # stores last and in one block: a store between the loads could alias them and stop the vectoriser
-            self.X[d, 0, i, jb] = x0 + u0 * dt
-            self.X[d, 1, i, jb] = x1 + u1 * dt
-            self.X[d, 2, i, jb] = x2 + u2 * dt
-            self.V[d, 0, i, jb] = u0
-            self.V[d, 1, i, jb] = u1
-            self.V[d, 2, i, jb] = u2
-        for i, k in ti.ndrange(n, 4):                             # second task of the same launch
-            self._ghost_blocks(d, i, ti.select(k < 2, k, nb - 4 + k))
+        x0, x1, x2 = self.X[s, 0, i, jb], self.X[s, 1, i, jb], self.X[s, 2, i, jb]
+        v0, v1, v2 = self.V[s, 0, i, jb], self.V[s, 1, i, jb], self.V[s, 2, i, jb]
+        f0, f1, f2 = vecL(0.0), vecL(0.0), vecL(0.0)
+        for q in ti.static(range(len(STENCIL))):
+            a, b = ti.static(STENCIL[q])
+            rest = ti.static(SPACING * (a * a + b * b) ** 0.5)
+            ia, jn = i + a, jb + b
+            col = col0 + (jb + b)
+            ok = (col >= 0) & (col < n) & (0 <= ia < n)            # per lane: the neighbour exists
+            d0 = x0 - self.X[s, 0, ia, jn]
+            d1 = x1 - self.X[s, 1, ia, jn]
+            d2 = x2 - self.X[s, 2, ia, jn]
+            l2 = d0 * d0 + d1 * d1 + d2 * d2
+            inv2 = 1.0 / l2
+            li = ti.sqrt(l2) * inv2
+            dv = d0 * (v0 - self.V[s, 0, ia, jn]) + d1 * (v1 - self.V[s, 1, ia, jn]) \
+                + d2 * (v2 - self.V[s, 2, ia, jn])
+            # f = -u (k (l - l0) + kd u.dv) with u = x / l, as -x (k (1 - l0 / l) + kd x.dv / l^2):
+            # one square root and one division per spring
+            # (select, not a product with 0/1: two stand-ins at one place give 0 * inf)
+            mag = ti.select(ok, K_SPRING * (1.0 - rest * li) + K_DAMP * inv2 * dv, 0.0)
+            f0 -= d0 * mag
+            f1 -= d1 * mag
+            f2 -= d2 * mag
+        w = self.W[i, jb]
+        u0 = v0 + f0 * w * dt                                # semi-implicit Euler; pinned: w = 0, no gravity
+        u1 = v1 + (f1 * w + ti.select(w > 0.0, GRAVITY, 0.0)) * dt
+        u2 = v2 + f2 * w * dt
+        # stores last and in one block: a store between the loads could alias them and stop the vectoriser
+        self.X[d, 0, i, jb] = x0 + u0 * dt
+        self.X[d, 1, i, jb] = x1 + u1 * dt
+        self.X[d, 2, i, jb] = x2 + u2 * dt
+        self.V[d, 0, i, jb] = u0
+        self.V[d, 1, i, jb] = u1
+        self.V[d, 2, i, jb] = u2
+
+    @ti.kernel
+    def _substep(self, s: ti.i32, dt: ti.f32):
+        for i, jb in ti.ndrange(self.dim, self.nb):             # parallel over blocks
+            self._block(s, i, jb, dt)
+        for i, k in ti.ndrange(self.dim, 4):                     # second task of the same launch
+            self._ghost_blocks(1 - s, i, ti.select(k < 2, k, self.nb - 4 + k))
+
+    @ti.kernel
+    def _frame_serial(self, s0: ti.i32, dt: ti.f32, substeps: ti.i32):
+        # small grids: one thread, all substeps in one launch (no thread-pool wake-ups per substep)
+        ti.loop_config(serialize=True)
+        for k in range(substeps):
+            s = (s0 + k) % 2
+            for i, jb in ti.ndrange(self.dim, self.nb):
+                self._block(s, i, jb, dt)
+            for i, q in ti.ndrange(self.dim, 4):
+                self._ghost_blocks(1 - s, i, ti.select(q < 2, q, self.nb - 4 + q))
 
     @ti.kernel
     def _gather_out(self, s: ti.i32):
@@ -175,9 +193,13 @@ class TaichiCloth:
 
     def frame(self, dt=1.0 / FPS):
         h = dt / self.substeps
-        for _ in range(self.substeps):
-            self._substep(self.cur, h)
-            self.cur = 1 - self.cur
+        if self.serial:
+            self._frame_serial(self.cur, h, self.substeps)
+            self.cur = (self.cur + self.substeps) % 2
+        else:
+            for _ in range(self.substeps):
+                self._substep(self.cur, h)
+                self.cur = 1 - self.cur
         self._gather_out(self.cur)
         return self.out.to_numpy()
 
