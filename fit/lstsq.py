@@ -15,6 +15,12 @@ sums of one pass over the samples. The probe (reconstruction, error per ring, sp
 of the frontal sample, eq. 4.29) runs in the same kernel while the texel's samples are still in cache.
 Singular texels (w ~ 0: black; or |n| ~ 0) get n = (0, 0, 0) -> unit normal (0, 0, 1), a = 0, and are counted.
 
+Layout (why): samples are stored texel-major and channel-planar, P[i, j, c, k] (each texel's 81 values of one
+channel contiguous), lights planar L[:, k]. Every per-texel loop over the samples then reads unit-stride arrays
+with no stores, which LLVM vectorises (Taichi's CPU target is SSE2, 4 lanes); the per-ring sums run over the whole
+sample range with a ring mask per sample (short per-ring loops would fall back to scalar remainders).
+Per-ring errors are a vector ndarray: its to_numpy() is ~8x faster than that of a 3-d f32 ndarray.
+
 Kernels take ndarrays (not fields of an instance), so they compile once per process whatever the size.
 """
 import numpy as np
@@ -33,6 +39,8 @@ A2 = ti.types.ndarray(dtype=ti.f32, ndim=2)
 A3 = ti.types.ndarray(dtype=ti.f32, ndim=3)
 A2i = ti.types.ndarray(dtype=ti.i32, ndim=2)
 A1R = ti.types.ndarray(dtype=vecR, ndim=1)
+A2R = ti.types.ndarray(dtype=vecR, ndim=2)
+A4 = ti.types.ndarray(dtype=ti.f32, ndim=4)
 
 
 class BTFFit:
@@ -40,17 +48,19 @@ class BTFFit:
 
     def __init__(self, H, W, S):
         self.H, self.W, self.S = H, W, S
-        self.P = ti.ndarray(vec3, shape=(H, W, S))       # samples, texel-major (each texel contiguous)
+        self.P = ti.ndarray(ti.f32, shape=(H, W, 3, S))  # samples P[i, j, c, k]: texel-major, channel-planar
         self.light = ti.ndarray(vec3, shape=S)
+        self.lightp = ti.ndarray(ti.f32, shape=(3, S))    # the same, planar (unit-stride loads in the fit)
         self.half = ti.ndarray(vec3, shape=S)            # h_i = normalize(l_i + v), v = view (frontal: (0, 0, 1))
         self.wuse = ti.ndarray(ti.f32, shape=S)          # 1 = sample enters the fit (--exclude-rings), else 0
         self.ring_onehot = ti.ndarray(vecR, shape=S)     # per-ring sums stay in registers
+        self.ring_mask = ti.ndarray(ti.f32, shape=(MAX_RINGS, S))   # the same, planar
         self.T = ti.ndarray(vec3, shape=(H, W))          # diffuse texture (fig. 4.7)
         self.n = ti.ndarray(vec3, shape=(H, W))          # fitted (unnormalised) normal; |n| carries the albedo
         self.amb = ti.ndarray(ti.f32, shape=(H, W))      # ambient a (grey, see above)
         self.spec = ti.ndarray(vec3, shape=(H, W))       # specular map L_specular (signed residual)
         self.singular = ti.ndarray(ti.i32, shape=(H, W))
-        self.err_ring = ti.ndarray(ti.f32, shape=(H, W, MAX_RINGS))  # squared errors per ring (no specular)
+        self.err_ring = ti.ndarray(vecR, shape=(H, W))   # squared errors per ring (no specular); numpy (H, W, 8)
         self.mse = ti.ndarray(ti.f32, shape=(H, W))      # per-texel MSE without specular (fig. 4.14)
         self.stream_sum = ti.ndarray(vec3, shape=(H, W))
         self.n_rings = 0
@@ -59,8 +69,13 @@ class BTFFit:
     def load(self, stack, use=None):
         """Copy a Stack in (samples must be grouped by ring, as both readers sort them)."""
         assert stack.images.shape[1:3] == (self.H, self.W) and stack.samples == self.S
-        self.P.from_numpy(np.ascontiguousarray(stack.images.transpose(1, 2, 0, 3), dtype=np.float32))
+        self.set_samples(stack.images)
         self.set_lights(stack.lights, stack.rings, use, view_dir=stack.view_dir())
+
+    def set_samples(self, images):
+        """images (S, H, W, 3) float32 -> P (the relayout runs in a kernel on the numpy array itself)."""
+        assert images.shape == (self.S, self.H, self.W, 3)
+        _relayout(np.ascontiguousarray(images, dtype=np.float32), self.P)
 
     def set_lights(self, lights, rings, use=None, view_dir=(0.0, 0.0, 1.0)):
         lights = np.asarray(lights, np.float64)
@@ -69,6 +84,7 @@ class BTFFit:
         h = lights + np.asarray(view_dir, np.float64)          # Blinn half vectors for the camera of this view
         h /= np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12)
         self.light.from_numpy(lights.astype(np.float32))
+        self.lightp.from_numpy(np.ascontiguousarray(lights.T, dtype=np.float32))
         self.half.from_numpy(h.astype(np.float32))
         self.wuse.from_numpy(use.astype(np.float32))
         labels, lo = np.unique(rings, return_index=True)
@@ -81,6 +97,7 @@ class BTFFit:
         for r, (a, b) in enumerate(zip(lo, hi)):
             oh[a:b, r] = 1.0
         self.ring_onehot.from_numpy(oh)
+        self.ring_mask.from_numpy(np.ascontiguousarray(oh.T))
         self.n_rings = len(labels)
         self.ring_labels = [int(x) for x in labels]
         lu = lights[use]
@@ -92,16 +109,16 @@ class BTFFit:
     def shared_args(self):
         return (self.N, vec3(*self.lbar.astype(np.float32)), ti.math.mat3(self.Cinv.astype(np.float32).tolist()))
 
-    def _run(self, frontal, robust, iters=0, scale=0.0, shadow_cos=0.0, tukey_c=4.685):
-        _fit_probe(self.P, self.light, self.wuse, self.ring_onehot, self.T, self.n, self.amb, self.spec,
-                   self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal), robust,
-                   int(iters), float(scale), float(shadow_cos), float(tukey_c))
-
     def fit_thesis(self, frontal: int):
-        self._run(frontal, False)
+        _fit_thesis(self.P, self.lightp, self.wuse, self.ring_mask, self.T, self.n, self.amb, self.spec,
+                    self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal), self.n_rings)
 
     def fit_robust(self, frontal: int, iters=10, scale=0.01, shadow_cos=0.05, tukey_c=4.685):
-        self._run(frontal, True, iters, scale, shadow_cos, tukey_c)
+        from fit.robust import fit_robust_kernel     # imports this module
+
+        fit_robust_kernel(self.P, self.light, self.lightp, self.wuse, self.ring_onehot, self.T, self.n, self.amb,
+                          self.spec, self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal),
+                          int(iters), float(scale), float(shadow_cos), float(tukey_c))
 
     def stream_pass(self):
         """Only reads every sample once (the bench's lower bound for the fit)."""
@@ -110,26 +127,45 @@ class BTFFit:
 
 # -------------------------------------------------------------------- kernels
 @ti.kernel
-def _stream(P: A3v, out: A2v):
+def _relayout(src: A4, P: A4):
+    """src (S, H, W, 3), the numpy stack itself -> P[i, j, c, k]."""
+    for i, j in ti.ndrange(P.shape[0], P.shape[1]):
+        for k in range(P.shape[3]):
+            for c in ti.static(range(3)):
+                P[i, j, c, k] = src[k, i, j, c]
+
+
+@ti.kernel
+def _stream(P: A4, out: A2v):
     for i, j in ti.ndrange(P.shape[0], P.shape[1]):
         acc = vec3(0.0)
-        for k in range(P.shape[2]):
-            acc += P[i, j, k]
+        for c in ti.static(range(3)):
+            s = 0.0
+            for k in range(P.shape[3]):
+                s += P[i, j, c, k]
+            acc[c] = s
         out[i, j] = acc
 
 
 @ti.func
-def _ls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j, N, lbar, Cinv):
+def sample(P: ti.template(), i, j, k):
+    """Sample k of texel (i, j) as an RGB vector."""
+    return vec3(P[i, j, 0, k], P[i, j, 1, k], P[i, j, 2, k])
+
+
+@ti.func
+def _ls_texel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, j, N, lbar, Cinv):
     """eq. 4.21-4.27 for one texel in closed form (structure above). -> (T, n, a, singular)."""
     sp = vec3(0.0)
     mr, mg, mb = vec3(0.0), vec3(0.0), vec3(0.0)
-    for k in range(P.shape[2]):
-        p = P[i, j, k] * wuse[k]          # branch-free: excluded samples weigh 0
-        l = light[k]
-        sp += p
-        mr += p[0] * l
-        mg += p[1] * l
-        mb += p[2] * l
+    for k in range(P.shape[3]):
+        wk = wuse[k]                      # branch-free: excluded samples weigh 0
+        pr, pg, pb = P[i, j, 0, k] * wk, P[i, j, 1, k] * wk, P[i, j, 2, k] * wk
+        l = vec3(L[0, k], L[1, k], L[2, k])
+        sp += vec3(pr, pg, pb)
+        mr += pr * l
+        mg += pg * l
+        mb += pb * l
     T = sp / N
     w = T.dot(T)
     n = vec3(0.0)
@@ -145,100 +181,50 @@ def _ls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j,
 
 
 @ti.func
-def _median_abs_residual(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j, T, w, n, a, nn,
-                         shadow_cos):
-    """Median of |q_k - a - n.l_k| over the lit samples, by bisection on the value (no local arrays, no sort)."""
-    rmax = 0.0
-    cnt = 0
-    for k in range(P.shape[2]):
-        nl = n.dot(light[k])
-        if wuse[k] > 0.0 and nl >= shadow_cos * nn:
-            rmax = ti.max(rmax, ti.abs(T.dot(P[i, j, k]) / w - a - nl))
-            cnt += 1
-    lo, hi = 0.0, rmax
-    for _ in range(12):                   # rmax / 4096: plenty for a scale estimate
-        mid = 0.5 * (lo + hi)
-        below = 0
-        for k in range(P.shape[2]):
-            nl = n.dot(light[k])
-            if wuse[k] > 0.0 and nl >= shadow_cos * nn:
-                if ti.abs(T.dot(P[i, j, k]) / w - a - nl) <= mid:
-                    below += 1
-        if 2 * below >= cnt:
-            hi = mid
-        else:
-            lo = mid
-    return hi
+def clamp01(x):
+    """clamp(x, 0, 1) as compare-selects: one min and one max instruction each (ti.math.clamp adds NaN fix-ups)."""
+    y = ti.select(x < 1.0, x, 1.0)
+    return ti.select(y > 0.0, y, 0.0)
 
 
 @ti.func
-def _irls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j, T, n0, a0, iters, scale,
-                shadow_cos, tukey_c):
-    """Robust refit of q_k = a + max(n . l_k, 0), q = T . p / |T|^2 (mean 1; the thesis LS is exactly the plain
-    regression of q on (1, l)). Samples predicted in attached shadow (n . l < shadow_cos |n|) get weight 0
-    (max() restored); the rest Tukey biweights with c = tukey_c sigma, sigma = 1.4826 MAD of the residuals
-    (at least `scale`), which reject cast shadows (r << 0) and highlights (r >> 0). One weighted 4x4
-    normal-equation solve per iteration."""
-    w = T.dot(T)
-    n, a = n0, a0
-    sigma = scale
-    for it in range(iters):
-        nn = n.norm()
-        if it < 3:                        # the scale settles in a few steps; later steps only reweight
-            sigma = ti.max(1.4826 * _median_abs_residual(P, light, wuse, i, j, T, w, n, a, nn, shadow_cos), scale)
-        c = tukey_c * sigma
-        M = ti.math.mat4(0.0)
-        rhs = ti.math.vec4(0.0)
-        for k in range(P.shape[2]):
-            l = light[k]
-            nl = n.dot(l)
-            if wuse[k] > 0.0 and nl >= shadow_cos * nn:
-                q = T.dot(P[i, j, k]) / w
-                r = (q - a - nl) / c
-                if ti.abs(r) < 1.0:
-                    wt = (1.0 - r * r) ** 2
-                    x = ti.math.vec4(1.0, l[0], l[1], l[2])
-                    M += wt * x.outer_product(x)
-                    rhs += wt * q * x
-        if ti.abs(M.determinant()) > 1e-10:
-            sol = M.inverse() @ rhs
-            a = sol[0]
-            n = vec3(sol[1], sol[2], sol[3])
-    return n, a
+def guard_singular(n, a, sing):
+    """|n| ~ 0 is singular too; singular texels get n = 0, a = 0."""
+    if n.norm() < 1e-6:
+        sing = 1
+    if sing:
+        n = vec3(0.0)
+        a = 0.0
+    return n, a, sing
 
 
 @ti.kernel
-def _fit_probe(P: A3v, light: A1v, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2, spec: A2v, singular: A2i,
-               err_ring: A3, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, frontal: ti.i32,
-               robust: ti.template(), iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32):
-    S = P.shape[2]
+def _fit_thesis(P: A4, L: A2, wuse: A1, mask: A2, Tout: A2v, nout: A2v, aout: A2, spec: A2v, singular: A2i,
+                err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, frontal: ti.i32,
+                n_rings: ti.template()):
+    S = P.shape[3]
     for i, j in ti.ndrange(P.shape[0], P.shape[1]):
-        T, n, a, sing = _ls_texel(P, light, wuse, i, j, N, lbar, Cinv)
-        if ti.static(robust):
-            if not sing:
-                n, a = _irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos, tukey_c)
-        if n.norm() < 1e-6:
-            sing = 1
-        if sing:
-            n = vec3(0.0)
-            a = 0.0
+        T, n, a, sing = _ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
+        n, a, sing = guard_singular(n, a, sing)
         Tout[i, j] = T
         nout[i, j] = n
         aout[i, j] = a
         singular[i, j] = sing
         # probe ("Probe"): reconstruct every sample; squared error of the clipped reconstruction, summed per
-        # ring through a one-hot vector so the loop stays branch-free and in registers
-        acc = vecR(0.0)
+        # ring through the ring masks (one vectorised loop over all samples, n_rings accumulators)
+        acc = ti.Vector([0.0] * n_rings)
         for k in range(S):
-            nl = n.dot(light[k])
-            if ti.static(robust):
-                nl = ti.max(nl, 0.0)
-            d = P[i, j, k] - ti.math.clamp(T * (a + nl), 0.0, 1.0)
-            acc += d.dot(d) * onehot[k]
-        for r in ti.static(range(MAX_RINGS)):
-            err_ring[i, j, r] = acc[r]
-        mse[i, j] = acc.sum() / (3.0 * S)
-        nl0 = n.dot(light[frontal])
-        if ti.static(robust):
-            nl0 = ti.max(nl0, 0.0)
-        spec[i, j] = P[i, j, frontal] - T * (a + nl0)     # eq. 4.29: residual of sample #1
+            q = a + n[0] * L[0, k] + n[1] * L[1, k] + n[2] * L[2, k]
+            dr = P[i, j, 0, k] - clamp01(T[0] * q)
+            dg = P[i, j, 1, k] - clamp01(T[1] * q)
+            db = P[i, j, 2, k] - clamp01(T[2] * q)
+            e = dr * dr + dg * dg + db * db
+            for r in ti.static(range(n_rings)):
+                acc[r] += e * mask[r, k]
+        er = vecR(0.0)
+        for r in ti.static(range(n_rings)):
+            er[r] = acc[r]
+        err_ring[i, j] = er
+        mse[i, j] = er.sum() / (3.0 * S)
+        q0 = a + n[0] * L[0, frontal] + n[1] * L[1, frontal] + n[2] * L[2, frontal]
+        spec[i, j] = sample(P, i, j, frontal) - T * q0     # eq. 4.29: residual of sample #1

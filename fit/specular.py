@@ -19,7 +19,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, A3v, MAX_RINGS, vecR
+from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, A4, sample, vecR
 
 KMAX = 1024
 NBINS = 4000
@@ -37,7 +37,7 @@ D1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 D2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 D3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 D4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
-A4 = ti.types.ndarray(dtype=ti.f32, ndim=4)
+A3R = ti.types.ndarray(dtype=vecR, ndim=3)
 
 
 class SpecularSweep:
@@ -51,7 +51,7 @@ class SpecularSweep:
         self.suffix = ti.ndarray(ti.f64, shape=(2, S, kmax + 2))
         self.tot = ti.ndarray(ti.f64, shape=(2, NBINS, 4))
         self.curve = ti.ndarray(ti.f64, shape=(2, kmax + 1))
-        self.err_ring = ti.ndarray(ti.f32, shape=(2, H, W, MAX_RINGS))   # per-ring squared errors, chosen n
+        self.err_ring = ti.ndarray(vecR, shape=(2, H, W))   # per-ring squared errors, chosen n; numpy (2, H, W, 8)
         self.mse = ti.ndarray(ti.f32, shape=(2, H, W))
         self.hz_pow = ti.ndarray(ti.f32, shape=S)    # (n_s . h_i)^n for the probe, shared by all texels
         self.centers = ti.ndarray(ti.f64, shape=NBINS)
@@ -140,9 +140,9 @@ def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
 
 
 @ti.kernel
-def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
+def _accumulate(P: A4, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
                 const: D2, corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32):
-    H, W, S = P.shape[0], P.shape[1], P.shape[2]
+    H, W, S = P.shape[0], P.shape[1], P.shape[3]
     for i in range(S):
         for v, b, m in ti.ndrange(2, NBINS, 4):          # this thread's rows: clear them (no separate fill)
             bins[v, i, b, m] = 0.0
@@ -163,7 +163,7 @@ def _accumulate(P: A3v, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A
                 T = Tm[y, x]
                 n = nm[y, x]
                 L = Lm[y, x]
-                p = P[y, x, i]
+                p = sample(P, y, x, i)
                 nl = n.dot(l)
                 if ti.static(robust):
                     nl = ti.max(nl, 0.0)
@@ -217,9 +217,9 @@ def _evaluate(tot: D3, centers: D1, curve: D2):
 
 
 @ti.kernel
-def _probe(P: A3v, light: A1v, half: A1v, onehot: A1R, Tm: A2v, nm: A2v, am: A2, Lm: A2v, hz_pow: A1,
-           err_ring: A4, mse: A3, k_thesis: ti.f32, robust: ti.template()):
-    S = P.shape[2]
+def _probe(P: A4, light: A1v, half: A1v, onehot: A1R, Tm: A2v, nm: A2v, am: A2, Lm: A2v, hz_pow: A1,
+           err_ring: A3R, mse: A3, k_thesis: ti.f32, robust: ti.template()):
+    S = P.shape[3]
     for y, x in ti.ndrange(P.shape[0], P.shape[1]):
         T, n, a, L = Tm[y, x], nm[y, x], am[y, x], Lm[y, x]
         nn = n.norm()
@@ -234,13 +234,12 @@ def _probe(P: A3v, light: A1v, half: A1v, onehot: A1R, Tm: A2v, nm: A2v, am: A2,
             nh = h[2]
             if nn > 0.0:
                 nh = n.dot(h) / nn
-            p = P[y, x, k]
+            p = sample(P, y, x, k)
             dt = p - ti.math.clamp(b + ti.pow(ti.max(nh, 0.0), k_thesis) * L, 0.0, 1.0)   # eq. 4.29
             di = p - ti.math.clamp(b + hz_pow[k] * L, 0.0, 1.0)                          # eq. 4.30
             acc_t += dt.dot(dt) * onehot[k]
             acc_i += di.dot(di) * onehot[k]
-        for r in ti.static(range(MAX_RINGS)):
-            err_ring[0, y, x, r] = acc_t[r]
-            err_ring[1, y, x, r] = acc_i[r]
+        err_ring[0, y, x] = acc_t
+        err_ring[1, y, x] = acc_i
         mse[0, y, x] = acc_t.sum() / (3.0 * S)
         mse[1, y, x] = acc_i.sum() / (3.0 * S)

@@ -65,7 +65,7 @@ def test_known_exponent_recovered_on_data_rendered_with_it(wool, variant, expone
     b, gt, gi, L = _model_terms(f, wool)
     g = gt if variant == "thesis" else gi
     rendered = np.clip(b + (g ** exponent)[..., None] * L, 0.0, 1.0)      # eq. 4.29 / 4.30 with the known n
-    f.P.from_numpy(np.ascontiguousarray(rendered.transpose(1, 2, 0, 3), dtype=np.float32))
+    f.set_samples(rendered.astype(np.float32))
     ns, sse_t, sse_i = SpecularSweep(f).sweep()
     sse = sse_t if variant == "thesis" else sse_i
     assert int(ns[np.argmin(sse)]) == exponent
