@@ -17,9 +17,10 @@ Singular texels (w ~ 0: black; or |n| ~ 0) get n = (0, 0, 0) -> unit normal (0, 
 
 Layout (why): samples are stored texel-major and channel-planar, P[i, j, c, k] (each texel's 81 values of one
 channel contiguous), lights planar L[:, k]. Every per-texel loop over the samples then reads unit-stride arrays
-with no stores, which LLVM vectorises (Taichi's CPU target is SSE2, 4 lanes); the per-ring sums run over the whole
-sample range with a ring mask per sample (short per-ring loops would fall back to scalar remainders).
-Per-ring errors are a vector ndarray: its to_numpy() is ~8x faster than that of a 3-d f32 ndarray.
+with no stores, which LLVM vectorises (8-lane vectors on an AVX host); the per-ring sums run over the whole sample
+range with a ring mask per sample (per-ring loops of 1..24 samples would run mostly as scalar remainders).
+The old vec3 layout P[i, j, k] (3-strided loads) ran the fit ~2x slower. Per-ring errors are a vector ndarray:
+its to_numpy() is ~8x faster than that of a 3-d f32 ndarray (Taichi's generic copy), same (H, W, 8) result.
 
 Kernels take ndarrays (not fields of an instance), so they compile once per process whatever the size.
 """
