@@ -15,12 +15,12 @@ sums of one pass over the samples. The probe (reconstruction, error per ring, sp
 of the frontal sample, eq. 4.29) runs in the same kernel while the texel's samples are still in cache.
 Singular texels (w ~ 0: black; or |n| ~ 0) get n = (0, 0, 0) -> unit normal (0, 0, 1), a = 0, and are counted.
 
-Layout (why): samples are stored texel-major and channel-planar, P[i, j, c, k] (each texel's 81 values of one
-channel contiguous), lights planar L[:, k]. Every per-texel loop over the samples then reads unit-stride arrays
-with no stores, which LLVM vectorises (8-lane vectors on an AVX host); the per-ring sums run over the whole sample
-range with a ring mask per sample (per-ring loops of 1..24 samples would run mostly as scalar remainders).
-The old vec3 layout P[i, j, k] (3-strided loads) ran the fit ~2x slower. Per-ring errors are a vector ndarray:
-its to_numpy() is ~8x faster than that of a 3-d f32 ndarray (Taichi's generic copy), same (H, W, 8) result.
+Layout (why): samples are stored in texel blocks, P[i, jb, c, k] = a vector of 8 floats: channel c of sample k
+for the eight texels j = 8 jb .. 8 jb + 7 of row i (one AVX register). The thesis fit and the stream pass update
+eight texels per thread with 8-wide arithmetic in every lane (no horizontal sums, no per-texel loop overhead:
+those were half of the time of the texel-major layout); per-texel kernels (robust, specular) read one lane with
+`sample()`. Per-ring errors are a vector ndarray: its to_numpy() is ~8x faster than that of a 3-d f32 ndarray
+(Taichi's generic copy), same (H, W, 8) result. Columns past W in the last block hold zeros and are not written.
 
 Kernels take ndarrays (not fields of an instance), so they compile once per process whatever the size.
 """
@@ -42,6 +42,11 @@ A2i = ti.types.ndarray(dtype=ti.i32, ndim=2)
 A1R = ti.types.ndarray(dtype=vecR, ndim=1)
 A2R = ti.types.ndarray(dtype=vecR, ndim=2)
 A4 = ti.types.ndarray(dtype=ti.f32, ndim=4)
+LANES = 8
+vecP = ti.types.vector(LANES, ti.f32)
+AP = ti.types.ndarray(dtype=vecP, ndim=4)     # samples P[i, jb, c, k][lane]
+A1i = ti.types.ndarray(dtype=ti.i32, ndim=1)
+A1d = ti.types.ndarray(dtype=ti.f64, ndim=1)
 
 
 class BTFFit:
@@ -49,13 +54,18 @@ class BTFFit:
 
     def __init__(self, H, W, S):
         self.H, self.W, self.S = H, W, S
-        self.P = ti.ndarray(ti.f32, shape=(H, W, 3, S))  # samples P[i, j, c, k]: texel-major, channel-planar
+        self.nb = -(-W // LANES)
+        self.P = ti.ndarray(vecP, shape=(H, self.nb, 3, S))   # samples, texel blocks (module doc)
+        self.ring_range = ti.ndarray(ti.i32, shape=MAX_RINGS + 1)  # samples of ring r: [lo[r], lo[r + 1])
+        self.nxt = ti.ndarray(ti.i32, shape=S + 1)         # next sample that enters the fit (_channel_sums)
+        self.step = ti.ndarray(ti.i32, shape=S)            # k + 1 (see _channel_sums)
+        self.step.from_numpy(np.arange(1, S + 1, dtype=np.int32))
+        self.ring_tot = ti.ndarray(ti.f64, shape=MAX_RINGS)   # sum of err_ring over all texels
         self.light = ti.ndarray(vec3, shape=S)
         self.lightp = ti.ndarray(ti.f32, shape=(3, S))    # the same, planar (unit-stride loads in the fit)
         self.half = ti.ndarray(vec3, shape=S)            # h_i = normalize(l_i + v), v = view (frontal: (0, 0, 1))
         self.wuse = ti.ndarray(ti.f32, shape=S)          # 1 = sample enters the fit (--exclude-rings), else 0
         self.ring_onehot = ti.ndarray(vecR, shape=S)     # per-ring sums stay in registers
-        self.ring_mask = ti.ndarray(ti.f32, shape=(MAX_RINGS, S))   # the same, planar
         self.T = ti.ndarray(vec3, shape=(H, W))          # diffuse texture (fig. 4.7)
         self.n = ti.ndarray(vec3, shape=(H, W))          # fitted (unnormalised) normal; |n| carries the albedo
         self.amb = ti.ndarray(ti.f32, shape=(H, W))      # ambient a (grey, see above)
@@ -88,6 +98,12 @@ class BTFFit:
         self.lightp.from_numpy(np.ascontiguousarray(lights.T, dtype=np.float32))
         self.half.from_numpy(h.astype(np.float32))
         self.wuse.from_numpy(use.astype(np.float32))
+        used = np.flatnonzero(use)
+        nxt = np.full(len(use) + 1, len(use), np.int32)          # k -> first used sample after k; [S] -> first
+        nxt[len(use)] = used[0] if len(used) else len(use)
+        for a, b in zip(used[:-1], used[1:]):
+            nxt[a] = b
+        self.nxt.from_numpy(nxt)
         labels, lo = np.unique(rings, return_index=True)
         order = np.argsort(lo)
         labels, lo = labels[order], lo[order]
@@ -98,7 +114,9 @@ class BTFFit:
         for r, (a, b) in enumerate(zip(lo, hi)):
             oh[a:b, r] = 1.0
         self.ring_onehot.from_numpy(oh)
-        self.ring_mask.from_numpy(np.ascontiguousarray(oh.T))
+        rr = np.full(MAX_RINGS + 1, len(rings), np.int32)
+        rr[:len(lo)] = lo
+        self.ring_range.from_numpy(rr)
         self.n_rings = len(labels)
         self.ring_labels = [int(x) for x in labels]
         lu = lights[use]
@@ -111,7 +129,7 @@ class BTFFit:
         return (self.N, vec3(*self.lbar.astype(np.float32)), ti.math.mat3(self.Cinv.astype(np.float32).tolist()))
 
     def fit_thesis(self, frontal: int):
-        _fit_thesis(self.P, self.lightp, self.wuse, self.ring_mask, self.T, self.n, self.amb, self.spec,
+        _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n, self.amb, self.spec,
                     self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal), self.n_rings)
 
     def fit_robust(self, frontal: int, iters=10, scale=0.01, shadow_cos=0.05, tukey_c=4.685):
@@ -128,30 +146,41 @@ class BTFFit:
 
 # -------------------------------------------------------------------- kernels
 @ti.kernel
-def _relayout(src: A4, P: A4):
-    """src (S, H, W, 3), the numpy stack itself -> P[i, j, c, k]."""
-    for i, j in ti.ndrange(P.shape[0], P.shape[1]):
+def _relayout(src: A4, P: AP):
+    """src (S, H, W, 3), the numpy stack itself -> P[i, jb, c, k][lane] (zeros past W)."""
+    W = src.shape[2]
+    for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
         for k in range(P.shape[3]):
             for c in ti.static(range(3)):
-                P[i, j, c, k] = src[k, i, j, c]
+                v = vecP(0.0)
+                for l in ti.static(range(LANES)):
+                    j = jb * LANES + l
+                    if j < W:
+                        v[l] = src[k, i, j, c]
+                P[i, jb, c, k] = v
 
 
 @ti.kernel
-def _stream(P: A4, out: A2v):
-    for i, j in ti.ndrange(P.shape[0], P.shape[1]):
-        acc = vec3(0.0)
+def _stream(P: AP, out: A2v):
+    W = out.shape[1]
+    for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
+        acc = [vecP(0.0), vecP(0.0), vecP(0.0)]
         for c in ti.static(range(3)):
-            s = 0.0
+            s = vecP(0.0)
             for k in range(P.shape[3]):
-                s += P[i, j, c, k]
+                s += P[i, jb, c, k]
             acc[c] = s
-        out[i, j] = acc
+        for l in ti.static(range(LANES)):
+            j = jb * LANES + l
+            if j < W:
+                out[i, j] = vec3(acc[0][l], acc[1][l], acc[2][l])
 
 
 @ti.func
 def sample(P: ti.template(), i, j, k):
-    """Sample k of texel (i, j) as an RGB vector."""
-    return vec3(P[i, j, 0, k], P[i, j, 1, k], P[i, j, 2, k])
+    """Sample k of texel (i, j) as an RGB vector (one lane of its block)."""
+    jb, l = j >> 3, j & 7
+    return vec3(P[i, jb, 0, k][l], P[i, jb, 1, k][l], P[i, jb, 2, k][l])
 
 
 @ti.func
@@ -160,13 +189,12 @@ def _ls_texel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, j, N, 
     sp = vec3(0.0)
     mr, mg, mb = vec3(0.0), vec3(0.0), vec3(0.0)
     for k in range(P.shape[3]):
-        wk = wuse[k]                      # branch-free: excluded samples weigh 0
-        pr, pg, pb = P[i, j, 0, k] * wk, P[i, j, 1, k] * wk, P[i, j, 2, k] * wk
+        p = sample(P, i, j, k) * wuse[k]          # branch-free: excluded samples weigh 0
         l = vec3(L[0, k], L[1, k], L[2, k])
-        sp += vec3(pr, pg, pb)
-        mr += pr * l
-        mg += pg * l
-        mb += pb * l
+        sp += p
+        mr += p[0] * l
+        mg += p[1] * l
+        mb += p[2] * l
     T = sp / N
     w = T.dot(T)
     n = vec3(0.0)
@@ -199,33 +227,90 @@ def guard_singular(n, a, sing):
     return n, a, sing
 
 
+@ti.func
+def _clamp01v(x):
+    y = ti.select(x < 1.0, x, 1.0)
+    return ti.select(y > 0.0, y, 0.0)
+
+
+@ti.func
+def _channel_sums(P: ti.template(), L: ti.template(), nxt: ti.template(), i, jb, c: ti.template()):
+    """(sum_k p_ck, sum_k p_ck l_k) over the samples that enter the fit, for the eight texels of block (i, jb),
+    channel c (pass 1 of _fit_thesis). nxt[k] = the next such sample after k (nxt[S] = the first), so excluded
+    rings cost nothing."""
+    sc, mc0, mc1, mc2 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    k = nxt[P.shape[3]]                        # the first sample that enters the fit
+    while k < P.shape[3]:
+        pc = P[i, jb, c, k]
+        sc += pc
+        mc0 += pc * L[0, k]
+        mc1 += pc * L[1, k]
+        mc2 += pc * L[2, k]
+        k = nxt[k]
+    return sc, mc0, mc1, mc2
+
+
 @ti.kernel
-def _fit_thesis(P: A4, L: A2, wuse: A1, mask: A2, Tout: A2v, nout: A2v, aout: A2, spec: A2v, singular: A2i,
+def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2, spec: A2v, singular: A2i,
                 err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, frontal: ti.i32,
                 n_rings: ti.template()):
+    """_ls_texel + guard_singular + the probe for the eight texels of a block at once (each line below is
+    8-wide: lane l is texel 8 jb + l)."""
     S = P.shape[3]
-    for i, j in ti.ndrange(P.shape[0], P.shape[1]):
-        T, n, a, sing = _ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
-        n, a, sing = guard_singular(n, a, sing)
-        Tout[i, j] = T
-        nout[i, j] = n
-        aout[i, j] = a
-        singular[i, j] = sing
-        # probe ("Probe"): reconstruct every sample; squared error of the clipped reconstruction, summed per
-        # ring through the ring masks (one vectorised loop over all samples, n_rings accumulators)
-        acc = ti.Vector([0.0] * n_rings)
-        for k in range(S):
-            q = a + n[0] * L[0, k] + n[1] * L[1, k] + n[2] * L[2, k]
-            dr = P[i, j, 0, k] - clamp01(T[0] * q)
-            dg = P[i, j, 1, k] - clamp01(T[1] * q)
-            db = P[i, j, 2, k] - clamp01(T[2] * q)
-            e = dr * dr + dg * dg + db * db
-            for r in ti.static(range(n_rings)):
-                acc[r] += e * mask[r, k]
-        er = vecR(0.0)
+    W = Tout.shape[1]
+    for r in range(MAX_RINGS):
+        ring_tot[r] = 0.0
+    for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
+        # pass 1: the 12 running sums (module doc), eq. 4.25; one loop per channel (each channel's samples are
+        # read once), four 8-wide accumulators each, which LLVM's SLP pass keeps in vector registers.
+        # `k = nxt[k]` (= k + 1) instead of a counted loop: the loop vectoriser would otherwise vectorise over k
+        # on top of the lanes (strided gathers, ~3x slower); an uncountable loop keeps the lanes.
+        s0, m00, m01, m02 = _channel_sums(P, L, nxt, i, jb, 0)
+        s1, m10, m11, m12 = _channel_sums(P, L, nxt, i, jb, 1)
+        s2, m20, m21, m22 = _channel_sums(P, L, nxt, i, jb, 2)
+        # closed-form solve (eq. 4.26), lane by lane
+        t0, t1, t2 = s0 / N, s1 / N, s2 / N
+        w = t0 * t0 + t1 * t1 + t2 * t2
+        ok = w > EPS_W
+        wi = 1.0 / ti.select(ok, w, 1.0)
+        r0 = t0 * m00 + t1 * m10 + t2 * m20 - N * w * lbar[0]
+        r1 = t0 * m01 + t1 * m11 + t2 * m21 - N * w * lbar[1]
+        r2 = t0 * m02 + t1 * m12 + t2 * m22 - N * w * lbar[2]
+        n0 = (Cinv[0, 0] * r0 + Cinv[0, 1] * r1 + Cinv[0, 2] * r2) * wi
+        n1 = (Cinv[1, 0] * r0 + Cinv[1, 1] * r1 + Cinv[1, 2] * r2) * wi
+        n2 = (Cinv[2, 0] * r0 + Cinv[2, 1] * r1 + Cinv[2, 2] * r2) * wi
+        ok = ok & (n0 * n0 + n1 * n1 + n2 * n2 >= 1e-12)           # guard_singular: |n| ~ 0 is singular too
+        n0, n1, n2 = ti.select(ok, n0, 0.0), ti.select(ok, n1, 0.0), ti.select(ok, n2, 0.0)
+        a = ti.select(ok, 1.0 - (lbar[0] * n0 + lbar[1] * n1 + lbar[2] * n2), 0.0)
+        # probe ("Probe"): reconstruct every sample; squared error of the clipped reconstruction per ring
+        # (rings are contiguous sample ranges; every sample counts, also the ones excluded from the fit;
+        # uncountable loops again, see pass 1)
+        er = [vecP(0.0) for _ in ti.static(range(MAX_RINGS))]
         for r in ti.static(range(n_rings)):
-            er[r] = acc[r]
-        err_ring[i, j] = er
-        mse[i, j] = er.sum() / (3.0 * S)
-        q0 = a + n[0] * L[0, frontal] + n[1] * L[1, frontal] + n[2] * L[2, frontal]
-        spec[i, j] = sample(P, i, j, frontal) - T * q0     # eq. 4.29: residual of sample #1
+            acc = vecP(0.0)
+            k = ring_range[r]
+            while k < ring_range[r + 1]:              # uncountable again (see _channel_sums): k = step[k] = k + 1
+                q = a + n0 * L[0, k] + n1 * L[1, k] + n2 * L[2, k]
+                d0 = P[i, jb, 0, k] - _clamp01v(t0 * q)
+                d1 = P[i, jb, 1, k] - _clamp01v(t1 * q)
+                d2 = P[i, jb, 2, k] - _clamp01v(t2 * q)
+                acc += d0 * d0 + d1 * d1 + d2 * d2
+                k = step[k]
+            er[r] = acc
+        q0 = a + n0 * L[0, frontal] + n1 * L[1, frontal] + n2 * L[2, frontal]
+        f0, f1, f2 = P[i, jb, 0, frontal], P[i, jb, 1, frontal], P[i, jb, 2, frontal]
+        for l in ti.static(range(LANES)):
+            j = jb * LANES + l
+            if j < W:
+                Tout[i, j] = vec3(t0[l], t1[l], t2[l])
+                nout[i, j] = vec3(n0[l], n1[l], n2[l])
+                aout[i, j] = a[l]
+                singular[i, j] = ti.select(ok[l], 0, 1)
+                e = vecR(0.0)
+                for r in ti.static(range(MAX_RINGS)):
+                    e[r] = er[r][l]
+                err_ring[i, j] = e
+                mse[i, j] = e.sum() / (3.0 * S)
+                spec[i, j] = vec3(f0[l] - t0[l] * q0[l], f1[l] - t1[l] * q0[l], f2[l] - t2[l] * q0[l])   # eq. 4.29
+        for r in ti.static(range(n_rings)):           # per-ring totals (a thread-local reduction: no contention)
+            ring_tot[r] += ti.cast(er[r].sum(), ti.f64)

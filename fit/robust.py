@@ -2,7 +2,7 @@
 kernel on the arrays of `fit.lstsq.BTFFit` (start: the thesis closed form of the same texel)."""
 import taichi as ti
 
-from fit.lstsq import A1, A1R, A1v, A2, A2R, A2i, A2v, A4, _ls_texel, guard_singular, sample, vec3, vecR
+from fit.lstsq import A1, A1R, A1v, A2, A2R, A2i, A2v, AP, _ls_texel, guard_singular, sample, vec3, vecR
 
 
 @ti.func
@@ -69,11 +69,11 @@ def _irls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, 
 
 
 @ti.kernel
-def fit_robust_kernel(P: A4, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2, spec: A2v,
+def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2, spec: A2v,
                       singular: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
                       frontal: ti.i32, iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32):
     S = P.shape[3]
-    for i, j in ti.ndrange(P.shape[0], P.shape[1]):
+    for i, j in ti.ndrange(Tout.shape[0], Tout.shape[1]):
         T, n, a, sing = _ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
         if not sing:
             n, a = _irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos, tukey_c)

@@ -19,7 +19,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, A4, sample, vecR
+from fit.lstsq import A1, A1R, A1v, A2, A2v, A3, AP, sample, vecR
 
 KMAX = 1024
 NBINS = 4000
@@ -140,9 +140,9 @@ def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
 
 
 @ti.kernel
-def _accumulate(P: A4, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
+def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
                 const: D2, corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32):
-    H, W, S = P.shape[0], P.shape[1], P.shape[3]
+    H, W, S = Tm.shape[0], Tm.shape[1], P.shape[3]
     for i in range(S):
         for v, b, m in ti.ndrange(2, NBINS, 4):          # this thread's rows: clear them (no separate fill)
             bins[v, i, b, m] = 0.0
@@ -217,10 +217,10 @@ def _evaluate(tot: D3, centers: D1, curve: D2):
 
 
 @ti.kernel
-def _probe(P: A4, light: A1v, half: A1v, onehot: A1R, Tm: A2v, nm: A2v, am: A2, Lm: A2v, hz_pow: A1,
+def _probe(P: AP, light: A1v, half: A1v, onehot: A1R, Tm: A2v, nm: A2v, am: A2, Lm: A2v, hz_pow: A1,
            err_ring: A3R, mse: A3, k_thesis: ti.f32, robust: ti.template()):
     S = P.shape[3]
-    for y, x in ti.ndrange(P.shape[0], P.shape[1]):
+    for y, x in ti.ndrange(Tm.shape[0], Tm.shape[1]):
         T, n, a, L = Tm[y, x], nm[y, x], am[y, x], Lm[y, x]
         nn = n.norm()
         acc_t = vecR(0.0)

@@ -77,8 +77,10 @@ def test_numpy_reference_agrees_with_taichi(tmp_path):
     np.testing.assert_allclose(f.T.to_numpy(), ref["T"], atol=1e-5)
     np.testing.assert_allclose(f.mse.to_numpy(), mse, atol=1e-6)
     er = f.err_ring.to_numpy().sum(axis=(0, 1))
+    tot = f.ring_tot.to_numpy()                    # the device-side totals (what the bench reads back)
     for k, lab in enumerate(f.ring_labels):
         assert er[k] == pytest.approx(sse[lab], rel=1e-4)
+        assert tot[k] == pytest.approx(sse[lab], rel=1e-4)
 
 
 def test_black_texels_are_counted_and_outputs_stay_finite(lambert):

@@ -53,9 +53,10 @@ def bench_material(material, N, runs):
     sec, ang, dev = {}, {}, {}
 
     def ls_probe_errors():
-        # least squares + reconstruction + errors, what the target counts (one kernel, then the sums)
+        # least squares + reconstruction + errors, what the target counts: one kernel writes the maps (T, n, a,
+        # specular, per-texel errors) on the device and the per-ring error totals, which come to the host
         fit.fit_thesis(fr)
-        fit.err_ring.to_numpy()
+        fit.ring_tot.to_numpy()
 
     sec["stream"] = B.time_runs(fit.stream_pass, runs, sync=B.ti_sync).median_s
     sec["thesis"] = B.time_runs(ls_probe_errors, runs, sync=B.ti_sync).median_s
