@@ -29,6 +29,14 @@ def test_peer_taichi_equals_numpy_and_pins_hold(dim, serial):
     assert xt[~pinned][:, 1].mean() < -0.01                # the rest falls under gravity (~g t²/2 = 2 cm)
 
 
+def test_peer_plan_picks_a_mode_and_starts_from_rest():
+    a = P.TaichiCloth(12)
+    xa = a.frame()                                   # plans first (times both modes), then the real first frame
+    assert a.serial in (True, False) and set(a.plan_ms) == {"serial", "parallel"}
+    xb = P.TaichiCloth(12, serial=not a.serial).frame()
+    np.testing.assert_allclose(xa, xb, atol=1e-6)    # the plan's frames left no trace; both modes agree
+
+
 def test_peer_free_fall_is_semi_implicit_euler():
     """No spring is stretched by a rigid translation: a grid without pins falls exactly as
     semi-implicit Euler predicts, y_n = -g h^2 n(n+1)/2 after n substeps of size h."""

@@ -32,9 +32,10 @@ def _time_interleaved(cloths, frames):
 def bench_peer(mode):
     dims = mode.pick([32, 64, 128], [32, 64, 128], [8, 16])
     frames = mode.pick(peer_cloth.FRAMES, 30, 6)
-    # our kernel in both of its modes (one thread, all substeps in one launch / all cores, one launch per
-    # substep); "clothlab" is the mode its size rule (peer_cloth.SERIAL_BELOW) picks
-    peers = {"clothlab_serial": lambda d: peer_cloth.TaichiCloth(d, serial=True),
+    # our kernel as a user gets it (it plans its mode at the first frame: serial or parallel, whichever is faster
+    # here and now), and in both fixed modes for the chart
+    peers = {"clothlab": peer_cloth.TaichiCloth,
+             "clothlab_serial": lambda d: peer_cloth.TaichiCloth(d, serial=True),
              "clothlab_parallel": lambda d: peer_cloth.TaichiCloth(d, serial=False),
              "numpy": peer_cloth.NumpyCloth}
     warp_note = None
@@ -43,12 +44,13 @@ def bench_peer(mode):
         peers["warp_cpu"] = WarpCloth
     except ImportError as e:
         warp_note = f"warp-lang not importable ({e}); install with pip install -e .[peers]"
-    ms = {k: [] for k in ["clothlab"] + list(peers)}
-    diff = []
+    ms = {k: [] for k in peers}
+    diff, picked = [], []
     for dim in dims:
-        m, finals = _time_interleaved({name: make(dim) for name, make in peers.items()}, frames)
-        own = "clothlab_serial" if dim < peer_cloth.SERIAL_BELOW else "clothlab_parallel"
-        m["clothlab"], finals["clothlab"] = m[own], finals[own]
+        cloths = {name: make(dim) for name, make in peers.items()}
+        m, finals = _time_interleaved(cloths, frames)
+        c = cloths["clothlab"]
+        picked.append({"mode": "serial" if c.serial else "parallel", "plan_ms_per_frame": c.plan_ms})
         for name in ms:
             ms[name].append(m[name])
         B.log(f"peer {dim}^2: " + ", ".join(f"{k} {m[k]:.2f} ms/frame" for k in ms))
@@ -60,10 +62,10 @@ def bench_peer(mode):
                     "semi-implicit Euler, 16 substeps per 1/60 s frame; time per frame incl. positions to host; "
                     "peers interleaved frame by frame, median over frames",
            "implementation": "clothlab = app/bench/peer_cloth.py TaichiCloth: gather of 12 springs per particle, "
-                             "8 particles per thread in AVX lanes nb columns apart, no atomics; grids below "
-                             f"{peer_cloth.SERIAL_BELOW}^2 run serial (one thread, one launch per frame), larger "
-                             "ones parallel (all cores, one launch per substep); both modes are timed",
-           "serial_below": peer_cloth.SERIAL_BELOW,
+                             "8 particles per thread in AVX lanes nb columns apart, no atomics; it times its two "
+                             "modes at the first frame (serial: one thread, one launch per frame; parallel: all "
+                             "cores, one launch per substep) and keeps the faster; both modes are also timed alone",
+           "clothlab_mode": picked,
            "max_abs_diff_vs_clothlab_m": diff}
     if "warp_cpu" in ms:
         out["ratio_clothlab_over_warp_cpu"] = [a / b for a, b in zip(ms["clothlab"], ms["warp_cpu"])]

@@ -14,6 +14,8 @@ Euler (eq. 3.1, 3.9-3.10) uses the thesis's scene set-up (damping factor, pins, 
 its own link list); the peer benchmark needs Warp's exact spring/damping model and
 pins, so both peers run literally the same update here.
 """
+import time
+
 import numpy as np
 import taichi as ti
 
@@ -48,7 +50,7 @@ def spring_count(dim):
 
 
 LANES = 8                      # one AVX register of f32
-SERIAL_BELOW = 96              # smaller grids run one thread (see frame)
+PLAN_FRAMES = 3                # frames per mode timed by the plan (see TaichiCloth.plan)
 FAR = 1.0e15                   # stand-in position of absent neighbours: finite force, masked to exactly 0
 vecL = ti.types.vector(LANES, ti.f32)
 
@@ -70,7 +72,8 @@ class TaichiCloth:
     def __init__(self, dim, substeps=SUBSTEPS, serial=None):
         self.dim = dim
         self.substeps = substeps
-        self.serial = dim < SERIAL_BELOW if serial is None else bool(serial)
+        self.serial = None if serial is None else bool(serial)     # None: plan() picks at the first frame
+        self.plan_ms = None
         self.nb = nb = max(2, -(-dim // LANES))           # >= 2: ghost blocks reach two columns
         shape, offset = (2, 3, dim + 4, nb + 4), (0, 0, -2, -2)
         self.X = ti.Vector.field(LANES, ti.f32, shape=shape, offset=offset)   # [buffer, xyz, i, jb][lane]
@@ -191,7 +194,26 @@ class TaichiCloth:
                 if j < self.dim:
                     self.out[i, j] = ti.Vector([self.X[s, 0, i, jb][l], self.X[s, 1, i, jb][l], self.X[s, 2, i, jb][l]])
 
+    def plan(self, dt=1.0 / FPS):
+        """Pick the faster mode on this machine, now: serial (one thread, all substeps in one launch) or parallel
+        (all cores, one launch per substep, each waking the thread pool). Which wins depends on the grid size and
+        on how free the other cores are, so it is measured (like an FFT plan): after a warm-up frame of each
+        (JIT), PLAN_FRAMES frames of each, interleaved; then back to the initial state."""
+        ms = {True: [], False: []}
+        for rep in range(PLAN_FRAMES + 1):
+            for mode in (True, False):
+                self.serial = mode
+                t0 = time.perf_counter()
+                self.frame(dt)
+                if rep:
+                    ms[mode].append(1e3 * (time.perf_counter() - t0))
+        self.plan_ms = {"serial": float(np.median(ms[True])), "parallel": float(np.median(ms[False]))}
+        self.serial = self.plan_ms["serial"] <= self.plan_ms["parallel"]
+        self.reset()
+
     def frame(self, dt=1.0 / FPS):
+        if self.serial is None:
+            self.plan(dt)
         h = dt / self.substeps
         if self.serial:
             self._frame_serial(self.cur, h, self.substeps)
