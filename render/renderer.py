@@ -27,7 +27,8 @@ from render.normalmap import PackedTextures
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
 from render.settings import RenderSettings
 from render.shading import LightBuffer, classify, shade
-from render.shadows import ShadowMaps, light_cameras
+from render.shadows import ShadowMaps, light_cameras, mark_changed
+from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
 MAX_SLOTS = 16
 BIG = 1 << 30
@@ -47,7 +48,8 @@ class Renderer:
         self._static_version = 0     # bumped whenever anything the static shading depends on is re-made
         self._shade_key = None       # shade arguments of the last frame ...
         self._cache_ok = False       # ... and whether img_static was shaded with them
-        self.col_buf = ti.field(ti.i32, shape=(W, H))                   # shading.classify: per-column scratch
+        self.fixed = ti.field(ti.u8, shape=(W, H))      # 1: the cached pixel's shadow lookups all hit static occluders
+        self.tiles = ScreenTiles(W, H, MAX_SLOTS)       # which tiles the moving cloth can change (render/tiles.py)
         self.todo = ti.field(ti.i32, shape=W * H)                       # pixels to re-shade (x·H + y)
         self.todo_n = ti.field(ti.i32, shape=())
         self.dirty = ti.Vector.field(4, ti.i32, shape=MAX_SLOTS + 1)   # [0] camera, [1 + s] shadow slot s
@@ -310,6 +312,8 @@ class Renderer:
                               self.geom.cloth_shape[1])
             self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
                                self.geom.n_cloth_tris)
+            if n_slots:
+                mark_changed(self.shadow, self.dirty, n_slots)
         spot_vps = [None] * len(rig.lights)
         for k, lt in enumerate(rig.lights):
             if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
@@ -339,13 +343,17 @@ class Renderer:
             self._shade_key, self._cache_ok, mode = key, False, 0
         margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
         fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
-        extra = (self.vis_static, self.img_static, self.todo, self.todo_n)
+        extra = (self.vis_static, self.img_static, self.fixed, self.todo, self.todo_n)
+        cam_args = (camera.eye, r, u, f, th * aspect, th)
         if mode == 2 and not self._cache_ok:
             shade(*fields, *args, *extra, 1)
+            build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots)
+            self.tiles.reset()
             self._cache_ok = True
         if mode == 2:
-            classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.dirty, self.col_buf,
-                     self.todo, self.todo_n, camera.eye, r, u, f, th * aspect, th, shadows_on, n_slots, margin)
+            select_tiles(self.tiles, self.dirty, n_slots, margin)
+            classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
+                     self.tiles, self.todo, self.todo_n, *cam_args, shadows_on, n_slots, margin)
         shade(*fields, *args, *extra, mode)
         return self.image
 

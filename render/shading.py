@@ -14,7 +14,8 @@ import taichi as ti
 
 from render.normalmap import perturb_normal, sample_packed
 from render.raster import EMPTY_KEY
-from render.shadows import cube_face, shadow_visibility
+from render.shadows import CHANGE_TILE, cube_face, shadow_visibility
+from render.tiles import TILE, pixel_point
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 MAX_LIGHTS = 16
@@ -96,9 +97,11 @@ def sky_color(d, zenith, horizon):
 @ti.func
 def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
     """Could a shadow lookup at p read a texel the cloth changed this frame? Conservative: p projected into
-    every used slot, tested against that slot's dirty rectangle (the cloth's bounding box in the map)
-    grown by `margin` texels (PCF radius, rounding, the normal offset)."""
+    every used slot, its PCF reach (`margin` texels: PCF radius, rounding, the normal offset) tested against
+    that slot's dirty rectangle (the cloth's bounding box in the map) and then against the 8×8 tiles inside
+    it that the cloth really changed (shadows.mark_changed)."""
     S = sm.size
+    T = CHANGE_TILE
     hit = False
     for s in range(n_slots):
         rect = dirty[s + 1]
@@ -109,41 +112,56 @@ def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
             else:
                 u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
                 v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
-                hit = u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin
+                if u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin:
+                    # tiles of the reach, clamped to the rectangle's tiles (outside it nothing changed)
+                    x0 = ti.max(ti.cast(ti.floor(u - margin), ti.i32), rect[0], 0) // T
+                    x1 = ti.min(ti.cast(ti.floor(u + margin), ti.i32) + 1, rect[2], S - 1) // T
+                    y0 = ti.max(ti.cast(ti.floor(v - margin), ti.i32), rect[1], 0) // T
+                    y1 = ti.min(ti.cast(ti.floor(v + margin), ti.i32) + 1, rect[3], S - 1) // T
+                    for tx in range(x0, x1 + 1):
+                        for ty in range(y0, y1 + 1):
+                            if sm.changed[s, tx, ty] != 0:
+                                hit = True
     return hit
 
 
 @ti.kernel
 def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
-             img_static: ti.template(), dirty: ti.template(), col_buf: ti.template(), todo: ti.template(),
-             todo_n: ti.template(), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32,
-             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
-    """Incremental frame, step 1: a pixel showing the same static triangle (or sky) as the cache, whose shadow
-    lookups cannot reach the cloth's dirty shadow-map rectangles, gets the cached colour — the same numbers,
+             img_static: ti.template(), fixed: ti.template(), dirty: ti.template(), tl: ti.template(),
+             todo: ti.template(), todo_n: ti.template(), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32,
+             sy: ti.f32, shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
+    """Incremental frame, step 1, over the tiles `tiles.select_tiles` listed: a pixel showing the same static
+    triangle (or sky) as the cache, whose shadow lookups cannot reach the cloth's dirty shadow-map rectangles
+    (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
     since it would shade the same triangle against the same depth texels. The others are appended to `todo`
-    (pixel id x·H + y) for `shade` mode 2. Parallel over columns (y is the contiguous index); one atomic per
-    column reserves its slice of the list."""
+    (pixel id x·H + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice."""
     W, H = image.shape
     todo_n[None] = 0
-    for x in range(W):
+    for k in range(tl.n[None]):
+        t = tl.list[k]
+        tx, ty = t // tl.ny, t % tl.ny
+        base0 = t * TILE * TILE
         n = 0
-        for y in range(H):
-            key = vis[x, y]
-            reuse = False
-            if key == vis_static[x, y]:
-                reuse = True
-                if key != ti.u64(EMPTY_KEY) and shadows_on != 0:
-                    depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
-                    D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
-                    reuse = not shadow_touched(sm, dirty, eye + depth * D, n_slots, margin)   # D·fwd = 1
-            if reuse:
-                image[x, y] = img_static[x, y]
-            else:
-                col_buf[x, n] = y
-                n += 1
+        for i in range(TILE):
+            x = tx * TILE + i
+            for j in range(TILE):
+                y = ty * TILE + j
+                if x < W and y < H:
+                    key = vis[x, y]
+                    reuse = False
+                    if key == vis_static[x, y]:
+                        reuse = True
+                        if key != ti.u64(EMPTY_KEY) and shadows_on != 0 and fixed[x, y] == 0:
+                            p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
+                            reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
+                    if reuse:
+                        image[x, y] = img_static[x, y]
+                    else:
+                        tl.buf[base0 + n] = x * H + y
+                        n += 1
         base = ti.atomic_add(todo_n[None], n)
         for i in range(n):
-            todo[base + i] = x * H + col_buf[x, i]
+            todo[base + i] = tl.buf[base0 + i]
 
 
 @ti.kernel
@@ -152,11 +170,12 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
           shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
           sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
-          vis_static: ti.template(), img_static: ti.template(), todo: ti.template(), todo_n: ti.template(),
-          mode: ti.i32):
+          vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), todo: ti.template(),
+          todo_n: ti.template(), mode: ti.i32):
     """mode 0: shade every pixel of `vis` into `image`. mode 1: shade the static scene (`vis_static`, the static
     shadow maps) into the cache `img_static`. mode 2: shade only the pixels `classify` listed in `todo`
-    (the pixel list balances the work: the cloth's pixels are few and clustered)."""
+    (the pixel list balances the work: the cloth's pixels are few and clustered). Mode 1 also records in
+    `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter."""
     W, H = image.shape
     n_items = W * H
     if mode == 2:
@@ -169,11 +188,12 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         key = vis[x, y]
         if mode == 1:
             key = vis_static[x, y]
-        col = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
+        col, fx = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
                           sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
                           tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1)
         if mode == 1:
             img_static[x, y] = col
+            fixed[x, y] = ti.cast(fx, ti.u8)
         else:
             image[x, y] = col
 
@@ -182,7 +202,9 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
 def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
                 tex: ti.template(), td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
                 shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static):
-    """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty)."""
+    """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty). Also returns `fixed`: 1 unless
+    a shadow lookup saw some light (then a lower depth in the map, the cloth, could change the colour)."""
+    fixed = 1
     d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
     col = vec3(0.0)
     if key == ti.u64(EMPTY_KEY):
@@ -271,6 +293,8 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
                     sg = 1.0 if cg > 0 else -1.0         # the side of the surface the light is on
                     s = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c, bias_s,
                                           use_static)
+                    if s > 0:
+                        fixed = 0
                 if s > 0:
                     diff += nl * L * a * s                                            # eq. 2.5
                     h = (l + v).normalized()                                          # eq. 2.9
@@ -287,4 +311,4 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
             col = n * 0.5 + 0.5
         elif out_mode == 3:
             col = vec3(tt / far)
-    return col
+    return col, fixed

@@ -26,6 +26,9 @@ POISSON16 = np.array([
     np.float32)
 
 
+CHANGE_TILE = 8
+
+
 def pcf_offsets():
     """Tap offsets in texels: [0] = 1 tap, [1:10] = 3×3, [10:26] = unit Poisson disc (× radius).
     Each kernel starts with four taps spanning it (early out, shadows.shadow_visibility)."""
@@ -58,6 +61,9 @@ class ShadowMaps:
         shape = (self.n_slots, size, size)
         self.depth = ti.field(ti.i32, shape=shape)          # what the shading pass reads
         self.static = ti.field(ti.i32, shape=shape)         # cached depth of the static geometry
+        self.nt = -(-size // CHANGE_TILE)
+        # 1: some texel of this 8×8 tile differs from the static map (valid inside the slot's dirty rectangle)
+        self.changed = ti.field(ti.u8, shape=(self.n_slots, self.nt, self.nt))
         self.vp = ti.Matrix.field(4, 4, ti.f32, shape=self.n_slots)
         self.drow = ti.Vector.field(4, ti.f32, shape=self.n_slots)
         self.par = ti.Vector.field(4, ti.f32, shape=self.n_slots)   # ortho?, texel size (ortho) or per metre, near, -
@@ -144,3 +150,23 @@ def cube_face(dv):
     else:
         f = 4 if dv[2] > 0 else 5
     return f
+
+
+@ti.kernel
+def mark_changed(sm: ti.template(), dirty: ti.template(), n_slots: ti.i32):
+    """Which 8×8 texel tiles of each slot's dirty rectangle dirty[1 + s] the cloth actually changed
+    (depth below the static map's): shading.shadow_touched asks these instead of the whole rectangle.
+    Outside the rectangle the maps equal the static ones by construction (renderer._restore)."""
+    S = sm.size
+    T = CHANGE_TILE
+    for s, tx in ti.ndrange(n_slots, sm.nt):
+        r = dirty[s + 1]
+        if r[0] <= r[2] and r[1] <= r[3] and tx * T <= r[2] and tx * T + T - 1 >= r[0]:
+            for ty in range(ti.max(r[1], 0) // T, ti.min(r[3], S - 1) // T + 1):
+                ch = 0
+                for i, j in ti.ndrange(T, T):
+                    x, y = tx * T + i, ty * T + j
+                    if x < S and y < S:
+                        if sm.depth[s, x, y] != sm.static[s, x, y]:
+                            ch = 1
+                sm.changed[s, tx, ty] = ti.cast(ch, ti.u8)

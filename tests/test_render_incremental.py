@@ -35,3 +35,36 @@ def test_incremental_frames_equal_full_frames(light="all", pcf=16):
     full = r.image.to_numpy()
     assert 0 < n_shaded < W * H            # the incremental path ran: some pixels came from the cache
     assert np.array_equal(inc, full)
+
+
+def test_many_incremental_frames_leave_no_trace(light="sun", pcf=1):
+    """Eight incremental frames while the cloth falls across the image: tiles the cloth (or its shadow)
+    left are given back their cached colours, so the last frame still equals a full redraw, and most
+    of the image was not looked at (render/tiles.py)."""
+    from render.lights import lights_for
+    from render.scene_view import camera_for
+    from render.settings import settings_for_scene
+    from sim.scene import load_scene
+    from sim.world import World
+
+    scene = load_scene("drape", res=16)
+    world = World(scene)
+    world.advance(10)
+    r = get_renderer(W, H, shadow_size=512, pcf=pcf, light=light)
+    st = settings_for_scene(scene)
+    st.light = light
+    rig, cam = lights_for(scene, st), camera_for(scene, st)
+    r.set_world(world)
+    first = None
+    for k in range(10):
+        world.advance(6)
+        r.render(cam, rig)
+        if k == 2:
+            first = r.vis.to_numpy()
+    assert (r.vis.to_numpy() != first).sum() > 50      # the cloth really moved over pixels
+    n_tiles = r.tiles.n[None]
+    inc = r.image.to_numpy()
+    r.invalidate_cache()
+    r.render(cam, rig)
+    assert 0 < n_tiles < r.tiles.nx * r.tiles.ny
+    assert np.array_equal(inc, r.image.to_numpy())

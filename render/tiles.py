@@ -1,0 +1,94 @@
+"""Screen tiles for the incremental frame: which 16×16 tiles of the image the moving cloth can change.
+
+A static pixel changes between frames only if the cloth covers it (it lies in the cloth's camera dirty
+rectangle) or one of its shadow lookups can read a texel the cloth wrote (its light-space position lies
+in the cloth's shadow-map dirty rectangle, grown by the PCF reach). When the static image is cached,
+`build_light_boxes` records per tile and shadow slot the light-space bounding box of the tile's
+*changeable* pixels — those whose static shading made a shadow lookup that saw some light (a lookup that
+found every tap occluded by static geometry stays occluded: the cloth only lowers the map's depth).
+Per frame `select_tiles` lists the tiles that are active now or were active last frame (those must get
+their cached colours back); `shading.classify` looks at those tiles only. Every other pixel still holds
+the cached static colour from an earlier frame, so it is not touched at all.
+"""
+import taichi as ti
+
+from render.raster import EMPTY_KEY
+
+TILE = 16
+INF = 1e30
+vec3, vec4 = ti.math.vec3, ti.math.vec4
+
+
+@ti.data_oriented
+class ScreenTiles:
+    def __init__(self, width, height, max_slots):
+        self.nx, self.ny = -(-width // TILE), -(-height // TILE)
+        self.lbox = ti.Vector.field(4, ti.f32, shape=(max_slots, self.nx, self.ny))   # u0, v0, u1, v1 (texels)
+        self.prev = ti.field(ti.i32, shape=(self.nx, self.ny))       # 1: active last frame (or everything: fill(1))
+        self.list = ti.field(ti.i32, shape=self.nx * self.ny)        # active tiles this frame (tx·ny + ty)
+        self.n = ti.field(ti.i32, shape=())
+        self.buf = ti.field(ti.i32, shape=self.nx * self.ny * TILE * TILE)   # classify: per-tile scratch
+        self.prev.fill(1)
+
+    def reset(self):
+        """Every tile counts as changed last frame: the next incremental frame looks at the whole image."""
+        self.prev.fill(1)
+
+
+@ti.func
+def pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy):
+    """World point of a visibility-buffer pixel from the linear depth in its key (D·fwd = 1)."""
+    depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
+    D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
+    return eye + depth * D
+
+
+@ti.kernel
+def build_light_boxes(tl: ti.template(), sm: ti.template(), vis_static: ti.template(), fixed: ti.template(),
+                      eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_slots: ti.i32):
+    """Per tile and slot: light-space (texel) bounding box of the tile's changeable static pixels, the same
+    projection `shading.shadow_touched` makes per pixel. A point on a slot's eye plane makes the box infinite."""
+    W, H = vis_static.shape
+    S = sm.size
+    for tx, ty in ti.ndrange(tl.nx, tl.ny):
+        for s in range(n_slots):
+            tl.lbox[s, tx, ty] = vec4(INF, INF, -INF, -INF)
+        for i, j in ti.ndrange(TILE, TILE):
+            x, y = tx * TILE + i, ty * TILE + j
+            if x < W and y < H:
+                key = vis_static[x, y]
+                if key != ti.u64(EMPTY_KEY) and fixed[x, y] == 0:
+                    p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
+                    for s in range(n_slots):
+                        c = sm.vp[s] @ vec4(p, 1.0)
+                        b = tl.lbox[s, tx, ty]
+                        if c[3] < 1e-3:
+                            if c[3] > -1e-3:
+                                b = vec4(-INF, -INF, INF, INF)
+                        else:
+                            u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
+                            v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
+                            b = vec4(ti.min(b[0], u), ti.min(b[1], v), ti.max(b[2], u), ti.max(b[3], v))
+                        tl.lbox[s, tx, ty] = b
+
+
+@ti.kernel
+def select_tiles(tl: ti.template(), dirty: ti.template(), n_slots: ti.i32, margin: ti.f32):
+    """List the tiles the cloth can change this frame (camera rectangle dirty[0], shadow rectangles
+    dirty[1 + s] against the tile's light boxes; one texel of slack over classify's per-pixel test)
+    together with those it could change last frame."""
+    tl.n[None] = 0
+    for tx, ty in ti.ndrange(tl.nx, tl.ny):
+        r0 = dirty[0]
+        act = r0[0] <= r0[2] and r0[1] <= r0[3] and tx * TILE <= r0[2] and (tx + 1) * TILE - 1 >= r0[0] \
+            and ty * TILE <= r0[3] and (ty + 1) * TILE - 1 >= r0[1]
+        for s in range(n_slots):
+            r = dirty[s + 1]
+            b = tl.lbox[s, tx, ty]
+            m = margin + 1.0
+            if r[0] <= r[2] and r[1] <= r[3] and b[0] <= b[2] and b[0] <= r[2] + m and b[2] >= r[0] - m \
+                    and b[1] <= r[3] + m and b[3] >= r[1] - m:
+                act = True
+        if act or tl.prev[tx, ty] != 0:
+            tl.list[ti.atomic_add(tl.n[None], 1)] = tx * tl.ny + ty
+        tl.prev[tx, ty] = ti.cast(act, ti.i32)
