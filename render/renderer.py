@@ -7,10 +7,14 @@ Per frame (`render`), at most these kernel launches:
   3. [only when the camera changed]       static geometry → cached visibility buffer
   4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
   5. this frame's dirty rectangles (cloth vertex bounds), then the cloth → every shadow map and the
-     visibility buffer (alpha-tested holes, dead quads skipped)
+     visibility buffer (alpha-tested holes, dead quads skipped), then the 8×8 map tiles it changed
+     (shadows.mark_changed)
   6. deferred shading into `.image` (W, H), y up: in full when the shading arguments changed; else
-     [once] the static scene into the cache `img_static`, `classify` (cached pixels copied, the rest
-     listed) and `shade` over the list only
+     [once] the static scene into the cache `img_static` (with `fixed`: pixels whose shadow lookups all
+     hit static occluders) and its light-space boxes per screen tile (tiles.build_light_boxes);
+     `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
+     those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
+     the other tiles keep the cached colour an earlier frame wrote.
 Static meshes are uploaded once (set_world / set_meshes); nothing goes through numpy per frame.
 """
 import os
@@ -351,7 +355,7 @@ class Renderer:
             self.tiles.reset()
             self._cache_ok = True
         if mode == 2:
-            select_tiles(self.tiles, self.dirty, n_slots, margin)
+            select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, *cam_args, shadows_on, n_slots, margin)
         shade(*fields, *args, *extra, mode)

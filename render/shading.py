@@ -141,6 +141,7 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
         t = tl.list[k]
         tx, ty = t // tl.ny, t % tl.ny
         base0 = t * TILE * TILE
+        test_shadow = shadows_on != 0 and tl.shadow[tx, ty] != 0
         n = 0
         for i in range(TILE):
             x = tx * TILE + i
@@ -151,7 +152,7 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
                     reuse = False
                     if key == vis_static[x, y]:
                         reuse = True
-                        if key != ti.u64(EMPTY_KEY) and shadows_on != 0 and fixed[x, y] == 0:
+                        if key != ti.u64(EMPTY_KEY) and test_shadow and fixed[x, y] == 0:
                             p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
                             reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
                     if reuse:

@@ -13,9 +13,11 @@ the cached static colour from an earlier frame, so it is not touched at all.
 import taichi as ti
 
 from render.raster import EMPTY_KEY
+from render.shadows import CHANGE_TILE
 
 TILE = 16
 INF = 1e30
+MAX_SCAN = 256                # map tiles select_tiles scans per screen tile and slot at most
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 
 
@@ -25,6 +27,7 @@ class ScreenTiles:
         self.nx, self.ny = -(-width // TILE), -(-height // TILE)
         self.lbox = ti.Vector.field(4, ti.f32, shape=(max_slots, self.nx, self.ny))   # u0, v0, u1, v1 (texels)
         self.prev = ti.field(ti.i32, shape=(self.nx, self.ny))       # 1: active last frame (or everything: fill(1))
+        self.shadow = ti.field(ti.i32, shape=(self.nx, self.ny))     # 1: the cloth's shadow may reach it this frame
         self.list = ti.field(ti.i32, shape=self.nx * self.ny)        # active tiles this frame (tx·ny + ty)
         self.n = ti.field(ti.i32, shape=())
         self.buf = ti.field(ti.i32, shape=self.nx * self.ny * TILE * TILE)   # classify: per-tile scratch
@@ -73,22 +76,39 @@ def build_light_boxes(tl: ti.template(), sm: ti.template(), vis_static: ti.templ
 
 
 @ti.kernel
-def select_tiles(tl: ti.template(), dirty: ti.template(), n_slots: ti.i32, margin: ti.f32):
-    """List the tiles the cloth can change this frame (camera rectangle dirty[0], shadow rectangles
-    dirty[1 + s] against the tile's light boxes; one texel of slack over classify's per-pixel test)
-    together with those it could change last frame."""
+def select_tiles(tl: ti.template(), sm: ti.template(), dirty: ti.template(), n_slots: ti.i32, margin: ti.f32):
+    """List the tiles the cloth can change this frame together with those it could change last frame.
+    A tile is active if it meets the cloth's camera rectangle dirty[0], or if its light boxes, grown by the
+    PCF reach (one texel of slack over classify's per-pixel test), reach a shadow-map tile the cloth changed
+    (shadows.mark_changed, inside the slot's rectangle dirty[1 + s]); `tl.shadow` = 1 only in the second
+    case: elsewhere classify skips the per-pixel shadow test."""
+    T = CHANGE_TILE
     tl.n[None] = 0
     for tx, ty in ti.ndrange(tl.nx, tl.ny):
         r0 = dirty[0]
         act = r0[0] <= r0[2] and r0[1] <= r0[3] and tx * TILE <= r0[2] and (tx + 1) * TILE - 1 >= r0[0] \
             and ty * TILE <= r0[3] and (ty + 1) * TILE - 1 >= r0[1]
+        sh = False
+        m = margin + 1.0
         for s in range(n_slots):
             r = dirty[s + 1]
             b = tl.lbox[s, tx, ty]
-            m = margin + 1.0
-            if r[0] <= r[2] and r[1] <= r[3] and b[0] <= b[2] and b[0] <= r[2] + m and b[2] >= r[0] - m \
+            if not sh and r[0] <= r[2] and r[1] <= r[3] and b[0] <= b[2] and b[0] <= r[2] + m and b[2] >= r[0] - m \
                     and b[1] <= r[3] + m and b[3] >= r[1] - m:
-                act = True
+                # the map tiles under the grown box, clamped to the rectangle (outside it nothing changed)
+                x0 = ti.cast(ti.max(ti.floor(b[0] - m), r[0], 0), ti.i32) // T
+                x1 = ti.cast(ti.min(ti.floor(b[2] + m) + 1, r[2], sm.size - 1), ti.i32) // T
+                y0 = ti.cast(ti.max(ti.floor(b[1] - m), r[1], 0), ti.i32) // T
+                y1 = ti.cast(ti.min(ti.floor(b[3] + m) + 1, r[3], sm.size - 1), ti.i32) // T
+                if (x1 - x0 + 1) * (y1 - y0 + 1) > MAX_SCAN:
+                    sh = True                 # a huge box (grazing view): do not scan, let classify decide
+                else:
+                    for i in range(x0, x1 + 1):
+                        for j in range(y0, y1 + 1):
+                            if sm.changed[s, i, j] != 0:
+                                sh = True
+        act = act or sh
+        tl.shadow[tx, ty] = ti.cast(sh, ti.i32)
         if act or tl.prev[tx, ty] != 0:
             tl.list[ti.atomic_add(tl.n[None], 1)] = tx * tl.ny + ty
         tl.prev[tx, ty] = ti.cast(act, ti.i32)
