@@ -63,7 +63,14 @@ class _LookAt:
     """What every look-at camera shares: the view matrix and its world-space basis (fields eye, target, up)."""
 
     def view(self):
-        return look_at(self.eye, self.target, self.up)
+        # Memoised on the values of (eye, target, up): the renderer asks for it several times a frame.
+        k = (tuple(np.asarray(self.eye, float).ravel()), tuple(np.asarray(self.target, float).ravel()),
+             tuple(np.asarray(self.up, float).ravel()))
+        c = self.__dict__.get("_view_memo")
+        if c is None or c[0] != k:
+            c = (k, look_at(self.eye, self.target, self.up))
+            self.__dict__["_view_memo"] = c
+        return c[1].copy()
 
     def depth_row(self):
         """Row r with r·(p,1) = linear depth in front of the camera."""

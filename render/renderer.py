@@ -186,19 +186,22 @@ class Renderer:
     @ti.kernel
     def _raster_cloth(self, geom: ti.template(), sm: ti.template(), vis: ti.template(), n_slots: ti.i32,
                       vp: ti.math.mat4, drow: ti.math.vec4, near: ti.f32, mask: ti.template(), has_mask: ti.i32,
-                      alive: ti.template(), ny: ti.i32, nct: ti.i32):
+                      alive: ti.template(), ny: ti.i32, nct: ti.i32, nv: ti.i32):
+        """The cloth's part of a frame in one launch: this frame's dirty rectangles, the cloth into every
+        shadow map and into the visibility buffer, then the shadow-map tiles it changed."""
         W, H = vis.shape
         S = sm.size
+        self._cloth_rects(geom, sm, n_slots, vp, drow, near, W, H, nv)
         for s, t in ti.ndrange(n_slots, nct):
             raster_triangle(geom, t, nct, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.depth,
                             s, 1, self.dirty, s + 1, True, self.trackf)
         for t in range(nct):
             raster_triangle(geom, t, nct, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0, True,
                             self.trackf)
+        mark_changed(sm, self.dirty, n_slots)
 
-    @ti.kernel
-    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, vp: ti.math.mat4,
-                     drow: ti.math.vec4, near: ti.f32, W: ti.i32, H: ti.i32, nv: ti.i32):
+    @ti.func
+    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots, vp, drow, near, W, H, nv):
         """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
         and in every shadow map [1 + s] (a superset of the covered pixels), one pass per buffer over the
         vertices instead of four atomics per triangle. Where a vertex is in front of the near plane (e.g. a
@@ -257,6 +260,17 @@ class Renderer:
         nx, ny = self.cloth.x.shape
         M.update_cloth_vertices(self.cloth.x, nx, ny, self.geom.vpos, self.geom.vnrm, self.geom.vtan)
 
+    def _light_cameras(self, lt, lo, hi):
+        """shadows.light_cameras, memoised on what the cameras depend on (the fit is numpy work every frame)."""
+        k = (lt.kind, *(np.asarray(getattr(lt, a, 0.0), float).tobytes() for a in ("direction", "position", "outer_deg")),
+             lo.tobytes(), hi.tobytes())
+        memo = self.__dict__.setdefault("_light_cam_memo", {})
+        if k not in memo:
+            if len(memo) > 64:
+                memo.clear()
+            memo[k] = light_cameras(lt, lo, hi)
+        return memo[k]
+
     def _setup_shadows(self, lights):
         """Assign shadow-map slots to lights; (re)allocate and re-render the static maps if needed."""
         st = self.settings
@@ -265,7 +279,7 @@ class Renderer:
         for lt in lights:
             want = st.shadows and lt.shadows and lt.intensity > 0 and (lt.kind != TYPE_POINT or st.point_shadows)
             if want:
-                cs = light_cameras(lt, lo, hi)
+                cs = self._light_cameras(lt, lo, hi)
                 if len(cams) + len(cs) > MAX_SLOTS:
                     want = False
             if want:
@@ -312,12 +326,8 @@ class Renderer:
             self._static_version += 1
         self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
         if self.cloth is not None:
-            self._cloth_rects(self.geom, self.shadow, n_slots, vp, drow, camera.near, W, H, self.geom.cloth_shape[0] *
-                              self.geom.cloth_shape[1])
             self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
-                               self.geom.n_cloth_tris)
-            if n_slots:
-                mark_changed(self.shadow, self.dirty, n_slots)
+                               self.geom.n_cloth_tris, self.geom.cloth_shape[0] * self.geom.cloth_shape[1])
         spot_vps = [None] * len(rig.lights)
         for k, lt in enumerate(rig.lights):
             if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
@@ -357,7 +367,8 @@ class Renderer:
         if mode == 2:
             select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
-                     self.tiles, self.todo, self.todo_n, *cam_args, shadows_on, n_slots, margin)
+                     self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th], np.float32),
+                     shadows_on, n_slots, margin)
         shade(*fields, *args, *extra, mode)
         return self.image
 

@@ -128,14 +128,18 @@ def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
 @ti.kernel
 def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
              img_static: ti.template(), fixed: ti.template(), dirty: ti.template(), tl: ti.template(),
-             todo: ti.template(), todo_n: ti.template(), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32,
-             sy: ti.f32, shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
+             todo: ti.template(), todo_n: ti.template(), cam: ti.types.ndarray(dtype=ti.f32, ndim=1),
+             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
     """Incremental frame, step 1, over the tiles `tiles.select_tiles` listed: a pixel showing the same static
     triangle (or sky) as the cache, whose shadow lookups cannot reach the cloth's dirty shadow-map rectangles
     (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
     since it would shade the same triangle against the same depth texels. The others are appended to `todo`
-    (pixel id x·H + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice."""
+    (pixel id x·H + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice.
+    cam = (eye, right, up, forward, sx, sy) in one array: vector arguments are slow to pass (~5 µs a component)."""
     W, H = image.shape
+    eye, right = vec3(cam[0], cam[1], cam[2]), vec3(cam[3], cam[4], cam[5])
+    up, fwd = vec3(cam[6], cam[7], cam[8]), vec3(cam[9], cam[10], cam[11])
+    sx, sy = cam[12], cam[13]
     todo_n[None] = 0
     for k in range(tl.n[None]):
         t = tl.list[k]

@@ -152,8 +152,8 @@ def cube_face(dv):
     return f
 
 
-@ti.kernel
-def mark_changed(sm: ti.template(), dirty: ti.template(), n_slots: ti.i32):
+@ti.func
+def mark_changed(sm: ti.template(), dirty: ti.template(), n_slots):
     """Which 8×8 texel tiles of each slot's dirty rectangle dirty[1 + s] the cloth actually changed
     (depth below the static map's): shading.shadow_touched asks these instead of the whole rectangle.
     Outside the rectangle the maps equal the static ones by construction (renderer._restore)."""
