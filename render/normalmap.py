@@ -18,8 +18,8 @@ def texel3(tex: ti.template(), o: ti.template(), c, r):
 
 
 @ti.func
-def sample_packed(tex: ti.template(), o: ti.template(), w, h, u, v):
-    """Bilinear, wrapping (tiled) sample at (u, v) of the (w, h) map stored in components o..o+2 of a PackedTextures field."""
+def _texel_coords(w, h, u, v):
+    """Bilinear, wrapping (tiled) footprint of (u, v) in a (w, h) map: corner texels and weights."""
     fu = (u - ti.floor(u)) * (w - 1)
     fv = (v - ti.floor(v)) * (h - 1)
     c0 = ti.cast(ti.floor(fu), ti.i32)
@@ -27,10 +27,31 @@ def sample_packed(tex: ti.template(), o: ti.template(), w, h, u, v):
     tu, tv = fu - c0, fv - r0
     c0 = ti.math.clamp(c0, 0, w - 1)
     r0 = ti.math.clamp(r0, 0, h - 1)
-    c1 = (c0 + 1) % w
-    r1 = (r0 + 1) % h
+    c1 = c0 + 1 if c0 + 1 < w else 0          # (c0 + 1) % w for c0 in [0, w): no integer division
+    r1 = r0 + 1 if r0 + 1 < h else 0
+    return c0, r0, c1, r1, tu, tv
+
+
+@ti.func
+def _lerp2(tex: ti.template(), o: ti.template(), c0, r0, c1, r1, tu, tv):
     return ((texel3(tex, o, c0, r0) * (1 - tu) + texel3(tex, o, c1, r0) * tu) * (1 - tv)
             + (texel3(tex, o, c0, r1) * (1 - tu) + texel3(tex, o, c1, r1) * tu) * tv)
+
+
+@ti.func
+def sample_packed(tex: ti.template(), o: ti.template(), w, h, u, v):
+    """Bilinear, wrapping (tiled) sample at (u, v) of the (w, h) map stored in components o..o+2 of a PackedTextures field."""
+    c0, r0, c1, r1, tu, tv = _texel_coords(w, h, u, v)
+    return _lerp2(tex, o, c0, r0, c1, r1, tu, tv)
+
+
+@ti.func
+def sample_packed4(tex: ti.template(), w, h, u, v):
+    """sample_packed of all four maps when they share the size (w, h) (the fit writes them so): the
+    footprint is computed once instead of four times, each map's blend is the same expression."""
+    c0, r0, c1, r1, tu, tv = _texel_coords(w, h, u, v)
+    return (_lerp2(tex, 0, c0, r0, c1, r1, tu, tv), _lerp2(tex, 3, c0, r0, c1, r1, tu, tv),
+            _lerp2(tex, 6, c0, r0, c1, r1, tu, tv), _lerp2(tex, 9, c0, r0, c1, r1, tu, tv))
 
 
 @ti.func

@@ -12,7 +12,7 @@ Two-sided objects (the cloth) seen from behind are shaded with the flipped (norm
 import numpy as np
 import taichi as ti
 
-from render.normalmap import perturb_normal, sample_packed
+from render.normalmap import perturb_normal, sample_packed, sample_packed4
 from render.raster import EMPTY_KEY
 from render.shadows import CHANGE_TILE, cube_face, shadow_visibility
 from render.tiles import TILE, pixel_point
@@ -249,12 +249,18 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
         T_spec = vec3(1.0, 1.0, 1.0)
         if flags[0] > 0.5:  # the cloth material's maps
             us, vs = uv[0] * uv_scale, uv[1] * uv_scale
-            T_alb = sample_packed(tex, 0, td[0], td[1], us, vs)
-            T_amb = sample_packed(tex, 3, td[2], td[3], us, vs)
-            T_spec = sample_packed(tex, 6, td[4], td[5], us, vs)
             k = mat_k
-            if use_nmap != 0:
-                n = perturb_normal(n, tg, sample_packed(tex, 9, td[6], td[7], us, vs))
+            if td[0] == td[2] and td[0] == td[4] and td[0] == td[6] and td[1] == td[3] and td[1] == td[5] \
+                    and td[1] == td[7]:
+                T_alb, T_amb, T_spec, T_nrm = sample_packed4(tex, td[0], td[1], us, vs)
+                if use_nmap != 0:
+                    n = perturb_normal(n, tg, T_nrm)
+            else:
+                T_alb = sample_packed(tex, 0, td[0], td[1], us, vs)
+                T_amb = sample_packed(tex, 3, td[2], td[3], us, vs)
+                T_spec = sample_packed(tex, 6, td[4], td[5], us, vs)
+                if use_nmap != 0:
+                    n = perturb_normal(n, tg, sample_packed(tex, 9, td[6], td[7], us, vs))
         n = n * sgn
         ngv = ng * sgn if flags[2] > 0.5 else ng
         diff = vec3(0.0)
