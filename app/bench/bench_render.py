@@ -167,15 +167,10 @@ def run(mode, out_dir):
         refs[nm] = (ref_on, off, geom)
     d = RenderSettings()
     rounds = mode.pick(15, 7, 5)
-    grid, no_shadow, default_ms = [], None, None
+    grid = []
     for size in sizes:                      # size outermost: one shadow-map allocation (and JIT) per size
         configs = {(pcf, nm): dict(shadow_size=size, pcf=pcf, normal_map=nm) for pcf in pcfs for nm in (True, False)}
-        if size == d.shadow_size:
-            configs["off"] = dict(shadow_size=size, shadows=False)
-            configs["default"] = dict(shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
         ms = b.timed(configs, rounds)
-        no_shadow = ms.pop("off", no_shadow)
-        default_ms = ms.pop("default", default_ms)
         for (pcf, nm), t in ms.items():
             on, _ = b.still(shadow_size=size, pcf=pcf, normal_map=nm)
             ref_on, off, geom = refs[nm]
@@ -183,10 +178,12 @@ def run(mode, out_dir):
             grid.append({"shadow_size": size, "pcf": pcf, "normal_map": nm, "ms_per_frame": t,
                          "shadow_error_pct": err})
             B.log(f"render {size}² pcf {pcf} nm {int(nm)}: {t:.1f} ms, shadow error {err:.2f} %")
-    if default_ms is None:                  # the code's default size is not in this (reduced) grid
-        m = b.timed({"off": dict(shadows=False), "default": dict(shadow_size=d.shadow_size, pcf=d.pcf,
-                                                                  normal_map=d.normal_map)}, rounds)
-        no_shadow, default_ms = m["off"], m["default"]
+    # The app's frame at the defaults: settings constant while the cloth moves, so the renderer's
+    # incremental path runs. Timed alone: interleaved configs change the settings every frame, which makes
+    # every grid frame a full redraw (as with a moving camera).
+    default_ms = b.timed({"default": dict(shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)},
+                         rounds)["default"]
+    no_shadow = b.timed({"off": dict(shadow_size=d.shadow_size, shadows=False)}, rounds)["off"]
     gg = ggui_frame(b, mode.pick(15, 7, 5))
     B.log(f"render default {default_ms:.1f} ms, GGUI scene.mesh {gg.get('ms_per_frame')} ms")
     out = {"machine": B.machine_info(), "mode": mode.name,
