@@ -15,7 +15,7 @@ import taichi as ti
 from render.normalmap import perturb_normal, sample_packed, sample_packed4
 from render.raster import EMPTY_KEY
 from render.shadows import CHANGE_TILE, cube_face, shadow_visibility
-from render.tiles import TILE, pixel_point
+from render.tiles import EYE_PLANE, TILE, pixel_point
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 MAX_LIGHTS = 16
@@ -101,7 +101,6 @@ def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
     that slot's dirty rectangle (the cloth's bounding box in the map) and then against the 8×8 tiles inside
     it that the cloth really changed (shadows.mark_changed)."""
     S = sm.size
-    T = CHANGE_TILE
     hit = False
     for s in range(n_slots):
         rect = dirty[s + 1]
@@ -112,16 +111,26 @@ def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
             else:
                 u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
                 v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
-                if u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin:
-                    # tiles of the reach, clamped to the rectangle's tiles (outside it nothing changed)
-                    x0 = ti.max(ti.cast(ti.floor(u - margin), ti.i32), rect[0], 0) // T
-                    x1 = ti.min(ti.cast(ti.floor(u + margin), ti.i32) + 1, rect[2], S - 1) // T
-                    y0 = ti.max(ti.cast(ti.floor(v - margin), ti.i32), rect[1], 0) // T
-                    y1 = ti.min(ti.cast(ti.floor(v + margin), ti.i32) + 1, rect[3], S - 1) // T
-                    for tx in range(x0, x1 + 1):
-                        for ty in range(y0, y1 + 1):
-                            if sm.changed[s, tx, ty] != 0:
-                                hit = True
+                hit = reach_changed(sm, rect, s, u, v, margin)
+    return hit
+
+
+@ti.func
+def reach_changed(sm: ti.template(), rect, s, u, v, margin):
+    """Does the PCF reach of map position (u, v) (texels) meet a tile of slot s the cloth changed?"""
+    S = sm.size
+    T = CHANGE_TILE
+    hit = False
+    if u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin:
+        # tiles of the reach, clamped to the rectangle's tiles (outside it nothing changed)
+        x0 = ti.max(ti.cast(ti.floor(u - margin), ti.i32), rect[0], 0) // T
+        x1 = ti.min(ti.cast(ti.floor(u + margin), ti.i32) + 1, rect[2], S - 1) // T
+        y0 = ti.max(ti.cast(ti.floor(v - margin), ti.i32), rect[1], 0) // T
+        y1 = ti.min(ti.cast(ti.floor(v + margin), ti.i32) + 1, rect[3], S - 1) // T
+        for tx in range(x0, x1 + 1):
+            for ty in range(y0, y1 + 1):
+                if sm.changed[s, tx, ty] != 0:
+                    hit = True
     return hit
 
 
@@ -157,8 +166,12 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
                     if key == vis_static[x, y]:
                         reuse = True
                         if key != ti.u64(EMPTY_KEY) and test_shadow and fixed[x, y] == 0:
-                            p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
-                            reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
+                            if n_slots == 1:          # one map: its position was kept with the cache
+                                uv = tl.luv[x, y]
+                                reuse = uv[0] < EYE_PLANE and not reach_changed(sm, dirty[1], 0, uv[0], uv[1], margin)
+                            else:
+                                p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
+                                reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
                     if reuse:
                         image[x, y] = img_static[x, y]
                     else:

@@ -17,6 +17,7 @@ from render.shadows import CHANGE_TILE
 
 TILE = 16
 INF = 1e30
+EYE_PLANE = 1e29               # luv[0] >= this: the pixel is on the light's eye plane (always re-shade)
 MAX_SCAN = 256                # map tiles select_tiles scans per screen tile and slot at most
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 
@@ -31,6 +32,9 @@ class ScreenTiles:
         self.list = ti.field(ti.i32, shape=self.nx * self.ny)        # active tiles this frame (tx·ny + ty)
         self.n = ti.field(ti.i32, shape=())
         self.buf = ti.field(ti.i32, shape=self.nx * self.ny * TILE * TILE)   # classify: per-tile scratch
+        # map position (u, v) in slot 0 of each changeable cached pixel, so that classify need not project it
+        # again every frame (one map, the usual sun-only case); u = -INF: behind the light, +INF: on its eye plane
+        self.luv = ti.Vector.field(2, ti.f32, shape=(width, height))
         self.prev.fill(1)
 
     def reset(self):
@@ -65,14 +69,19 @@ def build_light_boxes(tl: ti.template(), sm: ti.template(), vis_static: ti.templ
                     for s in range(n_slots):
                         c = sm.vp[s] @ vec4(p, 1.0)
                         b = tl.lbox[s, tx, ty]
+                        uv = ti.math.vec2(-INF, -INF)
                         if c[3] < 1e-3:
                             if c[3] > -1e-3:
                                 b = vec4(-INF, -INF, INF, INF)
+                                uv = ti.math.vec2(INF, INF)
                         else:
                             u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
                             v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
                             b = vec4(ti.min(b[0], u), ti.min(b[1], v), ti.max(b[2], u), ti.max(b[3], v))
+                            uv = ti.math.vec2(u, v)
                         tl.lbox[s, tx, ty] = b
+                        if s == 0:
+                            tl.luv[x, y] = uv
 
 
 @ti.kernel
