@@ -177,6 +177,10 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
             l0 = edge(s1, s2, fx, fy) * inv_area
             l1 = edge(s2, s0, fx, fy) * inv_area
             for py in range(y0, y1 + 1):
+                # l0 and l1 step by constants, so (floating point rounding being monotone) once one of them
+                # is negative and falling it stays negative: the rest of the column is outside.
+                if (l0 < 0.0 and a0y < 0.0) or (l1 < 0.0 and a1y < 0.0):
+                    break
                 l2 = 1.0 - l0 - l1
                 if l0 >= 0.0 and l1 >= 0.0 and l2 >= 0.0:
                     q0, q1, q2 = l0 * iw0, l1 * iw1, l2 * iw2
