@@ -11,7 +11,8 @@ Per frame (`render`), at most these kernel launches:
      (shadows.mark_changed)
   6. deferred shading into `.image` (W, H), y up: in full when the shading arguments changed; else
      [once] the static scene into the cache `img_static` (with `fixed`: pixels whose shadow lookups all
-     hit static occluders) and its light-space boxes per screen tile (tiles.build_light_boxes);
+     hit static occluders, and each pixel's shadow tap; with one map and one tap also `img_dark`, the
+     static scene in shadow) and its light-space boxes per screen tile (tiles.build_light_boxes);
      `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
      those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
      the other tiles keep the cached colour an earlier frame wrote.
@@ -53,6 +54,9 @@ class Renderer:
         self._shade_key = None       # shade arguments of the last frame ...
         self._cache_ok = False       # ... and whether img_static was shaded with them
         self.fixed = ti.field(ti.u8, shape=(W, H))      # 1: the cached pixel's shadow lookups all hit static occluders
+        self.tap_static = ti.field(ti.i32, shape=(W, H))    # ... else its last shadow tap's texel and depth
+        self.thr_static = ti.field(ti.f32, shape=(W, H))
+        self.img_dark = ti.Vector.field(3, ti.f32, shape=(W, H))      # the static scene, all lookups occluded (mode 3)
         self.tiles = ScreenTiles(W, H, MAX_SLOTS)       # which tiles the moving cloth can change (render/tiles.py)
         self.todo = ti.field(ti.i32, shape=W * H)                       # pixels to re-shade (x·H + y)
         self.todo_n = ti.field(ti.i32, shape=())
@@ -357,10 +361,13 @@ class Renderer:
             self._shade_key, self._cache_ok, mode = key, False, 0
         margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
         fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
-        extra = (self.vis_static, self.img_static, self.fixed, self.todo, self.todo_n)
+        extra = (self.vis_static, self.img_static, self.fixed, self.tap_static, self.thr_static, self.img_dark,
+                 self.todo, self.todo_n)
         cam_args = (camera.eye, r, u, f, th * aspect, th)
         if mode == 2 and not self._cache_ok:
             shade(*fields, *args, *extra, 1)
+            if n_slots == 1 and taps == 1 and shadows_on:
+                shade(*fields, *args, *extra, 3)
             build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots)
             self.tiles.reset()
             self._cache_ok = True
@@ -368,7 +375,7 @@ class Renderer:
             select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th], np.float32),
-                     shadows_on, n_slots, margin)
+                     shadows_on, n_slots, margin, self.tap_static, self.thr_static, self.img_dark, taps)
         shade(*fields, *args, *extra, mode)
         return self.image
 

@@ -138,7 +138,8 @@ def reach_changed(sm: ti.template(), rect, s, u, v, margin):
 def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
              img_static: ti.template(), fixed: ti.template(), dirty: ti.template(), tl: ti.template(),
              todo: ti.template(), todo_n: ti.template(), cam: ti.types.ndarray(dtype=ti.f32, ndim=1),
-             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
+             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32, tap_static: ti.template(), thr_static: ti.template(),
+             img_dark: ti.template(), n_taps: ti.i32):
     """Incremental frame, step 1, over the tiles `tiles.select_tiles` listed: a pixel showing the same static
     triangle (or sky) as the cache, whose shadow lookups cannot reach the cloth's dirty shadow-map rectangles
     (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
@@ -163,16 +164,27 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
                 if x < W and y < H:
                     key = vis[x, y]
                     reuse = False
+                    dark = False
                     if key == vis_static[x, y]:
                         reuse = True
                         if key != ti.u64(EMPTY_KEY) and test_shadow and fixed[x, y] == 0:
-                            if n_slots == 1:          # one map: its position was kept with the cache
+                            if n_slots == 1 and n_taps == 1:
+                                # one map, one tap: the cached pixel was lit by the texel it read (else it would be
+                                # `fixed`); it keeps its cached colour iff that texel is still as far, else it
+                                # is in the cloth's shadow: the cached dark colour
+                                tap = tap_static[x, y]
+                                if tap >= 0:
+                                    dm = ti.bit_cast(sm.depth[0, tap // sm.size, tap % sm.size], ti.f32)
+                                    dark = thr_static[x, y] > dm
+                            elif n_slots == 1:          # one map: its position was kept with the cache
                                 uv = tl.luv[x, y]
                                 reuse = uv[0] < EYE_PLANE and not reach_changed(sm, dirty[1], 0, uv[0], uv[1], margin)
                             else:
                                 p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
                                 reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
-                    if reuse:
+                    if dark:
+                        image[x, y] = img_dark[x, y]
+                    elif reuse:
                         image[x, y] = img_static[x, y]
                     else:
                         tl.buf[base0 + n] = x * H + y
@@ -188,12 +200,16 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
           shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
           sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
-          vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), todo: ti.template(),
-          todo_n: ti.template(), mode: ti.i32):
+          vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
+          thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
+          mode: ti.i32):
     """mode 0: shade every pixel of `vis` into `image`. mode 1: shade the static scene (`vis_static`, the static
     shadow maps) into the cache `img_static`. mode 2: shade only the pixels `classify` listed in `todo`
     (the pixel list balances the work: the cloth's pixels are few and clustered). Mode 1 also records in
-    `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter."""
+    `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter, and per pixel
+    the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
+    one map and one tap). Mode 3: the static scene with every shadow lookup answering "occluded" into
+    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like)."""
     W, H = image.shape
     n_items = W * H
     if mode == 2:
@@ -204,14 +220,19 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
             pid = todo[k]
         x, y = pid // H, pid % H
         key = vis[x, y]
-        if mode == 1:
+        if mode == 1 or mode == 3:
             key = vis_static[x, y]
-        col, fx = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
+        col, fx, tap, thr = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
                           sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
-                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1)
+                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1 or mode == 3,
+                          mode == 3)
         if mode == 1:
             img_static[x, y] = col
             fixed[x, y] = ti.cast(fx, ti.u8)
+            tap_static[x, y] = tap
+            thr_static[x, y] = thr
+        elif mode == 3:
+            img_dark[x, y] = col
         else:
             image[x, y] = col
 
@@ -219,10 +240,12 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
 @ti.func
 def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
                 tex: ti.template(), td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
-                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static):
+                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static, dark):
     """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty). Also returns `fixed`: 1 unless
     a shadow lookup saw some light (then a lower depth in the map, the cloth, could change the colour)."""
     fixed = 1
+    tap = -1
+    thr = 0.0
     d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
     col = vec3(0.0)
     if key == ti.u64(EMPTY_KEY):
@@ -315,10 +338,12 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
                         slot += cube_face(p - lb.data[li, 2].xyz)
                     cg = ngv.dot(l)
                     sg = 1.0 if cg > 0 else -1.0         # the side of the surface the light is on
-                    s = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c, bias_s,
-                                          use_static)
+                    s, tap, thr = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c,
+                                                    bias_s, use_static)
                     if s > 0:
                         fixed = 0
+                    if dark:
+                        s = 0.0
                 if s > 0:
                     diff += nl * L * a * s                                            # eq. 2.5
                     h = (l + v).normalized()                                          # eq. 2.9
@@ -335,4 +360,4 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
             col = n * 0.5 + 0.5
         elif out_mode == 3:
             col = vec3(tt / far)
-    return col, fixed
+    return col, fixed, tap, thr

@@ -98,7 +98,9 @@ class ShadowMaps:
 @ti.func
 def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radius, bias_c, bias_s, use_static):
     """Fraction of PCF taps that see the light at world point p (1 = lit). ng: geometric normal facing
-    the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps."""
+    the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps.
+    Also returns the texel of the last tap read (iu·S + iv, or −1 if none) and the depth it was compared
+    with (d − bias): with one tap, that pair decides the result (shading.classify re-tests it per frame)."""
     S = sm.size
     par = sm.par[slot]
     dr = sm.drow[slot]
@@ -107,6 +109,8 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radi
     q = p + ng * (0.5 * texel)                                 # normal offset
     c = sm.vp[slot] @ ti.math.vec4(q, 1.0)
     vis = 1.0
+    tap = -1
+    thr = 0.0
     if c[3] > 1e-6:
         u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
         v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
@@ -134,8 +138,10 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radi
                 if d - bias <= dm:
                     lit += 1.0
                 n_done += 1
+                tap = iu * S + iv
+            thr = d - bias
             vis = lit / n_done
-    return vis
+    return vis, tap, thr
 
 
 @ti.func
