@@ -7,10 +7,15 @@ Per frame (`render`), at most these kernel launches:
   3. [only when the camera changed]       static geometry → cached visibility buffer
   4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
   5. this frame's dirty rectangles (cloth vertex bounds), then the cloth → every shadow map and the
-     visibility buffer (alpha-tested holes, dead quads skipped)
+     visibility buffer (alpha-tested holes, dead quads skipped), then the 8×8 map tiles it changed
+     (shadows.mark_changed)
   6. deferred shading into `.image` (W, H), y up: in full when the shading arguments changed; else
-     [once] the static scene into the cache `img_static`, `classify` (cached pixels copied, the rest
-     listed) and `shade` over the list only
+     [once] the static scene into the cache `img_static` (with `fixed`: pixels whose shadow lookups all
+     hit static occluders, and each pixel's shadow tap; with one map and one tap also `img_dark`, the
+     static scene in shadow) and its light-space boxes per screen tile (tiles.build_light_boxes);
+     `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
+     those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
+     the other tiles keep the cached colour an earlier frame wrote.
 Static meshes are uploaded once (set_world / set_meshes); nothing goes through numpy per frame.
 """
 import os
@@ -27,7 +32,8 @@ from render.normalmap import PackedTextures
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
 from render.settings import RenderSettings
 from render.shading import LightBuffer, classify, shade
-from render.shadows import ShadowMaps, light_cameras
+from render.shadows import ShadowMaps, light_cameras, mark_changed
+from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
 MAX_SLOTS = 16
 BIG = 1 << 30
@@ -47,7 +53,11 @@ class Renderer:
         self._static_version = 0     # bumped whenever anything the static shading depends on is re-made
         self._shade_key = None       # shade arguments of the last frame ...
         self._cache_ok = False       # ... and whether img_static was shaded with them
-        self.col_buf = ti.field(ti.i32, shape=(W, H))                   # shading.classify: per-column scratch
+        self.fixed = ti.field(ti.u8, shape=(W, H))      # 1: the cached pixel's shadow lookups all hit static occluders
+        self.tap_static = ti.field(ti.i32, shape=(W, H))    # ... else its last shadow tap's texel and depth
+        self.thr_static = ti.field(ti.f32, shape=(W, H))
+        self.img_dark = ti.Vector.field(3, ti.f32, shape=(W, H))      # the static scene, all lookups occluded (mode 3)
+        self.tiles = ScreenTiles(W, H, MAX_SLOTS)       # which tiles the moving cloth can change (render/tiles.py)
         self.todo = ti.field(ti.i32, shape=W * H)                       # pixels to re-shade (x·H + y)
         self.todo_n = ti.field(ti.i32, shape=())
         self.dirty = ti.Vector.field(4, ti.i32, shape=MAX_SLOTS + 1)   # [0] camera, [1 + s] shadow slot s
@@ -180,19 +190,22 @@ class Renderer:
     @ti.kernel
     def _raster_cloth(self, geom: ti.template(), sm: ti.template(), vis: ti.template(), n_slots: ti.i32,
                       vp: ti.math.mat4, drow: ti.math.vec4, near: ti.f32, mask: ti.template(), has_mask: ti.i32,
-                      alive: ti.template(), ny: ti.i32, nct: ti.i32):
+                      alive: ti.template(), ny: ti.i32, nct: ti.i32, nv: ti.i32):
+        """The cloth's part of a frame in one launch: this frame's dirty rectangles, the cloth into every
+        shadow map and into the visibility buffer, then the shadow-map tiles it changed."""
         W, H = vis.shape
         S = sm.size
+        self._cloth_rects(geom, sm, n_slots, vp, drow, near, W, H, nv)
         for s, t in ti.ndrange(n_slots, nct):
             raster_triangle(geom, t, nct, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.depth,
                             s, 1, self.dirty, s + 1, True, self.trackf)
         for t in range(nct):
             raster_triangle(geom, t, nct, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0, True,
                             self.trackf)
+        mark_changed(sm, self.dirty, n_slots)
 
-    @ti.kernel
-    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, vp: ti.math.mat4,
-                     drow: ti.math.vec4, near: ti.f32, W: ti.i32, H: ti.i32, nv: ti.i32):
+    @ti.func
+    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots, vp, drow, near, W, H, nv):
         """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
         and in every shadow map [1 + s] (a superset of the covered pixels), one pass per buffer over the
         vertices instead of four atomics per triangle. Where a vertex is in front of the near plane (e.g. a
@@ -251,6 +264,17 @@ class Renderer:
         nx, ny = self.cloth.x.shape
         M.update_cloth_vertices(self.cloth.x, nx, ny, self.geom.vpos, self.geom.vnrm, self.geom.vtan)
 
+    def _light_cameras(self, lt, lo, hi):
+        """shadows.light_cameras, memoised on what the cameras depend on (the fit is numpy work every frame)."""
+        k = (lt.kind, *(np.asarray(getattr(lt, a, 0.0), float).tobytes() for a in ("direction", "position", "outer_deg")),
+             lo.tobytes(), hi.tobytes())
+        memo = self.__dict__.setdefault("_light_cam_memo", {})
+        if k not in memo:
+            if len(memo) > 64:
+                memo.clear()
+            memo[k] = light_cameras(lt, lo, hi)
+        return memo[k]
+
     def _setup_shadows(self, lights):
         """Assign shadow-map slots to lights; (re)allocate and re-render the static maps if needed."""
         st = self.settings
@@ -259,7 +283,7 @@ class Renderer:
         for lt in lights:
             want = st.shadows and lt.shadows and lt.intensity > 0 and (lt.kind != TYPE_POINT or st.point_shadows)
             if want:
-                cs = light_cameras(lt, lo, hi)
+                cs = self._light_cameras(lt, lo, hi)
                 if len(cams) + len(cs) > MAX_SLOTS:
                     want = False
             if want:
@@ -306,10 +330,8 @@ class Renderer:
             self._static_version += 1
         self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
         if self.cloth is not None:
-            self._cloth_rects(self.geom, self.shadow, n_slots, vp, drow, camera.near, W, H, self.geom.cloth_shape[0] *
-                              self.geom.cloth_shape[1])
             self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
-                               self.geom.n_cloth_tris)
+                               self.geom.n_cloth_tris, self.geom.cloth_shape[0] * self.geom.cloth_shape[1])
         spot_vps = [None] * len(rig.lights)
         for k, lt in enumerate(rig.lights):
             if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
@@ -339,13 +361,21 @@ class Renderer:
             self._shade_key, self._cache_ok, mode = key, False, 0
         margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
         fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
-        extra = (self.vis_static, self.img_static, self.todo, self.todo_n)
+        extra = (self.vis_static, self.img_static, self.fixed, self.tap_static, self.thr_static, self.img_dark,
+                 self.todo, self.todo_n)
+        cam_args = (camera.eye, r, u, f, th * aspect, th)
         if mode == 2 and not self._cache_ok:
             shade(*fields, *args, *extra, 1)
+            if n_slots == 1 and taps == 1 and shadows_on:
+                shade(*fields, *args, *extra, 3)
+            build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots)
+            self.tiles.reset()
             self._cache_ok = True
         if mode == 2:
-            classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.dirty, self.col_buf,
-                     self.todo, self.todo_n, camera.eye, r, u, f, th * aspect, th, shadows_on, n_slots, margin)
+            select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
+            classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
+                     self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th], np.float32),
+                     shadows_on, n_slots, margin, self.tap_static, self.thr_static, self.img_dark, taps)
         shade(*fields, *args, *extra, mode)
         return self.image
 

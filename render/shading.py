@@ -12,9 +12,10 @@ Two-sided objects (the cloth) seen from behind are shaded with the flipped (norm
 import numpy as np
 import taichi as ti
 
-from render.normalmap import perturb_normal, sample_packed
+from render.normalmap import perturb_normal, sample_packed, sample_packed4
 from render.raster import EMPTY_KEY
-from render.shadows import cube_face, shadow_visibility
+from render.shadows import CHANGE_TILE, cube_face, shadow_visibility
+from render.tiles import EYE_PLANE, TILE, pixel_point
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 MAX_LIGHTS = 16
@@ -96,8 +97,9 @@ def sky_color(d, zenith, horizon):
 @ti.func
 def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
     """Could a shadow lookup at p read a texel the cloth changed this frame? Conservative: p projected into
-    every used slot, tested against that slot's dirty rectangle (the cloth's bounding box in the map)
-    grown by `margin` texels (PCF radius, rounding, the normal offset)."""
+    every used slot, its PCF reach (`margin` texels: PCF radius, rounding, the normal offset) tested against
+    that slot's dirty rectangle (the cloth's bounding box in the map) and then against the 8×8 tiles inside
+    it that the cloth really changed (shadows.mark_changed)."""
     S = sm.size
     hit = False
     for s in range(n_slots):
@@ -109,41 +111,87 @@ def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
             else:
                 u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
                 v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
-                hit = u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin
+                hit = reach_changed(sm, rect, s, u, v, margin)
+    return hit
+
+
+@ti.func
+def reach_changed(sm: ti.template(), rect, s, u, v, margin):
+    """Does the PCF reach of map position (u, v) (texels) meet a tile of slot s the cloth changed?"""
+    S = sm.size
+    T = CHANGE_TILE
+    hit = False
+    if u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin:
+        # tiles of the reach, clamped to the rectangle's tiles (outside it nothing changed)
+        x0 = ti.max(ti.cast(ti.floor(u - margin), ti.i32), rect[0], 0) // T
+        x1 = ti.min(ti.cast(ti.floor(u + margin), ti.i32) + 1, rect[2], S - 1) // T
+        y0 = ti.max(ti.cast(ti.floor(v - margin), ti.i32), rect[1], 0) // T
+        y1 = ti.min(ti.cast(ti.floor(v + margin), ti.i32) + 1, rect[3], S - 1) // T
+        for tx in range(x0, x1 + 1):
+            for ty in range(y0, y1 + 1):
+                if sm.changed[s, tx, ty] != 0:
+                    hit = True
     return hit
 
 
 @ti.kernel
 def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
-             img_static: ti.template(), dirty: ti.template(), col_buf: ti.template(), todo: ti.template(),
-             todo_n: ti.template(), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32,
-             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32):
-    """Incremental frame, step 1: a pixel showing the same static triangle (or sky) as the cache, whose shadow
-    lookups cannot reach the cloth's dirty shadow-map rectangles, gets the cached colour — the same numbers,
+             img_static: ti.template(), fixed: ti.template(), dirty: ti.template(), tl: ti.template(),
+             todo: ti.template(), todo_n: ti.template(), cam: ti.types.ndarray(dtype=ti.f32, ndim=1),
+             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32, tap_static: ti.template(), thr_static: ti.template(),
+             img_dark: ti.template(), n_taps: ti.i32):
+    """Incremental frame, step 1, over the tiles `tiles.select_tiles` listed: a pixel showing the same static
+    triangle (or sky) as the cache, whose shadow lookups cannot reach the cloth's dirty shadow-map rectangles
+    (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
     since it would shade the same triangle against the same depth texels. The others are appended to `todo`
-    (pixel id x·H + y) for `shade` mode 2. Parallel over columns (y is the contiguous index); one atomic per
-    column reserves its slice of the list."""
+    (pixel id x·H + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice.
+    cam = (eye, right, up, forward, sx, sy) in one array: vector arguments are slow to pass (~5 µs a component)."""
     W, H = image.shape
+    eye, right = vec3(cam[0], cam[1], cam[2]), vec3(cam[3], cam[4], cam[5])
+    up, fwd = vec3(cam[6], cam[7], cam[8]), vec3(cam[9], cam[10], cam[11])
+    sx, sy = cam[12], cam[13]
     todo_n[None] = 0
-    for x in range(W):
+    for k in range(tl.n[None]):
+        t = tl.list[k]
+        tx, ty = t // tl.ny, t % tl.ny
+        base0 = t * TILE * TILE
+        test_shadow = shadows_on != 0 and tl.shadow[tx, ty] != 0
         n = 0
-        for y in range(H):
-            key = vis[x, y]
-            reuse = False
-            if key == vis_static[x, y]:
-                reuse = True
-                if key != ti.u64(EMPTY_KEY) and shadows_on != 0:
-                    depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
-                    D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
-                    reuse = not shadow_touched(sm, dirty, eye + depth * D, n_slots, margin)   # D·fwd = 1
-            if reuse:
-                image[x, y] = img_static[x, y]
-            else:
-                col_buf[x, n] = y
-                n += 1
+        for i in range(TILE):
+            x = tx * TILE + i
+            for j in range(TILE):
+                y = ty * TILE + j
+                if x < W and y < H:
+                    key = vis[x, y]
+                    reuse = False
+                    dark = False
+                    if key == vis_static[x, y]:
+                        reuse = True
+                        if key != ti.u64(EMPTY_KEY) and test_shadow and fixed[x, y] == 0:
+                            if n_slots == 1 and n_taps == 1:
+                                # one map, one tap: the cached pixel was lit by the texel it read (else it would be
+                                # `fixed`); it keeps its cached colour iff that texel is still as far, else it
+                                # is in the cloth's shadow: the cached dark colour
+                                tap = tap_static[x, y]
+                                if tap >= 0:
+                                    dm = ti.bit_cast(sm.depth[0, tap // sm.size, tap % sm.size], ti.f32)
+                                    dark = thr_static[x, y] > dm
+                            elif n_slots == 1:          # one map: its position was kept with the cache
+                                uv = tl.luv[x, y]
+                                reuse = uv[0] < EYE_PLANE and not reach_changed(sm, dirty[1], 0, uv[0], uv[1], margin)
+                            else:
+                                p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
+                                reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
+                    if dark:
+                        image[x, y] = img_dark[x, y]
+                    elif reuse:
+                        image[x, y] = img_static[x, y]
+                    else:
+                        tl.buf[base0 + n] = x * H + y
+                        n += 1
         base = ti.atomic_add(todo_n[None], n)
         for i in range(n):
-            todo[base + i] = x * H + col_buf[x, i]
+            todo[base + i] = tl.buf[base0 + i]
 
 
 @ti.kernel
@@ -152,11 +200,16 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
           shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
           sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
-          vis_static: ti.template(), img_static: ti.template(), todo: ti.template(), todo_n: ti.template(),
+          vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
+          thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
           mode: ti.i32):
     """mode 0: shade every pixel of `vis` into `image`. mode 1: shade the static scene (`vis_static`, the static
     shadow maps) into the cache `img_static`. mode 2: shade only the pixels `classify` listed in `todo`
-    (the pixel list balances the work: the cloth's pixels are few and clustered)."""
+    (the pixel list balances the work: the cloth's pixels are few and clustered). Mode 1 also records in
+    `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter, and per pixel
+    the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
+    one map and one tap). Mode 3: the static scene with every shadow lookup answering "occluded" into
+    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like)."""
     W, H = image.shape
     n_items = W * H
     if mode == 2:
@@ -167,13 +220,19 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
             pid = todo[k]
         x, y = pid // H, pid % H
         key = vis[x, y]
-        if mode == 1:
+        if mode == 1 or mode == 3:
             key = vis_static[x, y]
-        col = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
+        col, fx, tap, thr = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
                           sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
-                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1)
+                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1 or mode == 3,
+                          mode == 3)
         if mode == 1:
             img_static[x, y] = col
+            fixed[x, y] = ti.cast(fx, ti.u8)
+            tap_static[x, y] = tap
+            thr_static[x, y] = thr
+        elif mode == 3:
+            img_dark[x, y] = col
         else:
             image[x, y] = col
 
@@ -181,8 +240,12 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
 @ti.func
 def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
                 tex: ti.template(), td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
-                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static):
-    """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty)."""
+                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static, dark):
+    """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty). Also returns `fixed`: 1 unless
+    a shadow lookup saw some light (then a lower depth in the map, the cloth, could change the colour)."""
+    fixed = 1
+    tap = -1
+    thr = 0.0
     d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
     col = vec3(0.0)
     if key == ti.u64(EMPTY_KEY):
@@ -222,12 +285,18 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
         T_spec = vec3(1.0, 1.0, 1.0)
         if flags[0] > 0.5:  # the cloth material's maps
             us, vs = uv[0] * uv_scale, uv[1] * uv_scale
-            T_alb = sample_packed(tex, 0, td[0], td[1], us, vs)
-            T_amb = sample_packed(tex, 3, td[2], td[3], us, vs)
-            T_spec = sample_packed(tex, 6, td[4], td[5], us, vs)
             k = mat_k
-            if use_nmap != 0:
-                n = perturb_normal(n, tg, sample_packed(tex, 9, td[6], td[7], us, vs))
+            if td[0] == td[2] and td[0] == td[4] and td[0] == td[6] and td[1] == td[3] and td[1] == td[5] \
+                    and td[1] == td[7]:
+                T_alb, T_amb, T_spec, T_nrm = sample_packed4(tex, td[0], td[1], us, vs)
+                if use_nmap != 0:
+                    n = perturb_normal(n, tg, T_nrm)
+            else:
+                T_alb = sample_packed(tex, 0, td[0], td[1], us, vs)
+                T_amb = sample_packed(tex, 3, td[2], td[3], us, vs)
+                T_spec = sample_packed(tex, 6, td[4], td[5], us, vs)
+                if use_nmap != 0:
+                    n = perturb_normal(n, tg, sample_packed(tex, 9, td[6], td[7], us, vs))
         n = n * sgn
         ngv = ng * sgn if flags[2] > 0.5 else ng
         diff = vec3(0.0)
@@ -269,8 +338,12 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
                         slot += cube_face(p - lb.data[li, 2].xyz)
                     cg = ngv.dot(l)
                     sg = 1.0 if cg > 0 else -1.0         # the side of the surface the light is on
-                    s = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c, bias_s,
-                                          use_static)
+                    s, tap, thr = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c,
+                                                    bias_s, use_static)
+                    if s > 0:
+                        fixed = 0
+                    if dark:
+                        s = 0.0
                 if s > 0:
                     diff += nl * L * a * s                                            # eq. 2.5
                     h = (l + v).normalized()                                          # eq. 2.9
@@ -287,4 +360,4 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
             col = n * 0.5 + 0.5
         elif out_mode == 3:
             col = vec3(tt / far)
-    return col
+    return col, fixed, tap, thr

@@ -26,6 +26,9 @@ POISSON16 = np.array([
     np.float32)
 
 
+CHANGE_TILE = 8
+
+
 def pcf_offsets():
     """Tap offsets in texels: [0] = 1 tap, [1:10] = 3×3, [10:26] = unit Poisson disc (× radius).
     Each kernel starts with four taps spanning it (early out, shadows.shadow_visibility)."""
@@ -58,6 +61,9 @@ class ShadowMaps:
         shape = (self.n_slots, size, size)
         self.depth = ti.field(ti.i32, shape=shape)          # what the shading pass reads
         self.static = ti.field(ti.i32, shape=shape)         # cached depth of the static geometry
+        self.nt = -(-size // CHANGE_TILE)
+        # 1: some texel of this 8×8 tile differs from the static map (valid inside the slot's dirty rectangle)
+        self.changed = ti.field(ti.u8, shape=(self.n_slots, self.nt, self.nt))
         self.vp = ti.Matrix.field(4, 4, ti.f32, shape=self.n_slots)
         self.drow = ti.Vector.field(4, ti.f32, shape=self.n_slots)
         self.par = ti.Vector.field(4, ti.f32, shape=self.n_slots)   # ortho?, texel size (ortho) or per metre, near, -
@@ -92,7 +98,9 @@ class ShadowMaps:
 @ti.func
 def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radius, bias_c, bias_s, use_static):
     """Fraction of PCF taps that see the light at world point p (1 = lit). ng: geometric normal facing
-    the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps."""
+    the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps.
+    Also returns the texel of the last tap read (iu·S + iv, or −1 if none) and the depth it was compared
+    with (d − bias): with one tap, that pair decides the result (shading.classify re-tests it per frame)."""
     S = sm.size
     par = sm.par[slot]
     dr = sm.drow[slot]
@@ -101,6 +109,8 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radi
     q = p + ng * (0.5 * texel)                                 # normal offset
     c = sm.vp[slot] @ ti.math.vec4(q, 1.0)
     vis = 1.0
+    tap = -1
+    thr = 0.0
     if c[3] > 1e-6:
         u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
         v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
@@ -128,8 +138,10 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radi
                 if d - bias <= dm:
                     lit += 1.0
                 n_done += 1
+                tap = iu * S + iv
+            thr = d - bias
             vis = lit / n_done
-    return vis
+    return vis, tap, thr
 
 
 @ti.func
@@ -144,3 +156,23 @@ def cube_face(dv):
     else:
         f = 4 if dv[2] > 0 else 5
     return f
+
+
+@ti.func
+def mark_changed(sm: ti.template(), dirty: ti.template(), n_slots):
+    """Which 8×8 texel tiles of each slot's dirty rectangle dirty[1 + s] the cloth actually changed
+    (depth below the static map's): shading.shadow_touched asks these instead of the whole rectangle.
+    Outside the rectangle the maps equal the static ones by construction (renderer._restore)."""
+    S = sm.size
+    T = CHANGE_TILE
+    for s, tx in ti.ndrange(n_slots, sm.nt):
+        r = dirty[s + 1]
+        if r[0] <= r[2] and r[1] <= r[3] and tx * T <= r[2] and tx * T + T - 1 >= r[0]:
+            for ty in range(ti.max(r[1], 0) // T, ti.min(r[3], S - 1) // T + 1):
+                ch = 0
+                for i, j in ti.ndrange(T, T):
+                    x, y = tx * T + i, ty * T + j
+                    if x < S and y < S:
+                        if sm.depth[s, x, y] != sm.static[s, x, y]:
+                            ch = 1
+                sm.changed[s, tx, ty] = ti.cast(ch, ti.u8)
