@@ -9,8 +9,8 @@ from render_testutil import get_renderer
 W, H = 128, 96
 
 
-def test_incremental_frames_equal_full_frames(light="all", pcf=16):
-    """Sun (orthographic map), spot (perspective) and point light (cube faces) together."""
+def _drape(light, pcf, settle_steps):
+    """The drape scene (16² cloth) after settle_steps, and a renderer with its camera and lights."""
     from render.lights import lights_for
     from render.scene_view import camera_for
     from render.settings import settings_for_scene
@@ -19,12 +19,18 @@ def test_incremental_frames_equal_full_frames(light="all", pcf=16):
 
     scene = load_scene("drape", res=16)
     world = World(scene)
-    world.advance(30)
+    world.advance(settle_steps)
     r = get_renderer(W, H, shadow_size=512, pcf=pcf, light=light)
     st = settings_for_scene(scene)
     st.light = light
     rig, cam = lights_for(scene, st), camera_for(scene, st)
     r.set_world(world)
+    return world, r, cam, rig
+
+
+def test_incremental_frames_equal_full_frames(light="all", pcf=16):
+    """Sun (orthographic map), spot (perspective) and point light (cube faces) together."""
+    world, r, cam, rig = _drape(light, pcf, settle_steps=30)
     for _ in range(3):                     # frame 1 full, frame 2 builds the cache, then incremental
         world.advance(4)                   # the cloth falls: its pixels and its shadows move
         r.render(cam, rig)
@@ -41,20 +47,7 @@ def test_many_incremental_frames_leave_no_trace(light="sun", pcf=1):
     """Eight incremental frames while the cloth falls across the image: tiles the cloth (or its shadow)
     left are given back their cached colours, so the last frame still equals a full redraw, and most
     of the image was not looked at (render/tiles.py)."""
-    from render.lights import lights_for
-    from render.scene_view import camera_for
-    from render.settings import settings_for_scene
-    from sim.scene import load_scene
-    from sim.world import World
-
-    scene = load_scene("drape", res=16)
-    world = World(scene)
-    world.advance(10)
-    r = get_renderer(W, H, shadow_size=512, pcf=pcf, light=light)
-    st = settings_for_scene(scene)
-    st.light = light
-    rig, cam = lights_for(scene, st), camera_for(scene, st)
-    r.set_world(world)
+    world, r, cam, rig = _drape(light, pcf, settle_steps=10)
     first = None
     for k in range(10):
         world.advance(6)
