@@ -211,7 +211,7 @@ def _ls_texel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, j, N, 
 
 @ti.func
 def clamp01(x):
-    """clamp(x, 0, 1) as compare-selects: one min and one max instruction each (ti.math.clamp adds NaN fix-ups)."""
+    """clamp(x, 0, 1) (scalar or lane-wise on vectors) as compare-selects: one min and one max instruction each (ti.math.clamp adds NaN fix-ups)."""
     y = ti.select(x < 1.0, x, 1.0)
     return ti.select(y > 0.0, y, 0.0)
 
@@ -225,12 +225,6 @@ def guard_singular(n, a, sing):
         n = vec3(0.0)
         a = 0.0
     return n, a, sing
-
-
-@ti.func
-def _clamp01v(x):
-    y = ti.select(x < 1.0, x, 1.0)
-    return ti.select(y > 0.0, y, 0.0)
 
 
 @ti.func
@@ -291,9 +285,9 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
             k = ring_range[r]
             while k < ring_range[r + 1]:              # uncountable again (see _channel_sums): k = step[k] = k + 1
                 q = a + n0 * L[0, k] + n1 * L[1, k] + n2 * L[2, k]
-                d0 = P[i, jb, 0, k] - _clamp01v(t0 * q)
-                d1 = P[i, jb, 1, k] - _clamp01v(t1 * q)
-                d2 = P[i, jb, 2, k] - _clamp01v(t2 * q)
+                d0 = P[i, jb, 0, k] - clamp01(t0 * q)
+                d1 = P[i, jb, 1, k] - clamp01(t1 * q)
+                d2 = P[i, jb, 2, k] - clamp01(t2 * q)
                 acc += d0 * d0 + d1 * d1 + d2 * d2
                 k = step[k]
             er[r] = acc
