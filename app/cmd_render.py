@@ -32,8 +32,13 @@ def register(sub):
     p.add_argument("--material", default=None, help="a `clothlab fit` output folder for the cloth (default: plain)")
     p.add_argument("--no-shadows", action="store_true", help="switch shadow mapping off")
     p.add_argument("--no-normal-map", action="store_true", help="plain texture mapping (no normal map)")
-    p.add_argument("--pcf", type=int, choices=[1, 9, 16], default=None, help="PCF taps (default 16)")
-    p.add_argument("--shadow-size", type=int, default=None, help="shadow map size in texels (default 1024)")
+    from render.settings import RenderSettings      # no Taichi import: the defaults the help quotes
+
+    d = RenderSettings()
+    p.add_argument("--pcf", type=int, choices=[1, 9, 16], default=None,
+                   help=f"PCF taps (default: scene [render] or {d.pcf})")
+    p.add_argument("--shadow-size", type=int, default=None,
+                   help=f"shadow map size in texels (default: scene [render] or {d.shadow_size})")
     p.add_argument("--light", choices=["sun", "point", "spot", "all"], default=None,
                    help="which of the scene's lights to use (default all)")
     p.add_argument("--time-of-day", type=float, default=None, help="hours 0..24 for the sun and moon")

@@ -10,7 +10,7 @@ class RenderSettings:
     width: int = 1280
     height: int = 720
     shadows: bool = True
-    shadow_size: int = 1024        # texels per side of every shadow map (and cube face)
+    shadow_size: int = 1024        # texels per side of every shadow map (and cube face); the bench rule's pick
     pcf: int = 1                   # 1 tap, 3×3 = 9, or 16-tap Poisson disc; 1 = the bench rule's pick (assets/defaults.json)
     pcf_radius: float = 1.5        # PCF footprint radius in shadow-map texels
     normal_map: bool = True

@@ -132,15 +132,28 @@ def test_shadow_error_counts_receivers_that_differ():
 def test_render_defaults_rule_cheapest_passing_with_ties():
     grid = [
         {"shadow_size": 512, "pcf": 16, "normal_map": True, "ms_per_frame": 10.0, "shadow_error_pct": 3.0},
-        {"shadow_size": 1024, "pcf": 9, "normal_map": True, "ms_per_frame": 12.0, "shadow_error_pct": 0.8},
-        {"shadow_size": 2048, "pcf": 1, "normal_map": True, "ms_per_frame": 11.8, "shadow_error_pct": 0.9},
+        {"shadow_size": 1024, "pcf": 9, "normal_map": True, "ms_per_frame": 12.0, "shadow_error_pct": 0.4},
+        {"shadow_size": 2048, "pcf": 1, "normal_map": True, "ms_per_frame": 11.8, "shadow_error_pct": 0.45},
         {"shadow_size": 512, "pcf": 1, "normal_map": False, "ms_per_frame": 5.0, "shadow_error_pct": 0.1},
     ]
     d = R.choose_defaults(grid)
     assert (d["shadow_size"], d["pcf"]) == (1024, 9)   # 11.8 vs 12.0 ms tie -> the smaller map wins
     grid[1]["ms_per_frame"] = 20.0
     d = R.choose_defaults(grid)
-    assert (d["shadow_size"], d["pcf"]) == (2048, 1)
+    assert (d["shadow_size"], d["pcf"]) == (2048, 1) and d["decided_by"] == "timings"
+
+
+def test_render_defaults_rule_least_work_wins_over_noisy_timings():
+    grid = [
+        {"shadow_size": 512, "pcf": 1, "normal_map": True, "ms_per_frame": 25.8, "shadow_error_pct": 0.3},
+        {"shadow_size": 1024, "pcf": 1, "normal_map": True, "ms_per_frame": 22.0, "shadow_error_pct": 0.2},
+        {"shadow_size": 512, "pcf": 9, "normal_map": True, "ms_per_frame": 21.0, "shadow_error_pct": 1.7},  # fails
+    ]
+    d = R.choose_defaults(grid)
+    assert (d["shadow_size"], d["pcf"], d["decided_by"]) == (512, 1, "least work")
+    grid[0]["shadow_error_pct"] = 0.6          # now 512² fails too: 1024² is the least work that passes
+    d = R.choose_defaults(grid)
+    assert (d["shadow_size"], d["pcf"], d["decided_by"]) == (1024, 1, "least work")
 
 
 def test_bench_sim_tiny_writes_the_contract(run_cli, tmp_path):
@@ -176,3 +189,14 @@ def test_bench_out_that_is_a_file_is_one_line_error(run_cli, tmp_path):
     assert r.returncode == 2
     assert "--out" in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert f.read_text() == "x"
+
+
+def test_time_interleaved_runs_round_robin_and_takes_medians():
+    from app.bench import common as B
+
+    calls = []
+    t = B.time_interleaved({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, runs=B.MIN_RUNS,
+                           warmup=1)
+    assert calls == ["a", "b"] * (1 + B.MIN_RUNS)        # warm-up round, then the timed rounds, alternating
+    assert set(t) == {"a", "b"} and all(len(v.runs_s) == B.MIN_RUNS for v in t.values())
+    assert t["a"].median_s == sorted(t["a"].runs_s)[B.MIN_RUNS // 2]

@@ -6,6 +6,7 @@ import numpy as np
 from app.bench import common as B
 
 EXCLUDE = (60, 75)
+RATIO_RUNS = 21            # fit vs stream pass, interleaved
 
 
 def _stack(material, N, seed=0):
@@ -58,8 +59,11 @@ def bench_material(material, N, runs):
         fit.fit_thesis(fr)
         fit.ring_tot.to_numpy()
 
-    sec["stream"] = B.time_runs(fit.stream_pass, runs, sync=B.ti_sync).median_s
-    sec["thesis"] = B.time_runs(ls_probe_errors, runs, sync=B.ti_sync).median_s
+    # the target's ratio: both interleaved (see B.time_interleaved), and more runs than the minimum, since a
+    # run takes milliseconds and this machine's speed drifts by tens of per cent between seconds
+    t = B.time_interleaved({"stream": fit.stream_pass, "thesis": ls_probe_errors}, max(runs, RATIO_RUNS),
+                           sync=B.ti_sync)
+    sec["stream"], sec["thesis"] = t["stream"].median_s, t["thesis"].median_s
     ang["thesis"], dev["thesis"] = _errors(fit, stack, gt, all_use)
     sw = SpecularSweep(fit, fp.kmax)
     sec["exponent_sweep"] = B.time_runs(lambda: sw.sweep(False), runs, sync=B.ti_sync).median_s
@@ -104,7 +108,7 @@ def run(mode, out_dir):
            "angular_error_deg": med("angular_error_deg", methods),
            "total_deviation_pct": med("total_deviation_pct", methods),
            "stream_seconds": float(np.median([per[m]["seconds"]["stream"] for m in mats])),
-           "aggregate": "median over materials of medians of >= 5 runs",
+           "aggregate": "median over materials of medians of >= 5 runs (LS and stream pass: 21 runs, interleaved)",
            "per_material": per, "exclude_rings": list(EXCLUDE),
            "thesis_label": "Taichi least squares + reconstruction + per-ring errors (fit/lstsq.py)",
            "numpy_label": "fit/numpy_ref.py: vectorised numpy, structured normal equations"}

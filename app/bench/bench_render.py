@@ -14,7 +14,9 @@ from app.bench import common as B
 
 SCENE = "terrain"            # the drape over the sphere, on the 256² height-map terrain
 SHADOW_DIFF = 0.10           # a pixel's shadow differs: |s - s_ref| > 10 % of its unshadowed brightness
-SHADOW_LIMIT_PCT = 1.0       # defaults rule: <= 1 % of receiver pixels differ
+# defaults rule: <= 0.5 % of receiver pixels differ. The issue's example was 1 %, but 512² with 1 tap (0.61 %)
+# shows visible acne on the sphere and stair-stepped ground-shadow edges at 1280x720, and 1024² (0.33 %) does not
+SHADOW_LIMIT_PCT = 0.5
 TIE_PCT = 5.0                # timings within 5 % count as equal (then the smaller map / fewer taps wins)
 
 
@@ -138,18 +140,27 @@ def ggui_frame(bench, runs):
 
 
 def choose_defaults(grid):
-    """Cheapest (shadow_size, pcf) with normal mapping on whose shadow error <= SHADOW_LIMIT_PCT;
-    timings within TIE_PCT of the fastest passing one tie, and then the smaller map / fewer taps wins."""
+    """Cheapest (shadow_size, pcf) with normal mapping on whose shadow error <= SHADOW_LIMIT_PCT.
+    A passing setting with no bigger map and no more taps than every other passing one does the least work by
+    construction, so it wins whatever the clock says (full-redraw timings here scatter by +-20 %, more than
+    the difference a map size makes: two runs of the grid ranked 512² and 1024² both ways). Only between
+    settings that trade one for the other (a bigger map with fewer taps) do timings decide: within TIE_PCT of
+    the fastest they tie, and then the smaller map / fewer taps wins."""
     ok = [g for g in grid if g["normal_map"] and g["shadow_error_pct"] <= SHADOW_LIMIT_PCT]
     if not ok:
         return None
-    best = min(g["ms_per_frame"] for g in ok)
-    tied = [g for g in ok if g["ms_per_frame"] <= best * (1 + TIE_PCT / 100)]
-    g = min(tied, key=lambda g: (g["shadow_size"], g["pcf"]))
+    least = [g for g in ok if all(g["shadow_size"] <= h["shadow_size"] and g["pcf"] <= h["pcf"] for h in ok)]
+    if least:
+        g, how = least[0], "least work"
+    else:
+        best = min(g["ms_per_frame"] for g in ok)
+        tied = [g for g in ok if g["ms_per_frame"] <= best * (1 + TIE_PCT / 100)]
+        g, how = min(tied, key=lambda g: (g["shadow_size"], g["pcf"])), "timings"
     return {"rule": f"cheapest shadow_size x pcf (normal mapping on) with <= {SHADOW_LIMIT_PCT} % of receiver pixels "
-                    f"whose shadow differs by > {int(SHADOW_DIFF * 100)} % from the 4096² 16-tap reference "
-                    f"(timings within {TIE_PCT:g} % tie -> smaller map, fewer taps)",
-            "shadow_size": g["shadow_size"], "pcf": g["pcf"], "normal_map": True,
+                    f"whose shadow differs by > {int(SHADOW_DIFF * 100)} % from the 4096² 16-tap reference: a "
+                    f"passing setting with no bigger map and no more taps than any other passing one wins outright; "
+                    f"otherwise timings decide (within {TIE_PCT:g} % tie -> smaller map, fewer taps)",
+            "decided_by": how, "shadow_size": g["shadow_size"], "pcf": g["pcf"], "normal_map": True,
             "ms_per_frame": g["ms_per_frame"], "shadow_error_pct": g["shadow_error_pct"]}
 
 

@@ -51,19 +51,28 @@ def time_runs(fn, runs=MIN_RUNS, warmup=1, sync=None):
     sync (optional) is called before reading the clock so asynchronous backends
     (Taichi on GPU) are measured to completion.
     """
+    return time_interleaved({"fn": fn}, runs, warmup, sync)["fn"]
+
+
+def time_interleaved(fns, runs=MIN_RUNS, warmup=1, sync=None):
+    """time_runs for several callables {name: fn}, run round-robin (A, B, A, B, ...): on a shared machine a
+    load spike or a slow stretch then hits each of them alike, so their ratio is measured in the same run.
+    -> {name: Timing}."""
     runs = max(int(runs), MIN_RUNS)
     for _ in range(warmup):
-        fn()
+        for fn in fns.values():
+            fn()
     if sync:
         sync()
-    times = []
+    times = {k: [] for k in fns}
     for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        if sync:
-            sync()
-        times.append(time.perf_counter() - t0)
-    return Timing(statistics.median(times), times)
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            if sync:
+                sync()
+            times[k].append(time.perf_counter() - t0)
+    return {k: Timing(statistics.median(v), v) for k, v in times.items()}
 
 
 def ti_sync():
