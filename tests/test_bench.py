@@ -1,6 +1,7 @@
 """Benchmarks: the peer cloth update is the same in every implementation, the analytic explicit bound,
 the defaults rules, the shadow-error measure, and the JSON contract of `clothlab bench sim`."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,3 +201,31 @@ def test_time_interleaved_runs_round_robin_and_takes_medians():
     assert calls == ["a", "b"] * (1 + B.MIN_RUNS)        # warm-up round, then the timed rounds, alternating
     assert set(t) == {"a", "b"} and all(len(v.runs_s) == B.MIN_RUNS for v in t.values())
     assert t["a"].median_s == sorted(t["a"].runs_s)[B.MIN_RUNS // 2]
+
+
+def _reso(ms64):
+    return {"scenes": {s: {"default_ms_per_step": {"32": 0.2, "64": ms64}} for s in ("drape", "tear")}}
+
+
+def test_scene_size_changes_only_when_two_consecutive_full_runs_agree():
+    cur = {"drape": 32, "tear": 32}
+    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 64}}, _reso(0.8), None, cur, "run-a")
+    assert rec["scene_res"] == cur and rec["scene_res_this_run"] == {"drape": 64, "tear": 64}   # one run: stays
+    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 64}}, _reso(0.9), rec, cur, "run-b")
+    assert rec["scene_res"] == {"drape": 64, "tear": 64}                                        # two agree: moves
+    assert list(rec["scene_res_by_run"]) == ["run-a", "run-b"]
+    assert rec["scene_res_measured_ms_per_step"]["run-b"]["tear"]["64"] == 0.9
+    rec = S.two_run_clause({"scene_res": {"drape": 32, "tear": 32}}, _reso(1.1), rec, {"drape": 64, "tear": 64}, "run-c")
+    assert rec["scene_res"] == {"drape": 64, "tear": 64}                                        # disagree: stays
+    for k in range(S.MAX_RUNS + 2):
+        rec = S.two_run_clause({"scene_res": {"drape": 32, "tear": 32}}, _reso(1.1), rec, cur, f"run-{k}")
+    assert len(rec["scene_res_by_run"]) == S.MAX_RUNS == len(rec["scene_res_measured_ms_per_step"])
+
+
+def test_committed_defaults_follow_the_two_run_clause():
+    """assets/defaults.json's scene sizes are what the clause gives for its own recorded history."""
+    rec = json.loads((Path(S.__file__).resolve().parents[2] / "assets" / "defaults.json").read_text())["sim"]
+    picks = list(rec["scene_res_by_run"].values())
+    assert rec["scene_res_this_run"] == picks[-1]
+    if len(picks) >= 2 and picks[-1] == picks[-2]:
+        assert rec["scene_res"] == picks[-1]

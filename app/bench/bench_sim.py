@@ -1,5 +1,6 @@
 """Simulator benchmarks: peers side by side, speed vs accuracy, stability maps, scaling (issue 6, sim)."""
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -547,10 +548,54 @@ def choose_defaults(acc, reso=None):
         common = min(v["chosen"] for v in reso["scenes"].values())
         rec["scene_res"] = {k: common for k in reso["scenes"]}
         rec["scene_res_rule"] = (f"one size for all scenes: the largest of {reso['res']} at which every scene's default solver runs >= "
-                                 f"{REALTIME_NEED:g}x real time (shape error cannot choose: folds bifurcate, so no "
-                                 f"coarser mesh comes within RMS {RES_LIMIT * 100:g} % of the cloth size of the "
-                                 f"{reso['res'][-1]}² shape; see rms_dev_vs_finest_m)")
+                                 f"{REALTIME_NEED:g}x real time ({1000.0 / (REALTIME_NEED * 100.0):g} ms a step) in two "
+                                 f"consecutive full runs; while two runs disagree the size stays as it is (this "
+                                 f"machine's run-to-run spread, up to ~40 %, is wider than the margin). Shape error "
+                                 f"cannot choose: folds bifurcate, so no coarser mesh comes within RMS "
+                                 f"{RES_LIMIT * 100:g} % of the cloth size of the {reso['res'][-1]}² shape; see "
+                                 f"rms_dev_vs_finest_m")
     return rec
+
+
+def two_run_clause(rec, reso, previous, current, label):
+    """The scene-size rule's last clause, applied by the bench itself: this run's pick (rec["scene_res"]) joins
+    the history `scene_res_by_run` of the previous record (DIR/defaults.json of an earlier run into the same
+    folder, else assets/defaults.json); the size changes only when the last two picks agree, else it stays at
+    `current` (the scenes' [cloth] res now). Returns the record with scene_res, scene_res_this_run and the
+    history (the last MAX_RUNS runs) filled in."""
+    this = dict(rec["scene_res"])
+    runs = dict((previous or {}).get("scene_res_by_run", {}))
+    ms = dict((previous or {}).get("scene_res_measured_ms_per_step", {}))
+    runs[label] = this
+    ms[label] = {k: {r: round(float(v), 2) for r, v in sc["default_ms_per_step"].items()}
+                 for k, sc in reso["scenes"].items()}
+    keep = list(runs)[-MAX_RUNS:]
+    picks = [runs[k] for k in keep]
+    agree = len(picks) >= 2 and picks[-1] == picks[-2]
+    rec["scene_res_this_run"] = this
+    rec["scene_res"] = this if agree else {k: current.get(k, v) for k, v in this.items()}
+    rec["scene_res_by_run"] = {k: runs[k] for k in keep}
+    rec["scene_res_measured_ms_per_step"] = {k: ms[k] for k in keep if k in ms}
+    return rec
+
+
+MAX_RUNS = 6                 # scene-size history kept in defaults.json
+
+
+def previous_sim_record(out_dir):
+    """The sim record the two-run clause compares with: DIR/defaults.json if an earlier run wrote one, else
+    the committed assets/defaults.json."""
+    import json
+    from pathlib import Path
+
+    for path in (Path(out_dir) / "defaults.json", Path(__file__).resolve().parents[2] / "assets" / "defaults.json"):
+        try:
+            rec = json.loads(path.read_text()).get("sim")
+        except (OSError, ValueError):
+            continue
+        if rec and "scene_res_by_run" in rec:
+            return rec
+    return None
 
 
 def targets(acc, peer):
@@ -583,6 +628,12 @@ def run(mode, out_dir):
     out["targets"] = targets(out["speed_accuracy"], out["peer"])
     out["settled"] = bench_settled(mode)
     out["defaults"] = choose_defaults(out["settled"], out["resolution"])
+    if mode.name == "full":                   # only full runs take part in the scene-size history
+        from sim.scene import load_scene
+
+        current = {k: load_scene(k).cloth.nx for k in out["resolution"]["scenes"]}
+        label = f"{Path(out_dir).name} (bench sim, {out['machine']['date']})"
+        two_run_clause(out["defaults"], out["resolution"], previous_sim_record(out_dir), current, label)
     out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "sim.json", out)
     B.merge_defaults(out_dir, "sim", out["defaults"])
