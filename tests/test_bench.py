@@ -1,7 +1,6 @@
 """Benchmarks: the peer cloth update is the same in every implementation, the analytic explicit bound,
 the defaults rules, the shadow-error measure, and the JSON contract of `clothlab bench sim`."""
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -224,7 +223,9 @@ def test_scene_size_changes_only_when_two_consecutive_full_runs_agree():
 
 def test_committed_defaults_follow_the_two_run_clause():
     """assets/defaults.json's scene sizes are what the clause gives for its own recorded history."""
-    rec = json.loads((Path(S.__file__).resolve().parents[2] / "assets" / "defaults.json").read_text())["sim"]
+    from app.config import ASSETS
+
+    rec = json.loads((ASSETS / "defaults.json").read_text())["sim"]
     picks = list(rec["scene_res_by_run"].values())
     assert rec["scene_res_this_run"] == picks[-1]
     if len(picks) >= 2 and picks[-1] == picks[-2]:

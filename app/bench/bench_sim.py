@@ -557,6 +557,9 @@ def choose_defaults(acc, reso=None):
     return rec
 
 
+MAX_RUNS = 6                 # scene-size history kept in defaults.json
+
+
 def two_run_clause(rec, reso, previous, current, label):
     """The scene-size rule's last clause, applied by the bench itself: this run's pick (rec["scene_res"]) joins
     the history `scene_res_by_run` of the previous record (DIR/defaults.json of an earlier run into the same
@@ -579,20 +582,13 @@ def two_run_clause(rec, reso, previous, current, label):
     return rec
 
 
-MAX_RUNS = 6                 # scene-size history kept in defaults.json
-
-
 def previous_sim_record(out_dir):
     """The sim record the two-run clause compares with: DIR/defaults.json if an earlier run wrote one, else
     the committed assets/defaults.json."""
-    import json
-    from pathlib import Path
+    from app.config import ASSETS
 
-    for path in (Path(out_dir) / "defaults.json", Path(__file__).resolve().parents[2] / "assets" / "defaults.json"):
-        try:
-            rec = json.loads(path.read_text()).get("sim")
-        except (OSError, ValueError):
-            continue
+    for path in (Path(out_dir) / "defaults.json", ASSETS / "defaults.json"):
+        rec = B.read_defaults(path).get("sim")
         if rec and "scene_res_by_run" in rec:
             return rec
     return None

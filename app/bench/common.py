@@ -190,15 +190,18 @@ def new_figure(ncols=1, nrows=1, size=(6.4, 4.2)):
     return fig, axes
 
 
+def read_defaults(path):
+    """A defaults.json as a dict ({} when missing or unreadable)."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def merge_defaults(out_dir, part, record):
     """Read-modify-write DIR/defaults.json so `bench sim` and `bench render` can run separately."""
     path = Path(out_dir) / "defaults.json"
-    data = {}
-    if path.exists():
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError):
-            data = {}
+    data = read_defaults(path)
     data[part] = record
     write_json(path, data)
     return data
