@@ -11,8 +11,11 @@ Eliminating a_c (Schur complement) with t = T (the diffuse texture, the mean of 
     a_c = 1 - lbar . n          (equal for all channels: the thesis ambient map is grey by construction)
     w C n = sum_c T_c m_c - N w lbar,   w = sum_c T_c^2,  C = L - N lbar lbar^T (shared 3x3)
 i.e. n = C^-1 (...)/w: the exact solution of eq. 4.26 with one shared 3x3 inverse, from the 12 running
-sums of one pass over the samples. The probe (reconstruction, error per ring, specular map = residual
-of the frontal sample, eq. 4.29) runs in the same kernel while the texel's samples are still in cache.
+sums of one pass over the samples (sum_c T_c m_c = sum_i (T . p_i) l_i: fit.lstsq_rings sums it that way).
+The probe (reconstruction, squared error per ring) runs in the same kernel while the texel's samples are still
+in cache: here (_fit_thesis, "exact") by reconstructing every sample; in fit.lstsq_rings, the default path, in
+closed form per ring wherever nothing can clip. The specular map (residual of the frontal sample, eq. 4.29) is
+BTFFit.specular_map(), the specular stage's first step.
 Singular texels (w ~ 0: black; or |n| ~ 0) get n = (0, 0, 0) -> unit normal (0, 0, 1), a = 0, and are counted.
 
 Layout (why): samples are stored in texel blocks, P[i, jb, c, k] = a vector of 8 floats: channel c of sample k
@@ -61,17 +64,24 @@ class BTFFit:
         self.step = ti.ndarray(ti.i32, shape=S)            # k + 1 (see _channel_sums)
         self.step.from_numpy(np.arange(1, S + 1, dtype=np.int32))
         self.ring_tot = ti.ndarray(ti.f64, shape=MAX_RINGS)   # sum of err_ring over all texels
+        self.ring_table = None                              # fit.lstsq_rings.ring_stats, when use is ring-aligned
+        self.cf_tau = 1e-4                                   # closed form where E_r >= cf_tau C_r (fit.lstsq_rings)
         self.light = ti.ndarray(vec3, shape=S)
         self.lightp = ti.ndarray(ti.f32, shape=(3, S))    # the same, planar (unit-stride loads in the fit)
+        self.light4 = ti.ndarray(ti.math.vec4, shape=S)   # the same, padded to 4 (one address per sample)
         self.half = ti.ndarray(vec3, shape=S)            # h_i = normalize(l_i + v), v = view (frontal: (0, 0, 1))
         self.wuse = ti.ndarray(ti.f32, shape=S)          # 1 = sample enters the fit (--exclude-rings), else 0
         self.ring_onehot = ti.ndarray(vecR, shape=S)     # per-ring sums stay in registers
         self.T = ti.ndarray(vec3, shape=(H, W))          # diffuse texture (fig. 4.7)
         self.n = ti.ndarray(vec3, shape=(H, W))          # fitted (unnormalised) normal; |n| carries the albedo
         self.amb = ti.ndarray(ti.f32, shape=(H, W))      # ambient a (grey, see above)
-        self.spec = ti.ndarray(vec3, shape=(H, W))       # specular map L_specular (signed residual)
+        self.spec = ti.ndarray(vec3, shape=(H, W))       # specular map L_specular (signed residual): specular_map()
+        self._spec_of = (0, False)                       # (frontal sample, robust) of the last fit
         self.singular = ti.ndarray(ti.i32, shape=(H, W))
-        self.err_ring = ti.ndarray(vecR, shape=(H, W))   # squared errors per ring (no specular); numpy (H, W, 8)
+        self.err_ring = ti.ndarray(vecR, shape=(H, W))   # squared errors per ring (no specular); numpy (H, W, 8):
+        #                                                  exact and robust paths; the closed-form path sums blocks:
+        self.err_blk = ti.ndarray(vecR, shape=(H, self.nb))  # per-ring errors summed over each block of 8 texels
+        self._sums = "texels"                            # where ring_sums() reads the last fit's errors
         self.mse = ti.ndarray(ti.f32, shape=(H, W))      # per-texel MSE without specular (fig. 4.14)
         self.stream_sum = ti.ndarray(vec3, shape=(H, W))
         self.n_rings = 0
@@ -96,6 +106,7 @@ class BTFFit:
         h /= np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12)
         self.light.from_numpy(lights.astype(np.float32))
         self.lightp.from_numpy(np.ascontiguousarray(lights.T, dtype=np.float32))
+        self.light4.from_numpy(np.concatenate([lights, np.zeros((len(lights), 1))], axis=1).astype(np.float32))
         self.half.from_numpy(h.astype(np.float32))
         self.wuse.from_numpy(use.astype(np.float32))
         used = np.flatnonzero(use)
@@ -119,6 +130,12 @@ class BTFFit:
         self.ring_range.from_numpy(rr)
         self.n_rings = len(labels)
         self.ring_labels = [int(x) for x in labels]
+        from fit.lstsq_rings import RS, ring_aligned, ring_stats     # imports this module
+
+        self.ring_table = None
+        if ring_aligned(use, rings):
+            self.ring_table = ti.ndarray(ti.f32, shape=(MAX_RINGS, RS))
+            self.ring_table.from_numpy(ring_stats(lights, rings, use))
         lu = lights[use]
         self.N = float(len(lu))
         self.lbar = lu.mean(axis=0)
@@ -128,16 +145,44 @@ class BTFFit:
     def shared_args(self):
         return (self.N, vec3(*self.lbar.astype(np.float32)), ti.math.mat3(self.Cinv.astype(np.float32).tolist()))
 
-    def fit_thesis(self, frontal: int):
-        _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n, self.amb, self.spec,
-                    self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal), self.n_rings)
+    def fit_thesis(self, frontal: int, exact: bool = False):
+        """eq. 4.21-4.27 and the probe. Per-ring errors in closed form (fit.lstsq_rings) where `use` is constant on
+        each ring; `exact=True` (or any other mask) reconstructs every sample instead. Both give the same maps.
+        The specular map is specular_map()'s (the specular stage calls it)."""
+        self._spec_of = (int(frontal), False)
+        if self.ring_table is not None and not exact:
+            from fit.lstsq_rings import MASK, fit_thesis_rings, sum_blocks
+
+            fit_thesis_rings(self.P, self.lightp, self.light4, self.ring_range, self.ring_table, self.T, self.n,
+                             self.amb, self.singular, self.err_blk, self.mse, *self.shared_args(), 1, MASK,
+                             float(self.cf_tau), self.n_rings)
+            sum_blocks(self.err_blk, self.ring_tot)
+            self._sums = "totals"
+            return
+        self._sums = "totals"
+        _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n, self.amb,
+                    self.singular, self.err_ring, self.mse, *self.shared_args(), self.n_rings)
+
+    def ring_sums(self):
+        """Squared errors of the last fit (thesis or robust) summed over all texels, per ring: float64 (MAX_RINGS,)."""
+        if self._sums == "totals":
+            return self.ring_tot.to_numpy()
+        return self.err_ring.to_numpy().reshape(-1, MAX_RINGS).sum(axis=0, dtype=np.float64)
 
     def fit_robust(self, frontal: int, iters=10, scale=0.01, shadow_cos=0.05, tukey_c=4.685):
         from fit.robust import fit_robust_kernel     # imports this module
 
+        self._sums = "texels"
+        self._spec_of = (int(frontal), True)
         fit_robust_kernel(self.P, self.light, self.lightp, self.wuse, self.ring_onehot, self.T, self.n, self.amb,
-                          self.spec, self.singular, self.err_ring, self.mse, *self.shared_args(), int(frontal),
-                          int(iters), float(scale), float(shadow_cos), float(tukey_c))
+                          self.singular, self.err_ring, self.mse, *self.shared_args(), int(iters), float(scale),
+                          float(shadow_cos), float(tukey_c))
+
+    def specular_map(self):
+        """eq. 4.29 for the last fit: self.spec = frontal sample - T (a + n . l_frontal), with max(n . l, 0) after the
+        robust fit (it restores max()). One pass over the texels, one sample each."""
+        frontal, robust = self._spec_of
+        _specular_map(self.P, self.light, self.T, self.n, self.amb, self.spec, frontal, robust)
 
     def stream_pass(self):
         """Only reads every sample once (the bench's lower bound for the fit)."""
@@ -174,6 +219,15 @@ def _stream(P: AP, out: A2v):
             j = jb * LANES + l
             if j < W:
                 out[i, j] = vec3(acc[0][l], acc[1][l], acc[2][l])
+
+
+@ti.kernel
+def _specular_map(P: AP, light: A1v, T: A2v, n: A2v, a: A2, spec: A2v, frontal: ti.i32, robust: ti.template()):
+    for i, j in T:
+        nl = n[i, j].dot(light[frontal])
+        if ti.static(robust):
+            nl = ti.max(nl, 0.0)
+        spec[i, j] = sample(P, i, j, frontal) - T[i, j] * (a[i, j] + nl)      # eq. 4.29
 
 
 @ti.func
@@ -217,6 +271,19 @@ def clamp01(x):
 
 
 @ti.func
+def store_lanes(Tout: ti.template(), nout: ti.template(), aout: ti.template(), singular: ti.template(), i, jb,
+                t0, t1, t2, n0, n1, n2, a, ok):
+    """The per-texel maps T, n, a, singular of the eight texels of block (i, jb) from 8-wide values."""
+    for l in ti.static(range(LANES)):
+        j = jb * LANES + l
+        if j < Tout.shape[1]:
+            Tout[i, j] = vec3(t0[l], t1[l], t2[l])
+            nout[i, j] = vec3(n0[l], n1[l], n2[l])
+            aout[i, j] = a[l]
+            singular[i, j] = ti.select(ok[l], 0, 1)
+
+
+@ti.func
 def guard_singular(n, a, sing):
     """|n| ~ 0 is singular too; singular texels get n = 0, a = 0."""
     if n.norm() < 1e-6:
@@ -245,8 +312,8 @@ def _channel_sums(P: ti.template(), L: ti.template(), nxt: ti.template(), i, jb,
 
 
 @ti.kernel
-def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2, spec: A2v, singular: A2i,
-                err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, frontal: ti.i32,
+def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2,
+                singular: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
                 n_rings: ti.template()):
     """_ls_texel + guard_singular + the probe for the eight texels of a block at once (each line below is
     8-wide: lane l is texel 8 jb + l)."""
@@ -291,20 +358,14 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
                 acc += d0 * d0 + d1 * d1 + d2 * d2
                 k = step[k]
             er[r] = acc
-        q0 = a + n0 * L[0, frontal] + n1 * L[1, frontal] + n2 * L[2, frontal]
-        f0, f1, f2 = P[i, jb, 0, frontal], P[i, jb, 1, frontal], P[i, jb, 2, frontal]
+        store_lanes(Tout, nout, aout, singular, i, jb, t0, t1, t2, n0, n1, n2, a, ok)
         for l in ti.static(range(LANES)):
             j = jb * LANES + l
             if j < W:
-                Tout[i, j] = vec3(t0[l], t1[l], t2[l])
-                nout[i, j] = vec3(n0[l], n1[l], n2[l])
-                aout[i, j] = a[l]
-                singular[i, j] = ti.select(ok[l], 0, 1)
                 e = vecR(0.0)
                 for r in ti.static(range(MAX_RINGS)):
                     e[r] = er[r][l]
                 err_ring[i, j] = e
                 mse[i, j] = e.sum() / (3.0 * S)
-                spec[i, j] = vec3(f0[l] - t0[l] * q0[l], f1[l] - t1[l] * q0[l], f2[l] - t2[l] * q0[l])   # eq. 4.29
         for r in ti.static(range(n_rings)):           # per-ring totals (a thread-local reduction: no contention)
             ring_tot[r] += ti.cast(er[r].sum(), ti.f64)

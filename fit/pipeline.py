@@ -91,9 +91,10 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     labels = fit.ring_labels
     counts = [int((stack.rings == lab).sum()) for lab in labels]
     used_rings = sorted(set(int(r) for r in stack.rings[use]))
-    none_pct, none_ring, none_mse = ring_summary(fit.err_ring.to_numpy(), labels, counts, used_rings, H, W)
+    none_pct, none_ring, none_mse = ring_summary(fit.ring_sums(), labels, counts, used_rings, H, W)
 
     t1 = time.perf_counter()
+    fit.specular_map()                  # eq. 4.29: the specular stage's input
     sw = SpecularSweep(fit, params.kmax)
     ns, sse_t, sse_i = sw.sweep(robust)
     count = 3.0 * H * W * int(use.sum())
@@ -146,7 +147,7 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
         # side by side: the other method on the same fields (not timed); the chosen one's maps stay in `normal` etc.
         other = "thesis" if robust else "robust"
         n_other = _run_method(fit, stack, params, other)
-        _, _, o_mse = ring_summary(fit.err_ring.to_numpy(), labels, counts, used_rings, H, W)
+        _, _, o_mse = ring_summary(fit.ring_sums(), labels, counts, used_rings, H, W)
         cmp = {params.method: {"total_deviation_pct_none": none_pct},
                other: {"total_deviation_pct_none": 100.0 * o_mse}}
         if gt is not None:

@@ -21,10 +21,12 @@ def rmse_psnr(mse: float):
 
 
 def ring_summary(err_ring, ring_labels, ring_counts, used_rings, H, W):
-    """err_ring: (H, W, >=R) sums of squared errors per texel and ring.
+    """err_ring: sums of squared errors per ring, either per texel (H, W, >=R) or already summed (>=R,)
+    (BTFFit.ring_sums()).
 
     -> (total % over the used rings, {ring label: %}, mse over the used rings)."""
-    sums = np.asarray(err_ring, np.float64).reshape(H * W, -1)[:, :len(ring_labels)].sum(axis=0)
+    err = np.asarray(err_ring, np.float64)
+    sums = (err if err.ndim == 1 else err.reshape(H * W, -1).sum(axis=0))[:len(ring_labels)]
     per = {str(lab): float(100.0 * s / (3.0 * H * W * c)) for lab, s, c in zip(ring_labels, sums, ring_counts)}
     used = [k for k, lab in enumerate(ring_labels) if lab in used_rings]
     n_used = sum(ring_counts[k] for k in used)

@@ -69,9 +69,9 @@ def _irls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, 
 
 
 @ti.kernel
-def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2, spec: A2v,
+def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2,
                       singular: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
-                      frontal: ti.i32, iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32):
+                      iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32):
     S = P.shape[3]
     for i, j in ti.ndrange(Tout.shape[0], Tout.shape[1]):
         T, n, a, sing = _ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
@@ -89,4 +89,3 @@ def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v
             acc += d.dot(d) * onehot[k]
         err_ring[i, j] = acc
         mse[i, j] = acc.sum() / (3.0 * S)
-        spec[i, j] = sample(P, i, j, frontal) - T * (a + ti.max(n.dot(light[frontal]), 0.0))   # eq. 4.29

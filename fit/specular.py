@@ -42,7 +42,7 @@ A3R = ti.types.ndarray(dtype=vecR, ndim=3)
 
 class SpecularSweep:
     def __init__(self, fit, kmax=KMAX):
-        self.fit, self.kmax = fit, kmax
+        self.fit, self.kmax = fit, kmax          # fit.specular_map() first: L_specular is the sweep's input
         S, H, W = fit.S, fit.H, fit.W
         # per-sample rows: the outer parallel loop runs over samples, so each thread owns its rows (no contention)
         self.bins = ti.ndarray(ti.f64, shape=(2, S, NBINS, 4))

@@ -76,8 +76,10 @@ def test_numpy_reference_agrees_with_taichi(tmp_path):
     np.testing.assert_allclose(f.amb.to_numpy(), ref["a"], atol=1e-4)
     np.testing.assert_allclose(f.T.to_numpy(), ref["T"], atol=1e-5)
     np.testing.assert_allclose(f.mse.to_numpy(), mse, atol=1e-6)
-    er = f.err_ring.to_numpy().sum(axis=(0, 1))
-    tot = f.ring_tot.to_numpy()                    # the device-side totals (what the bench reads back)
+    tot = f.ring_sums()                            # closed-form path: device-side totals (what the bench reads back)
+    f.fit_thesis(stack.frontal_index(), exact=True)
+    er = f.err_ring.to_numpy().sum(axis=(0, 1))    # exact path: per texel
+    np.testing.assert_allclose(f.mse.to_numpy(), mse, atol=1e-6)
     for k, lab in enumerate(f.ring_labels):
         assert er[k] == pytest.approx(sse[lab], rel=1e-4)
         assert tot[k] == pytest.approx(sse[lab], rel=1e-4)
@@ -119,3 +121,103 @@ def test_exclude_rings_fits_only_the_remaining_samples(lambert):
     used = sum(sse[r] for r in (0, 15, 30, 45))
     assert res.report["total_deviation_pct"]["none"] == pytest.approx(100 * used / (3 * 32 * 32 * 37), rel=1e-4)
     assert set(res.report["per_ring_pct"]["none"]) == {"0", "15", "30", "45", "60", "75"}   # still probed
+
+
+# ---------------------------------------------------------------- closed-form ring errors (fit.lstsq_rings)
+def _ring_stack(rng, H=4, W=21, clip=True):
+    """Bonn-like rings with noisy, partly shadowed samples; clip=True adds grazing lights and bright texels, so some
+    reconstructions clip at 0 and at 1. W = 21: the last block of eight texels is partly padding."""
+    theta, phi, rings = [], [], []
+    for th, n in ((0, 1), (15, 6), (30, 12), (45, 18), (60, 20), (75 if clip else 50, 24)):
+        theta += [th] * n
+        phi += list(np.linspace(0, 360, n, endpoint=False) + rng.uniform(0, 10))
+        rings += [th] * n
+    theta, phi, rings = map(np.array, (theta, phi, rings))
+    L = light_dir(theta, phi)
+    nrm = rng.normal(0, 0.35 if clip else 0.1, (H, W, 3))
+    nrm[..., 2] = 1.0
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    alb = rng.uniform(0.2, 1.6 if clip else 0.6, (H, W, 3))
+    img = alb[None] * (0.1 + np.einsum("hwc,sc->shw", nrm, L))[..., None]
+    img += rng.normal(0, 0.03, img.shape)
+    return Stack(np.clip(img, 0, 1).astype(np.float32), L, theta, phi, rings, [""] * len(L))
+
+
+def _maps(f):
+    return {k: getattr(f, k).to_numpy() for k in ("T", "n", "amb", "spec", "mse", "singular")}
+
+
+@pytest.mark.parametrize("clip", [True, False])
+def test_closed_form_ring_errors_equal_the_exact_reconstruction(clip):
+    rng = np.random.default_rng(7 if clip else 8)
+    st = _ring_stack(rng, clip=clip)
+    f = BTFFit(*st.size, st.samples)
+    f.load(st)
+    assert f.ring_table is not None                    # ring-aligned: the closed-form path is taken
+    f.cf_tau = 0.0                                     # no digits guard: closed form wherever nothing clips
+    f.fit_thesis(0, exact=True)
+    ex, ex_sums = _maps(f), f.ring_sums().copy()
+    f.fit_thesis(0)
+    cf, cf_sums = _maps(f), f.ring_sums()
+    for k in ex:
+        np.testing.assert_allclose(cf[k], ex[k], rtol=1e-4, atol=2e-5, err_msg=k)
+    np.testing.assert_allclose(cf_sums[:f.n_rings], ex_sums[:f.n_rings], rtol=1e-4)
+    # and what was computed is an error: clipped reconstructions differ from unclipped ones on this data
+    q = f.amb.to_numpy()[None] + np.einsum("hwc,sc->shw", f.n.to_numpy(), st.lights)
+    rec = f.T.to_numpy()[None] * q[..., None]
+    clipped = ((rec < 0) | (rec > 1)).any(axis=-1)
+    assert clipped.any() == clip
+
+
+def test_ring_bound_holds_every_light_and_is_tight_on_a_circle():
+    from fit.lstsq_rings import ring_stats
+
+    rng = np.random.default_rng(2)
+    st = _ring_stack(rng)
+    R = ring_stats(st.lights, st.rings, np.ones(st.samples, bool)).astype(np.float64)
+    n = rng.normal(size=(500, 3))
+    for r, lab in enumerate(np.unique(st.rings)):
+        Lr = st.lights[st.rings == lab]
+        c = R[r, 10:13]
+        xx, yy, zz, xy, xz, yz = R[r, 13:19]
+        B = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        rad = np.sqrt(np.einsum("ni,ij,nj->n", n, B, n))
+        dots = (Lr - c) @ n.T                           # n . (l_k - c) for every light and direction
+        assert (np.abs(dots) <= rad + 1e-6).all()
+        # lights on a circle about z: the bound is the largest |n . (l - c)| itself, up to the azimuth sampling
+        if len(Lr) > 1:
+            ratio = np.abs(dots).max(axis=0) / rad
+            assert ratio.min() > np.cos(np.pi / len(Lr)) - 1e-6
+
+
+def test_a_mask_that_splits_a_ring_takes_the_exact_path_and_matches_numpy():
+    rng = np.random.default_rng(4)
+    st = _ring_stack(rng, clip=False)
+    use = np.ones(st.samples, bool)
+    use[[3, 40, 41, 60]] = False                        # parts of rings 15, 45 and 60
+    f = BTFFit(*st.size, st.samples)
+    f.load(st, use)
+    assert f.ring_table is None
+    f.fit_thesis(0)
+    ref, sse, mse = fit_probe_numpy(st.images, st.lights, st.rings, use)
+    np.testing.assert_allclose(f.n.to_numpy(), ref["n"], atol=1e-4)
+    np.testing.assert_allclose(f.mse.to_numpy(), mse, atol=1e-6)
+    sums = f.ring_sums()
+    for k, lab in enumerate(f.ring_labels):
+        assert sums[k] == pytest.approx(sse[lab], rel=1e-4)
+
+
+@pytest.mark.parametrize("robust", [False, True])
+def test_specular_map_is_the_frontal_residual_of_the_last_fit(lambert, robust):
+    stack, _, _ = lambert
+    f = BTFFit(*stack.size, stack.samples)
+    f.load(stack)
+    fr = stack.frontal_index()
+    f.fit_robust(fr, iters=2) if robust else f.fit_thesis(fr)
+    f.specular_map()
+    T, n, a = f.T.to_numpy(), f.n.to_numpy(), f.amb.to_numpy()
+    nl = n @ stack.lights[fr]
+    if robust:
+        nl = np.maximum(nl, 0.0)                        # the robust fit restores max() (eq. 4.29 with it)
+    want = stack.images[fr] - T * (a + nl)[..., None]
+    np.testing.assert_allclose(f.spec.to_numpy(), want, atol=2e-6)

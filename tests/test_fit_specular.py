@@ -43,6 +43,7 @@ def test_sweep_equals_brute_force_for_every_exponent(wool):
     f = BTFFit(*wool.size, wool.samples)
     f.load(wool)
     f.fit_thesis(wool.frontal_index())
+    f.specular_map()
     ns, sse_t, sse_i = SpecularSweep(f).sweep()
     b, gt, gi, L = _model_terms(f, wool)
     o = wool.images.astype(np.float64)
@@ -62,6 +63,7 @@ def test_known_exponent_recovered_on_data_rendered_with_it(wool, variant, expone
     f = BTFFit(*wool.size, wool.samples)
     f.load(wool)
     f.fit_thesis(wool.frontal_index())
+    f.specular_map()
     b, gt, gi, L = _model_terms(f, wool)
     g = gt if variant == "thesis" else gi
     rendered = np.clip(b + (g ** exponent)[..., None] * L, 0.0, 1.0)      # eq. 4.29 / 4.30 with the known n
