@@ -32,7 +32,7 @@ def _errors(fit, stack, gt, use):
     labels = fit.ring_labels
     counts = [int((stack.rings == lab).sum()) for lab in labels]
     used = sorted(set(int(r) for r in stack.rings[use]))
-    pct, _, _ = ring_summary(fit.err_ring.to_numpy(), labels, counts, used, H, W)
+    pct, _, _ = ring_summary(fit.ring_sums(), labels, counts, used, H, W)
     ang = angular_error_deg(_unit(fit.n.to_numpy()), gt)
     return ang["mean"], pct
 
@@ -55,21 +55,30 @@ def bench_material(material, N, runs):
 
     def ls_probe_errors():
         # least squares + reconstruction + errors, what the target counts: one kernel writes the maps (T, n, a,
-        # specular, per-texel errors) on the device and the per-ring error totals, which come to the host
+        # specular, per-texel MSE) on the device, a second sums the per-ring errors, which come to the host
         fit.fit_thesis(fr)
-        fit.ring_tot.to_numpy()
+        fit.ring_sums()
 
     # the target's ratio: both interleaved (see B.time_interleaved), and more runs than the minimum, since a
     # run takes milliseconds and this machine's speed drifts by tens of per cent between seconds
-    t = B.time_interleaved({"stream": fit.stream_pass, "thesis": ls_probe_errors}, max(runs, RATIO_RUNS),
-                           sync=B.ti_sync)
-    sec["stream"], sec["thesis"] = t["stream"].median_s, t["thesis"].median_s
+    def ls_exact():
+        # the same with every sample reconstructed (fit.lstsq._fit_thesis): what the closed form saves
+        fit.fit_thesis(fr, exact=True)
+        fit.ring_sums()
+
+    t = B.time_interleaved({"stream": fit.stream_pass, "thesis": ls_probe_errors, "thesis_exact": ls_exact},
+                           max(runs, RATIO_RUNS), sync=B.ti_sync)
+    sec["stream"], sec["thesis"], sec["thesis_exact"] = (t["stream"].median_s, t["thesis"].median_s,
+                                                         t["thesis_exact"].median_s)
+    # the target's ratio, round by round: each fit over the stream pass timed right before it
+    paired = float(np.median(np.array(t["thesis"].runs_s) / np.array(t["stream"].runs_s)))
     ang["thesis"], dev["thesis"] = _errors(fit, stack, gt, all_use)
+    fit.specular_map()
     sw = SpecularSweep(fit, fp.kmax)
     sec["exponent_sweep"] = B.time_runs(lambda: sw.sweep(False), runs, sync=B.ti_sync).median_s
 
     sec["robust"] = B.time_runs(lambda: (fit.fit_robust(fr, fp.robust_iters, fp.robust_scale, fp.shadow_cos),
-                                         fit.err_ring.to_numpy()), runs, sync=B.ti_sync).median_s
+                                         fit.ring_sums()), runs, sync=B.ti_sync).median_s
     ang["robust"], dev["robust"] = _errors(fit, stack, gt, all_use)
 
     use = ~np.isin(stack.rings, EXCLUDE)
@@ -88,7 +97,7 @@ def bench_material(material, N, runs):
     dev["numpy"] = 100.0 * sum(res["sse"].values()) / (3.0 * H * W * stack.samples)
     B.log(f"fit {material} {N}^2x{stack.samples}: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in sec.items()))
     return {"size": [H, W], "samples": int(stack.samples), "seconds": sec, "angular_error_deg": ang,
-            "total_deviation_pct": dev}
+            "total_deviation_pct": dev, "ratio_thesis_over_stream": paired}
 
 
 def run(mode, out_dir):
@@ -104,16 +113,23 @@ def run(mode, out_dir):
         return {k: float(np.median([per[m][key][k] for m in mats])) for k in sub}
 
     fit = {"size": [N, N], "samples": per[mats[0]]["samples"], "materials": mats,
-           "seconds": med("seconds", methods + ["exponent_sweep"]),
+           "seconds": med("seconds", methods + ["thesis_exact", "exponent_sweep"]),
            "angular_error_deg": med("angular_error_deg", methods),
            "total_deviation_pct": med("total_deviation_pct", methods),
            "stream_seconds": float(np.median([per[m]["seconds"]["stream"] for m in mats])),
            "aggregate": "median over materials of medians of >= 5 runs (LS and stream pass: 21 runs, interleaved)",
            "per_material": per, "exclude_rings": list(EXCLUDE),
-           "thesis_label": "Taichi least squares + reconstruction + per-ring errors (fit/lstsq.py)",
+           "thesis_label": "Taichi least squares + reconstruction + per-ring errors, closed form where nothing clips "
+                            "(fit/lstsq_rings.py)",
+           "thesis_exact_label": "the same, every sample reconstructed (fit/lstsq.py, exact=True)",
            "numpy_label": "fit/numpy_ref.py: vectorised numpy, structured normal equations"}
     s = fit["seconds"]
-    fit["ratio_thesis_over_stream"] = s["thesis"] / fit["stream_seconds"]
+    # median over materials of the per-material ratio (median over rounds of thesis / stream in the same round):
+    # a ratio measured in the same run, as the brief asks; the ratio of the two cross-material medians mixes
+    # materials timed a minute apart on a machine whose memory speed drifts (kept alongside)
+    fit["ratio_thesis_over_stream"] = float(np.median([per[m]["ratio_thesis_over_stream"] for m in mats]))
+    fit["ratio_of_medians"] = s["thesis"] / fit["stream_seconds"]
+    fit["ratio_rule"] = "median over materials of median over rounds of (thesis / stream), timed interleaved"
     fit["speedup_numpy_over_thesis"] = s["numpy"] / s["thesis"]
     t = {"fit_ls_le_2x_stream": {"value": fit["ratio_thesis_over_stream"], "met": fit["ratio_thesis_over_stream"] <= 2.0},
          "fit_ge_10x_faster_than_numpy": {"value": fit["speedup_numpy_over_thesis"],
