@@ -367,5 +367,5 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
                     e[r] = er[r][l]
                 err_ring[i, j] = e
                 mse[i, j] = e.sum() / (3.0 * S)
-        for r in ti.static(range(n_rings)):           # per-ring totals (a thread-local reduction: no contention)
+        for r in ti.static(range(n_rings)):           # per-ring totals: f64 atomic adds (compare-and-swap loops)
             ring_tot[r] += ti.cast(er[r].sum(), ti.f64)

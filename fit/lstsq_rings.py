@@ -35,6 +35,7 @@ from fit.lstsq import (A1d, A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS,
 RS = 20        # per ring: N_r, sigma (3), L_r (6: xx yy zz xy xz yz), centre c (3), ellipsoid B (6), used (0/1)
 MASK = 0x7FFFFFFF
 A2f = ti.types.ndarray(dtype=ti.f32, ndim=2)
+A1v4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)   # lights padded to 4: one address per sample in pass 1
 
 
 def ring_aligned(use, rings):
@@ -75,9 +76,9 @@ def _quad(R: ti.template(), r, o, n0, n1, n2):
 
 
 @ti.kernel
-def fit_thesis_rings(P: AP, L: A2, L4: ti.types.ndarray(dtype=ti.math.vec4, ndim=1), ring_range: A1i, R: A2f, Tout: A2v, nout: A2v, aout: A2,
-                     singular: A2i, err_blk: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
-                     one: ti.i32, mask: ti.i32, tau: ti.f32, n_rings: ti.template()):
+def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
+                     err_blk: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, one: ti.i32, mask: ti.i32,
+                     tau: ti.f32, n_rings: ti.template()):
     """The maps of fit.lstsq._fit_thesis, for the eight texels of a block at once (lane l = texel 8 jb + l); the
     errors per ring summed over each block (err_blk[i, jb][r]) instead of per texel."""
     S = P.shape[3]
@@ -145,7 +146,8 @@ def fit_thesis_rings(P: AP, L: A2, L4: ti.types.ndarray(dtype=ti.math.vec4, ndim
             fr = vecP(0.0)
             it = 0
             while it < one:                       # one trip (module doc)
-                Q = a * a * R[r, 0] + 2.0 * a * (n0 * R[r, 1] + n1 * R[r, 2] + n2 * R[r, 3]) + _quad(R, r, 4, n0, n1, n2)
+                Q = (a * a * R[r, 0] + 2.0 * a * (n0 * R[r, 1] + n1 * R[r, 2] + n2 * R[r, 3])
+                     + _quad(R, r, 4, n0, n1, n2))
                 e = RC[r] - 2.0 * (a * RA[r] + n0 * RB0[r] + n1 * RB1[r] + n2 * RB2[r]) + w * Q
                 qc = a + n0 * R[r, 10] + n1 * R[r, 11] + n2 * R[r, 12]
                 rad2 = _quad(R, r, 13, n0, n1, n2)           # max_k (n . (l_k - c))^2 <= n^T B n
