@@ -18,13 +18,16 @@ The fit itself (T first, then sum_k (T . p_k) l_k) is closer to a float64 solve 
 
 Requires `use` constant on each ring (`--exclude-rings` is); other masks take the exact kernel in fit.lstsq.
 
-Two code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves them to LLVM's SLP vectoriser):
+Three code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves them to LLVM's SLP vectoriser):
 - Loops over samples step with `k = (k + 1) & mask` (mask = 0x7fffffff, a kernel argument): a plain counted loop is
   vectorised over k on top of the lanes (strided gathers), and `k = step[k]` puts a load in the loop-carried chain
   (~6 cycles a sample). The unknown mask is neither.
 - The per-ring closed form is computed inside a one-trip loop (`while it < one`): its loop-carried values are what
   SLP vectorises lane-wise; as straight-line code before per-texel stores it was vectorised across channels instead
   and ran 8x scalar.
+- Per-ring errors are summed per block (err_blk) and reduced by `sum_blocks`, not stored per texel: each scalar
+  store costs ~8 instructions (Taichi reloads the ndarray's pointer after every store), and f64 `+=` on a shared
+  total compiles to compare-and-swap loops.
 """
 import numpy as np
 import taichi as ti
