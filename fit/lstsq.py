@@ -63,7 +63,7 @@ class BTFFit:
         self.nxt = ti.ndarray(ti.i32, shape=S + 1)         # next sample that enters the fit (_channel_sums)
         self.step = ti.ndarray(ti.i32, shape=S)            # k + 1 (see _channel_sums)
         self.step.from_numpy(np.arange(1, S + 1, dtype=np.int32))
-        self.ring_tot = ti.ndarray(ti.f64, shape=MAX_RINGS)   # sum of err_ring over all texels
+        self.ring_tot = ti.ndarray(ti.f64, shape=MAX_RINGS)   # per-ring errors summed over all texels (thesis)
         self.ring_table = None                              # fit.lstsq_rings.ring_stats, when use is ring-aligned
         self.cf_tau = 1e-4                                   # closed form where E_r >= cf_tau C_r (fit.lstsq_rings)
         self.light = ti.ndarray(vec3, shape=S)
@@ -76,7 +76,8 @@ class BTFFit:
         self.n = ti.ndarray(vec3, shape=(H, W))          # fitted (unnormalised) normal; |n| carries the albedo
         self.amb = ti.ndarray(ti.f32, shape=(H, W))      # ambient a (grey, see above)
         self.spec = ti.ndarray(vec3, shape=(H, W))       # specular map L_specular (signed residual): specular_map()
-        self._spec_of = (0, False)                       # (frontal sample, robust) of the last fit
+        self._spec_of = None                             # (frontal sample, robust) of the last fit
+        self.spec_ready = False                          # spec belongs to the last fit (specular_map() ran)
         self.singular = ti.ndarray(ti.i32, shape=(H, W))
         self.err_ring = ti.ndarray(vecR, shape=(H, W))   # squared errors per ring (no specular); numpy (H, W, 8):
         #                                                  exact and robust paths; the closed-form path sums blocks:
@@ -149,7 +150,7 @@ class BTFFit:
         """eq. 4.21-4.27 and the probe. Per-ring errors in closed form (fit.lstsq_rings) where `use` is constant on
         each ring; `exact=True` (or any other mask) reconstructs every sample instead. Both give the same maps.
         The specular map is specular_map()'s (the specular stage calls it)."""
-        self._spec_of = (int(frontal), False)
+        self._spec_of, self.spec_ready, self._sums = (int(frontal), False), False, "totals"
         if self.ring_table is not None and not exact:
             from fit.lstsq_rings import MASK, fit_thesis_rings, sum_blocks
 
@@ -157,9 +158,7 @@ class BTFFit:
                              self.amb, self.singular, self.err_blk, self.mse, *self.shared_args(), 1, MASK,
                              float(self.cf_tau), self.n_rings)
             sum_blocks(self.err_blk, self.ring_tot)
-            self._sums = "totals"
             return
-        self._sums = "totals"
         _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n, self.amb,
                     self.singular, self.err_ring, self.mse, *self.shared_args(), self.n_rings)
 
@@ -172,8 +171,7 @@ class BTFFit:
     def fit_robust(self, frontal: int, iters=10, scale=0.01, shadow_cos=0.05, tukey_c=4.685):
         from fit.robust import fit_robust_kernel     # imports this module
 
-        self._sums = "texels"
-        self._spec_of = (int(frontal), True)
+        self._spec_of, self.spec_ready, self._sums = (int(frontal), True), False, "texels"
         fit_robust_kernel(self.P, self.light, self.lightp, self.wuse, self.ring_onehot, self.T, self.n, self.amb,
                           self.singular, self.err_ring, self.mse, *self.shared_args(), int(iters), float(scale),
                           float(shadow_cos), float(tukey_c))
@@ -181,8 +179,11 @@ class BTFFit:
     def specular_map(self):
         """eq. 4.29 for the last fit: self.spec = frontal sample - T (a + n . l_frontal), with max(n . l, 0) after the
         robust fit (it restores max()). One pass over the texels, one sample each."""
+        if self._spec_of is None:
+            raise RuntimeError("BTFFit.specular_map: run fit_thesis() or fit_robust() first")
         frontal, robust = self._spec_of
         _specular_map(self.P, self.light, self.T, self.n, self.amb, self.spec, frontal, robust)
+        self.spec_ready = True
 
     def stream_pass(self):
         """Only reads every sample once (the bench's lower bound for the fit)."""

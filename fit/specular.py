@@ -42,7 +42,9 @@ A3R = ti.types.ndarray(dtype=vecR, ndim=3)
 
 class SpecularSweep:
     def __init__(self, fit, kmax=KMAX):
-        self.fit, self.kmax = fit, kmax          # fit.specular_map() first: L_specular is the sweep's input
+        if not fit.spec_ready:                   # L_specular is the sweep's input, made by the fit's specular_map()
+            raise RuntimeError("SpecularSweep: call fit.specular_map() after the fit first")
+        self.fit, self.kmax = fit, kmax
         S, H, W = fit.S, fit.H, fit.W
         # per-sample rows: the outer parallel loop runs over samples, so each thread owns its rows (no contention)
         self.bins = ti.ndarray(ti.f64, shape=(2, S, NBINS, 4))

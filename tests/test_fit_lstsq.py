@@ -7,6 +7,7 @@ from fit.lstsq import BTFFit
 from fit.numpy_ref import fit_probe_numpy
 from fit.pipeline import FitParams, fit_stack
 from fit.probe import angular_error_deg, ring_summary, total_deviation_pct
+from fit.specular import SpecularSweep
 from fit.stack import Stack, light_dir
 from fit.synth import bonn_angles
 from fit_data import AMBIENT, bonn, lambert_params
@@ -167,6 +168,36 @@ def test_closed_form_ring_errors_equal_the_exact_reconstruction(clip):
     rec = f.T.to_numpy()[None] * q[..., None]
     clipped = ((rec < 0) | (rec > 1)).any(axis=-1)
     assert clipped.any() == clip
+
+
+def test_without_the_bound_the_closed_form_misses_the_clipping():
+    """The closed form is the unclipped error: a ring table whose ellipsoid is shrunk to its centre lets it run where
+    lights clip, and the ring totals then differ from the exact reconstruction (so the bound is what protects them,
+    and the closed-form branch is really taken)."""
+    rng = np.random.default_rng(7)
+    st = _ring_stack(rng, clip=True)
+    f = BTFFit(*st.size, st.samples)
+    f.load(st)
+    f.cf_tau = 0.0
+    f.fit_thesis(0, exact=True)
+    ex = f.ring_sums()[:f.n_rings].copy()
+    table = f.ring_table.to_numpy()
+    table[:, 13:19] = 0.0                               # B = 0: n . l taken as n . c for every light of a ring
+    f.ring_table.from_numpy(table)
+    f.fit_thesis(0)
+    cf = f.ring_sums()[:f.n_rings]
+    assert np.abs(cf[-1] - ex[-1]) > 1e-3 * ex[-1]      # the grazing ring clips, and nothing caught it
+
+
+def test_specular_map_and_sweep_need_a_fit_first():
+    st = _ring_stack(np.random.default_rng(1), clip=False)
+    f = BTFFit(*st.size, st.samples)
+    f.load(st)
+    with pytest.raises(RuntimeError, match="fit_thesis"):
+        f.specular_map()
+    f.fit_thesis(0)
+    with pytest.raises(RuntimeError, match="specular_map"):
+        SpecularSweep(f)
 
 
 def test_ring_bound_holds_every_light_and_is_tight_on_a_circle():

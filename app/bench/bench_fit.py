@@ -55,7 +55,7 @@ def bench_material(material, N, runs):
 
     def ls_probe_errors():
         # least squares + reconstruction + errors, what the target counts: one kernel writes the maps (T, n, a,
-        # specular, per-texel MSE) on the device, a second sums the per-ring errors, which come to the host
+        # singular, per-texel MSE) on the device, a second sums the per-ring errors, which come to the host
         fit.fit_thesis(fr)
         fit.ring_sums()
 
