@@ -197,6 +197,7 @@ class Sandbox:
 
     def _apply_holes(self):
         self.world.set_holes(self.holes)
+        self.renderer.set_cloth_mask(self.world.cloth.hole_mask)     # the mask field the renderer alpha-tests
 
     def _set_material(self, value, where):
         from render.material import load_material, plain_material

@@ -12,7 +12,7 @@ import sys
 # Taichi prints a version banner to stdout at import; keep the CLI's output to what it says.
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
-from app.errors import UserError
+from app.errors import INPUT_ERRORS, UserError
 
 # name -> module; order is the order `clothlab --help` lists them.
 COMMANDS = {
@@ -66,7 +66,7 @@ def main(argv=None):
         return 2
     try:
         rc = args.func(args)
-    except UserError as e:
+    except INPUT_ERRORS as e:
         sys.stderr.write(f"clothlab {args.command}: error: {e}\n")
         return 2
     except KeyboardInterrupt:

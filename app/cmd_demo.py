@@ -5,6 +5,7 @@ Without: the offscreen demo — fit the bundled synthetic wool (cached), render 
 and a scripted drag (grab the front edge, pull it up and aside, let go, then wind), and write the
 frames and an MP4 to out/demo/.
 """
+from app.tiinit import current_arch
 import json
 import sys
 import time
@@ -51,7 +52,7 @@ def _material(args):
     from app.tiinit import init_taichi
 
     init_taichi(args.arch)
-    from fit.bundled import bundled_material
+    from app.bundled import bundled_material
 
     t0 = time.time()
     print(f"clothlab demo: bundled synthetic wool material ({args.material_size}x{args.material_size}; "
@@ -77,11 +78,11 @@ def drag_script(scene_name, width, height, seconds, res=None, seed=None):
 
     from app.picking import Picker
     from app.sandbox_setup import camera_for, render_settings_for
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     from sim.world import World
 
     scene = load_scene(scene_name, res=res, seed=seed)
-    world = World(scene)
+    world = World(scene, arch=current_arch())
     t_grab = min(2.0, seconds / 3)
     world.advance(int(round(t_grab * world.params.rate)))
     x = world.cloth.x.to_numpy()

@@ -8,6 +8,7 @@ Frame k (0-based) shows the simulation at t = (k + 1)/fps; between frames the wo
 steps the fixed-rate clock says are due (sim/clock.py), so the result does not depend on render speed.
 `render_frames` is the loop, with hooks for input scripts and video writers (before_frame / on_frame).
 """
+from app.tiinit import current_arch
 import os
 import shutil
 import tempfile
@@ -80,7 +81,7 @@ def check_args(args):
 
 
 def settings_from_args(scene, args):
-    from render.settings import settings_for_scene
+    from app.scene_render import settings_for_scene
 
     s = settings_for_scene(scene)
     if args.width is not None:
@@ -119,7 +120,7 @@ def material_for(scene, material_arg):
     if p.is_dir():
         return load_material(p)
     try:
-        from fit.bundled import bundled_material
+        from app.bundled import bundled_material
     except ImportError:
         raise UserError(f"scene {scene.name}: [render] material {m!r} is not a folder and bundled materials "
                         "are not available") from None
@@ -131,10 +132,10 @@ def build(args):
     from app.tiinit import init_taichi
 
     init_taichi(args.arch)
-    from render.lights import lights_for
+    from app.scene_render import lights_for
     from render.renderer import Renderer
-    from render.scene_view import camera_for
-    from sim.scene import load_scene
+    from app.scene_render import camera_for
+    from app.scene_file import load_scene
     from sim.world import World
 
     scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
@@ -142,9 +143,10 @@ def build(args):
     rig = lights_for(scene, settings)
     camera = camera_for(scene, settings)
     material = material_for(scene, args.material)
-    world = World(scene)
+    world = World(scene, arch=current_arch())
     renderer = Renderer(settings)
-    renderer.set_world(world)
+    from app.world_view import bind_world
+    bind_world(renderer, world)
     renderer.set_material(material)
     return scene, world, renderer, camera, rig
 

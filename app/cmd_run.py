@@ -39,7 +39,7 @@ def run(args):
         raise UserError(f"--exit-after-frames must be >= 0, got {args.exit_after_frames}")
     if args.screenshot and not args.screenshot.lower().endswith(".png"):
         raise UserError(f"--screenshot must name a .png file, got {args.screenshot}")
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
     check_display()   # before any Taichi work: the no-display path is instant
     from pathlib import Path

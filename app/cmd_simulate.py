@@ -1,4 +1,5 @@
 """`clothlab simulate`: run a scene offscreen for S simulated seconds -> DIR/positions.npy + DIR/metrics.json."""
+from app.tiinit import current_arch
 import json
 import math
 import os
@@ -43,7 +44,7 @@ def run(args):
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a folder")
 
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     scene = load_scene(args.scene, res=args.res, seed=args.seed, solver=args.solver, iterations=args.iterations,
                        substeps=args.substeps, rate=None if args.rate is None else float(args.rate),
                        where="clothlab simulate")
@@ -53,7 +54,7 @@ def run(args):
     import numpy as np
     from sim.world import World
 
-    world = World(scene)
+    world = World(scene, arch=current_arch())
     n = int(round(args.seconds * world.params.rate))
     world.advance(n)
     metrics = world.metrics()

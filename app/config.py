@@ -9,9 +9,7 @@ from pathlib import Path
 
 from app.errors import UserError
 
-ROOT = Path(__file__).resolve().parent.parent
-ASSETS = ROOT / "assets"
-SCENES_DIR = ASSETS / "scenes"
+from app.assets import ASSETS, SCENES_DIR  # noqa: F401  (re-exported for the scene readers)
 
 
 def read_toml(path) -> dict:

@@ -1,7 +1,15 @@
-"""User-facing errors: one line, exit code 2, no traceback."""
+"""User-facing errors: one line, exit code 2, no traceback.
+
+Each library has its own error type (`sim.errors.SimError`, `render.errors.RenderError`,
+`fit.errors.FitError`, all `ValueError` subclasses); the app raises `UserError` for its own input
+(command line, scripts, output places). `INPUT_ERRORS` is what `app.cli.main` turns into one line.
+"""
+from fit.errors import FitError
+from render.errors import RenderError
+from sim.errors import SimError
 
 
-class UserError(Exception):
+class UserError(ValueError):
     """Bad input from the user (arguments, files, configs).
 
     The message must say what was wrong and what to do, naming the file or field.
@@ -9,3 +17,6 @@ class UserError(Exception):
     """
 
     exit_code = 2
+
+
+INPUT_ERRORS = (UserError, SimError, RenderError, FitError)

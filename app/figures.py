@@ -41,9 +41,9 @@ FULL = Sizes(640, 400, 40, 2048, 128, 64)
 
 class FigureMaker:
     def __init__(self, out: Path, quick: bool, log=print):
-        from app.tiinit import current_arch, init_taichi
+        from app.tiinit import init_taichi, is_initialised
 
-        if current_arch() is None:
+        if not is_initialised():
             init_taichi("cpu")
         self.out = Path(out)
         self.sz = QUICK if quick else FULL
@@ -68,13 +68,13 @@ class FigureMaker:
         """A Sandbox on a (cached) World of the scene, sharing the one renderer; the world is reset."""
         from app.actions import Sandbox
         from app.sandbox_setup import camera_for
-        from render.lights import lights_for
-        from sim.scene import load_scene
+        from app.scene_render import lights_for
+        from app.scene_file import load_scene
         from sim.world import World
 
         if scene_name not in self._worlds:
             scene = load_scene(scene_name, res=self.sz.res)
-            self._worlds[scene_name] = (scene, World(scene))
+            self._worlds[scene_name] = (scene, World(scene, arch=current_arch()))
         scene, world = self._worlds[scene_name]
         base = dataclasses.asdict(scene.params)
         base.update(sim)
@@ -86,7 +86,8 @@ class FigureMaker:
         r = self.renderer
         r.settings = dataclasses.replace(r.settings, shadows=True, pcf=16, normal_map=True, light="all",
                                          time_of_day=15.0)
-        r.set_world(world)
+        from app.world_view import bind_world
+        bind_world(r, world)
         sb = Sandbox(scene, world, r, camera or camera_for(scene, r.settings), lights_fn=lights_fn or lights_for)
         sb.set("material", str(material))
         return sb
@@ -101,11 +102,11 @@ class FigureMaker:
         return name
 
     def fitted(self, material, size, figures=False):
-        """Fit folder of a bundled synthetic material (the synth zip comes from fit.bundled's cache)."""
+        """Fit folder of a bundled synthetic material (the synth zip comes from app.bundled's cache)."""
         key = (material, size, figures)
         if key in self._fits:
             return self._fits[key]
-        from fit.bundled import bundled_material
+        from app.bundled import bundled_material
 
         d = bundled_material(material, size=size)
         if figures and not (d / "fig_reconstruction.png").is_file():
@@ -170,7 +171,8 @@ class FigureMaker:
             r.set_material(dataclasses.replace(mat, k_diffuse=mat.k_diffuse * kd, k_specular=mat.k_specular * ks))
             panels.append((label, self.shot(sb, name)))
         r.set_material(mat)
-        r.set_world(sb.world)
+        from app.world_view import bind_world
+        bind_world(r, sb.world)
         return Figure("2.7", "Lighting terms", "The cloth draped over the sphere lit per pixel, adding the terms of "
                       "eq. 2.10 P = (I_A K_A + I_D K_D a) ⊗ T + I_S K_S a one at a time: ambient only, plus the "
                       "diffuse term max(n·l, 0) (eq. 2.5), plus the Blinn-Phong highlight max(n·h, 0)^n with "

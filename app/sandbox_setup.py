@@ -1,4 +1,5 @@
 """Builds a `Sandbox` (scene -> World, Renderer, Camera, lights, material) for the window, the demo and the figures."""
+from app.tiinit import current_arch
 import os
 from pathlib import Path
 
@@ -7,9 +8,9 @@ from app.errors import UserError
 
 def camera_for(scene, settings):
     """The scene's [camera], else a view framing the cloth (the renderer's reader: one place for both)."""
-    from render import scene_view
+    from app import scene_render
 
-    return scene_view.camera_for(scene, settings)
+    return scene_render.camera_for(scene, settings)
 
 
 def bundled_materials_found():
@@ -36,16 +37,17 @@ def build_sandbox(scene_name, width, height, material=None, res=None, arch="cpu"
     init_taichi(arch)
     from app.actions import Sandbox
     from app.camera_rig import CameraRig, ground_height_fn
-    from render.lights import lights_for
+    from app.scene_render import lights_for
     from render.renderer import Renderer
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     from sim.world import World
 
     scene = load_scene(scene_name, res=res, seed=seed, **(sim_overrides or {}))
     settings = render_settings_for(scene, width, height, **(settings_overrides or {}))
-    world = World(scene)
+    world = World(scene, arch=current_arch())
     renderer = Renderer(settings)
-    renderer.set_world(world)
+    from app.world_view import bind_world
+    bind_world(renderer, world)
     camera = camera_for(scene, settings)
     if material is None and default_material:
         found = bundled_materials_found()
@@ -67,7 +69,7 @@ def render_settings_for(scene, width, height, **changes):
     from render.settings import RenderSettings
 
     try:
-        from render.settings import settings_for_scene
+        from app.scene_render import settings_for_scene
         s = settings_for_scene(scene)
     except ImportError:
         s = RenderSettings()

@@ -34,7 +34,7 @@ class ScriptHooks:
     def __init__(self, args, scene, world, renderer, camera):
         from app.actions import Sandbox
         from app.script import ScriptPlayer, load_script
-        from render.lights import lights_for
+        from app.scene_render import lights_for
 
         self.sb = Sandbox(scene, world, renderer, camera, lights_fn=lights_for)
         if getattr(args, "material", None):

@@ -32,4 +32,8 @@ def init_taichi(arch: str = "cpu", debug: bool = False, **kwargs) -> str:
 
 
 def current_arch():
-    return _state["arch"]
+    return _state["arch"] or "cpu"
+
+
+def is_initialised() -> bool:
+    return _state["arch"] is not None

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import UserError
+from app.errors import INPUT_ERRORS, UserError
 
 KEY_HELP = """\
 controls:
@@ -117,7 +117,7 @@ def in_panel(cursor, visible=True):
 
 
 def material_label(m):
-    """'plain', or the fitted folder's name (its parent's for fit.bundled's .../<name>/fit folders)."""
+    """'plain', or the fitted folder's name (its parent's for app.bundled's .../<name>/fit folders)."""
     if m == "plain":
         return m
     p = Path(m)
@@ -332,7 +332,7 @@ class SandboxWindow:
                 dt, last = now - last, now
                 try:
                     self._mouse_and_keys(win, dt)
-                except UserError as e:      # e.g. a light kind the scene does not have: say so, keep running
+                except INPUT_ERRORS as e:      # e.g. a light kind the scene does not have: say so, keep running
                     self.status = str(e)
                 n = self.clock.due(now - t0)
                 ta = time.perf_counter()
@@ -346,7 +346,7 @@ class SandboxWindow:
                 if self.panel_visible:
                     try:
                         self._panel(gui)
-                    except UserError as e:
+                    except INPUT_ERRORS as e:
                         self.status = str(e)
                 frames += 1
                 hud_frames += 1

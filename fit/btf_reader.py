@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import UserError
+from fit.errors import FitError
 from fit.images import decode_image, is_image_name
 from fit.stack import Stack, light_dir
 
@@ -50,7 +50,7 @@ def _zip_entries(zf: zipfile.ZipFile, where: str, out: list):
             try:
                 inner = zipfile.ZipFile(io.BytesIO(zf.read(info)))
             except (zipfile.BadZipFile, OSError) as e:
-                raise UserError(f"{label}: corrupt nested zip ({e})") from None
+                raise FitError(f"{label}: corrupt nested zip ({e})") from None
             _zip_entries(inner, label, out)
         elif is_image_name(base) and not base.startswith("._"):
             out.append(Entry(label, base, lambda zf=zf, info=info, label=label: _zip_read(zf, info, label)))
@@ -60,7 +60,7 @@ def _zip_read(zf, info, label):
     try:
         return zf.read(info)
     except (zipfile.BadZipFile, OSError, EOFError) as e:
-        raise UserError(f"{label}: cannot be read from the zip ({e})") from None
+        raise FitError(f"{label}: cannot be read from the zip ({e})") from None
 
 
 def list_entries(path: Path) -> list:
@@ -78,7 +78,7 @@ def list_entries(path: Path) -> list:
     try:
         zf = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as e:
-        raise UserError(f"{path}: not a readable zip file ({e}); pass a Bonn zip, a folder of images or a "
+        raise FitError(f"{path}: not a readable zip file ({e}); pass a Bonn zip, a folder of images or a "
                         "folder with lights.json") from None
     _zip_entries(zf, str(path), out)
     return out
@@ -98,24 +98,24 @@ def read_btf(path, view=(0, 0), parsed=None) -> Stack:
     path = Path(path)
     parsed = parsed if parsed is not None else parsed_entries(path)
     if not parsed:
-        raise UserError(f"{path}: no file names with tl/pl/tv/pv angles (e.g. '00000 tl000 pl000 tv000 pv000.jpg') "
+        raise FitError(f"{path}: no file names with tl/pl/tv/pv angles (e.g. '00000 tl000 pl000 tv000 pv000.jpg') "
                         "and no lights.json")
     tv, pv = view
     sel = [p for p in parsed if p[2] == tv and p[3] == pv]
     if not sel:
         views = sorted({(p[2], p[3]) for p in parsed})
         shown = ", ".join(f"{a},{b}" for a, b in views[:12]) + (" ..." if len(views) > 12 else "")
-        raise UserError(f"{path}: view tv={tv} pv={pv} not present (available --view values: {shown})")
+        raise FitError(f"{path}: view tv={tv} pv={pv} not present (available --view values: {shown})")
     sel.sort(key=lambda p: (p[0], p[1]))
     for a, b in zip(sel, sel[1:]):
         if (a[0], a[1]) == (b[0], b[1]):
-            raise UserError(f"{path}: duplicate light angle tl={a[0]} pl={a[1]} in view {tv},{pv}: "
+            raise FitError(f"{path}: duplicate light angle tl={a[0]} pl={a[1]} in view {tv},{pv}: "
                             f"{a[4].where} and {b[4].where}; remove one")
     images = []
     for p in sel:
         img = decode_image(p[4].read(), p[4].where)
         if images and img.shape != images[0].shape:
-            raise UserError(f"{p[4].where}: image size {img.shape[1]}x{img.shape[0]} differs from "
+            raise FitError(f"{p[4].where}: image size {img.shape[1]}x{img.shape[0]} differs from "
                             f"{images[0].shape[1]}x{images[0].shape[0]} of {sel[0][4].where}; all samples must match")
         images.append(img)
     theta = np.array([p[0] for p in sel], float)

@@ -1,13 +1,13 @@
 """Decoding one photograph into float RGB in [0, 1] (JPEG, 8/16-bit PNG, RGB or grey).
 
-Corrupt, truncated or non-image files raise `UserError` naming the file, so a broken
+Corrupt, truncated or non-image files raise `FitError` naming the file, so a broken
 download never turns into a silently wrong fit.
 """
 import io
 
 import numpy as np
 
-from app.errors import UserError
+from fit.errors import FitError
 
 PNG_SIG = b"\x89PNG\r\n\x1a\n"
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -35,10 +35,10 @@ def decode_image(data: bytes, where: str) -> np.ndarray:
 
         # A PNG without its IEND chunk is truncated even if zlib happened to decode.
         if b"IEND" not in data[-32:]:
-            raise UserError(f"{where}: truncated PNG (no IEND chunk); re-download or re-export the image")
+            raise FitError(f"{where}: truncated PNG (no IEND chunk); re-download or re-export the image")
         arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         if arr is None:
-            raise UserError(f"{where}: corrupt PNG (cannot be decoded); re-export the image")
+            raise FitError(f"{where}: corrupt PNG (cannot be decoded); re-export the image")
         if arr.ndim == 3 and arr.shape[2] >= 3:  # OpenCV gives BGR(A)
             arr = arr[:, :, [2, 1, 0] + ([3] if arr.shape[2] == 4 else [])]
         scale = 65535.0 if arr.dtype == np.uint16 else 255.0
@@ -49,9 +49,9 @@ def decode_image(data: bytes, where: str) -> np.ndarray:
         im = Image.open(io.BytesIO(data))
         im.load()  # raises OSError on a truncated JPEG ("image file is truncated")
     except UnidentifiedImageError:
-        raise UserError(f"{where}: not an image file (the name says image, the bytes do not)") from None
+        raise FitError(f"{where}: not an image file (the name says image, the bytes do not)") from None
     except (OSError, SyntaxError, ValueError) as e:
-        raise UserError(f"{where}: corrupt or truncated image ({e})") from None
+        raise FitError(f"{where}: corrupt or truncated image ({e})") from None
     if im.mode in ("I;16", "I;16B", "I;16L", "I"):
         return _to_rgb_float(np.asarray(im, dtype=np.uint16 if im.mode.startswith("I;16") else np.int32), 65535.0)
     if im.mode not in ("RGB", "L"):

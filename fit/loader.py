@@ -4,7 +4,7 @@ import time
 import numpy as np
 from pathlib import Path
 
-from app.errors import UserError
+from fit.errors import FitError
 from fit.btf_reader import list_entries, parse_angles, read_btf
 from fit.images import srgb_to_linear
 from fit.stack import check_stack
@@ -13,17 +13,17 @@ from fit.stack_reader import RING_STEP_DEG, read_stack
 
 
 def load_stack(path, view=(0, 0), linear=False):
-    """-> (Stack, seconds). Raises UserError (one line, names the file) for every bad input."""
+    """-> (Stack, seconds). Raises FitError (one line, names the file) for every bad input."""
     t0 = time.perf_counter()
     path = Path(path)
     if not path.exists():
-        raise UserError(f"{path}: no such file or folder; pass a Bonn zip/folder or a folder with lights.json")
+        raise FitError(f"{path}: no such file or folder; pass a Bonn zip/folder or a folder with lights.json")
     if path.is_dir() and (path / "lights.json").is_file():
         stack = read_stack(path)
     else:
         entries = list_entries(path)
         if not entries:
-            raise UserError(f"{path}: empty (no image files found); pass a Bonn zip/folder or a folder with lights.json")
+            raise FitError(f"{path}: empty (no image files found); pass a Bonn zip/folder or a folder with lights.json")
         parsed = [(*a, e) for e in entries if (a := parse_angles(e.basename)) is not None]
         stack = read_btf(path, view=view, parsed=parsed)
     check_stack(stack, str(path))

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app.errors import UserError
+from fit.errors import FitError
 from fit.lstsq import BTFFit
 from fit.probe import angular_error_deg, ring_summary, rmse_psnr
 from fit.specular import SpecularSweep
@@ -48,11 +48,11 @@ def _use_mask(stack, exclude):
     labels = sorted(set(int(r) for r in stack.rings))
     bad = [r for r in exclude if r not in labels]
     if bad:
-        raise UserError(f"--exclude-rings: ring {bad[0]} not in {stack.source} (rings: "
+        raise FitError(f"--exclude-rings: ring {bad[0]} not in {stack.source} (rings: "
                         f"{', '.join(map(str, labels))})")
     use = ~np.isin(stack.rings, list(exclude))
     if use.sum() < MIN_LIGHTS or rank_condition(stack.lights[use]) < 1e-6:
-        raise UserError(f"--exclude-rings {','.join(map(str, exclude))}: the remaining {int(use.sum())} lights of "
+        raise FitError(f"--exclude-rings {','.join(map(str, exclude))}: the remaining {int(use.sum())} lights of "
                         f"{stack.source} cannot determine normal and ambient; exclude fewer rings")
     return use
 
@@ -76,10 +76,10 @@ def _unit(n):
 def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> FitResult:
     params = params or FitParams()
     if params.method not in METHODS:
-        raise UserError(f"--method must be one of {', '.join(METHODS)}, got {params.method!r}")
+        raise FitError(f"--method must be one of {', '.join(METHODS)}, got {params.method!r}")
     H, W = stack.size
     if gt is not None and gt.shape != (H, W, 3):
-        raise UserError(f"--gt: ground truth has shape {gt.shape}, the stack is {H}x{W} (need ({H}, {W}, 3))")
+        raise FitError(f"--gt: ground truth has shape {gt.shape}, the stack is {H}x{W} (need ({H}, {W}, 3))")
     use = _use_mask(stack, params.exclude_rings)
     t0 = time.perf_counter()
     fit = BTFFit(H, W, stack.samples)

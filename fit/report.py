@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import UserError
+from fit.errors import FitError
 from fit.probe import reconstruct
 
 TABLE_41_N = (1, 8, 16, 32, 64, 128, 256, 512, 1024)
@@ -23,14 +23,14 @@ def check_out_dir(out):
     (missing parent folders are created later, when the output is written)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is a file; give a folder path (it is created)")
+        raise FitError(f"--out {out}: exists and is a file; give a folder path (it is created)")
     anc = out.resolve().parent
     while not anc.exists():
         anc = anc.parent
     if not anc.is_dir():
-        raise UserError(f"--out {out}: {anc} is a file, so the folder cannot be created")
+        raise FitError(f"--out {out}: {anc} is a file, so the folder cannot be created")
     if not os.access(anc, os.W_OK):
-        raise UserError(f"--out {out}: {anc} is not writable")
+        raise FitError(f"--out {out}: {anc} is not writable")
     return out
 
 
@@ -70,7 +70,7 @@ def _png(path, arr01, bits=8):
     if img.ndim == 3:
         img = img[:, :, ::-1]  # RGB -> BGR for OpenCV
     if not cv2.imwrite(str(path), img):
-        raise UserError(f"{path}: cannot be written")
+        raise FitError(f"{path}: cannot be written")
 
 
 def encode_normals(normal, convention="opengl"):

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app.errors import UserError
+from fit.errors import FitError
 
 MIN_LIGHTS = 6
 
@@ -61,8 +61,8 @@ def rank_condition(lights: np.ndarray) -> float:
 
 def check_stack(stack: Stack, where: str):
     if stack.samples < MIN_LIGHTS:
-        raise UserError(f"{where}: only {stack.samples} light(s); the fit needs at least {MIN_LIGHTS} "
+        raise FitError(f"{where}: only {stack.samples} light(s); the fit needs at least {MIN_LIGHTS} "
                         "(6 unknowns per texel: normal + RGB ambient)")
     if rank_condition(stack.lights) < 1e-6:
-        raise UserError(f"{where}: all {stack.samples} light directions lie in one plane (rank-deficient: "
+        raise FitError(f"{where}: all {stack.samples} light directions lie in one plane (rank-deficient: "
                         "normal and ambient cannot be separated); add lights at other elevations")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import UserError
+from fit.errors import FitError
 from fit.images import decode_image
 from fit.stack import Stack, light_dir
 
@@ -26,35 +26,35 @@ def parse_lights(path: Path):
     try:
         doc = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise UserError(f"{path}: malformed lights.json ({e})") from None
+        raise FitError(f"{path}: malformed lights.json ({e})") from None
     items = doc.get("images") if isinstance(doc, dict) else None
     if not isinstance(items, list) or not items:
-        raise UserError(f"{path}: needs a non-empty list 'images' of {{\"file\": ..., \"direction\": [x, y, z]}}")
+        raise FitError(f"{path}: needs a non-empty list 'images' of {{\"file\": ..., \"direction\": [x, y, z]}}")
     out = []
     for k, it in enumerate(items):
         where = f"{path}: images[{k}]"
         if not isinstance(it, dict) or not isinstance(it.get("file"), str):
-            raise UserError(f"{where}: needs a string field 'file'")
+            raise FitError(f"{where}: needs a string field 'file'")
         if "direction" in it:
             d = it["direction"]
             if not (isinstance(d, list) and len(d) == 3 and all(_num(x) for x in d)):
-                raise UserError(f"{where}: 'direction' must be a list of 3 numbers, got {d!r}")
+                raise FitError(f"{where}: 'direction' must be a list of 3 numbers, got {d!r}")
             d = np.array(d, float)
             n = np.linalg.norm(d)
             if n < 1e-9:
-                raise UserError(f"{where}: 'direction' has zero length; give the direction towards the light")
+                raise FitError(f"{where}: 'direction' has zero length; give the direction towards the light")
             d = d / n
             if d[2] <= 0.0:
-                raise UserError(f"{where}: 'direction' {it['direction']} points below the surface (z <= 0); "
+                raise FitError(f"{where}: 'direction' {it['direction']} points below the surface (z <= 0); "
                                 "z is towards the camera")
         elif "theta_deg" in it and "phi_deg" in it:
             if not (_num(it["theta_deg"]) and _num(it["phi_deg"])):
-                raise UserError(f"{where}: 'theta_deg' and 'phi_deg' must be numbers")
+                raise FitError(f"{where}: 'theta_deg' and 'phi_deg' must be numbers")
             if not 0.0 <= it["theta_deg"] < 90.0:
-                raise UserError(f"{where}: 'theta_deg' must be in [0, 90), got {it['theta_deg']}")
+                raise FitError(f"{where}: 'theta_deg' must be in [0, 90), got {it['theta_deg']}")
             d = light_dir(float(it["theta_deg"]), float(it["phi_deg"]))
         else:
-            raise UserError(f"{where}: needs 'direction' [x, y, z] or 'theta_deg' + 'phi_deg'")
+            raise FitError(f"{where}: needs 'direction' [x, y, z] or 'theta_deg' + 'phi_deg'")
         out.append((it["file"], d))
     return out
 
@@ -67,10 +67,10 @@ def read_stack(folder) -> Stack:
     for name, _ in entries:
         p = folder / name
         if not p.is_file():
-            raise UserError(f"{lights_path}: image {name!r} listed but {p} does not exist")
+            raise FitError(f"{lights_path}: image {name!r} listed but {p} does not exist")
         img = decode_image(p.read_bytes(), str(p))
         if images and img.shape != images[0].shape:
-            raise UserError(f"{p}: image size {img.shape[1]}x{img.shape[0]} differs from "
+            raise FitError(f"{p}: image size {img.shape[1]}x{img.shape[0]} differs from "
                             f"{images[0].shape[1]}x{images[0].shape[0]} of {folder / entries[0][0]}; all images must match")
         images.append(img)
     lights = np.array([d for _, d in entries])

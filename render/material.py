@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import UserError
+from render.errors import RenderError
 
 
 @dataclass
@@ -58,7 +58,7 @@ def _read_rgb(path: Path, what: str):
                 return np.repeat(a[..., None], 3, axis=2), 16
             return np.asarray(im.convert("RGB")), 8
     except (UnidentifiedImageError, OSError, SyntaxError) as e:
-        raise UserError(f"{path}: cannot read the {what} image ({e}); re-run `clothlab fit` or replace the file") from None
+        raise RenderError(f"{path}: cannot read the {what} image ({e}); re-run `clothlab fit` or replace the file") from None
 
 
 def _unit(img8):
@@ -70,19 +70,19 @@ def load_material(directory) -> Material:
     """Read a `clothlab fit` output folder (normal.png, albedo.png, ambient.png, specular.png, report.json)."""
     d = Path(directory)
     if not d.is_dir():
-        raise UserError(f"material folder {d} does not exist (give the --out folder of `clothlab fit`)")
+        raise RenderError(f"material folder {d} does not exist (give the --out folder of `clothlab fit`)")
     report = {}
     rp = d / "report.json"
     if rp.is_file():
         try:
             report = json.loads(rp.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise UserError(f"{rp}: not valid JSON ({e})") from None
+            raise RenderError(f"{rp}: not valid JSON ({e})") from None
         if not isinstance(report, dict):
-            raise UserError(f"{rp}: expected a JSON object")
+            raise RenderError(f"{rp}: expected a JSON object")
     conv = report.get("normal_convention", "opengl")
     if conv not in ("opengl", "directx"):
-        raise UserError(f"{rp}: normal_convention must be 'opengl' or 'directx', got {conv!r}")
+        raise RenderError(f"{rp}: normal_convention must be 'opengl' or 'directx', got {conv!r}")
     exponent = 32.0
     ex = report.get("exponent")
     if isinstance(ex, dict) and "improved" in ex:
@@ -90,11 +90,11 @@ def load_material(directory) -> Material:
     elif isinstance(ex, (int, float)):
         exponent = ex
     if isinstance(exponent, bool) or not isinstance(exponent, (int, float)) or not 0 < exponent <= 10000:
-        raise UserError(f"{rp}: exponent.improved must be a positive number, got {exponent!r}")
+        raise RenderError(f"{rp}: exponent.improved must be a positive number, got {exponent!r}")
 
     np_path = d / "normal.png"
     if not np_path.is_file():
-        raise UserError(f"material folder {d}: normal.png is missing (is this a `clothlab fit` output folder?)")
+        raise RenderError(f"material folder {d}: normal.png is missing (is this a `clothlab fit` output folder?)")
     img, bits = _read_rgb(np_path, "normal map")
     if bits == 16:
         img = np.round(img * 255).astype(np.uint8)
@@ -112,7 +112,7 @@ def load_material(directory) -> Material:
     if albedo is None:
         albedo = optional("diffuse.png", None)
     if albedo is None:
-        raise UserError(f"material folder {d}: albedo.png (or diffuse.png) is missing")
+        raise RenderError(f"material folder {d}: albedo.png (or diffuse.png) is missing")
     ambient = optional("ambient.png", np.zeros((1, 1, 3), np.float32))
     specular = optional("specular.png", np.zeros((1, 1, 3), np.float32))
     return Material(albedo=albedo, ambient=ambient, specular=specular, normal=normal,

@@ -97,9 +97,10 @@ def ground_plane(y=0.0, half_size=25.0, center=(0.0, 0.0), cells=24, surface=Non
     return m
 
 
-def terrain_mesh(terrain, max_res=256, surface=None):
-    """Terrain from the collider's height map and model matrix (the same data the simulator collides with)."""
-    h = np.asarray(terrain.heights, np.float64)
+def terrain_mesh(heights, model, max_res=256, surface=None):
+    """A height-field mesh: `heights` (rows, cols) in [0, 1], `model` 4x4 from terrain-local (x along columns,
+    z along rows, y = height) to world; the same data a height-field collider collides with."""
+    h = np.asarray(heights, np.float64)
     step = max(1, int(np.ceil(max(h.shape) / max_res)))
     hs = h[::step, ::step]
     rows, cols = hs.shape
@@ -109,7 +110,7 @@ def terrain_mesh(terrain, max_res=256, surface=None):
     X, Z = np.meshgrid(lx, lz[::-1], indexing="ij")
     Y = hs[::-1].T
     loc = np.stack([X, Y, Z, np.ones_like(X)], -1)
-    p = (loc @ np.asarray(terrain.model, float).T)[..., :3]
+    p = (loc @ np.asarray(model, float).T)[..., :3]
     uv = np.stack([X, 1 - Z], -1) * 8.0
     m = grid_mesh(p, uv, surface or Surface((0.42, 0.5, 0.32), 1.0, 0.9, 0.02, 8.0, checker=0.0), "terrain")
     if np.mean(m.nrm[:, 1]) < 0:   # a mirrored model flips the winding: keep normals pointing up
@@ -152,27 +153,6 @@ def merge(meshes, surface, name):
     return MeshData(np.concatenate([m.pos for m in meshes]), np.concatenate([m.nrm for m in meshes]),
                     np.concatenate([m.tan for m in meshes]), np.concatenate([m.uv for m in meshes]),
                     np.concatenate([m.tris + o for m, o in zip(meshes, offs)]), surface, name)
-
-
-def collider_meshes(colliders):
-    """Static meshes for the simulator's colliders (sim/colliders.py); a ground plane if there is no terrain."""
-    from sim import colliders as C
-
-    out = []
-    for c in colliders:
-        if isinstance(c, C.Sphere):
-            out.append(uv_sphere(c.center, c.radius))
-        elif isinstance(c, C.Terrain):
-            out.append(terrain_mesh(c))
-        elif isinstance(c, C.Box):
-            out.append(box_mesh(c.lo, c.hi))
-        elif isinstance(c, C.Cylinder):
-            out.append(cylinder_mesh(c.center, c.radius, c.height))
-        elif isinstance(c, C.Plane):
-            out.append(ground_plane(c.y))
-    if not any(isinstance(c, (C.Plane, C.Terrain)) for c in colliders):
-        out.append(ground_plane(-0.001 + min([0.0] + [m.pos[:, 1].min() for m in out])))
-    return out
 
 
 # ---------------------------------------------------------------------------------------------

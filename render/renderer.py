@@ -16,7 +16,7 @@ Per frame (`render`), at most these kernel launches:
      `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
      those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
      the other tiles keep the cached colour an earlier frame wrote.
-Static meshes are uploaded once (set_world / set_meshes); nothing goes through numpy per frame.
+Static meshes are uploaded once (set_meshes); nothing goes through numpy per frame.
 """
 import os
 import tempfile
@@ -27,6 +27,7 @@ import taichi as ti
 
 from render import mesh as M
 from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
+from render.cloth_fields import ClothFields
 from render.material import Material, plain_material
 from render.normalmap import PackedTextures
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
@@ -71,7 +72,6 @@ class Renderer:
         self.shadow = ShadowMaps(16, 1)
         self.geom = None
         self.cloth = None
-        self.world = None
         self._cam_key = None
         self._static_shadow_key = None
         self._cloth_bounds = None
@@ -80,13 +80,8 @@ class Renderer:
         self._reset_dirty()
 
     # ------------------------------------------------------------------ scene binding
-    def set_world(self, world):
-        """Static meshes from the world's colliders (once) and the cloth bound by reference."""
-        self.world = world
-        self.set_meshes(M.collider_meshes(world.colliders), cloth=world.cloth)
-
-    def set_meshes(self, meshes, cloth=None, cloth_surface=None):
-        """Any static meshes (render.mesh.MeshData) plus optionally a cloth with fields x, quad_alive, hole_mask."""
+    def set_meshes(self, meshes, cloth: ClothFields | None = None, cloth_surface=None):
+        """Static meshes (render.mesh.MeshData list) plus optionally a cloth (render.cloth_fields.ClothFields)."""
         shape = None
         if cloth is not None:
             shape = tuple(cloth.x.shape)
@@ -114,6 +109,13 @@ class Renderer:
             lo[[0, 2]] = np.maximum(lo[[0, 2]], mid[[0, 2]] - span)
             hi[[0, 2]] = np.minimum(hi[[0, 2]], mid[[0, 2]] + span)
         self.shadow_bounds = (np.asarray(lo, float), np.asarray(hi, float))
+        self._cam_key = None
+        self._static_shadow_key = None
+        self.shadow.key = None
+
+    def set_cloth_mask(self, hole_mask):
+        """A new hole-mask field for the bound cloth (or None: no alpha test), e.g. after holes are toggled."""
+        self.cloth.hole_mask = hole_mask
         self._cam_key = None
         self._static_shadow_key = None
         self.shadow.key = None
@@ -309,7 +311,7 @@ class Renderer:
     def render(self, camera, lights):
         """Render one frame of the bound scene seen by `camera`, lit by a LightRig (or a list of lights)."""
         if self.geom is None:
-            raise RuntimeError("Renderer.render: call set_world() or set_meshes() first")
+            raise RuntimeError("Renderer.render: call set_meshes() first")
         rig = lights if isinstance(lights, LightRig) else LightRig(list(lights))
         st = self.settings
         W, H = st.width, st.height

@@ -24,72 +24,21 @@ class RenderSettings:
     output: str = "color"          # debug views: color | uv | normal | depth
 
     def validate(self, where="render settings"):
-        from app.errors import UserError
+        from render.errors import RenderError
 
         if not (isinstance(self.width, int) and isinstance(self.height, int)) or not (
                 16 <= self.width <= 8192 and 16 <= self.height <= 8192):
-            raise UserError(f"{where}: width and height must be integers in 16..8192, got {self.width}x{self.height}")
+            raise RenderError(f"{where}: width and height must be integers in 16..8192, got {self.width}x{self.height}")
         if not isinstance(self.shadow_size, int) or not 16 <= self.shadow_size <= 8192:
-            raise UserError(f"{where}: shadow_size must be an integer in 16..8192, got {self.shadow_size!r}")
+            raise RenderError(f"{where}: shadow_size must be an integer in 16..8192, got {self.shadow_size!r}")
         if self.pcf not in PCF_CHOICES:
-            raise UserError(f"{where}: pcf must be 1, 9 or 16, got {self.pcf!r}")
+            raise RenderError(f"{where}: pcf must be 1, 9 or 16, got {self.pcf!r}")
         if self.light not in LIGHT_CHOICES:
-            raise UserError(f"{where}: light must be one of {', '.join(LIGHT_CHOICES)}, got {self.light!r}")
+            raise RenderError(f"{where}: light must be one of {', '.join(LIGHT_CHOICES)}, got {self.light!r}")
         if not 0.0 <= float(self.time_of_day) <= 24.0:
-            raise UserError(f"{where}: time_of_day must be in 0..24 hours, got {self.time_of_day!r}")
+            raise RenderError(f"{where}: time_of_day must be in 0..24 hours, got {self.time_of_day!r}")
         if not float(self.uv_scale) > 0:
-            raise UserError(f"{where}: uv_scale must be > 0, got {self.uv_scale!r}")
+            raise RenderError(f"{where}: uv_scale must be > 0, got {self.uv_scale!r}")
         if self.output not in ("color", "uv", "normal", "depth"):
-            raise UserError(f"{where}: output must be color, uv, normal or depth, got {self.output!r}")
+            raise RenderError(f"{where}: output must be color, uv, normal or depth, got {self.output!r}")
         return self
-
-
-RENDER_KEYS = {"width", "height", "shadows", "shadow_size", "pcf", "pcf_radius", "normal_map", "light",
-               "time_of_day", "uv_scale", "bias_const", "bias_slope", "point_shadows", "sky_reflection",
-               "ambient", "material"}
-
-
-def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSettings:
-    """RenderSettings from a scene's [render] table (unknown keys and bad values name the field).
-    `ambient` (lights.lights_for) and `material` (app) are read elsewhere."""
-    import dataclasses
-
-    from app.config import check_keys, get_bool, get_choice, get_number
-
-    raw = getattr(scene, "raw", None) or {}
-    t = raw.get("render", {})
-    where = f"{scene_where(scene)}: [render]"
-    if not isinstance(t, dict):
-        raise_user(f"{where} must be a table")
-    check_keys(t, RENDER_KEYS, where)
-    s = dataclasses.replace(base or RenderSettings())
-    ints = {"width": (16, 8192), "height": (16, 8192), "shadow_size": (16, 8192)}
-    for k, (lo, hi) in ints.items():
-        if k in t:
-            setattr(s, k, get_number(t, k, where, lo=lo, hi=hi, integer=True))
-    for k in ("shadows", "normal_map", "point_shadows"):
-        if k in t:
-            setattr(s, k, get_bool(t, k, where))
-    if "pcf" in t:
-        s.pcf = get_choice(t, "pcf", where, PCF_CHOICES)
-    if "light" in t:
-        s.light = get_choice(t, "light", where, LIGHT_CHOICES)
-    floats = {"time_of_day": (0.0, 24.0), "uv_scale": (1e-3, 1e3), "pcf_radius": (0.0, 16.0),
-              "bias_const": (0.0, 100.0), "bias_slope": (0.0, 100.0), "sky_reflection": (0.0, 1.0)}
-    for k, (lo, hi) in floats.items():
-        if k in t:
-            setattr(s, k, get_number(t, k, where, lo=lo, hi=hi))
-    return s.validate(where)
-
-
-def raise_user(msg):
-    from app.errors import UserError
-    raise UserError(msg)
-
-
-def scene_where(scene):
-    """'scene FILE.toml' for error messages (the file the user can open)."""
-    from pathlib import Path
-
-    p = getattr(scene, "path", None)
-    return f"scene {Path(p).name}" if p else f"scene {getattr(scene, 'name', '?')}"

@@ -43,8 +43,8 @@ class LightBuffer:
         from render.normalmap import to_field_layout
 
         if len(lights) > MAX_LIGHTS:
-            from app.errors import UserError
-            raise UserError(f"at most {MAX_LIGHTS} lights, got {len(lights)}")
+            from render.errors import RenderError
+            raise RenderError(f"at most {MAX_LIGHTS} lights, got {len(lights)}")
         a = np.zeros((MAX_LIGHTS, 5, 4), np.float32)
         vp = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS, 1, 1))
         for k, (lt, slot) in enumerate(zip(lights, slots)):
@@ -54,8 +54,8 @@ class LightBuffer:
                 gid = id(g)
                 if gid not in self._gobo_ids:
                     if len(self._gobo_ids) >= MAX_GOBOS:
-                        from app.errors import UserError
-                        raise UserError(f"at most {MAX_GOBOS} gobo textures")
+                        from render.errors import RenderError
+                        raise RenderError(f"at most {MAX_GOBOS} gobo textures")
                     im = Image.fromarray(np.clip(np.asarray(g) * 255 + 0.5, 0, 255).astype(np.uint8)[..., :3])
                     im = np.asarray(im.resize((GOBO_SIZE, GOBO_SIZE), Image.BILINEAR), np.float32) / 255.0
                     full = self.gobo.to_numpy()

@@ -137,14 +137,14 @@ class ColliderSet:
         sig = self._signature(colliders)
         if sig == self._sig and not force:
             return
-        from app.errors import UserError
+        from sim.errors import SimError
         sph = [c for c in colliders if isinstance(c, Sphere)]
         boxes = [c for c in colliders if isinstance(c, Box)]
         cyls = [c for c in colliders if isinstance(c, Cylinder)]
         planes = [c for c in colliders if isinstance(c, Plane)]
         terr = [c for c in colliders if isinstance(c, Terrain)]
         if len(sph) > MAX_SPHERES or len(boxes) > MAX_BOXES or len(cyls) > MAX_CYLINDERS or len(planes) > 1 or len(terr) > 1:
-            raise UserError(f"too many colliders (at most {MAX_SPHERES} spheres, {MAX_BOXES} boxes, "
+            raise SimError(f"too many colliders (at most {MAX_SPHERES} spheres, {MAX_BOXES} boxes, "
                             f"{MAX_CYLINDERS} cylinders, one ground, one terrain)")
         a = np.zeros((MAX_SPHERES, 4), np.float32)
         for k, s in enumerate(sph):

@@ -54,11 +54,11 @@ class SimParams:
 
 
 def check_params(p: SimParams, where: str = "sim"):
-    """Raise UserError for values the kernels cannot use (used by the scene loader and the CLI)."""
-    from app.errors import UserError
+    """Raise SimError for values the kernels cannot use (used by the scene loader and the CLI)."""
+    from sim.errors import SimError
 
     if p.solver not in SOLVERS:
-        raise UserError(f"{where}: field 'solver' must be one of {', '.join(SOLVERS)}, got {p.solver!r}")
+        raise SimError(f"{where}: field 'solver' must be one of {', '.join(SOLVERS)}, got {p.solver!r}")
     checks = [
         ("iterations", p.iterations, 1, 1000), ("substeps", p.substeps, 1, 1000),
         ("rate", p.rate, 1e-3, 1e6), ("damping", p.damping, 0.0, 1.0),
@@ -71,7 +71,7 @@ def check_params(p: SimParams, where: str = "sim"):
     ]
     for name, v, lo, hi in checks:
         if not (lo <= v <= hi):
-            raise UserError(f"{where}: field {name!r} must be in [{lo}, {hi}], got {v!r}")
+            raise SimError(f"{where}: field {name!r} must be in [{lo}, {hi}], got {v!r}")
     for name in ("iterations", "substeps", "bend_distance", "max_catchup_steps", "serial_max_particles"):
         if int(getattr(p, name)) != getattr(p, name):
-            raise UserError(f"{where}: field {name!r} must be an integer, got {getattr(p, name)!r}")
+            raise SimError(f"{where}: field {name!r} must be an integer, got {getattr(p, name)!r}")

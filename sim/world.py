@@ -12,7 +12,6 @@ import time
 import numpy as np
 import taichi as ti
 
-from app.tiinit import current_arch
 from sim import constraints as K
 from sim import gauss_seidel as GS
 from sim import solver as S
@@ -54,7 +53,12 @@ def _verlet_from_velocity(c: ti.template(), dt: ti.f32):
 
 
 class World:
-    def __init__(self, scene):
+    def __init__(self, scene, arch: str = "cpu"):
+        """arch: the backend Taichi was initialised with, "cpu" or "gpu" (the caller's `ti.init`); it picks
+        how the work is split (one chain range per CPU thread, or one chain per GPU thread)."""
+        if arch not in ("cpu", "gpu"):
+            raise ValueError(f"World: arch must be 'cpu' or 'gpu', got {arch!r}")
+        self.arch = arch
         cs = scene.cloth
         self.cloth = Cloth(cs.nx, cs.ny, cs.rest_positions(), scene.initial_positions(),
                            scene.params.bend_distance, scene.params.extra_ring)
@@ -197,7 +201,7 @@ class World:
         c.step_args.from_numpy(np.array(args + (0.0,) * (16 - len(args)), np.float32))
         jac = p.solver == "jacobi"
         # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
-        serial = c.nx * c.ny <= p.serial_max_particles and current_arch() != "gpu"
+        serial = c.nx * c.ny <= p.serial_max_particles and self.arch != "gpu"
         late_normals = p.self_collision or p.tear_threshold > 0
         if serial and not jac and not p.self_collision:
             return "serial", (self._kernel("serial", ndir), nsub, iters, int(not late_normals))
@@ -256,7 +260,7 @@ class World:
     def _parts(self):
         """Disjoint ranges of chains per link direction in a parallel sweep: one per CPU thread; on a GPU
         (about) one chain each."""
-        if current_arch() == "gpu":
+        if self.arch == "gpu":
             return self.cloth.nx + self.cloth.ny
         return max(1, min(os.cpu_count() or 1, 64))
 

@@ -9,7 +9,7 @@ from app.camera_rig import CLEARANCE, CameraRig, ground_height_fn
 
 @pytest.fixture(scope="module")
 def terrain_scene():
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
 
     return load_scene("terrain")
 

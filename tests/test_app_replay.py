@@ -157,7 +157,7 @@ def test_demo_drag_script_grabs_the_settled_cloth():
     from app.sandbox_setup import camera_for, render_settings_for
     from app.picking import Picker
     from app.script import parse_script, to_upward_pixel
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     from sim.world import World
 
     w, h = 160, 90

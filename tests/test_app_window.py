@@ -51,7 +51,7 @@ def _run_args(tmp, tag):
 def _project(points):
     """Window pixels (x right, y from the top) of world points, with the camera `clothlab run` uses."""
     from app.sandbox_setup import camera_for, render_settings_for
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
 
     scene = load_scene("hang")
     cam = camera_for(scene, render_settings_for(scene, W, H))
@@ -87,7 +87,7 @@ def test_no_vulkan_exits_2_with_one_line(xdisplay):
 
 @needs_x
 def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
 
     scene = load_scene("hang")
     rest = scene.cloth.rest_positions()

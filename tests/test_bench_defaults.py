@@ -35,7 +35,7 @@ def test_sim_defaults_equal_recorded(record):
 
 
 def test_scene_resolutions_equal_recorded(record):
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
 
     for name, res in record["sim"]["scene_res"].items():
         c = load_scene(name).cloth
@@ -43,8 +43,9 @@ def test_scene_resolutions_equal_recorded(record):
 
 
 def test_render_defaults_equal_recorded(record):
-    from render.settings import RenderSettings, settings_for_scene
-    from sim.scene import load_scene
+    from app.scene_render import settings_for_scene
+    from render.settings import RenderSettings
+    from app.scene_file import load_scene
 
     rec = record["render"]
     for s in (RenderSettings(), settings_for_scene(load_scene("terrain"))):   # the benchmarked scene too

@@ -11,10 +11,10 @@ W, H = 128, 96
 
 def _drape(light, pcf, settle_steps):
     """The drape scene (16² cloth) after settle_steps, and a renderer with its camera and lights."""
-    from render.lights import lights_for
-    from render.scene_view import camera_for
-    from render.settings import settings_for_scene
-    from sim.scene import load_scene
+    from app.scene_render import lights_for
+    from app.scene_render import camera_for
+    from app.scene_render import settings_for_scene
+    from app.scene_file import load_scene
     from sim.world import World
 
     scene = load_scene("drape", res=16)
@@ -24,7 +24,8 @@ def _drape(light, pcf, settle_steps):
     st = settings_for_scene(scene)
     st.light = light
     rig, cam = lights_for(scene, st), camera_for(scene, st)
-    r.set_world(world)
+    from app.world_view import bind_world
+    bind_world(r, world)
     return world, r, cam, rig
 
 

@@ -137,13 +137,14 @@ def test_near_plane_clipping_keeps_the_visible_part():
 
 
 def test_tangent_frames_orthonormal_on_deformed_cloth():
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     from sim.world import World
 
     world = World(load_scene("drape", res=16))
     world.advance(120)                              # draped over the sphere: curved
     r = get_renderer(W, H, shadows=False)
-    r.set_world(world)
+    from app.world_view import bind_world
+    bind_world(r, world)
     r.render(Camera((0, 2, 3), (0, 0.5, 0)), LightRig([], (1.0, 1.0, 1.0)))
     nx, ny = world.cloth.x.shape
     n = r.geom.vnrm.to_numpy()[: nx * ny]

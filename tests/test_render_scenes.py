@@ -2,16 +2,17 @@
 import numpy as np
 import pytest
 
-from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, day_night, lights_for
-from render.scene_view import camera_for
-from render.settings import settings_for_scene
+from app.scene_render import lights_for
+from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, day_night
+from app.scene_render import camera_for
+from app.scene_render import settings_for_scene
 
 SCENES = ["drape", "hang", "wind", "terrain", "tear"]
 
 
 @pytest.mark.parametrize("name", SCENES)
 def test_scene_tables_give_camera_lights_settings(name):
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
 
     scene = load_scene(name)
     st = settings_for_scene(scene)

@@ -131,6 +131,7 @@ def test_light_passes_through_alpha_tested_hole(kind):
         r.set_meshes([M.quad_mesh(corner, eu, ev, 8, red), ground])
         r.set_mask(mask)
     else:
+        from app.world_view import cloth_fields
         from sim.cloth import Cloth
 
         nx = ny = 33
@@ -138,7 +139,7 @@ def test_light_passes_through_alpha_tested_hole(kind):
         x = corner + s[..., None] * eu + t[..., None] * ev
         cloth = Cloth(nx, ny, x.astype(np.float32))
         cloth.set_mask(mask)
-        r.set_meshes([ground], cloth=cloth, cloth_surface=red)
+        r.set_meshes([ground], cloth=cloth_fields(cloth), cloth_surface=red)
     r.set_material(plain_material())
     r.render(cam, LightRig([DirectionalLight(tuple(sun), (1.0, 1.0, 1.0), 1.0)], (AMB, AMB, AMB)))
     img = r.image.to_numpy()

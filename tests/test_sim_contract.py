@@ -7,7 +7,7 @@ import pytest
 
 from app.errors import UserError
 from sim.clock import FixedClock
-from sim.scene import load_scene
+from app.scene_file import load_scene
 
 SCENES = ["drape", "hang", "wind", "terrain", "tear"]
 

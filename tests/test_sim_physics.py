@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
-from sim.scene import load_scene
+from app.scene_file import load_scene
 from sim.world import World
 from sim_helpers import link_lengths, make_scene, make_world, world_for
 

@@ -11,7 +11,7 @@ RATIO_RUNS = 21            # fit vs stream pass, interleaved
 
 def _stack(material, N, seed=0):
     """Synthesise once (cached next to the bundled materials) and read it back like `clothlab fit` does."""
-    from fit.bundled import cache_root
+    from app.bundled import cache_root
     from fit.loader import load_stack
     from fit.synth import write_bonn
 

@@ -1,6 +1,7 @@
 """Renderer benchmarks: ms per frame over shadow-map size x PCF taps x normal mapping, against the
 shadow error (vs a 4096², 16-tap reference), and GGUI's own Lambert-only `scene.mesh` frame on the
 same meshes, measured in the same run (issue 6, render)."""
+from app.tiinit import current_arch
 import dataclasses
 import json
 import os
@@ -26,12 +27,12 @@ def _lum(img):
 
 class Bench:
     def __init__(self, mode):
-        from render.lights import lights_for
+        from app.scene_render import lights_for
         from render.material import load_material
         from render.renderer import Renderer
-        from render.scene_view import camera_for
-        from render.settings import settings_for_scene
-        from sim.scene import load_scene
+        from app.scene_render import camera_for
+        from app.scene_render import settings_for_scene
+        from app.scene_file import load_scene
         from sim.world import World
 
         self.mode = mode
@@ -40,16 +41,17 @@ class Bench:
         self.base = settings_for_scene(self.scene)
         if mode.tiny:
             self.base = dataclasses.replace(self.base, width=160, height=90)
-        self.world = World(self.scene)
+        self.world = World(self.scene, arch=current_arch())
         self.world.advance(int(mode.pick(1.5, 1.5, 0.3) * self.world.params.rate))   # cloth lying on the sphere
         self.snap = (self.world.cloth.x.to_numpy(), self.world.cloth.x_prev.to_numpy())
         self.rig = lights_for(self.scene, self.base)
         self.camera = camera_for(self.scene, self.base)
-        from fit.bundled import bundled_material
+        from app.bundled import bundled_material
 
         self.material = load_material(bundled_material("wool", size=mode.pick(256, 256, 32)))
         self.r = Renderer(dataclasses.replace(self.base))
-        self.r.set_world(self.world)
+        from app.world_view import bind_world
+        bind_world(self.r, self.world)
         self.r.set_material(self.material)
 
     def restore(self):

@@ -1,4 +1,5 @@
 """Simulator benchmarks: peers side by side, speed vs accuracy, stability maps, scaling (issue 6, sim)."""
+from app.tiinit import current_arch
 import time
 from pathlib import Path
 
@@ -102,12 +103,12 @@ _WORLDS = {}
 def make_world(scene, res):
     """One World per (scene, res), reused (reset + set_params) across configurations: a new World means
     new Taichi fields and so a fresh JIT of every kernel."""
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
     from sim.world import World
 
     key = (scene, res)
     if key not in _WORLDS:
-        _WORLDS[key] = World(load_scene(scene, res=res))
+        _WORLDS[key] = World(load_scene(scene, res=res), arch=current_arch())
     return _WORLDS[key]
 
 
@@ -446,7 +447,7 @@ def bench_resolution(mode):
     """Per scene: the settled shape at 32², 64², 128² with a converged solve, compared with the finest at the
     same uv. With the default solver the comparison would measure its stretch (which grows with resolution),
     not what the mesh can represent."""
-    from sim.scene import load_scene
+    from app.scene_file import load_scene
 
     scenes = mode.pick(["drape", "hang", "wind", "terrain", "tear"], ["drape", "hang"], ["hang"])
     res_list = mode.pick([32, 64, 128], [32, 64, 128], [16])
@@ -625,7 +626,7 @@ def run(mode, out_dir):
     out["settled"] = bench_settled(mode)
     out["defaults"] = choose_defaults(out["settled"], out["resolution"])
     if mode.name == "full":                   # only full runs take part in the scene-size history
-        from sim.scene import load_scene
+        from app.scene_file import load_scene
 
         current = {k: load_scene(k).cloth.nx for k in out["resolution"]["scenes"]}
         label = f"{Path(out_dir).name} (bench sim, {out['machine']['date']})"

@@ -9,6 +9,7 @@ import fcntl
 import os
 from pathlib import Path
 
+from app.errors import UserError
 from fit.synth import MATERIALS
 
 VERSION = 2  # bump when synth or fit output changes, so stale caches are not reused
@@ -21,8 +22,6 @@ def cache_root() -> Path:
 def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=False) -> Path:
     """-> Path of the fitted folder for a synthetic material (normal.png, albedo.png, ..., report.json)."""
     if name not in MATERIALS:
-        from app.errors import UserError
-
         raise UserError(f"unknown bundled material {name!r} (choose from {', '.join(MATERIALS)})")
     base = cache_root() / "materials" / f"{name}_{size}_s{seed}_{method}_v{VERSION}"
     out = base / "fit"
@@ -33,13 +32,13 @@ def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=Fal
         fcntl.flock(lock, fcntl.LOCK_EX)          # concurrent callers wait for one synthesis + fit
         if (out / "report.json").is_file():
             return out
-        from app.tiinit import current_arch, init_taichi
+        from app.tiinit import init_taichi, is_initialised
         from fit.loader import load_stack
         from fit.pipeline import FitParams, fit_stack
         from fit.report import write_output
         from fit.synth import write_bonn
 
-        if current_arch() is None:
+        if not is_initialised():
             init_taichi("cpu")
         import numpy as np
 
