@@ -17,7 +17,7 @@ from app.settings_table import check_setting
 
 # settings that change the link set (World.set_params rebuilds the links; a held grab is let go)
 TOPOLOGY = ("bend_distance", "extra_ring")
-SIM_PARAMS = ("solver", "iterations", "substeps", "self_collision")
+SIM_PARAMS = ("solver", "iterations", "substeps", "self_collision", "tethers")
 RENDER = ("normal_map", "shadows", "pcf", "light")
 
 
@@ -52,6 +52,9 @@ class Sandbox:
         self.tear_threshold = p.tear_threshold if p.tear_threshold > 0 else tear_threshold
         self.tearing = p.tear_threshold > 0
         self.pins = "scene"
+        self.export_format = "obj"
+        self.export_dir = Path("clothlab-export")   # the window's export key / button writes here
+        self._exporter = None
         self._lights = None
         self._refresh_lights()
 
@@ -176,6 +179,8 @@ class Sandbox:
             setattr(self.renderer.settings, name, value)
             if name == "light":
                 self._refresh_lights()
+        elif name == "export_format":
+            self.export_format = value
         elif name == "day_speed":
             self.day_speed = value
         elif name == "time_of_day":
@@ -187,6 +192,17 @@ class Sandbox:
         elif name == "wind_direction":
             self.set_wind(direction=value)
         return value
+
+    def export(self):
+        """Write the cloth as it is now (export_dir/cloth_NNNNN.FMT; the colliders once); returns the path."""
+        from app.export import Exporter
+
+        ex = self._exporter
+        if ex is None or ex.fmt != self.export_format:
+            ex = self._exporter = Exporter(self.export_dir, self.export_format)
+            existing = list(self.export_dir.glob(f"cloth_*.{self.export_format}"))
+            ex.count = len(existing)                 # number on after the files already there
+        return ex.frame(self.world)
 
     def _set_params(self, **kw):
         self.world.set_params(**kw)     # bend_distance / extra_ring rebuild the links there
@@ -208,6 +224,11 @@ class Sandbox:
             mat = load_material(Path(value))     # check_setting made sure it is a fit folder
         self.renderer.set_material(mat)
         self.material = value
+
+    def use_lights(self, lights_fn):
+        """Light the scene with lights_fn(scene, settings) -> LightRig from now on."""
+        self._lights_fn = lights_fn
+        self._refresh_lights()
 
     def _refresh_lights(self):
         if self._lights_fn is not None:

@@ -12,11 +12,22 @@ from pathlib import Path
 from app.errors import UserError
 from fit.synth import MATERIALS
 
-VERSION = 2  # bump when synth or fit output changes, so stale caches are not reused
+VERSION = 3  # bump when synth or fit output changes, so stale caches are not reused
+DEFAULT_NAME, DEFAULT_SIZE = "wool", 128   # the default look: `clothlab render`, the window and the demo
 
 
 def cache_root() -> Path:
     return Path(os.environ.get("CLOTHLAB_CACHE") or Path.home() / ".cache" / "clothlab")
+
+
+def is_cached(name=DEFAULT_NAME, size=DEFAULT_SIZE, seed=0, method="thesis") -> bool:
+    """Whether bundled_material(name, size, seed, method) would return at once (no synthesis, no fit)."""
+    return (cache_root() / "materials" / f"{name}_{size}_s{seed}_{method}_v{VERSION}" / "fit" / "report.json").is_file()
+
+
+def default_material() -> Path:
+    """The default look's fitted folder: the bundled wool at the demo's size (fitted on first use, then cached)."""
+    return bundled_material(DEFAULT_NAME, size=DEFAULT_SIZE)
 
 
 def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=False) -> Path:
@@ -46,5 +57,8 @@ def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=Fal
         stack, t_load = load_stack(zpath)
         gt = np.load(base / "synth" / "normal_gt.npy")
         res = fit_stack(stack, FitParams(method=method), gt=gt, load_seconds=t_load)
-        write_output(res, out, figures=figures)
+        from app.atomic import atomic_dir
+
+        with atomic_dir(out) as d:                 # a cached material is complete or absent
+            write_output(res, d, figures=figures)
     return out

@@ -64,6 +64,10 @@ def main(argv=None):
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if os.environ.get("CLOTHLAB_STARTUP_PROFILE"):
+        from app import startup_profile
+
+        startup_profile.install(os.environ["CLOTHLAB_STARTUP_PROFILE"])   # before a command imports its readers
     try:
         rc = args.func(args)
     except INPUT_ERRORS as e:

@@ -1,4 +1,4 @@
-"""`clothlab bench sim|fit|render|all [--quick] --out DIR`: speed charted against accuracy.
+"""`clothlab bench sim|fit|render|startup|window|all [--quick] --out DIR`: speed charted against accuracy.
 
 Writes DIR/<part>.json, DIR/<part>_*.png charts and DIR/defaults.json (the defaults rule and the
 values it picks from the measurements). All ratios are measured in the same run.
@@ -10,15 +10,17 @@ import time
 from pathlib import Path
 
 from app.cli import add_arch
-from app.errors import UserError
 
-PARTS = ("sim", "fit", "render")
+PARTS = ("sim", "fit", "render", "startup", "window")
 
 
 def register(sub):
     p = sub.add_parser("bench", help="benchmarks: speed vs accuracy, stability maps, peers side by side",
                        description="Benchmarks of the simulator, the fit and the renderer. Writes DIR/<part>.json, "
-                                   "DIR/<part>_*.png and DIR/defaults.json.")
+                                   "DIR/<part>_*.png and DIR/defaults.json, each file renamed into place when "
+                                   "complete (valid JSON: a value that is not finite is null); other files in DIR "
+                                   "stay. Refused (one line, exit 2, before any work): an --out that is a file, "
+                                   "lies under a file or cannot be created.")
     p.add_argument("part", choices=PARTS + ("all",), help="which part to benchmark")
     p.add_argument("--quick", action="store_true", help="reduced grid (a few minutes; what CI runs)")
     p.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # seconds: the contract test
@@ -31,9 +33,9 @@ def run(args):
     from app.bench.common import Mode, log
     from app.tiinit import init_taichi
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a folder; give a folder path")
+    from app.atomic import check_out_place
+
+    out = Path(check_out_place(args.out, "--out", "dir"))   # before any work; each file is written atomically
     out.mkdir(parents=True, exist_ok=True)
     mode = Mode("tiny" if args.tiny else "quick" if args.quick else "full")
     init_taichi(args.arch)

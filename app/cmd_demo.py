@@ -6,6 +6,7 @@ and a scripted drag (grab the front edge, pull it up and aside, let go, then win
 frames and an MP4 to out/demo/.
 """
 from app.tiinit import current_arch
+import argparse
 import json
 import sys
 import time
@@ -15,12 +16,25 @@ from app.cli import add_arch
 
 DEMO_SCENE = "drape"
 
+CONTRACT = """\
+contract:
+  refused (one line on stderr, exit 2, nothing written, before any work): --seconds outside 2..600,
+    --width/--height outside 16..8192, --material-size outside 8..2048, an --out that is a file,
+    lies under a file or cannot be created (e.g. /proc/x).
+  written (offscreen): DIR/drag.json (the input script), DIR/frames/ (replaced as a whole) and
+    DIR/demo.mp4, each renamed into place when complete; the fitted wool is cached under
+    $CLOTHLAB_CACHE (default ~/.cache/clothlab), complete or absent. An interrupted or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside
+    the output, which the next run removes. Permissions follow the umask.
+  exit codes: 0 done, 2 refused input, 130 interrupted."""
+
+
 
 def register(sub):
     p = sub.add_parser("demo", help="the main job: the window if a display exists, else the offscreen demo",
                        description="Run the sandbox window when a display and Vulkan exist; otherwise fit the "
                                    "bundled synthetic wool, render the drape scene with it and a scripted drag, "
-                                   "and write frames + MP4 to --out.")
+                                   "and write frames + MP4 to --out.",
+                       epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/demo", metavar="DIR", help="offscreen demo output folder (default out/demo)")
     p.add_argument("--offscreen", action="store_true", help="always run the offscreen demo, even with a display")
     p.add_argument("--seconds", type=float, default=6.0, help="offscreen demo length in simulated seconds (default 6)")
@@ -34,10 +48,19 @@ def register(sub):
 
 def run(args):
     from app.errors import UserError
-    from app.window import NoDisplay, check_display
+    from app.display import NoDisplay, check_display
 
     if not 2.0 <= args.seconds <= 600:
         raise UserError(f"--seconds must be in 2..600, got {args.seconds}")
+    for name in ("width", "height"):
+        if not 16 <= getattr(args, name) <= 8192:
+            raise UserError(f"--{name} must be in 16..8192, got {getattr(args, name)}")
+    if not 8 <= args.material_size <= 2048:
+        raise UserError(f"--material-size must be in 8..2048, got {args.material_size}")
+    if args.offscreen:
+        from app.atomic import check_out_place
+
+        check_out_place(args.out, "--out", "dir")    # before any work
     if not args.offscreen:
         try:
             check_display()
@@ -122,16 +145,16 @@ def offscreen_demo(args):
     from app.cmd_render import run as render_run
     from app.tiinit import init_taichi
 
+    from app.atomic import atomic_file, check_out_place
+
     t0 = time.time()
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        from app.errors import UserError
-        raise UserError(f"--out {out}: exists and is not a folder")
+    out = Path(check_out_place(args.out, "--out", "dir"))
     mat = _material(args)
     init_taichi(args.arch)
     out.mkdir(parents=True, exist_ok=True)
     script = out / "drag.json"
-    script.write_text(json.dumps(drag_script(DEMO_SCENE, args.width, args.height, args.seconds), indent=1))
+    with atomic_file(script) as tmp:
+        tmp.write_text(json.dumps(drag_script(DEMO_SCENE, args.width, args.height, args.seconds), indent=1))
     fps = 30
     frames = int(round(args.seconds * fps))
     rargs = build_parser().parse_args([

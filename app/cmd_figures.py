@@ -8,7 +8,11 @@ def register(sub):
                                    "4.9-4.17, 4.11 and tables 4.1-4.3 from the running simulator, renderer and fit; "
                                    "each has a caption naming what it shows and which equation. DIR/index.md shows "
                                    "them side by side. The synthetic materials are fitted on first use and cached "
-                                   "($CLOTHLAB_CACHE, default ~/.cache/clothlab).")
+                                   "($CLOTHLAB_CACHE, default ~/.cache/clothlab). Refused (one line, exit 2, before "
+                                   "any work): an --out that is a file, lies under a file or cannot be created. "
+                                   "Written: every figure and DIR/index.md; DIR is replaced as a whole when every "
+                                   "figure is done; a killed run's hidden "
+                                   "temporary beside DIR is removed by the next run.")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced when complete)")
     p.add_argument("--quick", action="store_true", help="small sizes (CI): 256x160 renders, 24x24 cloth, small fits")
     add_arch(p)
@@ -18,8 +22,11 @@ def register(sub):
 def run(args):
     import time
 
+    from app.atomic import check_out_place
     from app.figures import make_figures
     from app.tiinit import init_taichi
+
+    check_out_place(args.out, "--out", "dir")      # before any work
 
     init_taichi(args.arch)
     t0 = time.time()

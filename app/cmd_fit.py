@@ -29,11 +29,25 @@ def _rings(vals):
 def register(sub):
     from app.cli import add_arch
 
-    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder) or lights.json stack")
+    from fit.methods import ALIASES, AMBIENT_MODES, METHODS
+
+    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder) or lights.json stack",
+                       description="Refused with one line on stderr and exit code 2, nothing written: unreadable, "
+                                   "corrupt or inconsistent input, an --out that cannot be written, and a stack where "
+                                   "most texels have too few usable samples (saturated or black samples never enter "
+                                   "the fit). Written atomically into --out: normal/ambient/diffuse/albedo/specular "
+                                   "maps, unusable.png, report.json, report.md, figures. DIR is replaced as a whole when "
+                                   "complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
+                                   "the next run; permissions follow the umask.")
     p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, or a folder with lights.json")
     p.add_argument("--out", required=True, help="output folder (written atomically)")
-    p.add_argument("--method", choices=["thesis", "robust"], default="thesis",
-                   help="thesis least squares (eq. 4.21-4.27) or robust IRLS (shadows/highlights down-weighted)")
+    p.add_argument("--method", choices=list(METHODS) + list(ALIASES), default="thesis",
+                   help="thesis: least squares (eq. 4.21-4.27); trimmed: drop each texel's darkest and brightest 30%% "
+                        "of samples, least squares on the rest; trimmed-irls (= robust): that, then IRLS with "
+                        "max() restored; ls-irls: IRLS from the thesis start (fails on glossy, shadowed surfaces)")
+    p.add_argument("--ambient", choices=list(AMBIENT_MODES), default="auto",
+                   help="robust methods: fit the ambient term, hold it at 0, or auto (held at 0 where the fitted "
+                        "ambient is ~0; recorded in report.json)")
     p.add_argument("--view", default="0,0", help="camera view THETA,PHI of the Bonn data (default 0,0)")
     p.add_argument("--exclude-rings", nargs="*", default=[], metavar="THETA",
                    help="light rings left out of the fit, e.g. 60,75")
@@ -50,11 +64,12 @@ def run(args):
     from app.tiinit import init_taichi
     from fit.loader import load_stack
     from fit.pipeline import FitParams, fit_stack
-    from fit.report import check_out_dir, write_output
+    from app.atomic import atomic_dir, check_out_place
+    from fit.report import write_output
 
-    check_out_dir(args.out)
+    check_out_place(args.out, "--out", "dir")
     params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
-                       normal_convention=args.normal_convention, linear=args.linear)
+                       normal_convention=args.normal_convention, linear=args.linear, ambient=args.ambient)
     gt = None
     if args.gt:
         gp = Path(args.gt)
@@ -62,13 +77,17 @@ def run(args):
             gt = np.load(gp)
         except (OSError, ValueError) as e:
             raise UserError(f"--gt {gp}: cannot be read as a .npy array ({e})") from None
+        if gt.ndim != 3 or gt.shape[-1] != 3 or not np.issubdtype(gt.dtype, np.number) or \
+                not np.all(np.isfinite(gt)) or np.any(np.linalg.norm(gt, axis=-1) < 1e-6):
+            raise UserError(f"--gt {gp}: needs finite non-zero normals of shape (H, W, 3), got {gt.dtype} {gt.shape}")
     stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear)
     if gt is not None and gt.shape != (*stack.size, 3):
         raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "
                         f"(need ({stack.size[0]}, {stack.size[1]}, 3))")
     init_taichi(args.arch)
     res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
-    write_output(res, args.out, params.normal_convention, figures=not args.no_figures)
+    with atomic_dir(args.out) as d:           # DIR replaced as a whole when complete
+        write_output(res, d, params.normal_convention, figures=not args.no_figures)
     rep = res.report
     msg = (f"fit {rep['method']}: {rep['samples']} samples {rep['size'][0]}x{rep['size'][1]}, deviation "
            f"{rep['total_deviation_pct']['none']:.4f}% / {rep['total_deviation_pct']['thesis']:.4f}% (n={rep['exponent']['thesis']}) / "

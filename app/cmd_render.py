@@ -1,6 +1,6 @@
 """`clothlab render`: simulate a scene offscreen for N frames and write the last frame (or every frame) as PNG.
 
-    clothlab render --scene NAME --out FILE.png [--frames N] [--width W --height H] [--material DIR]
+    clothlab render --scene NAME --out FILE.png [--frames N] [--width W --height H] [--material DIR|plain]
                     [--no-shadows] [--no-normal-map] [--pcf 1|9|16] [--shadow-size S]
                     [--light sun|point|spot|all] [--time-of-day H] [--arch cpu|gpu]
 
@@ -8,14 +8,29 @@ Frame k (0-based) shows the simulation at t = (k + 1)/fps; between frames the wo
 steps the fixed-rate clock says are due (sim/clock.py), so the result does not depend on render speed.
 `render_frames` is the loop, with hooks for input scripts and video writers (before_frame / on_frame).
 """
-from app.tiinit import current_arch
+import argparse
 import os
-import shutil
-import tempfile
+import sys
 import time
 from pathlib import Path
 
 from app.errors import UserError
+from app.tiinit import current_arch
+
+CONTRACT = """\
+contract:
+  refused (one line on stderr, exit 2, nothing written, before any simulating or rendering): an
+    unknown scene or option, a scene file with an unknown field or a bad value (non-finite numbers
+    or vectors, out-of-range values, a zero light or wind direction, a camera 'up' along the view),
+    a bad input script, --out not ending in .png or /, an --out or --video that is a folder where a
+    file is wanted (or the reverse), lies under a file or cannot be created (e.g. /proc/x).
+  written: --out FILE.png: the last frame, renamed into place when complete. --out DIR/: every frame
+    as DIR/frame_00000.png ...; DIR is replaced as a whole when the run completes (no frame of an
+    older render survives). --video: MP4 or GIF, renamed into place when complete. --export FMT:
+    the cloth mesh of each frame as DIR/cloth_00000.FMT ... (or FILE.FMT) and the colliders once. An interrupted
+    or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside the output, which
+    the next run removes. Permissions follow the umask.
+  exit codes: 0 done, 2 refused input, 130 interrupted."""
 
 
 def register(sub):
@@ -23,14 +38,18 @@ def register(sub):
 
     p = sub.add_parser("render", help="offscreen rendering of a scene to PNG (last frame or every frame)",
                        description="Simulate a scene for N frames at the fixed rate and render it with the "
-                                   "per-pixel renderer (Blinn-Phong, normal maps, PCF shadow maps).")
+                                   "per-pixel renderer (Blinn-Phong, normal maps, PCF shadow maps).",
+                       epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", required=True, help="scene name (assets/scenes/NAME.toml) or path to a .toml")
     p.add_argument("--out", required=True, help="FILE.png for the last frame, or DIR/ for frame_00000.png ...")
     p.add_argument("--frames", type=int, default=60, help="frames to simulate (default 60)")
     p.add_argument("--fps", type=float, default=30.0, help="frames per simulated second (default 30)")
     p.add_argument("--width", type=int, default=None, help="image width (default: scene [render] or 1280)")
     p.add_argument("--height", type=int, default=None, help="image height (default: scene [render] or 720)")
-    p.add_argument("--material", default=None, help="a `clothlab fit` output folder for the cloth (default: plain)")
+    p.add_argument("--material", default=None, metavar="DIR|plain",
+                   help="a `clothlab fit` output folder for the cloth, or 'plain' for plain texture mapping "
+                        "(default: the scene's [render] material, else the bundled fitted wool, as in the window "
+                        "and the demo; fitted on first use, then cached)")
     p.add_argument("--no-shadows", action="store_true", help="switch shadow mapping off")
     p.add_argument("--no-normal-map", action="store_true", help="plain texture mapping (no normal map)")
     from render.settings import RenderSettings      # no Taichi import: the defaults the help quotes
@@ -44,6 +63,11 @@ def register(sub):
                    help="which of the scene's lights to use (default all)")
     p.add_argument("--time-of-day", type=float, default=None, help="hours 0..24 for the sun and moon")
     p.add_argument("--res", type=int, default=None, help="cloth resolution override (N x N particles)")
+    from app.export import FORMATS
+
+    p.add_argument("--export", choices=FORMATS, default=None,
+                   help="also write the cloth mesh of each rendered frame (DIR/cloth_00000.FMT ..., or FILE.FMT "
+                        "beside FILE.png) and the colliders once (DIR/colliders.FMT or FILE_colliders.FMT)")
     from app.scripted_render import add_arguments
     add_arguments(p)     # --script input.json, --video out.mp4|out.gif, --seed (app issue 5)
     add_arch(p)
@@ -58,8 +82,8 @@ def out_is_dir(out: str) -> bool:
 def check_args(args):
     if args.frames is None or args.frames < 1:
         raise UserError(f"--frames must be >= 1, got {args.frames}")
-    if not args.fps > 0:
-        raise UserError(f"--fps must be > 0, got {args.fps}")
+    if not (args.fps > 0 and args.fps <= 1000):
+        raise UserError(f"--fps must be in (0, 1000], got {args.fps}")
     for name in ("width", "height"):
         v = getattr(args, name)
         if v is not None and not 16 <= v <= 8192:
@@ -68,15 +92,20 @@ def check_args(args):
         raise UserError(f"--shadow-size must be in 16..8192, got {args.shadow_size}")
     if args.time_of_day is not None and not 0 <= args.time_of_day <= 24:
         raise UserError(f"--time-of-day must be in 0..24 hours, got {args.time_of_day}")
+    from app.atomic import check_out_place
+
     if not out_is_dir(args.out):
         if Path(args.out).suffix.lower() != ".png":
             raise UserError(f"--out {args.out}: give a .png file, or a folder ending with / for every frame")
-        parent = Path(args.out).parent
-        if parent.exists() and not parent.is_dir():
-            raise UserError(f"--out {args.out}: {parent} is not a folder")
-    elif Path(args.out.rstrip("/\\") or ".").is_file():
-        raise UserError(f"--out {args.out}: exists as a file")
-    if args.material is not None and not Path(args.material).is_dir():
+        check_out_place(args.out, "--out", "file")
+    else:
+        check_out_place(args.out.rstrip("/\\") or ".", "--out", "dir")
+    if getattr(args, "video", None):
+        from app.video import check_video_path
+
+        check_video_path(args.video)
+        check_out_place(args.video, "--video", "file")
+    if args.material is not None and args.material != "plain" and not Path(args.material).is_dir():
         raise UserError(f"--material {args.material}: no such folder (give the --out folder of `clothlab fit`)")
 
 
@@ -104,14 +133,26 @@ def settings_from_args(scene, args):
 
 
 def material_for(scene, material_arg):
-    """--material DIR, else the scene's [render] material (a folder, a bundled name, or 'plain')."""
+    """--material DIR|plain, else the scene's [render] material (a folder, a bundled name, or 'plain'), else the
+    default look: the bundled fitted wool (app.bundled.default_material, as the window and the demo show)."""
     from render.material import load_material, plain_material
 
+    if material_arg == "plain":
+        return plain_material()
     if material_arg:
         return load_material(material_arg)
-    m = ((scene.raw or {}).get("render") or {}).get("material", "plain")
+    m = ((scene.raw or {}).get("render") or {}).get("material")
+    if m is None:
+        from app.bundled import DEFAULT_NAME, DEFAULT_SIZE, default_material, is_cached
+
+        if not is_cached():
+            print(f"render: bundled {DEFAULT_NAME} material ({DEFAULT_SIZE}x{DEFAULT_SIZE}) is synthesised and "
+                  "fitted on first use, then cached (--material plain skips it)", file=sys.stderr, flush=True)
+        return load_material(default_material())
+    from app.scene_render import scene_where
+
     if not isinstance(m, str):
-        raise UserError(f"scene {scene.name}: [render] material must be a string (folder, bundled name or 'plain')")
+        raise UserError(f"{scene_where(scene)}: [render] material must be a string (folder, bundled name or 'plain')")
     if m == "plain":
         return plain_material()
     p = Path(m)
@@ -122,7 +163,7 @@ def material_for(scene, material_arg):
     try:
         from app.bundled import bundled_material
     except ImportError:
-        raise UserError(f"scene {scene.name}: [render] material {m!r} is not a folder and bundled materials "
+        raise UserError(f"{scene_where(scene)}: [render] material {m!r} is not a folder and bundled materials "
                         "are not available") from None
     return load_material(bundled_material(m))
 
@@ -186,42 +227,46 @@ def run(args):
     loop = dict(advance=hooks.advance) if hooks else {}
     if hooks:
         rig = hooks.lights     # the script's `set` events may change the lights
+    from app.atomic import atomic_dir, atomic_file
+
     to_dir = out_is_dir(args.out)
     t0 = time.perf_counter()
-    if to_dir:
-        final = Path(args.out.rstrip("/\\") or ".")
-        fresh = not final.exists()
-        if fresh:
-            final.parent.mkdir(parents=True, exist_ok=True)
-        work = Path(tempfile.mkdtemp(prefix=".render-", dir=final.parent if fresh else final))
-        try:
-            def write(k, r):
-                r.save_png(work / f"frame_{k:05d}.png")
-            for _ in render_frames(world, renderer, camera, rig, args.frames, args.fps, on_frame=wrap(write), **loop):
-                pass
-            if fresh:
-                os.replace(work, final)
-            else:
-                for f in sorted(work.iterdir()):
-                    os.replace(f, final / f.name)
-                work.rmdir()
-        except BaseException:
-            shutil.rmtree(work, ignore_errors=True)
-            if hooks:
-                hooks.abort()
-            raise
-        written = f"{args.frames} frames in {final}/"
-    else:
-        try:
+    try:
+        if to_dir:
+            final = Path(args.out.rstrip("/\\") or ".")
+            with atomic_dir(final) as work:      # replaces DIR as a whole once every frame is written
+                ex = None
+                if getattr(args, "export", None):
+                    from app.export import Exporter
+                    ex = Exporter(work, args.export)
+
+                def write(k, r):
+                    r.save_png(work / f"frame_{k:05d}.png")
+                    if ex is not None:
+                        ex.frame(world, k)
+                for _ in render_frames(world, renderer, camera, rig, args.frames, args.fps, on_frame=wrap(write),
+                                       **loop):
+                    pass
+            written = f"{args.frames} frames in {final}/"
+        else:
             for _ in render_frames(world, renderer, camera, rig, args.frames, args.fps, on_frame=wrap(None),
                                    render_all=hooks.render_all if hooks else False, **loop):
                 pass
-        except BaseException:
-            if hooks:
-                hooks.abort()
-            raise
-        renderer.save_png(args.out)
-        written = args.out
+            with atomic_file(args.out) as tmp:
+                renderer.save_png(tmp)
+            written = args.out
+            if getattr(args, "export", None):
+                from app.export import Exporter
+
+                stem = Path(args.out).with_suffix("")
+                ex = Exporter(stem.parent, args.export)
+                ex.colliders(world, Path(f"{stem}_colliders.{args.export}"))
+                ex.frame(world, path=Path(f"{stem}.{args.export}"))
+                written += f" (+ {stem}.{args.export})"
+    except BaseException:
+        if hooks:
+            hooks.abort()
+        raise
     if hooks:
         written += hooks.finish()
     dt = time.perf_counter() - t0

@@ -10,7 +10,10 @@ def register(sub):
     p = sub.add_parser(
         "run", help="interactive window: drag the cloth, wind, lights, materials",
         description="Interactive GGUI window. Needs a display and Vulkan (lavapipe works); "
-                    "without them it says so and exits 2 — use `clothlab render` offscreen.",
+                    "without them it says so and exits 2 — use `clothlab render` offscreen. "
+                    "Refused (one line, exit 2, before the window opens): a bad scene or option, a --screenshot "
+                    "or --dump-positions place that cannot be written. Written on exit: --screenshot and "
+                    "--dump-positions, each renamed into place when complete (permissions follow the umask).",
         epilog=KEY_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", default="hang", help="scene name (assets/scenes/NAME.toml) or a .toml path (default: hang)")
     p.add_argument("--material", metavar="DIR", default=None,
@@ -25,13 +28,18 @@ def register(sub):
     p.add_argument("--screenshot", metavar="FILE.png", default=None, help="testing hook: save the window's image on exit")
     p.add_argument("--dump-positions", metavar="FILE.npy", default=None,
                    help="testing hook: save the cloth positions (nx, ny, 3) on exit")
+    p.add_argument("--render-scale", type=float, default=1.0, metavar="S",
+                   help="render at S x the window size and upscale (0.25..1, default 1: every pixel rendered)")
+    p.add_argument("--profile", metavar="FILE.csv", default=None,
+                   help="write per frame: ms of simulation, render, present (what the HUD shows) to a CSV on exit")
     add_arch(p)
     p.set_defaults(func=run)
 
 
 def run(args):
     from app.errors import UserError
-    from app.window import SandboxWindow, check_display
+    from app.display import check_display
+    from app.window import SandboxWindow
 
     if args.width < 64 or args.height < 64:
         raise UserError(f"--width/--height must be at least 64, got {args.width}x{args.height}")
@@ -39,11 +47,24 @@ def run(args):
         raise UserError(f"--exit-after-frames must be >= 0, got {args.exit_after_frames}")
     if args.screenshot and not args.screenshot.lower().endswith(".png"):
         raise UserError(f"--screenshot must name a .png file, got {args.screenshot}")
+    import math
+    if not (math.isfinite(args.render_scale) and 0.25 <= args.render_scale <= 1.0):
+        raise UserError(f"--render-scale must be in 0.25..1, got {args.render_scale}")
+    if args.profile:
+        if not args.profile.lower().endswith(".csv"):
+            raise UserError(f"--profile must name a .csv file, got {args.profile}")
+        from app.atomic import check_out_place
+        check_out_place(args.profile, "--profile", kind="file")
+    from app.atomic import check_out_place
+
+    for flag, v in (("--screenshot", args.screenshot), ("--dump-positions", args.dump_positions)):
+        if v:
+            check_out_place(v, flag, "file")          # before any work
     from app.scene_file import load_scene
     load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
     check_display()   # before any Taichi work: the no-display path is instant
     from pathlib import Path
-    for k in ("screenshot", "dump_positions", "material"):
+    for k in ("screenshot", "dump_positions", "material", "profile"):
         v = getattr(args, k)
         if v and v != "plain":
             setattr(args, k, str(Path(v).resolve()))   # the window runs with another working directory
@@ -53,22 +74,28 @@ def run(args):
 
     from app.sandbox_setup import build_sandbox, material_choices
     from app.tiinit import init_taichi
-    from app.window import KEY_HELP, open_window, ui_workdir
+    from app.display import open_window
+    from app.window import KEY_HELP, ui_workdir
 
     init_taichi(args.arch)
     fps_limit = max(1, args.max_fps) if args.max_fps else 1000
     with ui_workdir():
         # open the window first: no Vulkan is reported at once, before the scene is built
         window = open_window(f"clothlab - {Path(args.scene).stem}", (args.width, args.height), fps_limit)
+        from app.window import show_status
+        show_status(window, "building the scene ...")      # the window is up at once, saying what it does
         print(KEY_HELP, flush=True)
         try:
-            sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
+            from render.upscale import scaled_size
+            rw, rh = scaled_size(args.width, args.height, args.render_scale)
+            sb, rig = build_sandbox(args.scene, rw, rh, material=args.material, res=args.res,
                                     arch=args.arch, default_material=True)
         except BaseException:
             window.destroy()
             raise
         win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {Path(args.scene).stem}",
                             exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
-                            dump_positions=args.dump_positions, fps_limit=fps_limit,
+                            dump_positions=args.dump_positions, profile=args.profile, fps_limit=fps_limit,
+                            window_res=(args.width, args.height),
                             max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
         return win.run(window)

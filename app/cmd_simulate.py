@@ -1,14 +1,24 @@
 """`clothlab simulate`: run a scene offscreen for S simulated seconds -> DIR/positions.npy + DIR/metrics.json."""
-from app.tiinit import current_arch
-import json
+import argparse
 import math
-import os
-import shutil
-import tempfile
-from pathlib import Path
 
 from app.errors import UserError
+from app.tiinit import current_arch
 from sim.params import SOLVERS
+
+CONTRACT = """\
+contract:
+  refused (one line on stderr, exit 2, nothing written, before any simulating): an unknown scene or
+    option, a scene file with an unknown field or a bad value (non-finite numbers or vectors, values
+    out of range, e.g. [sim] rate other than 60 or 100, gravity beyond 1000 m/s^2, a zero wind
+    direction), --seconds <= 0 or > 1e5, an --out that is a file, lies under a file or cannot be
+    created (e.g. /proc/x), or is the working, home or root folder.
+  written: DIR/positions.npy (float32 (res, res, 3)) and DIR/metrics.json (valid JSON; a value that
+    is not finite is null); with --export FMT also DIR/cloth_00000.FMT ... (the cloth after every
+    --every K steps: positions, normals, uv, live quads) and DIR/colliders.FMT (once). DIR is replaced as a whole when the run completes (an older DIR and all
+    in it go); until then nothing in DIR changes. An interrupted or killed run leaves only a hidden
+    .DIR.clothlab-tmp-PID-* beside DIR, which the next run removes. Permissions follow the umask.
+  exit codes: 0 done, 2 refused input, 130 interrupted."""
 
 
 def register(sub):
@@ -17,16 +27,25 @@ def register(sub):
 
     p = sub.add_parser("simulate", help="offscreen cloth simulation -> positions.npy + metrics.json",
                        description="Run a scene for --seconds of simulated time at the fixed rate and write "
-                                   "DIR/positions.npy (float32, (res, res, 3)) and DIR/metrics.json.")
+                                   "DIR/positions.npy (float32, (res, res, 3)) and DIR/metrics.json.",
+                       epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", required=True, help=f"scene name ({', '.join(list_scenes())}) or path to a .toml")
     p.add_argument("--seconds", required=True, type=float, help="simulated seconds (> 0)")
-    p.add_argument("--out", required=True, help="output folder (created; files replaced atomically)")
+    p.add_argument("--out", required=True, help="output folder (created, or replaced as a whole when the run is done)")
     p.add_argument("--res", type=int, help="particles per side (overrides the scene; 2..1024)")
     p.add_argument("--solver", choices=SOLVERS, help="constraint solver (default: the scene's, else xpbd with 3 substeps)")
     p.add_argument("--iterations", type=int, help="relaxation iterations per step, gauss-seidel and jacobi (>= 1)")
     p.add_argument("--substeps", type=int, help="xpbd substeps per step (>= 1)")
-    p.add_argument("--rate", type=int, choices=[60, 100], help="fixed steps per second (default 100)")
+    from app.config import RATES
+
+    p.add_argument("--rate", type=int, choices=[int(r) for r in RATES],
+                   help="fixed steps per second (default 100)")
     p.add_argument("--seed", type=int, help="seed of the scene's initial jitter (default 0)")
+    from app.export import FORMATS
+
+    p.add_argument("--export", choices=FORMATS, help="also write the cloth mesh every K steps as "
+                   "DIR/cloth_NNNNN.FMT and the colliders once as DIR/colliders.FMT (obj, ply or npz)")
+    p.add_argument("--every", type=int, default=1, metavar="K", help="with --export: every K-th step (default 1)")
     add_arch(p)
     p.set_defaults(func=run)
 
@@ -40,9 +59,11 @@ def run(args):
             raise UserError(f"--{name} must be in 1..1000, got {v}")
     if args.res is not None and not (2 <= args.res <= 1024):
         raise UserError(f"--res must be in 2..1024, got {args.res}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a folder")
+    if not (1 <= args.every <= 1_000_000):
+        raise UserError(f"--every must be in 1..1000000 steps, got {args.every}")
+    from app.atomic import atomic_dir, check_out_place, dump_json
+
+    out = check_out_place(args.out, "--out", "dir")
 
     from app.scene_file import load_scene
     scene = load_scene(args.scene, res=args.res, seed=args.seed, solver=args.solver, iterations=args.iterations,
@@ -56,23 +77,24 @@ def run(args):
 
     world = World(scene, arch=current_arch())
     n = int(round(args.seconds * world.params.rate))
-    world.advance(n)
-    metrics = world.metrics()
-    metrics["scene"] = scene.name
-    metrics["seconds"] = float(args.seconds)
-    x = world.cloth.x.to_numpy().astype(np.float32)
+    # the whole of DIR is written into a temporary beside it, which then replaces it (app/atomic.py)
+    with atomic_dir(out) as d:
+        if args.export:
+            from app.export import Exporter
 
-    # write into a temp folder beside DIR, then move the files in: no half-written output
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out))
-    try:
-        np.save(tmp / "positions.npy", x)
-        with open(tmp / "metrics.json", "w") as f:
-            json.dump(metrics, f, indent=2)
-        for name in ("positions.npy", "metrics.json"):
-            os.replace(tmp / name, out / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+            ex = Exporter(d, args.export)
+            for _ in range(n // args.every):
+                world.advance(args.every)
+                ex.frame(world)
+            world.advance(n % args.every)
+        else:
+            world.advance(n)
+        metrics = world.metrics()
+        metrics["scene"] = scene.name
+        metrics["seconds"] = float(args.seconds)
+        x = world.cloth.x.to_numpy().astype(np.float32)
+        np.save(d / "positions.npy", x)
+        dump_json(metrics, d / "metrics.json")
     print(f"simulated {scene.name} {scene.cloth.nx}x{scene.cloth.ny} for {args.seconds:g} s ({n} steps, "
           f"{metrics['wall_s']:.2f} s wall): mean stretch {_fmt(metrics['stretch_mean_pct'])} %, "
           f"max speed {_fmt(metrics['max_speed'])} m/s -> {out}/positions.npy, metrics.json")
@@ -80,4 +102,4 @@ def run(args):
 
 
 def _fmt(v):
-    return "nan" if v is None else f"{v:.3f}"
+    return "nan" if v is None or not math.isfinite(v) else f"{v:.3f}"

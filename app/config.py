@@ -4,6 +4,7 @@ Helpers here raise `UserError` naming the file and the field, e.g.
 "scene drape.toml: [sphere] radius must be a positive number, got -1".
 """
 import dataclasses
+import math
 import tomllib
 from pathlib import Path
 
@@ -46,14 +47,46 @@ def get_number(table, key, where, default=None, lo=None, hi=None, integer=False,
     return int(v) if integer else float(v)
 
 
-def get_vec(table, key, where, n=3, default=None):
+VEC_LIMIT = 1e4
+"""Largest magnitude of any vector component in a scene file (positions in m, directions, colours):
+a scene is metres across, so anything beyond this is a typo, and it keeps float32 arithmetic finite."""
+
+RATES = (60.0, 100.0)
+"""The fixed step rates (steps per simulated second) the app runs: `--rate` and `[sim] rate` alike."""
+
+
+def check_vec(v, where, n=3, limit=VEC_LIMIT, nonzero=False):
+    """The one rule for a vector given anywhere (scene TOML, input scripts, the panel): a list of n
+    finite numbers, each of magnitude <= limit, and not the zero vector where a direction is meant.
+    `where` names the field; returns a tuple of floats."""
+    if (not isinstance(v, (list, tuple)) or len(v) != n
+            or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
+        raise UserError(f"{where} must be a list of {n} numbers, got {v!r}")
+    if not all(math.isfinite(c) for c in v):
+        raise UserError(f"{where} must be {n} finite numbers, got {list(v)!r}")
+    if any(abs(c) > limit for c in v):
+        raise UserError(f"{where} must have components in -{limit:g}..{limit:g}, got {list(v)!r}")
+    if nonzero and sum(float(c) * float(c) for c in v) < 1e-12:
+        raise UserError(f"{where} must not be the zero vector, got {list(v)!r}")
+    return tuple(float(c) for c in v)
+
+
+def get_vec(table, key, where, n=3, default=None, limit=VEC_LIMIT, nonzero=False):
     v = table.get(key, default)
     if v is None:
         raise UserError(f"{where}: field {key!r} is required")
-    if (not isinstance(v, (list, tuple)) or len(v) != n
-            or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
-        raise UserError(f"{where}: field {key!r} must be a list of {n} numbers, got {v!r}")
-    return tuple(float(c) for c in v)
+    return check_vec(v, f"{where}: field {key!r}", n, limit, nonzero)
+
+
+def check_rate(v, where):
+    """The one rule for the fixed step rate: one of RATES (the CLI's --rate choices)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) not in RATES:
+        raise UserError(f"{where} must be one of {', '.join(f'{r:g}' for r in RATES)} steps per second, got {v!r}")
+    return float(v)
+
+
+def get_rate(table, key, where):
+    return check_rate(table.get(key), f"{where}: field {key!r}")
 
 
 def get_bool(table, key, where, default=None):

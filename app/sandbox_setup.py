@@ -50,8 +50,13 @@ def build_sandbox(scene_name, width, height, material=None, res=None, arch="cpu"
     bind_world(renderer, world)
     camera = camera_for(scene, settings)
     if material is None and default_material:
-        found = bundled_materials_found()
-        material = next((m for m in found if "wool" in m), found[0] if found else None)
+        from app import bundled
+
+        if bundled.is_cached():          # the default look (as `clothlab render` and the demo), when fitted
+            material = str(bundled.default_material())
+        else:
+            found = bundled_materials_found()
+            material = next((m for m in found if "wool" in m), found[0] if found else None)
     material = str(Path(material).resolve()) if material and material != "plain" else (material or "plain")
     if material != "plain" and not (Path(material) / "normal.png").is_file():
         raise UserError(f"--material {material}: not a fitted material folder (no normal.png); "

@@ -9,9 +9,13 @@ from pathlib import Path
 
 from app import config as C
 from app.errors import UserError
+from app.settings_table import SETTINGS
 from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain
 from sim.params import SOLVERS, SimParams, check_params
 from sim.scene import CORNERS, EDGES, ClothSpec, Scene
+
+GRAVITY_LIMIT = 1e3
+"""m/s^2 per component of [sim] gravity (about 100 g): beyond it one step's fall outruns every collider."""
 
 TOP_LEVEL = {"name", "description", "cloth", "sim", "wind", "sphere", "ground", "terrain", "box", "cylinder", "pins",
              "camera", "light", "render"}
@@ -34,15 +38,17 @@ def _sim_params(tab, where):
         if k == "solver":
             kw[k] = C.get_choice(tab, k, where, SOLVERS)
         elif k == "gravity":
-            kw[k] = C.get_vec(tab, k, where)
-        elif k in ("extra_ring", "self_collision"):
+            kw[k] = C.get_vec(tab, k, where, limit=GRAVITY_LIMIT)
+        elif k == "rate":
+            kw[k] = C.get_rate(tab, k, where)
+        elif k in ("extra_ring", "self_collision", "tethers"):
             kw[k] = C.get_bool(tab, k, where)
         elif k in ("iterations", "substeps", "bend_distance", "max_catchup_steps", "serial_max_particles"):
             kw[k] = C.get_number(tab, k, where, integer=True, lo={"bend_distance": 2, "serial_max_particles": 0}.get(k, 1))
         elif k == "direct_chains":
             kw[k] = C.get_bool(tab, k, where)
         else:
-            kw[k] = C.get_number(tab, k, where, lo=0.0 if k != "rate" else 1.0)
+            kw[k] = C.get_number(tab, k, where, lo=0.0)
     return dataclasses.replace(d, **kw)
 
 
@@ -62,7 +68,7 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
         nx=C.get_number(ct, "nx", w, default=res, integer=True, lo=2, hi=1024),
         ny=C.get_number(ct, "ny", w, default=res, integer=True, lo=2, hi=1024),
         size=C.get_vec(ct, "size", w, n=2, default=(1.6, 1.6)),
-        center=C.get_vec(ct, "center", w, default=(0.0, 1.2, 0.0)),
+        center=C.get_vec(ct, "center", w, default=(0.0, 1.2, 0.0)),  # m, components within +-VEC_LIMIT
         plane=C.get_choice(ct, "plane", w, ("xz", "xy"), default="xz"),
         jitter=C.get_number(ct, "jitter", w, default=0.0, lo=0.0, hi=1.0),
         mask=_asset(ct["mask"], "masks", w, base) if "mask" in ct else None,
@@ -72,22 +78,24 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
         raise UserError(f"{w}: field 'size' must be two positive lengths in metres, got {list(cloth.size)}")
     # [sim] and [wind]
     params = _sim_params(raw.get("sim", {}), f"{label}: [sim]")
+    check_params(params, f"{label}: [sim]")
     wt = raw.get("wind", {})
     w = f"{label}: [wind]"
     C.check_keys(wt, {"strength", "direction"}, w)
-    params.wind_strength = C.get_number(wt, "strength", w, default=0.0, lo=-1e4, hi=1e4)
-    params.wind_direction = C.get_vec(wt, "direction", w, default=params.wind_direction)
+    ws = SETTINGS["wind_strength"]          # one rule for the wind, here, in scripts and in the panel
+    params.wind_strength = C.get_number(wt, "strength", w, default=0.0, lo=ws.lo, hi=ws.hi)
+    params.wind_direction = C.get_vec(wt, "direction", w, default=params.wind_direction, nonzero=True)
     # colliders
     colliders = []
     if "ground" in raw:
         w = f"{label}: [ground]"
         C.check_keys(raw["ground"], {"y"}, w)
-        colliders.append(Plane(C.get_number(raw["ground"], "y", w, default=0.0)))
+        colliders.append(Plane(C.get_number(raw["ground"], "y", w, default=0.0, lo=-C.VEC_LIMIT, hi=C.VEC_LIMIT)))
     if "sphere" in raw:
         w = f"{label}: [sphere]"
         C.check_keys(raw["sphere"], {"center", "radius"}, w)
         colliders.append(Sphere(C.get_vec(raw["sphere"], "center", w),
-                                C.get_number(raw["sphere"], "radius", w, lo=0.0, lo_open=True)))
+                                C.get_number(raw["sphere"], "radius", w, lo=0.0, lo_open=True, hi=C.VEC_LIMIT)))
     if "terrain" in raw:
         t = raw["terrain"]
         w = f"{label}: [terrain]"
@@ -116,8 +124,8 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
                 colliders.append(Box(lo, hi))
             else:
                 colliders.append(Cylinder(C.get_vec(tab, "center", w),
-                                          C.get_number(tab, "radius", w, lo=0.0, lo_open=True),
-                                          C.get_number(tab, "height", w, lo=0.0, lo_open=True)))
+                                          C.get_number(tab, "radius", w, lo=0.0, lo_open=True, hi=C.VEC_LIMIT),
+                                          C.get_number(tab, "height", w, lo=0.0, lo_open=True, hi=C.VEC_LIMIT)))
     # [pins]
     pt = raw.get("pins", {})
     w = f"{label}: [pins]"
@@ -135,12 +143,15 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
     pins["corner_size"] = C.get_number(pt, "corner_size", w, default=1, lo=1, hi=64, integer=True)
     scene = Scene(name=str(raw.get("name", name)), path=path, cloth=cloth, params=params,
                   colliders=colliders, pins=pins, raw=raw)
-    return apply_overrides(scene, **overrides)
+    return apply_overrides(scene, **overrides, scene_where=f"{label}: [sim]")
 
 
-def apply_overrides(scene: Scene, res=None, seed=None, where="command line", **changes) -> Scene:
-    """--res / --seed / SimParams fields (--solver, --iterations, --substeps, --rate ...) on top of a scene."""
+def apply_overrides(scene: Scene, res=None, seed=None, where="command line", scene_where=None, **changes) -> Scene:
+    """--res / --seed / SimParams fields (--solver, --iterations, --substeps, --rate ...) on top of a scene.
+    Errors name `where` for an override, else the scene's file (`scene_where`, e.g. "scene a.toml: [sim]")."""
     changes = {k: v for k, v in changes.items() if v is not None}
+    if "rate" in changes:
+        changes["rate"] = C.check_rate(changes["rate"], f"{where}: --rate")
     if res is not None:
         if not (isinstance(res, int) and 2 <= res <= 1024):
             raise UserError(f"{where}: --res must be an integer in 2..1024, got {res!r}")
@@ -149,7 +160,10 @@ def apply_overrides(scene: Scene, res=None, seed=None, where="command line", **c
         scene.seed = int(seed)
     if changes:
         scene.params = C.replace_checked(scene.params, where, **changes)
-    check_params(scene.params, where if changes else f"scene {scene.name}: [sim]")
+    if scene_where is None:
+        p = getattr(scene, "path", None)
+        scene_where = f"scene {Path(p).name if p else scene.name}: [sim]"
+    check_params(scene.params, where if changes else scene_where)
     return scene
 
 

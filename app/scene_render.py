@@ -82,11 +82,15 @@ def camera_for(scene, settings=None) -> Camera:
         target = get_vec(t, "target", where, default=(0.0, 0.8, 0.0))
         if np.allclose(eye, target):
             raise UserError(f"{where}: eye and target must differ")
-        near = get_number(t, "near", where, 0.05, 1e-4, lo_open=True)
-        far = get_number(t, "far", where, 200.0)
+        up = get_vec(t, "up", where, default=(0.0, 1.0, 0.0), nonzero=True)
+        view = np.subtract(target, eye)
+        if np.linalg.norm(np.cross(view / np.linalg.norm(view), np.divide(up, np.linalg.norm(up)))) < 1e-6:
+            raise UserError(f"{where}: field 'up' must not be parallel to target - eye, got {list(up)}")
+        near = get_number(t, "near", where, 0.05, 1e-4, 1e3, lo_open=True)
+        far = get_number(t, "far", where, 200.0, hi=1e6)
         if far <= near:
             raise UserError(f"{where}: far ({far}) must be larger than near ({near})")
-        return Camera(eye, target, get_vec(t, "up", where, default=(0.0, 1.0, 0.0)),
+        return Camera(eye, target, up,
                       get_number(t, "fov_deg", where, 45.0, 5.0, 150.0), near, far)
     c = np.asarray(scene.cloth.center, float)
     size = max(scene.cloth.size)
@@ -102,8 +106,15 @@ def camera_for(scene, settings=None) -> Camera:
 # ----------------------------------------------------------------------------------------------
 # scene [[light]] tables
 
-def _vec(t, k, where, default=None):
-    return get_vec(t, k, where, 3, default)
+def _vec(t, k, where, default=None, nonzero=False):
+    return get_vec(t, k, where, 3, default, nonzero=nonzero)
+
+
+def _color(t, k, where, default):
+    c = _vec(t, k, where, default)
+    if min(c) < 0:
+        raise UserError(f"{where}: field {k!r} must be three non-negative numbers, got {list(c)}")
+    return c
 
 
 def _num(t, k, where, default=None, lo=None, hi=None):
@@ -135,18 +146,18 @@ def parse_light(t: dict, where: str, base: Path, time_of_day: float):
         for light in rig.lights:
             light.shadows = get_bool(t, "shadows", where, True)
         return rig.lights, rig
-    color = _vec(t, "color", where, (1.0, 1.0, 1.0))
-    inten = _num(t, "intensity", where, 1.0, 0.0)
+    color = _color(t, "color", where, (1.0, 1.0, 1.0))
+    inten = _num(t, "intensity", where, 1.0, 0.0, 1e4)
     shadows = get_bool(t, "shadows", where, True)
     if kind == "directional":
         check_keys(t, common | {"direction"}, where)
-        return [DirectionalLight(_vec(t, "direction", where), color, inten, shadows, t.get("name", "directional"))], None
+        return [DirectionalLight(_vec(t, "direction", where, nonzero=True), color, inten, shadows, t.get("name", "directional"))], None
     check_keys(t, common | {"position", "attenuation", "radius", "direction", "inner_deg", "outer_deg", "gobo"}, where)
     pos = _vec(t, "position", where)
     att = _vec(t, "attenuation", where, (1.0, 0.0, 0.25 if kind == "point" else 0.0))
     if min(att) < 0 or sum(att) <= 0:
         raise UserError(f"{where}: field 'attenuation' must be three non-negative numbers, not all zero, got {list(att)}")
-    radius = _num(t, "radius", where, 0.0, 0.0) or None
+    radius = _num(t, "radius", where, 0.0, 0.0, 1e4) or None
     if kind == "point":
         return [PointLight(pos, color, inten, att, radius, shadows, t.get("name", "point"))], None
     inner = _num(t, "inner_deg", where, 15.0, 0.0, 89.0)
@@ -154,7 +165,7 @@ def parse_light(t: dict, where: str, base: Path, time_of_day: float):
     if outer <= inner:
         raise UserError(f"{where}: outer_deg ({outer}) must be larger than inner_deg ({inner})")
     gobo = _read_gobo(t["gobo"], where, base) if "gobo" in t else None
-    return [SpotLight(pos, _vec(t, "direction", where), inner, outer, color, inten, att, radius, gobo, shadows,
+    return [SpotLight(pos, _vec(t, "direction", where, nonzero=True), inner, outer, color, inten, att, radius, gobo, shadows,
                       t.get("name", "spot"))], None
 
 
@@ -185,5 +196,5 @@ def lights_for(scene, settings) -> LightRig:
     amb = base.ambient if any(lt.kind == TYPE_DIRECTIONAL for lt in chosen) else (0.05, 0.05, 0.06)
     rtab = raw.get("render", {}) if isinstance(raw.get("render", {}), dict) else {}
     if "ambient" in rtab:
-        amb = _vec(rtab, "ambient", f"{where0}: [render]")
+        amb = _color(rtab, "ambient", f"{where0}: [render]", None)
     return LightRig(chosen, amb, base.sky_zenith, base.sky_horizon)

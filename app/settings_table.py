@@ -38,6 +38,8 @@ SETTINGS = {s.name: s for s in [
     Setting("holes", "bool", "hole mask (fig. 2.14)"),
     Setting("tearing", "bool", "dynamic tearing of over-stretched links"),
     Setting("self_collision", "bool", "particle-particle self-collision"),
+    Setting("tethers", "bool", "long-range attachments: free particles stay within rest distance of the pins/grab"),
+    Setting("export_format", "choice", "mesh format of the export key / button", choices=("obj", "ply", "npz")),
     Setting("light", "choice", "light set", choices=LIGHTS),
     Setting("day_speed", "float", "day-night cycle speed in hours per simulated second", lo=0.0, hi=24.0),
     Setting("time_of_day", "float", "hour of the day-night cycle", lo=0.0, hi=24.0),
@@ -51,11 +53,10 @@ def _is_num(v):
 
 
 def check_wind_direction(v, where):
-    if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(_is_num(c) for c in v)):
-        raise UserError(f"{where} must be a list of 3 numbers [x, y, z], got {v!r}")
-    if sum(float(c) * float(c) for c in v) < 1e-12:
-        raise UserError(f"{where} must not be the zero vector")
-    return tuple(float(c) for c in v)
+    """The wind direction's one rule (scene [wind] direction, scripts, the panel): app.config.check_vec."""
+    from app.config import check_vec
+
+    return check_vec(v, where, 3, nonzero=True)
 
 
 def check_setting(name, value, where):

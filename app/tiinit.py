@@ -26,7 +26,21 @@ def init_taichi(arch: str = "cpu", debug: bool = False, **kwargs) -> str:
     cache = os.environ.get("CLOTHLAB_TI_CACHE")
     if cache:
         kwargs.setdefault("offline_cache_file_path", cache)
+    profile = os.environ.get("CLOTHLAB_STARTUP_PROFILE")
+    if profile:
+        from app import startup_profile
+
+        startup_profile.install(profile)      # where start-up time goes (clothlab bench startup)
+    import time
+
+    t0 = time.perf_counter()
     ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
+    if profile:
+        startup_profile.note("init_s", time.perf_counter() - t0)
+    if not os.environ.get("CLOTHLAB_TI_FULL_NOTES"):
+        from app.ti_frontend import install
+
+        install()      # one source note per statement: halves the front end's time (app/ti_frontend.py)
     _state["arch"] = arch
     return arch
 

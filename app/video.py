@@ -1,7 +1,8 @@
 """Video output for offscreen runs: MP4 (H.264 through imageio-ffmpeg's bundled ffmpeg) or GIF (Pillow).
 
-Written to a temporary file next to the target and renamed when closed, so a failed run leaves
-no half-written video.
+Written to a temporary file next to the target (`app.atomic.temp_name`: it names the owning process,
+so a later run sweeps it if this one is killed) and renamed when closed, so a failed run leaves no
+half-written video.
 """
 import os
 from pathlib import Path
@@ -25,9 +26,12 @@ def check_video_path(path):
 class VideoWriter:
     def __init__(self, path, fps=30):
         self.path = check_video_path(path)
+        from app.atomic import sweep, temp_name
+
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        sweep(self.path.parent)
         self.fps = float(fps)
-        self.tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
+        self.tmp = temp_name(self.path, self.path.suffix)
         self._gen = None
         self._gif = []
         self.frames = 0

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import INPUT_ERRORS, UserError
+from app.display import open_window
+from app.errors import INPUT_ERRORS
 
 KEY_HELP = """\
 controls:
@@ -23,88 +24,14 @@ controls:
   R                reset the camera        Z/X   zoom in / out
   space            pause / resume          N     single simulation step
   backspace        reset the cloth         H     hide / show the panel
+  O                export the cloth mesh now (panel format; ./clothlab-export/cloth_NNNNN.obj|ply|npz)
   esc              quit
-panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins, material,
+panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins, tethers, material,
   normal mapping, shadows, PCF, holes, tearing, self-collision, light, day-night speed,
-  pause / step / reset; HUD: render fps, sim steps/s, particles, mean stretch %."""
-
-NO_DISPLAY = ("no display: clothlab run needs a desktop session (DISPLAY or WAYLAND_DISPLAY); "
-              "on a server use `xvfb-run -a clothlab run ...`, or render offscreen with `clothlab render`")
-NO_VULKAN = ("no Vulkan: GGUI needs a Vulkan driver (e.g. `apt-get install mesa-vulkan-drivers libvulkan1` "
-             "for lavapipe, VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json), "
-             "or render offscreen with `clothlab render`")
-LVP_ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
+  pause / step / reset, export; HUD: fps and ms per frame in simulation / render / present,
+  sim steps/s, particles, mean stretch % (--profile FILE.csv writes the same per frame)."""
 
 PANEL = (0.0, 0.0, 0.30, 1.0)   # x, y (top-left), width, height as fractions of the window
-
-
-class NoDisplay(UserError):
-    """Raised before any window exists; cli prints the one line and exits 2."""
-
-
-def check_display():
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise NoDisplay(NO_DISPLAY)
-    if not os.environ.get("WAYLAND_DISPLAY") and not _x_display_opens():
-        # GLFW would print 'cannot initialize GLFW' and exit the process: find out first
-        raise NoDisplay(f"cannot open the X display {os.environ.get('DISPLAY')!r} (is the X server running, "
-                        "XAUTHORITY set?); on a server use `xvfb-run -a clothlab run ...`, "
-                        "or render offscreen with `clothlab render`")
-
-
-def _x_display_opens():
-    """XOpenDisplay through libX11 (what GLFW uses); True if libX11 is not there to ask."""
-    import ctypes
-    import ctypes.util
-
-    name = ctypes.util.find_library("X11") or "libX11.so.6"
-    try:
-        x11 = ctypes.CDLL(name)
-    except OSError:
-        return True
-    x11.XOpenDisplay.restype = ctypes.c_void_p
-    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
-    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
-    d = x11.XOpenDisplay(None)
-    if not d:
-        return False
-    x11.XCloseDisplay(d)
-    return True
-
-
-def ensure_vulkan_icd():
-    """With no GPU device node and lavapipe installed, point the Vulkan loader at lavapipe.
-
-    The hardware ICDs (intel, radeon) fail without /dev/dri; naming lavapipe avoids a noisy probe.
-    """
-    if os.environ.get("VK_ICD_FILENAMES") or os.environ.get("VK_DRIVER_FILES"):
-        return
-    has_gpu_node = Path("/dev/dri").is_dir() or Path("/dev/nvidia0").exists()
-    if not has_gpu_node and Path(LVP_ICD).is_file():
-        os.environ["VK_ICD_FILENAMES"] = LVP_ICD
-
-
-def open_window(title, res, fps_limit):
-    """ti.ui.Window, turning a Vulkan failure into the one-line NO_VULKAN error."""
-    import taichi as ti
-
-    check_display()
-    ensure_vulkan_icd()
-    # the C++ side prints 'RHI Error ...' itself on failure: keep stderr quiet while we try
-    saved = os.dup(2)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 2)
-    try:
-        win = ti.ui.Window(title, res, vsync=False, fps_limit=fps_limit)
-    except Exception:   # RuntimeError("Vulkan must be available for GGUI") or a GLFW failure
-        win = None
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
-    if win is None:
-        raise NoDisplay(NO_VULKAN)
-    return win
 
 
 def in_panel(cursor, visible=True):
@@ -132,7 +59,8 @@ def _cycle(options, current):
 
 class SandboxWindow:
     def __init__(self, sandbox, rig, materials, title="clothlab", exit_after_frames=0,
-                 screenshot=None, dump_positions=None, fps_limit=60, max_catchup_steps=10, key_help=True):
+                 screenshot=None, dump_positions=None, fps_limit=60, max_catchup_steps=10, key_help=True,
+                 profile=None, window_res=None):
         from sim.clock import FixedClock
 
         self.sb = sandbox
@@ -142,6 +70,12 @@ class SandboxWindow:
         self.exit_after = int(exit_after_frames or 0)
         self.screenshot = screenshot
         self.dump_positions = dump_positions
+        self.profile = profile              # FILE.csv: per frame ms of sim, render, present (written on exit)
+        self.frame_log = FrameLog()
+        self.drive = None                   # benchmarks: drive(frame) acts for the user before each frame
+        # render scale: the renderer draws at (sb.width, sb.height), the window shows window_res (upscaled)
+        self.window_res = tuple(window_res) if window_res else (sandbox.width, sandbox.height)
+        self.display = None
         self.clock = FixedClock(sandbox.rate, max_catchup_steps)
         self.fps_limit = fps_limit
         self.key_help = key_help
@@ -170,6 +104,8 @@ class SandboxWindow:
 
         px, py, cur = self._cursor_pixel(win)
         sb = self.sb
+        if os.environ.get("CLOTHLAB_DEBUG_INPUT"):      # one line a frame: what tests driving the window wait on
+            print(f"frame input: cursor pixel ({px:.1f}, {py:.1f}), dragging {self.dragging}", flush=True)
         # GGUI events carry only a key: drain presses, then releases (a click inside one frame still pairs up)
         while win.get_event(ti.ui.PRESS):
             key = win.event.key
@@ -193,6 +129,8 @@ class SandboxWindow:
                 self.dragging = False
             elif key in ("h", "H"):
                 self.panel_visible = not self.panel_visible
+            elif key in ("o", "O"):
+                self._export()
         while win.get_event(ti.ui.RELEASE):
             key = win.event.key
             if key == ti.ui.LMB and self.dragging:
@@ -259,6 +197,7 @@ class SandboxWindow:
             if g.button(f"pins: {sb.pins}"):
                 from app.settings_table import PIN_PRESETS
                 sb.set("pins", _cycle(PIN_PRESETS, sb.pins))
+            self._toggle(g, "tethers", "tethers")
             self._toggle(g, "holes", "holes")
             self._toggle(g, "tearing", "tearing")
             self._toggle(g, "self-collision", "self_collision")
@@ -285,6 +224,17 @@ class SandboxWindow:
                 self.dragging = False
             if g.button("reset camera"):
                 self.rig.reset()
+            if g.button(f"export format: {sb.export_format}"):
+                sb.set("export_format", _cycle(("obj", "ply", "npz"), sb.export_format))
+            if g.button("export cloth (O)"):
+                self._export()
+
+    def _export(self):
+        try:
+            self.status = f"exported {self.sb.export()}"
+        except OSError as e:
+            self.status = f"export failed: {e}"
+        print(self.status, flush=True)
 
     def _toggle(self, g, label, name):
         cur = bool(self.sb.get(name))
@@ -306,25 +256,48 @@ class SandboxWindow:
             finally:
                 win.destroy()     # ImGui saves imgui.ini now, while still in the cache folder
 
-    def _warm_up(self):
-        """Compile the render, picking and metrics kernels before the window opens, so the first
-        interactive frames do not stall (a press would otherwise be read late, after the cursor moved)."""
+    def _shown(self, img):
+        """The image the window shows: the renderer's own at render scale 1, else upscaled to the window."""
+        if self.window_res == (self.sb.width, self.sb.height):
+            return img
+        import taichi as ti
+
+        from render.upscale import upscale
+
+        if self.display is None:
+            self.display = ti.Vector.field(3, ti.f32, shape=self.window_res)
+        upscale(img, self.display)
+        return self.display
+
+    def _warm_up(self, win):
+        """Compile what the first frames need, saying so in the window (it is open and drawn at once): the
+        simulation step, the first (full) render, which is shown at once, then the incremental frame's
+        kernels, metrics and picking, with that first shaded frame on screen."""
+        from app.startup_profile import process_age
+
         sb = self.sb
+        show_status(win, "compiling the simulation step ...")
         sb.world.advance(1)     # JIT of the step kernels; reset() puts the cloth back where it started
         sb.world.reset()
-        sb.render()
+        show_status(win, "compiling the renderer ...")
+        first = self._shown(sb.render())
+        show_status(win, "compiling the incremental frame ...", first)
+        print(f"clothlab run: first shaded frame at {process_age():.2f} s after start", flush=True)
+        self._shown(sb.render())     # same view again: the incremental frame's kernels
         sb.world.metrics()
         sb.picker.pick(sb.world.cloth, sb.camera.eye, sb.forward())
 
     def _run(self, win):
+        from app.startup_profile import process_age
+
         sb = self.sb
-        self._warm_up()
+        self._warm_up(win)
         canvas = win.get_canvas()
         gui = win.get_gui()
         t0 = last = time.perf_counter()
-        hud_t, hud_frames, hud_steps = t0, 0, 0
+        hud_t = t0
         frames = 0
-        cost = [0.0, 0.0, 0.0]      # seconds in simulation, render + set_image, panel + show
+        log = self.frame_log
         particles = sb.world.cloth.nx * sb.world.cloth.ny
         try:
             while win.running:
@@ -334,46 +307,105 @@ class SandboxWindow:
                     self._mouse_and_keys(win, dt)
                 except INPUT_ERRORS as e:      # e.g. a light kind the scene does not have: say so, keep running
                     self.status = str(e)
+                if self.drive is not None:
+                    self.drive(frames)
                 n = self.clock.due(now - t0)
                 ta = time.perf_counter()
-                hud_steps += sb.advance(n)
+                steps = sb.advance(n)
                 tb = time.perf_counter()
-                canvas.set_image(sb.render())
+                img = self._shown(sb.render())
                 tc = time.perf_counter()
-                if frames >= 1:     # the first frame is mostly JIT compilation
-                    cost[0] += tb - ta
-                    cost[1] += tc - tb
-                if self.panel_visible:
+                canvas.set_image(img)
+                if self.panel_visible:          # the panel is drawn only while it is shown
                     try:
                         self._panel(gui)
                     except INPUT_ERRORS as e:
                         self.status = str(e)
                 frames += 1
-                hud_frames += 1
                 if now - hud_t >= 0.5:
                     stretch = sb.world.metrics().get("stretch_mean_pct", float("nan"))
-                    self.hud = (f"{hud_frames / (now - hud_t):5.1f} fps render | {hud_steps / (now - hud_t):4.0f} steps/s\n"
-                                f"{particles} particles | stretch {stretch:.2f} %")
-                    hud_t, hud_frames, hud_steps = now, 0, 0
-                last_frame = self.exit_after and frames >= self.exit_after
+                    self.hud = log.hud(particles, stretch)
+                    hud_t = now
+                # the last frame: --exit-after-frames reached, or Esc / closed (--screenshot saves it either way)
+                last_frame = (self.exit_after and frames >= self.exit_after) or not win.running
                 if last_frame and self.screenshot:
                     _save_window_image(win, self.screenshot)
                 win.show()
-                if frames >= 2:
-                    cost[2] += time.perf_counter() - tc
+                td = time.perf_counter()
+                log.add(now - t0, steps, tb - ta, tc - tb, td - tc)
                 if frames == 1:
-                    print(f"clothlab run: window open ({sb.width}x{sb.height})", flush=True)
+                    w, h = self.window_res
+                    print(f"clothlab run: window open ({w}x{h}, rendered at {sb.width}x{sb.height}) at "
+                          f"{process_age():.2f} s after start", flush=True)
                 if last_frame:
                     break
         finally:
             if self.dump_positions:
                 _atomic_npy(self.dump_positions, sb.world.cloth.x.to_numpy())
+            if self.profile:
+                log.write_csv(self.profile)
         elapsed = time.perf_counter() - t0
-        k = max(frames - 1, 1)
+        sim, ren, pre = log.means(skip=1)       # the first frame is mostly JIT compilation
         print(f"clothlab run: {frames} frames in {elapsed:.1f} s ({frames / max(elapsed, 1e-9):.1f} fps), "
-              f"{sb.world.steps} simulation steps; per frame after the first: simulation {1e3 * cost[0] / k:.1f} ms, "
-              f"render+set_image {1e3 * cost[1] / k:.1f} ms, panel+show {1e3 * cost[2] / k:.1f} ms", flush=True)
+              f"{sb.world.steps} simulation steps; per frame after the first: simulation {sim:.1f} ms, "
+              f"render {ren:.1f} ms, present (set_image + panel + show) {pre:.1f} ms", flush=True)
         return 0
+
+
+class FrameLog:
+    """Per frame: wall time, simulation steps, and seconds in simulation, render, present (set_image + panel
+    + show). The HUD shows the means over the last half second; --profile writes every frame to a CSV."""
+
+    COLUMNS = ("frame", "t_s", "steps", "frame_ms", "sim_ms", "render_ms", "present_ms")
+
+    def __init__(self):
+        self.rows = []
+        self._hud_from = 0
+
+    def add(self, t, steps, sim_s, render_s, present_s):
+        self.rows.append((len(self.rows), t, steps, 1e3 * (sim_s + render_s + present_s), 1e3 * sim_s, 1e3 * render_s,
+                          1e3 * present_s))
+
+    def means(self, skip=0, rows=None):
+        rs = (self.rows if rows is None else rows)[skip:]
+        if not rs:
+            return 0.0, 0.0, 0.0
+        return tuple(sum(r[k] for r in rs) / len(rs) for k in (4, 5, 6))
+
+    def hud(self, particles, stretch):
+        """Two HUD lines from the frames since the last call: fps, ms per part, steps/s, particles, stretch."""
+        rs = self.rows[self._hud_from:]
+        self._hud_from = len(self.rows)
+        if len(rs) < 2:
+            return ""
+        span = max(rs[-1][1] - rs[0][1], 1e-9)
+        fps = (len(rs) - 1) / span
+        sim, ren, pre = self.means(rows=rs)
+        steps = sum(r[2] for r in rs[1:]) / span
+        return (f"{fps:5.1f} fps | sim {sim:4.1f} ms | render {ren:4.1f} ms | present {pre:4.1f} ms\n"
+                f"{steps:4.0f} steps/s | {particles} particles | stretch {stretch:.2f} %")
+
+    def write_csv(self, path):
+        from app.atomic import atomic_file
+
+        with atomic_file(path) as tmp:
+            with open(tmp, "w") as f:
+                f.write(",".join(self.COLUMNS) + "\n")
+                for r in self.rows:
+                    f.write(f"{r[0]},{r[1]:.4f},{r[2]},{r[3]:.3f},{r[4]:.3f},{r[5]:.3f},{r[6]:.3f}\n")
+
+
+def show_status(win, text, image=None):
+    """One frame with a line of text (e.g. while kernels compile) over `image` or a plain background: the
+    window shows what it is doing."""
+    canvas = win.get_canvas()
+    if image is not None:
+        canvas.set_image(image)
+    else:
+        canvas.set_background_color((0.12, 0.12, 0.14))
+    with win.get_gui().sub_window("starting", 0.3, 0.4, 0.4, 0.12) as g:
+        g.text(f"clothlab: {text}")
+    win.show()
 
 
 @contextlib.contextmanager
@@ -395,16 +427,14 @@ def _ui_state_dir():
 
 
 def _save_window_image(win, path):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    win.save_image(str(tmp))
-    os.replace(tmp, path)
+    from app.atomic import atomic_file
+
+    with atomic_file(path) as tmp:
+        win.save_image(str(tmp))
 
 
 def _atomic_npy(path, arr):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.npy")
-    np.save(tmp, arr)
-    os.replace(tmp, path)
+    from app.atomic import atomic_file
+
+    with atomic_file(path) as tmp:
+        np.save(tmp, arr)

@@ -8,7 +8,7 @@ from fit.errors import FitError
 from fit.btf_reader import list_entries, parse_angles, read_btf
 from fit.images import srgb_to_linear
 from fit.stack import check_stack
-from fit.lstsq import MAX_RINGS
+from fit.kernel_types import MAX_RINGS
 from fit.stack_reader import RING_STEP_DEG, read_stack
 
 

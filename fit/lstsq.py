@@ -1,4 +1,6 @@
-"""Per-texel least squares of the thesis (eq. 4.21-4.27) and the robust variant, as Taichi kernels.
+"""`BTFFit`: the device arrays of one stack, and the per-texel least squares of the thesis (eq. 4.21-4.27) as
+Taichi kernels; it also drives the robust kernels (fit.robust_trimmed, fit.robust) and the refit of texels with
+clipped samples (fit.lstsq_clipped).
 
 Structure used (why one read of the data suffices): per texel the 243x6 system A x = b has rows
     t_c (l_i . n) + t_c a_c = p_ci,       x = (n, a_r, a_g, a_b)                       (eq. 4.22/4.23)
@@ -30,30 +32,14 @@ Kernels take ndarrays (not fields of an instance), so they compile once per proc
 import numpy as np
 import taichi as ti
 
-MAX_RINGS = 8       # Bonn: 6 rings; generic stacks: 15-degree rings 0..90
-EPS_W = 1e-8
-
-vec3 = ti.math.vec3
-vecR = ti.types.vector(MAX_RINGS, ti.f32)
-A1v = ti.types.ndarray(dtype=vec3, ndim=1)
-A2v = ti.types.ndarray(dtype=vec3, ndim=2)
-A3v = ti.types.ndarray(dtype=vec3, ndim=3)
-A1 = ti.types.ndarray(dtype=ti.f32, ndim=1)
-A2 = ti.types.ndarray(dtype=ti.f32, ndim=2)
-A3 = ti.types.ndarray(dtype=ti.f32, ndim=3)
-A2i = ti.types.ndarray(dtype=ti.i32, ndim=2)
-A1R = ti.types.ndarray(dtype=vecR, ndim=1)
-A2R = ti.types.ndarray(dtype=vecR, ndim=2)
-A4 = ti.types.ndarray(dtype=ti.f32, ndim=4)
-LANES = 8
-vecP = ti.types.vector(LANES, ti.f32)
-AP = ti.types.ndarray(dtype=vecP, ndim=4)     # samples P[i, jb, c, k][lane]
-A1i = ti.types.ndarray(dtype=ti.i32, ndim=1)
-A1d = ti.types.ndarray(dtype=ti.f64, ndim=1)
+from fit import lstsq_clipped, lstsq_rings, robust, robust_trimmed
+from fit.kernel_types import (A1, A1d, A1i, A2, A2R, A2i, A2v, A4, AP, CLIP_HI, CLIP_LO, EPS_W, LANES, MAX_RINGS,
+                              A1v, clamp01, sample, store_clipped, store_lanes, vec3, vecP, vecR)
 
 
 class BTFFit:
-    """Device arrays for one stack (H, W, S samples); `load(stack)`, then `fit_thesis()` or `fit_robust()`."""
+    """Device arrays for one stack (H, W, S samples); `load(stack)`, then `fit_thesis()`, `fit_trimmed()` or
+    `fit_robust()`."""
 
     def __init__(self, H, W, S):
         self.H, self.W, self.S = H, W, S
@@ -79,9 +65,14 @@ class BTFFit:
         self._spec_of = None                             # (frontal sample, robust) of the last fit
         self.spec_ready = False                          # spec belongs to the last fit (specular_map() ran)
         self.singular = ti.ndarray(ti.i32, shape=(H, W))
+        self.nclip = ti.ndarray(ti.i32, shape=(H, W))    # clipped samples of each texel (fit.kernel_types)
+        self.unusable = ti.ndarray(ti.i32, shape=(H, W))  # 1: fewer than min_usable usable samples (or no geometry)
+        self.min_usable = min(6, S)                      # a texel needs this many unclipped samples
+        self.inv_intensity = ti.ndarray(ti.f32, shape=S)  # 1 / per-light intensity (lights.json), applied on load
         self.err_ring = ti.ndarray(vecR, shape=(H, W))   # squared errors per ring (no specular); numpy (H, W, 8):
         #                                                  exact and robust paths; the closed-form path sums blocks:
         self.err_blk = ti.ndarray(vecR, shape=(H, self.nb))  # per-ring errors summed over each block of 8 texels
+        self.err_cblk = ti.ndarray(vecR, shape=(H, self.nb))  # the same for the texels fit.lstsq_clipped refits
         self._sums = "texels"                            # where ring_sums() reads the last fit's errors
         self.mse = ti.ndarray(ti.f32, shape=(H, W))      # per-texel MSE without specular (fig. 4.14)
         self.stream_sum = ti.ndarray(vec3, shape=(H, W))
@@ -91,13 +82,17 @@ class BTFFit:
     def load(self, stack, use=None):
         """Copy a Stack in (samples must be grouped by ring, as both readers sort them)."""
         assert stack.images.shape[1:3] == (self.H, self.W) and stack.samples == self.S
-        self.set_samples(stack.images)
+        self.set_samples(stack.images, getattr(stack, "intensity", None))
         self.set_lights(stack.lights, stack.rings, use, view_dir=stack.view_dir())
 
-    def set_samples(self, images):
-        """images (S, H, W, 3) float32 -> P (the relayout runs in a kernel on the numpy array itself)."""
+    def set_samples(self, images, intensity=None):
+        """images (S, H, W, 3) float32 -> P (the relayout runs in a kernel on the numpy array itself). Clipped
+        samples (saturated, black, not finite: fit.kernel_types) are marked there; the others are divided by the
+        light's intensity (default 1)."""
         assert images.shape == (self.S, self.H, self.W, 3)
-        _relayout(np.ascontiguousarray(images, dtype=np.float32), self.P)
+        inv = np.ones(self.S) if intensity is None else 1.0 / np.asarray(intensity, np.float64)
+        self.inv_intensity.from_numpy(inv.astype(np.float32))
+        _relayout(np.ascontiguousarray(images, dtype=np.float32), self.inv_intensity, self.P)
 
     def set_lights(self, lights, rings, use=None, view_dir=(0.0, 0.0, 1.0)):
         lights = np.asarray(lights, np.float64)
@@ -131,17 +126,17 @@ class BTFFit:
         self.ring_range.from_numpy(rr)
         self.n_rings = len(labels)
         self.ring_labels = [int(x) for x in labels]
-        from fit.lstsq_rings import RS, ring_aligned, ring_stats     # imports this module
-
         self.ring_table = None
-        if ring_aligned(use, rings):
-            self.ring_table = ti.ndarray(ti.f32, shape=(MAX_RINGS, RS))
-            self.ring_table.from_numpy(ring_stats(lights, rings, use))
+        if lstsq_rings.ring_aligned(use, rings):
+            self.ring_table = ti.ndarray(ti.f32, shape=(MAX_RINGS, lstsq_rings.RS))
+            self.ring_table.from_numpy(lstsq_rings.ring_stats(lights, rings, use))
         lu = lights[use]
         self.N = float(len(lu))
         self.lbar = lu.mean(axis=0)
         C = lu.T @ lu - self.N * np.outer(self.lbar, self.lbar)     # shared 3x3 block (see module doc)
-        self.Cinv = np.linalg.inv(C)
+        # fewer than 4 lights, or all on one cone: normal and ambient cannot be separated (thesis refused upstream)
+        self.separable = bool(np.linalg.matrix_rank(C, tol=1e-9 * max(np.trace(C), 1e-30)) == 3)
+        self.Cinv = np.linalg.inv(C) if self.separable else np.zeros((3, 3))
 
     def shared_args(self):
         return (self.N, vec3(*self.lbar.astype(np.float32)), ti.math.mat3(self.Cinv.astype(np.float32).tolist()))
@@ -152,15 +147,19 @@ class BTFFit:
         The specular map is specular_map()'s (the specular stage calls it)."""
         self._spec_of, self.spec_ready, self._sums = (int(frontal), False), False, "totals"
         if self.ring_table is not None and not exact:
-            from fit.lstsq_rings import MASK, fit_thesis_rings, sum_blocks
-
-            fit_thesis_rings(self.P, self.lightp, self.light4, self.ring_range, self.ring_table, self.T, self.n,
-                             self.amb, self.singular, self.err_blk, self.mse, *self.shared_args(), 1, MASK,
-                             float(self.cf_tau), self.n_rings)
-            sum_blocks(self.err_blk, self.ring_tot)
-            return
-        _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n, self.amb,
-                    self.singular, self.err_ring, self.mse, *self.shared_args(), self.n_rings)
+            lstsq_rings.fit_thesis_rings(self.P, self.lightp, self.light4, self.ring_range, self.ring_table, self.T,
+                                         self.n, self.amb, self.singular, self.nclip, self.err_blk, self.mse,
+                                         *self.shared_args(), 1, lstsq_rings.MASK, float(self.cf_tau), self.n_rings)
+            lstsq_rings.sum_blocks(self.err_blk, self.ring_tot)
+        else:
+            _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n,
+                        self.amb, self.singular, self.nclip, self.err_ring, self.mse, *self.shared_args(),
+                        self.n_rings)
+        # texels with clipped samples: the same least squares over their usable samples only
+        lstsq_clipped.fit_clipped_blocks(self.P, self.lightp, self.wuse, self.ring_range, self.nclip, self.T, self.n,
+                                         self.amb, self.singular, self.unusable, self.err_ring, self.err_cblk,
+                                         self.mse, int(self.min_usable), 1, lstsq_rings.MASK, self.n_rings)
+        lstsq_clipped.add_clipped_errors(self.err_cblk, self.ring_tot)
 
     def ring_sums(self):
         """Squared errors of the last fit (thesis or robust) summed over all texels, per ring: float64 (MAX_RINGS,)."""
@@ -169,21 +168,37 @@ class BTFFit:
         return self.err_ring.to_numpy().reshape(-1, MAX_RINGS).sum(axis=0, dtype=np.float64)
 
     def fit_robust(self, frontal: int, iters=10, scale=0.01, shadow_cos=0.05, tukey_c=4.685):
-        from fit.robust import fit_robust_kernel     # imports this module
-
+        """IRLS with max() restored from the thesis LS start of each texel (`ls-irls`: fit.robust)."""
         self._spec_of, self.spec_ready, self._sums = (int(frontal), True), False, "texels"
-        fit_robust_kernel(self.P, self.light, self.lightp, self.wuse, self.ring_onehot, self.T, self.n, self.amb,
-                          self.singular, self.err_ring, self.mse, *self.shared_args(), int(iters), float(scale),
-                          float(shadow_cos), float(tukey_c))
+        robust.fit_robust_kernel(self.P, self.light, self.lightp, self.wuse, self.ring_onehot, self.T, self.n,
+                                 self.amb, self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
+                                 *self.shared_args(),
+                                 int(iters), float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable))
+
+    def fit_trimmed(self, frontal: int, trim=(0.3, 0.3), irls_iters=0, ambient=True, scale=0.01, shadow_cos=0.05,
+                    tukey_c=4.685):
+        """Rank-trimmed least squares per texel, then `irls_iters` IRLS steps with max() restored (fit.robust_trimmed);
+        ambient=False holds a at 0."""
+        self._spec_of, self.spec_ready, self._sums = (int(frontal), True), False, "texels"
+        robust_trimmed.fit_trimmed_kernel(self.P, self.light, self.wuse, self.ring_onehot, self.T, self.n, self.amb,
+                                          self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
+                                          float(trim[0]), float(trim[1]), int(irls_iters), int(bool(ambient)),
+                                          float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable))
 
     def specular_map(self):
         """eq. 4.29 for the last fit: self.spec = frontal sample - T (a + n . l_frontal), with max(n . l, 0) after the
         robust fit (it restores max()). One pass over the texels, one sample each."""
         if self._spec_of is None:
-            raise RuntimeError("BTFFit.specular_map: run fit_thesis() or fit_robust() first")
-        frontal, robust = self._spec_of
-        _specular_map(self.P, self.light, self.T, self.n, self.amb, self.spec, frontal, robust)
+            raise RuntimeError("BTFFit.specular_map: run fit_thesis(), fit_trimmed() or fit_robust() first")
+        frontal, restored = self._spec_of
+        _specular_map(self.P, self.light, self.T, self.n, self.amb, self.spec, frontal, restored)
         self.spec_ready = True
+
+    def black_texel_fraction(self):
+        """Fraction of texels with at least one black sample (the ambient check: with no ambient light, shadows
+        are black)."""
+        _count_black(self.P, self.W, self.stream_sum)
+        return float(np.mean(self.stream_sum.to_numpy()[..., 0] > 0.0))
 
     def stream_pass(self):
         """Only reads every sample once (the bench's lower bound for the fit)."""
@@ -191,19 +206,34 @@ class BTFFit:
 
 
 # -------------------------------------------------------------------- kernels
+@ti.func
+def _finite(x):
+    """x is neither inf nor NaN (exponent bits; holds under fast math)."""
+    return (ti.bit_cast(x, ti.i32) & 0x7F800000) != 0x7F800000
+
+
 @ti.kernel
-def _relayout(src: A4, P: AP):
-    """src (S, H, W, 3), the numpy stack itself -> P[i, jb, c, k][lane] (zeros past W)."""
+def _relayout(src: A4, inv_intensity: A1, P: AP):
+    """src (S, H, W, 3), the numpy stack itself -> P[i, jb, c, k][lane] (zeros past W); clipped samples stored as
+    -1 - v (fit.kernel_types), the others times 1 / intensity."""
     W = src.shape[2]
     for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
         for k in range(P.shape[3]):
-            for c in ti.static(range(3)):
-                v = vecP(0.0)
-                for l in ti.static(range(LANES)):
-                    j = jb * LANES + l
-                    if j < W:
-                        v[l] = src[k, i, j, c]
-                P[i, jb, c, k] = v
+            v0, v1, v2 = vecP(0.0), vecP(0.0), vecP(0.0)
+            s = inv_intensity[k]
+            for l in ti.static(range(LANES)):
+                j = jb * LANES + l
+                if j < W:
+                    x = vec3(src[k, i, j, 0], src[k, i, j, 1], src[k, i, j, 2])
+                    fin = _finite(x[0]) & _finite(x[1]) & _finite(x[2])
+                    x = ti.select(fin, x, 0.0)
+                    hi = (x[0] >= CLIP_HI) | (x[1] >= CLIP_HI) | (x[2] >= CLIP_HI)
+                    lo = (x[0] <= CLIP_LO) & (x[1] <= CLIP_LO) & (x[2] <= CLIP_LO)
+                    y = ti.select(fin & ~hi & ~lo, x * s, -1.0 - x * s)
+                    v0[l], v1[l], v2[l] = y[0], y[1], y[2]
+            P[i, jb, 0, k] = v0
+            P[i, jb, 1, k] = v1
+            P[i, jb, 2, k] = v2
 
 
 @ti.kernel
@@ -223,6 +253,21 @@ def _stream(P: AP, out: A2v):
 
 
 @ti.kernel
+def _count_black(P: AP, W: ti.i32, out: A2v):
+    """out[i, j].x = number of black samples of texel (i, j) (stored as -1 - v with every channel v <= CLIP_LO)."""
+    for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
+        cnt = vecP(0.0)
+        for k in range(P.shape[3]):
+            x0, x1, x2 = P[i, jb, 0, k], P[i, jb, 1, k], P[i, jb, 2, k]
+            black = (x0 < 0.0) & (-1.0 - x0 <= CLIP_LO) & (-1.0 - x1 <= CLIP_LO) & (-1.0 - x2 <= CLIP_LO)
+            cnt += ti.select(black, 1.0, 0.0)
+        for l in ti.static(range(LANES)):
+            j = jb * LANES + l
+            if j < W:
+                out[i, j] = vec3(cnt[l], 0.0, 0.0)
+
+
+@ti.kernel
 def _specular_map(P: AP, light: A1v, T: A2v, n: A2v, a: A2, spec: A2v, frontal: ti.i32, robust: ti.template()):
     for i, j in T:
         nl = n[i, j].dot(light[frontal])
@@ -232,75 +277,11 @@ def _specular_map(P: AP, light: A1v, T: A2v, n: A2v, a: A2, spec: A2v, frontal: 
 
 
 @ti.func
-def sample(P: ti.template(), i, j, k):
-    """Sample k of texel (i, j) as an RGB vector (one lane of its block)."""
-    jb, l = j >> 3, j & 7
-    return vec3(P[i, jb, 0, k][l], P[i, jb, 1, k][l], P[i, jb, 2, k][l])
-
-
-@ti.func
-def _ls_texel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, j, N, lbar, Cinv):
-    """eq. 4.21-4.27 for one texel in closed form (structure above). -> (T, n, a, singular)."""
-    sp = vec3(0.0)
-    mr, mg, mb = vec3(0.0), vec3(0.0), vec3(0.0)
-    for k in range(P.shape[3]):
-        p = sample(P, i, j, k) * wuse[k]          # branch-free: excluded samples weigh 0
-        l = vec3(L[0, k], L[1, k], L[2, k])
-        sp += p
-        mr += p[0] * l
-        mg += p[1] * l
-        mb += p[2] * l
-    T = sp / N
-    w = T.dot(T)
-    n = vec3(0.0)
-    a = 0.0
-    sing = 0
-    if w > EPS_W:
-        rhs = T[0] * mr + T[1] * mg + T[2] * mb - N * w * lbar
-        n = Cinv @ rhs / w
-        a = 1.0 - lbar.dot(n)
-    else:
-        sing = 1
-    return T, n, a, sing
-
-
-@ti.func
-def clamp01(x):
-    """clamp(x, 0, 1) (scalar or lane-wise on vectors) as compare-selects: one min and one max instruction each (ti.math.clamp adds NaN fix-ups)."""
-    y = ti.select(x < 1.0, x, 1.0)
-    return ti.select(y > 0.0, y, 0.0)
-
-
-@ti.func
-def store_lanes(Tout: ti.template(), nout: ti.template(), aout: ti.template(), singular: ti.template(), i, jb,
-                t0, t1, t2, n0, n1, n2, a, ok):
-    """The per-texel maps T, n, a, singular of the eight texels of block (i, jb) from 8-wide values."""
-    for l in ti.static(range(LANES)):
-        j = jb * LANES + l
-        if j < Tout.shape[1]:
-            Tout[i, j] = vec3(t0[l], t1[l], t2[l])
-            nout[i, j] = vec3(n0[l], n1[l], n2[l])
-            aout[i, j] = a[l]
-            singular[i, j] = ti.select(ok[l], 0, 1)
-
-
-@ti.func
-def guard_singular(n, a, sing):
-    """|n| ~ 0 is singular too; singular texels get n = 0, a = 0."""
-    if n.norm() < 1e-6:
-        sing = 1
-    if sing:
-        n = vec3(0.0)
-        a = 0.0
-    return n, a, sing
-
-
-@ti.func
 def _channel_sums(P: ti.template(), L: ti.template(), nxt: ti.template(), i, jb, c: ti.template()):
     """(sum_k p_ck, sum_k p_ck l_k) over the samples that enter the fit, for the eight texels of block (i, jb),
     channel c (pass 1 of _fit_thesis). nxt[k] = the next such sample after k (nxt[S] = the first), so excluded
     rings cost nothing."""
-    sc, mc0, mc1, mc2 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    sc, mc0, mc1, mc2, bad = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
     k = nxt[P.shape[3]]                        # the first sample that enters the fit
     while k < P.shape[3]:
         pc = P[i, jb, c, k]
@@ -308,16 +289,18 @@ def _channel_sums(P: ti.template(), L: ti.template(), nxt: ti.template(), i, jb,
         mc0 += pc * L[0, k]
         mc1 += pc * L[1, k]
         mc2 += pc * L[2, k]
+        if ti.static(c == 0):
+            bad += ti.select(pc < 0.0, 1.0, 0.0)   # clipped (fit.kernel_types): fit.lstsq_clipped redoes the texel
         k = nxt[k]
-    return sc, mc0, mc1, mc2
+    return sc, mc0, mc1, mc2, bad
 
 
 @ti.kernel
 def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2,
-                singular: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
+                singular: A2i, nclip: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
                 n_rings: ti.template()):
-    """_ls_texel + guard_singular + the probe for the eight texels of a block at once (each line below is
-    8-wide: lane l is texel 8 jb + l)."""
+    """fit.kernel_types.ls_texel + guard_singular + the probe for the eight texels of a block at once (each line
+    below is 8-wide: lane l is texel 8 jb + l)."""
     S = P.shape[3]
     W = Tout.shape[1]
     for r in range(MAX_RINGS):
@@ -327,9 +310,9 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
         # read once), four 8-wide accumulators each, which LLVM's SLP pass keeps in vector registers.
         # `k = nxt[k]` (= k + 1) instead of a counted loop: the loop vectoriser would otherwise vectorise over k
         # on top of the lanes (strided gathers, ~3x slower); an uncountable loop keeps the lanes.
-        s0, m00, m01, m02 = _channel_sums(P, L, nxt, i, jb, 0)
-        s1, m10, m11, m12 = _channel_sums(P, L, nxt, i, jb, 1)
-        s2, m20, m21, m22 = _channel_sums(P, L, nxt, i, jb, 2)
+        s0, m00, m01, m02, bad = _channel_sums(P, L, nxt, i, jb, 0)
+        s1, m10, m11, m12, _ = _channel_sums(P, L, nxt, i, jb, 1)
+        s2, m20, m21, m22, _ = _channel_sums(P, L, nxt, i, jb, 2)
         # closed-form solve (eq. 4.26), lane by lane
         t0, t1, t2 = s0 / N, s1 / N, s2 / N
         w = t0 * t0 + t1 * t1 + t2 * t2
@@ -358,8 +341,9 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
                 d2 = P[i, jb, 2, k] - clamp01(t2 * q)
                 acc += d0 * d0 + d1 * d1 + d2 * d2
                 k = step[k]
-            er[r] = acc
+            er[r] = ti.select(bad > 0.0, 0.0, acc)      # texels with clipped samples: fit.lstsq_clipped
         store_lanes(Tout, nout, aout, singular, i, jb, t0, t1, t2, n0, n1, n2, a, ok)
+        store_clipped(nclip, i, jb, bad)
         for l in ti.static(range(LANES)):
             j = jb * LANES + l
             if j < W:

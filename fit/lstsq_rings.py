@@ -32,13 +32,12 @@ Three code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves
 import numpy as np
 import taichi as ti
 
-from fit.lstsq import (A1d, A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, store_lanes, vec3, vecP,
-                       vecR)
+from fit.kernel_types import (A1d, A1i, A1v4, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, store_clipped,
+                              store_lanes, vec3, vecP, vecR)
 
 RS = 20        # per ring: N_r, sigma (3), L_r (6: xx yy zz xy xz yz), centre c (3), ellipsoid B (6), used (0/1)
 MASK = 0x7FFFFFFF
 A2f = ti.types.ndarray(dtype=ti.f32, ndim=2)
-A1v4 = ti.types.ndarray(dtype=ti.math.vec4, ndim=1)   # lights padded to 4: one address per sample in pass 1
 
 
 def ring_aligned(use, rings):
@@ -80,8 +79,8 @@ def _quad(R: ti.template(), r, o, n0, n1, n2):
 
 @ti.kernel
 def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
-                     err_blk: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, one: ti.i32, mask: ti.i32,
-                     tau: ti.f32, n_rings: ti.template()):
+                     nclip: A2i, err_blk: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, one: ti.i32,
+                     mask: ti.i32, tau: ti.f32, n_rings: ti.template()):
     """The maps of fit.lstsq._fit_thesis, for the eight texels of a block at once (lane l = texel 8 jb + l); the
     errors per ring summed over each block (err_blk[i, jb][r]) instead of per texel."""
     S = P.shape[3]
@@ -91,6 +90,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
         # order (this pass waits on memory, so the squares cost nothing here)
         RC = [vecP(0.0) for _ in ti.static(range(n_rings))]
         tt = [vecP(0.0) for _ in ti.static(range(3))]
+        bad = vecP(0.0)                     # clipped samples (fit.kernel_types): fit.lstsq_clipped redoes the lane
         for c in ti.static(range(3)):
             g = vecP(0.0)
             for r in ti.static(range(n_rings)):
@@ -100,6 +100,8 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                     pc = P[i, jb, c, k]
                     s += pc
                     pp += pc * pc
+                    if ti.static(c == 0):
+                        bad += ti.select(pc < 0.0, 1.0, 0.0)
                     k = (k + 1) & mask
                 g = g + R[r, 19] * s
                 RC[r] = RC[r] + pp
@@ -158,6 +160,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                 no_clip = (qc >= 0.0) & (qc * qc >= rad2) & (v >= 0.0) & (v * v >= tm * tm * rad2)
                 ec = ti.max(e, 0.0)                          # rounding can take an exact fit a hair below 0
                 fr = ti.select(no_clip & (e >= tau * RC[r]), 1.0, 0.0)   # and enough digits (module doc)
+                fr = ti.select(bad > 0.0, 1.0, fr)       # lanes fit.lstsq_clipped redoes need no exact pass here
                 it = (it + 1) & mask
             er[r] = ec
             fine[r] = fr
@@ -175,7 +178,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                     acc += d0 * d0 + d1 * d1 + d2 * d2
                     k = (k + 1) & mask
                 ec = acc
-            er[r] = ec
+            er[r] = ti.select(bad > 0.0, 0.0, ec)
         # per-ring sums of the block, not per texel: only their totals are used, and every scalar store costs
         # ~8 instructions here (Taichi reloads the ndarray's pointer after each store); the totals: _sum_blocks
         esum = vecP(0.0)
@@ -185,6 +188,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
             eb[r] = er[r].sum()
         err_blk[i, jb] = eb
         store_lanes(Tout, nout, aout, singular, i, jb, t0, t1, t2, n0, n1, n2, a, ok)
+        store_clipped(nclip, i, jb, bad)
         for l in ti.static(range(LANES)):
             j = jb * LANES + l
             if j < W:

@@ -1,17 +1,28 @@
 """Plain vectorised numpy version of the structured least squares + probe (the bench's baseline).
 
-Same maths as fit/lstsq.py (see its docstring): one einsum for the running sums, the shared 3x3 inverse,
-then the reconstruction and the clipped squared error per ring. `stream_pass_numpy` only reads the samples.
+Same maths as fit/lstsq.py and fit/lstsq_clipped.py (see their docstrings): one einsum for the running sums,
+the shared 3x3 inverse, then the reconstruction and the clipped squared error per ring; texels with clipped samples
+solved with their own 3x3 blocks, all at once. `stream_pass_numpy` only reads the samples.
 """
 import numpy as np
+
+from fit.kernel_types import CLIP_HI, CLIP_LO
 
 
 def stream_pass_numpy(images):
     return images.sum(axis=0)
 
 
+def clipped_numpy(images):
+    """(S, H, W) bool: the samples no fit may use (fit.kernel_types: saturated, black, not finite)."""
+    x = np.nan_to_num(np.asarray(images, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    fin = np.isfinite(images).all(axis=-1)
+    return ~fin | (x >= CLIP_HI).any(axis=-1) | (x <= CLIP_LO).all(axis=-1)
+
+
 def fit_numpy(images, lights, use=None):
-    """images (S, H, W, 3) in [0, 1], lights (S, 3) -> dict(T, n, a, singular)."""
+    """images (S, H, W, 3) in [0, 1], lights (S, 3) -> dict(T, n, a, singular). Texels with clipped samples: the
+    same least squares over their usable samples with their own 3x3 block (fit.lstsq_clipped)."""
     S = images.shape[0]
     use = np.ones(S, bool) if use is None else np.asarray(use, bool)
     P, Lt = images[use].astype(np.float64), np.asarray(lights, np.float64)[use]
@@ -24,9 +35,34 @@ def fit_numpy(images, lights, use=None):
     rhs = np.einsum("hwc,hwcd->hwd", T, m) - N * w[..., None] * lbar
     sing = w <= 1e-8
     n = np.einsum("de,hwe->hwd", Cinv, rhs) / np.where(sing, 1.0, w)[..., None]
+    a = 1.0 - n @ lbar
+    clip = clipped_numpy(images)
+    ys, xs = np.nonzero(clip.any(axis=0))                # texels with clipped samples, all at once
+    U = (use[:, None] & ~clip[:, ys, xs]).astype(np.float64)          # (S, K)
+    Pk = np.nan_to_num(images[:, ys, xs].astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)   # (S, K, 3)
+    L64 = np.asarray(lights, np.float64)
+    Nu = U.sum(axis=0)
+    lb = (U.T @ L64) / np.maximum(Nu, 1.0)[:, None]
+    C = np.einsum("sk,sd,se->kde", U, L64, L64) - Nu[:, None, None] * np.einsum("kd,ke->kde", lb, lb)
+    tr = np.trace(C, axis1=1, axis2=2) / 3.0
+    ok = (Nu >= min(6, int(use.sum()))) & (tr > 0) & (np.linalg.det(C) > 1e-6 * tr ** 3)
+    Tk = np.einsum("sk,skc->kc", U, Pk) / np.maximum(Nu, 1.0)[:, None]
+    wk = (Tk * Tk).sum(-1)
+    rk = np.einsum("sk,skc,kc,sd->kd", U, Pk, Tk, L64) - (Nu * wk)[:, None] * lb
+    good = ok & (wk > 1e-8)
+    nk = np.zeros((len(ys), 3))
+    if good.any():
+        nk[good] = np.linalg.solve(C[good], rk[good][..., None])[..., 0] / wk[good, None]
+    unusable = np.zeros(T.shape[:2], bool)
+    unusable[ys, xs] = ~ok
+    T[ys, xs] = np.where(ok[:, None], Tk, 0.0)
+    n[ys, xs] = nk
+    a[ys, xs] = 1.0 - (nk * lb).sum(-1)
+    sing[ys, xs] = ~good
+    sing |= np.linalg.norm(n, axis=-1) < 1e-6
     n[sing] = 0.0
-    a = np.where(sing, 0.0, 1.0 - n @ lbar)
-    return {"T": T, "n": n, "a": a, "singular": int(sing.sum())}
+    a = np.where(sing, 0.0, a)
+    return {"T": T, "n": n, "a": a, "singular": int(sing.sum()), "unusable": unusable}
 
 
 def probe_numpy(images, lights, fit, rings):

@@ -1,7 +1,7 @@
-"""The whole fit of one stack: least squares (thesis or robust), probe, specular sweep, comparison.
+"""The whole fit of one stack: least squares (thesis) or a robust variant, probe, specular sweep, comparison.
 
-`fit_stack(stack, FitParams(...), gt=None) -> FitResult` (numpy maps + the report dict);
-`fit_path(path, params, gt_path)` also loads. Writing the output folder is `fit.report.write_output`.
+`fit_stack(stack, FitParams(...), gt=None) -> FitResult` (numpy maps + the report dict). Writing the output
+folder is `fit.report.write_output`. The methods: fit.methods (docs/fitting.md).
 """
 import time
 from dataclasses import dataclass, field
@@ -10,25 +10,31 @@ import numpy as np
 
 from fit.errors import FitError
 from fit.lstsq import BTFFit
-from fit.probe import angular_error_deg, ring_summary, rmse_psnr
+from fit.methods import ALIASES, AMBIENT_MODES, METHODS
+from fit.probe import angular_error_deg, ring_summary, rmse_psnr, unit_normals
 from fit.specular import SpecularSweep
-from fit.stack import MIN_LIGHTS, rank_condition
+from fit.stack import rank_condition
 
-METHODS = ("thesis", "robust")
+BLACK_TEXELS_NO_AMBIENT = 0.05   # auto: this fraction of texels with black samples -> no ambient light, a = 0
+MAX_UNUSABLE = 0.5            # refuse a stack where more than this fraction of texels cannot be fitted
 
 
 @dataclass
 class FitParams:
-    method: str = "thesis"            # "thesis" (eq. 4.21-4.27) | "robust" (IRLS, max() restored)
+    method: str = "thesis"            # METHODS or an ALIASES key
     view: tuple = (0, 0)
     exclude_rings: tuple = ()         # theta rings left out of the fit (e.g. 60, 75)
     normal_convention: str = "opengl"  # green channel +y up ("opengl") or down ("directx")
     linear: bool = False              # sRGB -> linear before fitting
     kmax: int = 1024                  # specular exponent sweep 1..kmax (table 4.1)
-    robust_iters: int = 10
+    ambient: str = "auto"             # robust methods: "fit", "zero" (held at 0), "auto" (checked, see above)
+    trim: tuple = (0.3, 0.3)          # trimmed: darkest and brightest fraction dropped per texel
+    trimmed_irls_iters: int = 5       # trimmed-irls: IRLS steps after the trimmed start
+    robust_iters: int = 10            # ls-irls: IRLS steps after the LS start
     robust_scale: float = 0.01        # floor of the robust residual scale (q = T.p / |T|^2 has mean 1)
     shadow_cos: float = 0.05          # n.l below this (relative to |n|): attached shadow, weight 0
-    compare: bool = True              # also run the other method for the side-by-side table
+    min_usable: int = 6               # a texel needs this many unclipped samples (at most the number of lights)
+    compare: bool = True              # also run the other methods for the side-by-side table
 
 
 @dataclass
@@ -42,72 +48,122 @@ class FitResult:
     report: dict
     stack: object = None
     sweep: dict = field(default_factory=dict)
+    unusable: np.ndarray = None       # (H, W) bool: too few usable samples, or singular
 
 
-def _use_mask(stack, exclude):
+def resolve_method(name):
+    m = ALIASES.get(name, name)
+    if m not in METHODS:
+        raise FitError(f"--method must be one of {', '.join(METHODS + tuple(ALIASES))}, got {name!r}")
+    return m
+
+
+def use_mask(stack, exclude):
     labels = sorted(set(int(r) for r in stack.rings))
     bad = [r for r in exclude if r not in labels]
     if bad:
         raise FitError(f"--exclude-rings: ring {bad[0]} not in {stack.source} (rings: "
                         f"{', '.join(map(str, labels))})")
     use = ~np.isin(stack.rings, list(exclude))
-    if use.sum() < MIN_LIGHTS or rank_condition(stack.lights[use]) < 1e-6:
+    if use.sum() < 3 or np.linalg.matrix_rank(stack.lights[use], tol=1e-6) < 3:
         raise FitError(f"--exclude-rings {','.join(map(str, exclude))}: the remaining {int(use.sum())} lights of "
-                        f"{stack.source} cannot determine normal and ambient; exclude fewer rings")
+                        f"{stack.source} cannot determine the normal; exclude fewer rings")
     return use
 
 
-def _run_method(fit, stack, params, method):
+def separable_lights(lights):
+    """Normal and ambient can be told apart: >= 4 lights, not all in one plane (or on one cone)."""
+    return len(lights) >= 4 and rank_condition(lights) >= 1e-6
+
+
+def run_method(fit, stack, params, method, ambient=True):
     fr = stack.frontal_index()
-    if method == "robust":
+    if method == "thesis":
+        fit.fit_thesis(fr)
+    elif method == "ls-irls":
         fit.fit_robust(fr, iters=params.robust_iters, scale=params.robust_scale, shadow_cos=params.shadow_cos)
     else:
-        fit.fit_thesis(fr)
-    n = fit.n.to_numpy()
-    return n
+        fit.fit_trimmed(fr, trim=params.trim, irls_iters=params.trimmed_irls_iters if method == "trimmed-irls" else 0,
+                        ambient=ambient, scale=params.robust_scale, shadow_cos=params.shadow_cos)
+    return fit.n.to_numpy()
 
 
-def _unit(n):
-    nn = np.linalg.norm(n, axis=-1, keepdims=True)
-    u = np.where(nn > 1e-12, n / np.maximum(nn, 1e-12), np.array([0.0, 0.0, 1.0], np.float32))
-    return u.astype(np.float32)
+def ambient_check(fit, stack, params, method, separable):
+    """-> (fit ambient?, report entry). auto: hold it at 0 where shadows are black (no ambient light), else fit it
+    (a fitted ambient is a poor test: on flat glossy texels the lobe pulls it below 0)."""
+    entry = {"mode": params.ambient}
+    if method in ("thesis", "ls-irls"):
+        entry.update(held_at_zero=False, note=f"{method} always fits the ambient term")
+        return True, entry
+    if not separable:
+        if params.ambient == "fit":
+            raise FitError(f"--ambient fit: the lights of {stack.source} cannot separate normal and ambient "
+                            "(fewer than 4, or all at one elevation); use --ambient zero")
+        entry.update(held_at_zero=True, note="the lights cannot separate normal and ambient")
+        return False, entry
+    if params.ambient != "auto":
+        entry["held_at_zero"] = params.ambient == "zero"
+        return params.ambient == "fit", entry
+    frac = fit.black_texel_fraction()
+    zero = frac >= BLACK_TEXELS_NO_AMBIENT
+    entry.update(held_at_zero=bool(zero), check={"texels_with_black_samples": frac,
+                                                 "threshold": BLACK_TEXELS_NO_AMBIENT,
+                                                 "rule": "shadows are black where the stack has no ambient light"})
+    return not zero, entry
 
 
 def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> FitResult:
     params = params or FitParams()
-    if params.method not in METHODS:
-        raise FitError(f"--method must be one of {', '.join(METHODS)}, got {params.method!r}")
+    method = resolve_method(params.method)
+    if params.ambient not in AMBIENT_MODES:
+        raise FitError(f"--ambient must be one of {', '.join(AMBIENT_MODES)}, got {params.ambient!r}")
     H, W = stack.size
     if gt is not None and gt.shape != (H, W, 3):
         raise FitError(f"--gt: ground truth has shape {gt.shape}, the stack is {H}x{W} (need ({H}, {W}, 3))")
-    use = _use_mask(stack, params.exclude_rings)
+    use = use_mask(stack, params.exclude_rings)
+    separable = separable_lights(stack.lights[use])
+    if method in ("thesis", "ls-irls") and not separable:
+        raise FitError(f"{stack.source}: the {int(use.sum())} light directions lie in one plane or at one "
+                        f"elevation (rank-deficient: normal and ambient cannot be separated), which --method {method} "
+                        "needs; add lights at other elevations, or use --method robust")
     t0 = time.perf_counter()
     fit = BTFFit(H, W, stack.samples)
+    fit.min_usable = min(int(params.min_usable), int(use.sum()))
     fit.load(stack, use)
-    robust = params.method == "robust"
-    n = _run_method(fit, stack, params, params.method)
+    fit_ambient, amb_entry = ambient_check(fit, stack, params, method, separable)
+    n = run_method(fit, stack, params, method, fit_ambient)
     t_fit = time.perf_counter() - t0
+
+    sing_map = fit.singular.to_numpy().astype(bool)
+    unusable_map = fit.unusable.to_numpy().astype(bool)
+    nclip = fit.nclip.to_numpy()
+    bad = sing_map | unusable_map
+    if bad.mean() > MAX_UNUSABLE:
+        raise FitError(f"{stack.source}: {100.0 * bad.mean():.0f}% of the {H}x{W} texels cannot be fitted "
+                        f"({int(unusable_map.sum())} with fewer than {fit.min_usable} usable samples, the others "
+                        f"clipped: saturated or black; {int((sing_map & ~unusable_map).sum())} singular: constant "
+                        "or black); check the exposure and that the images differ between lights")
 
     labels = fit.ring_labels
     counts = [int((stack.rings == lab).sum()) for lab in labels]
     used_rings = sorted(set(int(r) for r in stack.rings[use]))
     none_pct, none_ring, none_mse = ring_summary(fit.ring_sums(), labels, counts, used_rings, H, W)
 
+    restored = method != "thesis"
     t1 = time.perf_counter()
     fit.specular_map()                  # eq. 4.29: the specular stage's input
     sw = SpecularSweep(fit, params.kmax)
-    ns, sse_t, sse_i = sw.sweep(robust)
+    ns, sse_t, sse_i = sw.sweep(restored)
     count = 3.0 * H * W * int(use.sum())
     dev_t, dev_i = 100.0 * sse_t / count, 100.0 * sse_i / count
     k_t, k_i = int(ns[np.argmin(dev_t)]), int(ns[np.argmin(dev_i)])
-    sw.probe(k_t, k_i, robust)
+    sw.probe(k_t, k_i, restored)
     er = sw.err_ring.to_numpy()
     th_pct, th_ring, th_mse = ring_summary(er[0], labels, counts, used_rings, H, W)
     im_pct, im_ring, im_mse = ring_summary(er[1], labels, counts, used_rings, H, W)
     t_spec = time.perf_counter() - t1
 
-    sing = int(fit.singular.to_numpy().sum())
-    normal = _unit(n)
+    normal = unit_normals(n)
     amb = fit.amb.to_numpy()
     T = fit.T.to_numpy()
     L = fit.spec.to_numpy()
@@ -117,7 +173,8 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
         "samples": int(stack.samples),
         "samples_fitted": int(use.sum()),
         "size": [H, W],
-        "method": params.method,
+        "method": method,
+        "method_requested": params.method,
         "source": stack.source,
         "input_kind": stack.kind,
         "view": list(stack.view),
@@ -134,26 +191,37 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
         "psnr_db": psnr,
         "rmse_by_variant": {k: rmse_psnr(m)[0] for k, m in (("none", none_mse), ("thesis", th_mse),
                                                              ("improved", im_mse))},
-        "singular_texels": sing,
+        "singular_texels": int(sing_map.sum()),
+        "unusable_texels": int(bad.sum()),
+        "clipped": {"samples": int(nclip.sum()), "texels_with_clipped_samples": int((nclip > 0).sum()),
+                    "min_usable_samples": int(fit.min_usable),
+                    "rule": "a sample with a channel >= 1 - 0.5/255 (saturated), every channel <= 0.5/255 (black) "
+                            "or not finite never enters the fit; unusable.png marks texels with too few usable "
+                            "samples or a singular fit"},
+        "ambient": amb_entry,
         "normal_convention": params.normal_convention,
         "frame": "x = image columns right, y = image rows up, z = out of the surface (towards the camera)",
         "shading": "P = ambient + max(n.l, 0) * albedo + (n_s.h)^exponent.improved * specular "
                    "(eq. 4.14/4.30 with the maps premultiplied: ambient.png = a T, albedo.png = |n| T, "
                    "diffuse.png = T, ambient.npy = a; n_s = (0,0,1))",
     }
+    if getattr(stack, "intensity", None) is not None:
+        report["light_intensities"] = [float(x) for x in stack.intensity]
     if gt is not None:
-        report["angular_error_deg"] = angular_error_deg(normal, gt)
+        report["angular_error_deg"] = angular_error_deg(normal, gt, ~bad)
     if params.compare:
         # side by side: the other method on the same fields (not timed); the chosen one's maps stay in `normal` etc.
-        other = "thesis" if robust else "robust"
-        n_other = _run_method(fit, stack, params, other)
-        _, _, o_mse = ring_summary(fit.ring_sums(), labels, counts, used_rings, H, W)
-        cmp = {params.method: {"total_deviation_pct_none": none_pct},
-               other: {"total_deviation_pct_none": 100.0 * o_mse}}
-        if gt is not None:
-            cmp[params.method]["angular_error_deg"] = report["angular_error_deg"]
-            cmp[other]["angular_error_deg"] = angular_error_deg(_unit(n_other), gt)
+        other = "thesis" if method != "thesis" else ALIASES["robust"]
+        cmp = {method: {"total_deviation_pct_none": none_pct}}
+        if other != "thesis" or separable:
+            n_other = run_method(fit, stack, params, other, fit_ambient or other == "thesis")
+            _, _, o_mse = ring_summary(fit.ring_sums(), labels, counts, used_rings, H, W)
+            cmp[other] = {"total_deviation_pct_none": 100.0 * o_mse}
+            if gt is not None:
+                cmp[method]["angular_error_deg"] = report["angular_error_deg"]
+                cmp[other]["angular_error_deg"] = angular_error_deg(unit_normals(n_other), gt, ~bad)
         report["methods"] = cmp
     report["seconds"]["total"] = round(load_seconds + time.perf_counter() - t0, 4)
     return FitResult(normal=normal, n_raw=n.astype(np.float32), ambient=amb, diffuse=T, specular=L, mse=mse_maps,
-                     report=report, stack=stack, sweep={"n": ns, "thesis": dev_t, "improved": dev_i})
+                     report=report, stack=stack, sweep={"n": ns, "thesis": dev_t, "improved": dev_i},
+                     unusable=bad)

@@ -34,14 +34,31 @@ def ring_summary(err_ring, ring_labels, ring_counts, used_rings, H, W):
     return 100.0 * mse, per, mse
 
 
-def angular_error_deg(normals, gt):
-    """Angle between unit normal maps (H, W, 3) -> dict(mean, median, p95) in degrees."""
+def angle_map_deg(normals, gt):
+    """Per-texel angle (degrees) between two normal maps (H, W, 3)."""
     a = np.asarray(normals, np.float64)
     b = np.asarray(gt, np.float64)
     a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
     b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
-    ang = np.degrees(np.arccos(np.clip((a * b).sum(-1), -1.0, 1.0)))
-    return {"mean": float(ang.mean()), "median": float(np.median(ang)), "p95": float(np.percentile(ang, 95))}
+    return np.degrees(np.arccos(np.clip((a * b).sum(-1), -1.0, 1.0)))
+
+
+def angular_error_deg(normals, gt, mask=None):
+    """Angle between unit normal maps (H, W, 3) -> dict(mean, median, p95, over_30_pct) in degrees, over the
+    texels where `mask` (default all; the fit passes its usable texels) and the count it covers."""
+    ang = angle_map_deg(normals, gt)
+    if mask is not None and np.any(mask):
+        ang = ang[np.asarray(mask, bool)]
+    ang = ang.ravel()
+    return {"mean": float(ang.mean()), "median": float(np.median(ang)), "p95": float(np.percentile(ang, 95)),
+            "over_30_pct": float(100.0 * np.mean(ang > 30.0)), "texels": int(ang.size)}
+
+
+def unit_normals(n):
+    """Fitted n (H, W, 3) -> unit normals; (0, 0, 1) where n ~ 0 (singular texels)."""
+    nn = np.linalg.norm(n, axis=-1, keepdims=True)
+    u = np.where(nn > 1e-12, n / np.maximum(nn, 1e-12), np.array([0.0, 0.0, 1.0], np.float32))
+    return u.astype(np.float32)
 
 
 def reconstruct(T, n, amb, light, spec=None, g=None, exponent=None, clamp_ndotl=False):

@@ -1,13 +1,10 @@
 """Output folder of `clothlab fit`: maps (PNG/NPY), report.json, report.md (tables 4.1-4.3) and figures.
 
-Written atomically: everything goes into a temporary sibling folder which is renamed onto DIR at the
-end, so a failure never leaves a half-written DIR.
+`write_output` writes plain files into the folder it is handed; the app hands it a temporary folder
+that replaces DIR as a whole when complete (app/atomic.py), so a failure never leaves a half-written DIR.
 """
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,47 +13,6 @@ from fit.errors import FitError
 from fit.probe import reconstruct
 
 TABLE_41_N = (1, 8, 16, 32, 64, 128, 256, 512, 1024)
-
-
-def check_out_dir(out):
-    """Refuse an --out that is a file, or whose nearest existing ancestor is a file or not writable
-    (missing parent folders are created later, when the output is written)."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise FitError(f"--out {out}: exists and is a file; give a folder path (it is created)")
-    anc = out.resolve().parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise FitError(f"--out {out}: {anc} is a file, so the folder cannot be created")
-    if not os.access(anc, os.W_OK):
-        raise FitError(f"--out {out}: {anc} is not writable")
-    return out
-
-
-class AtomicDir:
-    """with AtomicDir(out) as tmp: write into tmp; on success tmp replaces out (an old out is removed)."""
-
-    def __init__(self, out):
-        self.out = check_out_dir(out)
-
-    def __enter__(self):
-        self.out.resolve().parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-", dir=self.out.resolve().parent))
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return False
-        old = None
-        if self.out.exists():
-            old = self.out.with_name(f".{self.out.name}.old-{os.getpid()}")
-            os.replace(self.out, old)
-        os.replace(self.tmp, self.out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        return False
 
 
 def _png(path, arr01, bits=8):
@@ -83,7 +39,9 @@ def encode_normals(normal, convention="opengl"):
 
 def _json_default(o):
     if isinstance(o, (np.floating, np.integer)):
-        return o.item()
+        return _clean(o.item())
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
     raise TypeError(type(o))
 
 
@@ -92,7 +50,7 @@ def _clean(o):
         return None if math.isnan(o) else ("inf" if o > 0 else "-inf")
     if isinstance(o, dict):
         return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, list):
+    if isinstance(o, (list, tuple)):
         return [_clean(v) for v in o]
     return o
 
@@ -108,13 +66,16 @@ def write_maps(res, d: Path, convention):
     _png(d / "specular.png", np.maximum(res.specular, 0.0))
     np.save(d / "specular.npy", res.specular.astype(np.float32))
     np.save(d / "ambient.npy", res.ambient.astype(np.float32))
+    if res.unusable is not None:      # 1 (white) = too few usable samples (clipped) or a singular fit
+        _png(d / "unusable.png", res.unusable.astype(np.float64))
 
 
 def report_md(rep):
     lines = [f"# BTF fit report: {Path(rep['source']).name}", "",
              f"{rep['samples']} samples ({rep['samples_fitted']} fitted), {rep['size'][0]}x{rep['size'][1]} texels, "
              f"method **{rep['method']}**, view {rep['view'][0]},{rep['view'][1]}, "
-             f"singular texels: {rep['singular_texels']}.", "",
+             f"singular texels: {rep['singular_texels']}, unusable texels: {rep.get('unusable_texels', 0)}, "
+             f"clipped samples: {rep.get('clipped', {}).get('samples', 0)}.", "",
              f"Seconds: load {rep['seconds']['load']:.3f}, fit {rep['seconds']['fit']:.3f}, "
              f"specular {rep['seconds']['specular']:.3f}, total {rep['seconds']['total']:.3f}.", ""]
     sw = rep["exponent_sweep"]
@@ -155,7 +116,7 @@ def write_figures(res, d: Path):
     st, rep = res.stack, res.report
     labels = [int(r) for r in rep["rings"].keys()]
     first = [int(np.flatnonzero(st.rings == lab)[0]) for lab in labels]
-    robust = rep["method"] == "robust"
+    robust = rep["method"] != "thesis"          # the robust methods restore max()
     k_i = rep["exponent"]["improved"]
     h = st.lights + st.view_dir()
     h /= np.linalg.norm(h, axis=1, keepdims=True)
@@ -242,10 +203,14 @@ def write_figures(res, d: Path):
 
 
 def write_output(res, out, convention="opengl", figures=True):
-    with AtomicDir(out) as d:
-        write_maps(res, d, convention)
-        (d / "report.json").write_text(json.dumps(_clean(res.report), indent=1, default=_json_default))
-        (d / "report.md").write_text(report_md(res.report))
-        if figures:
-            write_figures(res, d)
-    return Path(out)
+    """Maps, report.json (valid JSON: NaN -> null, inf -> "inf"), report.md and figures as plain files in
+    the folder `out` (created if missing). Atomicity is the caller's (the app writes into a temporary)."""
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    write_maps(res, d, convention)
+    (d / "report.json").write_text(json.dumps(_clean(res.report), indent=1, default=_json_default,
+                                              allow_nan=False))
+    (d / "report.md").write_text(report_md(res.report))
+    if figures:
+        write_figures(res, d)
+    return d

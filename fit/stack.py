@@ -1,7 +1,8 @@
 """`Stack`: the photometric stack every fit works on (one view, many lights).
 
-Both readers (`btf_reader`, `stack_reader`) produce one; `check_stack` enforces what the least
-squares needs (>= 6 lights, equal sizes, light directions not coplanar).
+Both readers (`btf_reader`, `stack_reader`) produce one; `check_stack` enforces what every fit needs (>= 3
+lights, equal sizes, directions not all in one plane through the surface point). The thesis least squares needs
+more (>= 4 lights, not all in one plane or at one elevation: fit.pipeline checks it).
 """
 from dataclasses import dataclass, field
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from fit.errors import FitError
 
-MIN_LIGHTS = 6
+MIN_LIGHTS = 3       # the normal (3 unknowns) with the ambient held at 0; the thesis fit needs 4 (see above)
 
 
 def light_dir(theta_deg, phi_deg):
@@ -29,6 +30,7 @@ class Stack:
     source: str = ""
     kind: str = "btf"             # "btf" | "stack"
     view: tuple = (0, 0)
+    intensity: np.ndarray = None  # float (S,) per-light intensity (lights.json), None = all 1
 
     @property
     def samples(self):
@@ -62,7 +64,7 @@ def rank_condition(lights: np.ndarray) -> float:
 def check_stack(stack: Stack, where: str):
     if stack.samples < MIN_LIGHTS:
         raise FitError(f"{where}: only {stack.samples} light(s); the fit needs at least {MIN_LIGHTS} "
-                        "(6 unknowns per texel: normal + RGB ambient)")
-    if rank_condition(stack.lights) < 1e-6:
-        raise FitError(f"{where}: all {stack.samples} light directions lie in one plane (rank-deficient: "
-                        "normal and ambient cannot be separated); add lights at other elevations")
+                        "(3 unknowns per texel: the normal)")
+    if np.linalg.matrix_rank(np.asarray(stack.lights, np.float64), tol=1e-6) < 3:
+        raise FitError(f"{where}: all {stack.samples} light directions lie in one plane through the surface point "
+                        "(rank-deficient: the normal cannot be determined); add lights at other elevations")

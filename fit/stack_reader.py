@@ -2,6 +2,7 @@
 
 lights.json: {"images": [{"file": "a.png", "direction": [x, y, z]}, ...]}  (direction need not be unit)
          or  {"images": [{"file": "a.png", "theta_deg": 30, "phi_deg": 90}, ...]}
+each entry may add "intensity": a positive number (the light's relative strength; samples are divided by it).
 Directions are in the light frame: x = image columns right, y = image rows up, z = towards the camera.
 """
 import json
@@ -22,7 +23,7 @@ def _num(v):
 
 
 def parse_lights(path: Path):
-    """lights.json -> [(file, direction unit vector)]; every problem names the entry."""
+    """lights.json -> [(file, direction unit vector, intensity)]; every problem names the entry."""
     try:
         doc = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
@@ -55,7 +56,10 @@ def parse_lights(path: Path):
             d = light_dir(float(it["theta_deg"]), float(it["phi_deg"]))
         else:
             raise FitError(f"{where}: needs 'direction' [x, y, z] or 'theta_deg' + 'phi_deg'")
-        out.append((it["file"], d))
+        inten = it.get("intensity", 1.0)
+        if not (_num(inten) and inten > 0.0):
+            raise FitError(f"{where}: 'intensity' must be a positive finite number, got {inten!r}")
+        out.append((it["file"], d, float(inten)))
     return out
 
 
@@ -64,7 +68,7 @@ def read_stack(folder) -> Stack:
     lights_path = folder / "lights.json"
     entries = parse_lights(lights_path)
     images = []
-    for name, _ in entries:
+    for name, _, _ in entries:
         p = folder / name
         if not p.is_file():
             raise FitError(f"{lights_path}: image {name!r} listed but {p} does not exist")
@@ -73,11 +77,13 @@ def read_stack(folder) -> Stack:
             raise FitError(f"{p}: image size {img.shape[1]}x{img.shape[0]} differs from "
                             f"{images[0].shape[1]}x{images[0].shape[0]} of {folder / entries[0][0]}; all images must match")
         images.append(img)
-    lights = np.array([d for _, d in entries])
+    lights = np.array([d for _, d, _ in entries])
+    inten = np.array([e for _, _, e in entries])
     theta = np.degrees(np.arccos(np.clip(lights[:, 2], -1, 1)))
     phi = np.degrees(np.arctan2(lights[:, 1], lights[:, 0])) % 360.0
     order = np.lexsort((phi, theta))
     theta, phi, lights = theta[order], phi[order], lights[order]
     rings = (np.round(theta / RING_STEP_DEG) * RING_STEP_DEG).astype(int)
     return Stack(images=np.stack(images)[order], lights=lights, theta=theta, phi=phi, rings=rings,
-                 names=[str(folder / entries[i][0]) for i in order], source=str(folder), kind="stack")
+                 names=[str(folder / entries[i][0]) for i in order], source=str(folder), kind="stack",
+                 intensity=None if np.all(inten == 1.0) else inten[order])

@@ -19,7 +19,7 @@ from fit.stack import light_dir
 
 MATERIALS = ("wool", "polyacryl", "corduroy", "upholstery", "granite")
 
-# the 81 Bonn directions (SPEC §3): theta -> number of phi steps
+# the 81 Bonn directions (docs/theory.md chapter 4): theta -> number of phi steps
 BONN_RINGS = ((0, 1), (15, 6), (30, 12), (45, 18), (60, 20), (75, 24))
 
 
@@ -52,7 +52,7 @@ DEFAULTS = {
 
 
 # ----------------------------------------------------------------------------- height fields (numpy, periodic)
-def _smooth_noise(rng, N, sigma_px):
+def smooth_noise(rng, N, sigma_px):
     """White noise low-passed in the Fourier domain: periodic, so the tile repeats seamlessly."""
     f = np.fft.fftfreq(N)
     k2 = f[:, None] ** 2 + f[None, :] ** 2
@@ -82,36 +82,36 @@ def height_and_albedo(material, N, rng):
         fu, fv = u % 1.0 - 0.5, v % 1.0
         lean = 0.2 * (fv - 0.5)
         legs = np.maximum(_yarn(np.abs(fu + 0.24 - lean), 0.24), _yarn(np.abs(fu - 0.24 + lean), 0.24))
-        h = legs * (0.75 + 0.25 * np.cos(2 * np.pi * fv)) + 0.08 * _smooth_noise(rng, N, 1.0 * s + 0.3)
+        h = legs * (0.75 + 0.25 * np.cos(2 * np.pi * fv)) + 0.08 * smooth_noise(rng, N, 1.0 * s + 0.3)
         base = np.array([0.78, 0.72, 0.62])
-        alb = base * (0.85 + 0.15 * _smooth_noise(rng, N, 6 * s + 0.5))[..., None]
+        alb = base * (0.85 + 0.15 * smooth_noise(rng, N, 6 * s + 0.5))[..., None]
     elif material == "polyacryl":               # plain weave, 16 x 16 crossings
         cx, cy = x * 16, y * 16
         i, j = np.floor(cy), np.floor(cx)
         fx, fy = cx % 1.0 - 0.5, cy % 1.0 - 0.5
         warp = _yarn(np.abs(fx), 0.45) * (0.6 + 0.4 * np.cos(np.pi * (cy - 0.5 + j)))
         weft = _yarn(np.abs(fy), 0.45) * (0.6 - 0.4 * np.cos(np.pi * (cx - 0.5 + i)))
-        h = np.maximum(warp, weft) + 0.04 * _smooth_noise(rng, N, 0.8 * s + 0.3)
+        h = np.maximum(warp, weft) + 0.04 * smooth_noise(rng, N, 0.8 * s + 0.3)
         col = np.where((warp >= weft)[..., None], [0.55, 0.60, 0.75], [0.62, 0.66, 0.80])
-        alb = col * (0.9 + 0.1 * _smooth_noise(rng, N, 3 * s + 0.5))[..., None]
+        alb = col * (0.9 + 0.1 * smooth_noise(rng, N, 3 * s + 0.5))[..., None]
     elif material == "corduroy":                # ribs (wales) along the rows' direction, pile noise
         fx = (x * 10) % 1.0 - 0.5
-        h = np.clip(np.cos(np.pi * fx * 1.15), 0, None) ** 0.6 + 0.12 * _smooth_noise(rng, N, 0.8 * s + 0.3)
+        h = np.clip(np.cos(np.pi * fx * 1.15), 0, None) ** 0.6 + 0.12 * smooth_noise(rng, N, 0.8 * s + 0.3)
         base = np.array([0.55, 0.38, 0.22])
         alb = base * (0.75 + 0.25 * np.clip(h, 0, 1))[..., None]
     elif material == "upholstery":              # coarse pile: tufts + strong sheen
-        tufts = _smooth_noise(rng, N, 5 * s + 0.5)
-        h = np.tanh(1.5 * tufts) + 0.25 * _smooth_noise(rng, N, 1.2 * s + 0.3)
+        tufts = smooth_noise(rng, N, 5 * s + 0.5)
+        h = np.tanh(1.5 * tufts) + 0.25 * smooth_noise(rng, N, 1.2 * s + 0.3)
         base = np.array([0.55, 0.12, 0.14])
-        alb = base * (0.8 + 0.2 * _smooth_noise(rng, N, 8 * s + 0.5))[..., None]
+        alb = base * (0.8 + 0.2 * smooth_noise(rng, N, 8 * s + 0.5))[..., None]
     elif material == "granite":                 # speckled stone, low relief
-        h = _smooth_noise(rng, N, 2.5 * s + 0.3) + 0.3 * _smooth_noise(rng, N, 0.7 * s + 0.2)
-        g = _smooth_noise(rng, N, 1.2 * s + 0.3)
-        g2 = _smooth_noise(rng, N, 1.5 * s + 0.3)
+        h = smooth_noise(rng, N, 2.5 * s + 0.3) + 0.3 * smooth_noise(rng, N, 0.7 * s + 0.2)
+        g = smooth_noise(rng, N, 1.2 * s + 0.3)
+        g2 = smooth_noise(rng, N, 1.5 * s + 0.3)
         alb = np.full((N, N, 3), [0.52, 0.50, 0.50])
         alb[g > 0.9] = [0.12, 0.12, 0.13]
         alb[g2 > 1.2] = [0.75, 0.55, 0.50]
-        alb = alb * (0.9 + 0.1 * _smooth_noise(rng, N, 0.6 * s + 0.2))[..., None]
+        alb = alb * (0.9 + 0.1 * smooth_noise(rng, N, 0.6 * s + 0.2))[..., None]
     else:
         raise ValueError(material)
     h = (h - h.min()) / (h.max() - h.min() + 1e-12)

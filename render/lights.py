@@ -1,4 +1,4 @@
-"""Light sources (SPEC §2.4): directional (sun, moon), point (lantern), spot (flashlight, optional gobo),
+"""Light sources (docs/theory.md eq. 2.3-2.4): directional (sun, moon), point (lantern), spot (flashlight, optional gobo),
 the day–night cycle, and `lights_for(scene, settings)` reading a scene's [[light]] tables.
 
 Conventions: a directional light's and a spot's `direction` is where the light *travels* (from the

@@ -1,4 +1,4 @@
-"""Texture sampling and tangent-space normal mapping (SPEC §2.6, eq. 2.11–2.13).
+"""Texture sampling and tangent-space normal mapping (docs/theory.md eq. 2.11–2.13).
 
 Textures are Vector fields indexed [col, row-from-bottom]; texel (c, r) sits at uv = (c/(W−1), r/(H−1))
 (docs/ARCHITECTURE.md). Sampling is bilinear and tiled (wrap), uv already multiplied by the uv scale.
@@ -50,8 +50,12 @@ def sample_packed4(tex: ti.template(), w, h, u, v):
     """sample_packed of all four maps when they share the size (w, h) (the fit writes them so): the
     footprint is computed once instead of four times, each map's blend is the same expression."""
     c0, r0, c1, r1, tu, tv = _texel_coords(w, h, u, v)
-    return (_lerp2(tex, 0, c0, r0, c1, r1, tu, tv), _lerp2(tex, 3, c0, r0, c1, r1, tu, tv),
-            _lerp2(tex, 6, c0, r0, c1, r1, tu, tv), _lerp2(tex, 9, c0, r0, c1, r1, tu, tv))
+    # one 12-wide blend of the four corner texels (the same expression per component as _lerp2, in fewer
+    # IR nodes: the front end builds this kernel faster)
+    b = ((tex[c0, r0] * (1 - tu) + tex[c1, r0] * tu) * (1 - tv)
+         + (tex[c0, r1] * (1 - tu) + tex[c1, r1] * tu) * tv)
+    return (ti.Vector([b[0], b[1], b[2]]), ti.Vector([b[3], b[4], b[5]]), ti.Vector([b[6], b[7], b[8]]),
+            ti.Vector([b[9], b[10], b[11]]))
 
 
 @ti.func
@@ -106,3 +110,7 @@ class PackedTextures:
         self.field.from_numpy(full)
         self.dims = tuple(d for a in arrs for d in a.shape[:2])
         return self
+
+    def same_dims(self):
+        """True if all four maps have one size (then the shader takes one bilinear footprint for all four)."""
+        return len(set(zip(self.dims[0::2], self.dims[1::2]))) == 1

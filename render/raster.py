@@ -1,4 +1,4 @@
-"""Triangle rasterization, parallel over triangles (SPEC §2, issue 4 step 3).
+"""Triangle rasterization, parallel over triangles (docs/rendering.md).
 
 - Camera pass: a 64-bit visibility buffer; each covered pixel does one `atomic_min` of
   (linear depth bits << 32 | triangle id), so concurrent triangles never race and the nearest wins
@@ -19,6 +19,7 @@ import taichi as ti
 
 EMPTY_KEY = 0xFFFFFFFFFFFFFFFF
 EMPTY_DEPTH = 0x7F800000          # +inf as i32 bits
+TARGET_VIS, TARGET_DEPTH = 0, 1   # what a pass writes: the 64-bit visibility buffer, or an i32 shadow depth map
 
 vec2, vec3, vec4 = ti.math.vec2, ti.math.vec3, ti.math.vec4
 mat4 = ti.math.mat4
@@ -96,17 +97,16 @@ class GeometryBuffers:
         self.n_verts, self.n_tris = len(P), int(sum(len(t) for t in tris))
         self.bounds = (P.min(0), P.max(0))
 
-        def put(f, a, width):
-            full = np.zeros((f.shape[0],) + ((width,) if width else ()), a.dtype)
+        def pad(a, n, dtype):
+            full = np.zeros((n,) + a.shape[1:], dtype)
             full[:len(a)] = a
-            f.from_numpy(full)
+            return full
 
-        put(self.vpos, P, 3)
-        put(self.vnrm, np.concatenate(nrm).astype(np.float32), 3)
-        put(self.vtan, np.concatenate(tan).astype(np.float32), 3)
-        put(self.vuv, np.concatenate(uv).astype(np.float32), 2)
-        put(self.tri, np.concatenate(tris).astype(np.int32), 3)
-        put(self.tri_obj, np.concatenate(obj).astype(np.int32), 0)
+        nv, nt = self.cap_verts, self.cap_tris
+        # one upload kernel for all six fields (a from_numpy per field would build six kernels at start)
+        self._upload(pad(P, nv, np.float32), pad(np.concatenate(nrm), nv, np.float32),
+                     pad(np.concatenate(tan), nv, np.float32), pad(np.concatenate(uv), nv, np.float32),
+                     pad(np.concatenate(tris), nt, np.int32), pad(np.concatenate(obj), nt, np.int32))
         self.surfaces = surfaces
         self.upload_surfaces()
         return self
@@ -120,10 +120,24 @@ class GeometryBuffers:
             a[:len(rows)] = rows
             return a
 
-        self.obj_color.from_numpy(pad([x.color for x in s], 3))
-        self.obj_k.from_numpy(pad([[x.ka, x.kd, x.ks, x.exponent] for x in s], 4))
-        self.obj_flags.from_numpy(pad([[x.textured, x.masked, x.two_sided, x.checker] for x in s], 4))
-        self.obj_reflect.from_numpy(pad([x.reflect for x in s], 0))
+        self._upload_surfaces(pad([x.color for x in s], 3), pad([[x.ka, x.kd, x.ks, x.exponent] for x in s], 4),
+                              pad([[x.textured, x.masked, x.two_sided, x.checker] for x in s], 4),
+                              pad([x.reflect for x in s], 0))
+
+    @ti.kernel
+    def _upload(self, pos: ti.types.ndarray(dtype=vec3, ndim=1), nrm: ti.types.ndarray(dtype=vec3, ndim=1),
+                tan: ti.types.ndarray(dtype=vec3, ndim=1), uv: ti.types.ndarray(dtype=vec2, ndim=1),
+                tri: ti.types.ndarray(dtype=ti.types.vector(3, ti.i32), ndim=1), obj: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        for i in self.vpos:
+            self.vpos[i], self.vnrm[i], self.vtan[i], self.vuv[i] = pos[i], nrm[i], tan[i], uv[i]
+        for t in self.tri:
+            self.tri[t], self.tri_obj[t] = tri[t], obj[t]
+
+    @ti.kernel
+    def _upload_surfaces(self, color: ti.types.ndarray(dtype=vec3, ndim=1), k: ti.types.ndarray(dtype=vec4, ndim=1),
+                         flags: ti.types.ndarray(dtype=vec4, ndim=1), reflect: ti.types.ndarray(dtype=ti.f32, ndim=1)):
+        for o in self.obj_color:
+            self.obj_color[o], self.obj_k[o], self.obj_flags[o], self.obj_reflect[o] = color[o], k[o], flags[o], reflect[o]
 
 
 @ti.func
@@ -143,9 +157,10 @@ def edge(a, b, px, py):
 @ti.func
 def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid, uv0, uv1, uv2, alpha,
                mask: ti.template(), target: ti.template(), slot, mode: ti.template(),
-               dirty: ti.template(), dslot, track: ti.template(), trackf: ti.template()):
+               dirty: ti.template(), dslot, track, trackf: ti.template()):
     """Rasterize world triangle (p0, p1, p2) (all in front of the near plane); e_i = barycentrics of
-    p_i in the original triangle (for clipped pieces). mode 0: visibility buffer, 1: shadow depth."""
+    p_i in the original triangle (for clipped pieces). mode TARGET_VIS: visibility buffer, TARGET_DEPTH:
+    shadow depth (compile-time). track != 0: grow dirty[dslot] by the triangle's pixel box where trackf asks."""
     c0 = vp @ vec4(p0, 1.0)
     c1 = vp @ vec4(p1, 1.0)
     c2 = vp @ vec4(p2, 1.0)
@@ -161,7 +176,7 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
         x1 = ti.min(ti.cast(ti.floor(ti.max(s0[0], s1[0], s2[0]) - 0.5), ti.i32), W - 1)
         y0 = ti.max(ti.cast(ti.ceil(ti.min(s0[1], s1[1], s2[1]) - 0.5), ti.i32), 0)
         y1 = ti.min(ti.cast(ti.floor(ti.max(s0[1], s1[1], s2[1]) - 0.5), ti.i32), H - 1)
-        if ti.static(track):   # per triangle, only for buffers whose vertex bound does not hold (trackf)
+        if track != 0:   # per triangle, only for buffers whose vertex bound does not hold (trackf)
             if x0 <= x1 and y0 <= y1 and trackf[dslot] != 0:
                 ti.atomic_min(dirty[dslot][0], x0)
                 ti.atomic_min(dirty[dslot][1], y0)
@@ -193,7 +208,7 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
                         uv = bo[0] * uv0 + bo[1] * uv1 + bo[2] * uv2
                         keep = sample_mask(mask, uv) >= 0.5
                     if keep:
-                        if ti.static(mode == 0):
+                        if ti.static(mode == TARGET_VIS):
                             key = (ti.cast(ti.bit_cast(depth, ti.u32), ti.u64) << ti.u64(32)) | ti.cast(tid, ti.u64)
                             ti.atomic_min(target[px, py], key)
                         else:
@@ -205,7 +220,7 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
 @ti.func
 def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_alive: ti.template(), cloth_ny,
                     mask: ti.template(), has_mask, target: ti.template(), slot, mode: ti.template(),
-                    dirty: ti.template(), dslot, track: ti.template(), trackf: ti.template()):
+                    dirty: ti.template(), dslot, track, trackf: ti.template()):
     """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces."""
     alive = 1
     if t < n_cloth:

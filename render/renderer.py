@@ -3,12 +3,13 @@
 
 Per frame (`render`), at most these kernel launches:
   1. cloth vertices, normals, tangents from the simulator's fields           (mesh.update_cloth_vertices)
-  2. [only when the light setup changed]  static geometry → cached shadow maps
-  3. [only when the camera changed]       static geometry → cached visibility buffer
+  2. [only when the light setup changed]  static geometry → shadow maps, copied to their cache
+  3. [only when the camera changed]       static geometry → visibility buffer, copied to its cache
   4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
   5. this frame's dirty rectangles (cloth vertex bounds), then the cloth → every shadow map and the
      visibility buffer (alpha-tested holes, dead quads skipped), then the 8×8 map tiles it changed
-     (shadows.mark_changed)
+     (shadows.mark_changed). Steps 2, 3 and 5 share one rasterizer kernel per target kind (visibility,
+     depth), so a process builds two rasterizers, not four.
   6. deferred shading into `.image` (W, H), y up: in full when the shading arguments changed; else
      [once] the static scene into the cache `img_static` (with `fixed`: pixels whose shadow lookups all
      hit static occluders, and each pixel's shadow tap; with one map and one tap also `img_dark`, the
@@ -18,8 +19,6 @@ Per frame (`render`), at most these kernel launches:
      the other tiles keep the cached colour an earlier frame wrote.
 Static meshes are uploaded once (set_meshes); nothing goes through numpy per frame.
 """
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +29,10 @@ from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
 from render.cloth_fields import ClothFields
 from render.material import Material, plain_material
 from render.normalmap import PackedTextures
-from render.raster import EMPTY_DEPTH, EMPTY_KEY, GeometryBuffers, raster_triangle
+from render.raster import EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, raster_triangle
 from render.settings import RenderSettings
-from render.shading import LightBuffer, classify, shade
+from render.classify import classify
+from render.shading import OUTPUT_MODES, SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
 from render.shadows import ShadowMaps, light_cameras, mark_changed
 from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
@@ -50,23 +50,22 @@ class Renderer:
         self.image = ti.Vector.field(3, ti.f32, shape=(W, H))
         self.vis = ti.field(ti.u64, shape=(W, H))
         self.vis_static = ti.field(ti.u64, shape=(W, H))
-        self.img_static = ti.Vector.field(3, ti.f32, shape=(W, H))    # the static scene shaded (shade mode 1)
+        self.img_static = ti.Vector.field(3, ti.f32, shape=(W, H))    # the static scene shaded (SHADE_STATIC)
         self._static_version = 0     # bumped whenever anything the static shading depends on is re-made
         self._shade_key = None       # shade arguments of the last frame ...
         self._cache_ok = False       # ... and whether img_static was shaded with them
         self.fixed = ti.field(ti.u8, shape=(W, H))      # 1: the cached pixel's shadow lookups all hit static occluders
         self.tap_static = ti.field(ti.i32, shape=(W, H))    # ... else its last shadow tap's texel and depth
         self.thr_static = ti.field(ti.f32, shape=(W, H))
-        self.img_dark = ti.Vector.field(3, ti.f32, shape=(W, H))      # the static scene, all lookups occluded (mode 3)
+        self.img_dark = ti.Vector.field(3, ti.f32, shape=(W, H))      # the static scene, all lookups occluded (SHADE_DARK)
         self.tiles = ScreenTiles(W, H, MAX_SLOTS)       # which tiles the moving cloth can change (render/tiles.py)
         self.todo = ti.field(ti.i32, shape=W * H)                       # pixels to re-shade (x·H + y)
         self.todo_n = ti.field(ti.i32, shape=())
         self.dirty = ti.Vector.field(4, ti.i32, shape=MAX_SLOTS + 1)   # [0] camera, [1 + s] shadow slot s
         self.trackf = ti.field(ti.i32, shape=MAX_SLOTS + 1)            # 1: grow dirty[k] per triangle
         self._mask1 = ti.field(ti.f32, shape=(1, 1))
-        self._mask1.fill(1.0)
         self._alive1 = ti.field(ti.i32, shape=(1, 1))
-        self._alive1.fill(1)
+        self._init_constants()
         self._own_mask = None
         self.lights = LightBuffer()
         self.shadow = ShadowMaps(16, 1)
@@ -135,12 +134,19 @@ class Renderer:
         self.shadow.key = None
 
     def set_material(self, material: Material):
+        """The cloth's material; its maps are uploaded when a frame first needs them (one upload, not one per
+        material set before the first frame)."""
         self.material = material
         if not hasattr(self, "textures"):
             self.textures = PackedTextures()    # albedo, ambient, specular, normal in one field
-        nm = material.normal if material.normal is not None else np.array([[[0.0, 0.0, 1.0]]], np.float32)
-        self.textures.upload((material.albedo, material.ambient, material.specular, nm))
+        self._material_uploaded = False
         self._static_version = getattr(self, "_static_version", 0) + 1
+
+    def _upload_material(self):
+        m = self.material
+        nm = m.normal if m.normal is not None else np.array([[[0.0, 0.0, 1.0]]], np.float32)
+        self.textures.upload((m.albedo, m.ambient, m.specular, nm))
+        self._material_uploaded = True
 
     # ------------------------------------------------------------------ kernels
     @ti.kernel
@@ -154,21 +160,29 @@ class Renderer:
             f[I] = EMPTY_DEPTH
 
     @ti.kernel
-    def _raster_static(self, geom: ti.template(), vis: ti.template(), vp: ti.math.mat4, drow: ti.math.vec4,
-                       near: ti.f32, mask: ti.template(), has_mask: ti.i32, alive: ti.template(), ny: ti.i32,
-                       t0: ti.i32, t1: ti.i32):
+    def _copy(self, dst: ti.template(), src: ti.template()):
+        for I in ti.grouped(dst):
+            dst[I] = src[I]
+
+    # One rasterizer kernel per target kind, for the static geometry (once per camera / light setup, into the
+    # live buffer, then copied to the cache) and for the cloth (every frame): half the kernels to build at start.
+    @ti.kernel
+    def _raster_vis(self, geom: ti.template(), vis: ti.template(), vp: ti.math.mat4, drow: ti.math.vec4,
+                    near: ti.f32, mask: ti.template(), has_mask: ti.i32, alive: ti.template(), ny: ti.i32,
+                    t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32):
         W, H = vis.shape
         for t in range(t0, t1):
-            raster_triangle(geom, t, t0, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0,
-                            False, self.trackf)
+            raster_triangle(geom, t, n_cloth, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, TARGET_VIS,
+                            self.dirty, 0, track, self.trackf)
 
     @ti.kernel
-    def _raster_static_shadow(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, mask: ti.template(),
-                              has_mask: ti.i32, alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32):
+    def _raster_shadow(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, mask: ti.template(),
+                       has_mask: ti.i32, alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32,
+                       track: ti.i32):
         S = sm.size
         for s, t in ti.ndrange(n_slots, (t0, t1)):
-            raster_triangle(geom, t, t0, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.static,
-                            s, 1, self.dirty, 0, False, self.trackf)
+            raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
+                            sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf)
 
     @ti.kernel
     def _restore(self, vis: ti.template(), vis_static: ti.template(), smd: ti.template(), sms: ti.template(),
@@ -190,24 +204,16 @@ class Renderer:
             self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
 
     @ti.kernel
-    def _raster_cloth(self, geom: ti.template(), sm: ti.template(), vis: ti.template(), n_slots: ti.i32,
-                      vp: ti.math.mat4, drow: ti.math.vec4, near: ti.f32, mask: ti.template(), has_mask: ti.i32,
-                      alive: ti.template(), ny: ti.i32, nct: ti.i32, nv: ti.i32):
-        """The cloth's part of a frame in one launch: this frame's dirty rectangles, the cloth into every
-        shadow map and into the visibility buffer, then the shadow-map tiles it changed."""
-        W, H = vis.shape
-        S = sm.size
-        self._cloth_rects(geom, sm, n_slots, vp, drow, near, W, H, nv)
-        for s, t in ti.ndrange(n_slots, nct):
-            raster_triangle(geom, t, nct, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask, sm.depth,
-                            s, 1, self.dirty, s + 1, True, self.trackf)
-        for t in range(nct):
-            raster_triangle(geom, t, nct, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, 0, self.dirty, 0, True,
-                            self.trackf)
+    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, vp: ti.math.mat4,
+                     drow: ti.math.vec4, near: ti.f32, W: ti.i32, H: ti.i32, nv: ti.i32):
+        self._cloth_rects_body(geom, sm, n_slots, vp, drow, near, W, H, nv)
+
+    @ti.kernel
+    def _mark_changed(self, sm: ti.template(), n_slots: ti.i32):
         mark_changed(sm, self.dirty, n_slots)
 
     @ti.func
-    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots, vp, drow, near, W, H, nv):
+    def _cloth_rects_body(self, geom: ti.template(), sm: ti.template(), n_slots, vp, drow, near, W, H, nv):
         """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
         and in every shadow map [1 + s] (a superset of the covered pixels), one pass per buffer over the
         vertices instead of four atomics per triangle. Where a vertex is in front of the near plane (e.g. a
@@ -243,14 +249,21 @@ class Renderer:
 
     # ------------------------------------------------------------------ frame
     def _reset_dirty(self):
-        a = np.tile(np.array([BIG, BIG, -1, -1], np.int32), (MAX_SLOTS + 1, 1))
-        self.dirty.from_numpy(a)
+        self._set_dirty(0, MAX_SLOTS + 1, 0)
 
-    def _mark_full(self, slots):
-        a = self.dirty.to_numpy()
-        for s in slots:
-            a[s] = (0, 0, BIG, BIG)
-        self.dirty.from_numpy(a)
+    @ti.kernel
+    def _set_dirty(self, s0: ti.i32, s1: ti.i32, full: ti.i32):
+        """Dirty rectangles [s0, s1) (0: the camera, 1 + s: shadow slot s): the whole buffer, or empty."""
+        for s in range(s0, s1):
+            if full != 0:
+                self.dirty[s] = ti.Vector([0, 0, BIG, BIG])
+            else:
+                self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
+
+    @ti.kernel
+    def _init_constants(self):
+        self._mask1[0, 0] = 1.0
+        self._alive1[0, 0] = 1
 
     def _bindings(self):
         cl = self.cloth
@@ -300,10 +313,11 @@ class Renderer:
         mask, has, alive, ny = self._bindings()
         key = (self.shadow.key, id(self.shadow), id(mask), self._geom_version)
         if n and (changed or key != self._static_shadow_key):
-            self._clear_depth(self.shadow.static)
-            self._raster_static_shadow(self.geom, self.shadow, n, mask, has, alive, ny, self.geom.n_cloth_tris,
-                                       self.geom.n_tris)
-            self._mark_full(range(1, n + 1))
+            g = self.geom
+            self._clear_depth(self.shadow.depth)
+            self._raster_shadow(g, self.shadow, n, mask, has, alive, ny, g.n_cloth_tris, g.n_tris, g.n_cloth_tris, 0)
+            self._copy(self.shadow.static, self.shadow.depth)
+            self._set_dirty(1, n + 1, 0)      # the maps equal their cache everywhere: nothing to restore
             self._static_shadow_key = key
             self._static_version += 1
         return slots, n, cams
@@ -313,6 +327,8 @@ class Renderer:
         if self.geom is None:
             raise RuntimeError("Renderer.render: call set_meshes() first")
         rig = lights if isinstance(lights, LightRig) else LightRig(list(lights))
+        if not self._material_uploaded:
+            self._upload_material()
         st = self.settings
         W, H = st.width, st.height
         aspect = W / H
@@ -324,16 +340,26 @@ class Renderer:
         drow = camera.depth_row().astype(np.float32)
         ckey = (camera.key(aspect), id(mask), id(self.geom), self._geom_version)
         if ckey != self._cam_key:
-            self._clear_vis(self.vis_static)
-            self._raster_static(self.geom, self.vis_static, vp, drow, camera.near, mask, has, alive, ny,
-                                self.geom.n_cloth_tris, self.geom.n_tris)
-            self._mark_full([0])
+            g = self.geom
+            self._clear_vis(self.vis)
+            self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, g.n_cloth_tris, g.n_tris,
+                             g.n_cloth_tris, 0)
+            self._copy(self.vis_static, self.vis)
+            self._set_dirty(0, 1, 0)          # the buffer equals its cache everywhere: nothing to restore
             self._cam_key = ckey
             self._static_version += 1
         self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
         if self.cloth is not None:
-            self._raster_cloth(self.geom, self.shadow, self.vis, n_slots, vp, drow, camera.near, mask, has, alive, ny,
-                               self.geom.n_cloth_tris, self.geom.cloth_shape[0] * self.geom.cloth_shape[1])
+            # the cloth's part of the frame: this frame's dirty rectangles, the cloth into every shadow map and
+            # into the visibility buffer, then the shadow-map tiles it changed
+            g, sm = self.geom, self.shadow
+            nct = g.n_cloth_tris
+            self._cloth_rects(g, sm, n_slots, vp, drow, camera.near, W, H, g.cloth_shape[0] * g.cloth_shape[1])
+            if n_slots:
+                self._raster_shadow(g, sm, n_slots, mask, has, alive, ny, 0, nct, nct, 1)
+            self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, 0, nct, nct, 1)
+            if n_slots:
+                self._mark_changed(sm, n_slots)
         spot_vps = [None] * len(rig.lights)
         for k, lt in enumerate(rig.lights):
             if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
@@ -343,7 +369,7 @@ class Renderer:
         th = np.tan(np.radians(getattr(camera, "fov_deg", 45.0)) / 2)
         m = self.material
         taps, tap0, rad = {1: (1, 0, 0.0), 9: (9, 1, 1.0), 16: (16, 10, st.pcf_radius)}[st.pcf]
-        out = {"color": 0, "uv": 1, "normal": 2, "depth": 3}[st.output]
+        out = OUTPUT_MODES[st.output]
         tx = self.textures
         dims = list(tx.dims)
         shadows_on = int(st.shadows and n_slots > 0)
@@ -352,33 +378,34 @@ class Renderer:
                 int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
                 st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far)
         # Static pixels are shaded once into img_static and copied while nothing they depend on changes
-        # (shade mode 2 re-shades only the cloth and the pixels its shadow can reach). A frame whose
-        # arguments changed (a moving camera, the day-night cycle) is shaded directly (mode 0); the cache
+        # (SHADE_LIST re-shades only the cloth and the pixels its shadow can reach). A frame whose
+        # arguments changed (a moving camera, the day-night cycle) is shaded directly (SHADE_FULL); the cache
         # is built on the first frame that repeats them.
         key = (np.asarray(args[0], np.float64).tobytes(), tuple(np.asarray(a, np.float64).tobytes() for a in args[1:]),
                self.lights._key, self._static_version, id(self.shadow), id(self.geom), id(self.textures.field),
                n_slots, tuple(slots))
-        mode = 2
+        mode = SHADE_LIST
         if key != self._shade_key:
-            self._shade_key, self._cache_ok, mode = key, False, 0
+            self._shade_key, self._cache_ok, mode = key, False, SHADE_FULL
         margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
         fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
         extra = (self.vis_static, self.img_static, self.fixed, self.tap_static, self.thr_static, self.img_dark,
                  self.todo, self.todo_n)
         cam_args = (camera.eye, r, u, f, th * aspect, th)
-        if mode == 2 and not self._cache_ok:
-            shade(*fields, *args, *extra, 1)
+        same = tx.same_dims()
+        if mode == SHADE_LIST and not self._cache_ok:
+            shade(*fields, *args, *extra, SHADE_STATIC, same)
             if n_slots == 1 and taps == 1 and shadows_on:
-                shade(*fields, *args, *extra, 3)
+                shade(*fields, *args, *extra, SHADE_DARK, same)
             build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots)
             self.tiles.reset()
             self._cache_ok = True
-        if mode == 2:
+        if mode == SHADE_LIST:
             select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th], np.float32),
                      shadows_on, n_slots, margin, self.tap_static, self.thr_static, self.img_dark, taps)
-        shade(*fields, *args, *extra, mode)
+        shade(*fields, *args, *extra, mode, same)
         return self.image
 
     def invalidate_cache(self):
@@ -393,22 +420,11 @@ class Renderer:
         return self.image.to_numpy().transpose(1, 0, 2)[::-1]
 
     def save_png(self, path):
-        """8-bit PNG (linear values clipped to [0, 1]); written to a temp file and renamed (no half files)."""
+        """8-bit PNG (linear values clipped to [0, 1]), written plainly to `path` (its folder must exist).
+        A library write kept minimal: the app hands it a temporary and renames it (app/atomic.py)."""
         from PIL import Image
 
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         a = np.clip(self.pixels() * 255.0 + 0.5, 0, 255).astype(np.uint8)
-        fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-        os.close(fd)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a PNG should get normal file permissions
-        try:
-            Image.fromarray(a).save(tmp, format="PNG")
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        Image.fromarray(a).save(path, format="PNG")
         return path

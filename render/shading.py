@@ -1,4 +1,4 @@
-"""Deferred per-pixel shading (SPEC §2.5, eq. 2.5–2.10), one kernel over the image.
+"""Deferred per-pixel shading (docs/theory.md eq. 2.5–2.10), one kernel over the image.
 
 Per pixel: the visibility buffer gives the triangle; the camera ray through the pixel centre is
 intersected with it (exact, perspective-correct barycentrics and position); normal, tangent and uv are
@@ -12,12 +12,23 @@ Two-sided objects (the cloth) seen from behind are shaded with the flipped (norm
 import numpy as np
 import taichi as ti
 
+from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
 from render.normalmap import perturb_normal, sample_packed, sample_packed4
 from render.raster import EMPTY_KEY
-from render.shadows import CHANGE_TILE, cube_face, shadow_visibility
-from render.tiles import EYE_PLANE, TILE, pixel_point
+from render.shadows import cube_face, shadow_visibility
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
+
+# what `shade` computes (its `mode` argument)
+SHADE_FULL = 0        # every pixel of `vis` into `image`
+SHADE_STATIC = 1      # the static scene (`vis_static`, static shadow maps) into the cache `img_static`
+SHADE_LIST = 2        # only the pixels `classify` listed in `todo`, into `image`
+SHADE_DARK = 3        # the static scene with every shadow lookup occluded, into `img_dark`
+
+# what a pixel shows (RenderSettings.output)
+OUTPUT_MODES = {"color": 0, "uv": 1, "normal": 2, "depth": 3}
+OUT_COLOR, OUT_UV, OUT_NORMAL, OUT_DEPTH = (OUTPUT_MODES[k] for k in ("color", "uv", "normal", "depth"))
+
 MAX_LIGHTS = 16
 MAX_GOBOS = 4
 GOBO_SIZE = 256
@@ -79,10 +90,16 @@ class LightBuffer:
                 vp[k] = spot_vps[k]
         key = (a.tobytes(), vp.tobytes())
         if key != self._key:          # upload only when something changed
-            self.data.from_numpy(a)
-            self.vp.from_numpy(vp)
+            self._upload(a, vp)
             self._key = key
         self.count = len(lights)
+
+    @ti.kernel
+    def _upload(self, a: ti.types.ndarray(dtype=vec4, ndim=2), vp: ti.types.ndarray(dtype=ti.math.mat4, ndim=1)):
+        for k, r in self.data:
+            self.data[k, r] = a[k, r]
+        for k in self.vp:
+            self.vp[k] = vp[k]
 
 
 @ti.func
@@ -94,106 +111,6 @@ def sky_color(d, zenith, horizon):
     return c
 
 
-@ti.func
-def shadow_touched(sm: ti.template(), dirty: ti.template(), p, n_slots, margin):
-    """Could a shadow lookup at p read a texel the cloth changed this frame? Conservative: p projected into
-    every used slot, its PCF reach (`margin` texels: PCF radius, rounding, the normal offset) tested against
-    that slot's dirty rectangle (the cloth's bounding box in the map) and then against the 8×8 tiles inside
-    it that the cloth really changed (shadows.mark_changed)."""
-    S = sm.size
-    hit = False
-    for s in range(n_slots):
-        rect = dirty[s + 1]
-        if rect[0] <= rect[2] and not hit:
-            c = sm.vp[s] @ vec4(p, 1.0)
-            if c[3] < 1e-3:
-                hit = c[3] > -1e-3            # at the light's eye plane: let the exact path decide
-            else:
-                u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
-                v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
-                hit = reach_changed(sm, rect, s, u, v, margin)
-    return hit
-
-
-@ti.func
-def reach_changed(sm: ti.template(), rect, s, u, v, margin):
-    """Does the PCF reach of map position (u, v) (texels) meet a tile of slot s the cloth changed?"""
-    S = sm.size
-    T = CHANGE_TILE
-    hit = False
-    if u >= rect[0] - margin and u <= rect[2] + margin and v >= rect[1] - margin and v <= rect[3] + margin:
-        # tiles of the reach, clamped to the rectangle's tiles (outside it nothing changed)
-        x0 = ti.max(ti.cast(ti.floor(u - margin), ti.i32), rect[0], 0) // T
-        x1 = ti.min(ti.cast(ti.floor(u + margin), ti.i32) + 1, rect[2], S - 1) // T
-        y0 = ti.max(ti.cast(ti.floor(v - margin), ti.i32), rect[1], 0) // T
-        y1 = ti.min(ti.cast(ti.floor(v + margin), ti.i32) + 1, rect[3], S - 1) // T
-        for tx in range(x0, x1 + 1):
-            for ty in range(y0, y1 + 1):
-                if sm.changed[s, tx, ty] != 0:
-                    hit = True
-    return hit
-
-
-@ti.kernel
-def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
-             img_static: ti.template(), fixed: ti.template(), dirty: ti.template(), tl: ti.template(),
-             todo: ti.template(), todo_n: ti.template(), cam: ti.types.ndarray(dtype=ti.f32, ndim=1),
-             shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32, tap_static: ti.template(), thr_static: ti.template(),
-             img_dark: ti.template(), n_taps: ti.i32):
-    """Incremental frame, step 1, over the tiles `tiles.select_tiles` listed: a pixel showing the same static
-    triangle (or sky) as the cache, whose shadow lookups cannot reach the cloth's dirty shadow-map rectangles
-    (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
-    since it would shade the same triangle against the same depth texels. The others are appended to `todo`
-    (pixel id x·H + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice.
-    cam = (eye, right, up, forward, sx, sy) in one array: vector arguments are slow to pass (~5 µs a component)."""
-    W, H = image.shape
-    eye, right = vec3(cam[0], cam[1], cam[2]), vec3(cam[3], cam[4], cam[5])
-    up, fwd = vec3(cam[6], cam[7], cam[8]), vec3(cam[9], cam[10], cam[11])
-    sx, sy = cam[12], cam[13]
-    todo_n[None] = 0
-    for k in range(tl.n[None]):
-        t = tl.list[k]
-        tx, ty = t // tl.ny, t % tl.ny
-        base0 = t * TILE * TILE
-        test_shadow = shadows_on != 0 and tl.shadow[tx, ty] != 0
-        n = 0
-        for i in range(TILE):
-            x = tx * TILE + i
-            for j in range(TILE):
-                y = ty * TILE + j
-                if x < W and y < H:
-                    key = vis[x, y]
-                    reuse = False
-                    dark = False
-                    if key == vis_static[x, y]:
-                        reuse = True
-                        if key != ti.u64(EMPTY_KEY) and test_shadow and fixed[x, y] == 0:
-                            if n_slots == 1 and n_taps == 1:
-                                # one map, one tap: the cached pixel was lit by the texel it read (else it would be
-                                # `fixed`); it keeps its cached colour iff that texel is still as far, else it
-                                # is in the cloth's shadow: the cached dark colour
-                                tap = tap_static[x, y]
-                                if tap >= 0:
-                                    dm = ti.bit_cast(sm.depth[0, tap // sm.size, tap % sm.size], ti.f32)
-                                    dark = thr_static[x, y] > dm
-                            elif n_slots == 1:          # one map: its position was kept with the cache
-                                uv = tl.luv[x, y]
-                                reuse = uv[0] < EYE_PLANE and not reach_changed(sm, dirty[1], 0, uv[0], uv[1], margin)
-                            else:
-                                p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
-                                reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
-                    if dark:
-                        image[x, y] = img_dark[x, y]
-                    elif reuse:
-                        image[x, y] = img_static[x, y]
-                    else:
-                        tl.buf[base0 + n] = x * H + y
-                        n += 1
-        base = ti.atomic_add(todo_n[None], n)
-        for i in range(n):
-            todo[base + i] = tl.buf[base0 + i]
-
-
 @ti.kernel
 def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
           tex: ti.template(), td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
@@ -202,36 +119,39 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
           vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
           thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
-          mode: ti.i32):
-    """mode 0: shade every pixel of `vis` into `image`. mode 1: shade the static scene (`vis_static`, the static
-    shadow maps) into the cache `img_static`. mode 2: shade only the pixels `classify` listed in `todo`
-    (the pixel list balances the work: the cloth's pixels are few and clustered). Mode 1 also records in
+          mode: ti.i32, same_dims: ti.template()):
+    """mode SHADE_FULL: shade every pixel of `vis` into `image`. SHADE_STATIC: shade the static scene (`vis_static`,
+    the static shadow maps) into the cache `img_static`. SHADE_LIST: shade only the pixels `classify` listed in
+    `todo` (the pixel list balances the work: the cloth's pixels are few and clustered). SHADE_STATIC also records in
     `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter, and per pixel
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
-    one map and one tap). Mode 3: the static scene with every shadow lookup answering "occluded" into
-    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like)."""
+    one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
+    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
+    same_dims (compile-time): the material's four maps share one size, so one bilinear footprint serves all
+    four (sample_packed4); only the variant the material needs is compiled."""
     W, H = image.shape
     n_items = W * H
-    if mode == 2:
+    if mode == SHADE_LIST:
         n_items = todo_n[None]
     for k in range(n_items):
         pid = k
-        if mode == 2:
+        if mode == SHADE_LIST:
             pid = todo[k]
         x, y = pid // H, pid % H
         key = vis[x, y]
-        if mode == 1 or mode == 3:
+        static = mode == SHADE_STATIC or mode == SHADE_DARK
+        if static:
             key = vis_static[x, y]
         col, fx, tap, thr = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
                           sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
-                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, mode == 1 or mode == 3,
-                          mode == 3)
-        if mode == 1:
+                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, static,
+                          mode == SHADE_DARK, same_dims)
+        if mode == SHADE_STATIC:
             img_static[x, y] = col
             fixed[x, y] = ti.cast(fx, ti.u8)
             tap_static[x, y] = tap
             thr_static[x, y] = thr
-        elif mode == 3:
+        elif mode == SHADE_DARK:
             img_dark[x, y] = col
         else:
             image[x, y] = col
@@ -240,7 +160,8 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
 @ti.func
 def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
                 tex: ti.template(), td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
-                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static, dark):
+                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static, dark,
+                same_dims: ti.template()):
     """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty). Also returns `fixed`: 1 unless
     a shadow lookup saw some light (then a lower depth in the map, the cloth, could change the colour)."""
     fixed = 1
@@ -286,8 +207,7 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
         if flags[0] > 0.5:  # the cloth material's maps
             us, vs = uv[0] * uv_scale, uv[1] * uv_scale
             k = mat_k
-            if td[0] == td[2] and td[0] == td[4] and td[0] == td[6] and td[1] == td[3] and td[1] == td[5] \
-                    and td[1] == td[7]:
+            if ti.static(same_dims):        # all four maps of one size (the fit writes them so)
                 T_alb, T_amb, T_spec, T_nrm = sample_packed4(tex, td[0], td[1], us, vs)
                 if use_nmap != 0:
                     n = perturb_normal(n, tg, T_nrm)
@@ -309,7 +229,7 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
             kind = ti.cast(r0[0], ti.i32)
             l = -lb.data[li, 3].xyz
             a = 1.0
-            if kind != 0:
+            if kind != TYPE_DIRECTIONAL:
                 lp = lb.data[li, 2].xyz - p
                 dist = lp.norm()
                 l = lp / ti.max(dist, 1e-9)
@@ -318,7 +238,7 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
                 else:
                     at = lb.data[li, 4]
                     a = 1.0 / (at[0] + at[1] * dist + at[2] * dist * dist)        # eq. 2.3
-                if kind == 2:  # spot: smooth falloff between the outer and the inner cone
+                if kind == TYPE_SPOT:  # spot: smooth falloff between the outer and the inner cone
                     cos_a = -l.dot(lb.data[li, 3].xyz)
                     a *= ti.math.smoothstep(lb.data[li, 3][3], lb.data[li, 2][3], cos_a)
                     if r0[2] >= 0 and a > 0:  # gobo: project p with the spot's camera
@@ -334,7 +254,7 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
                 s = 1.0
                 slot = ti.cast(r0[1], ti.i32)
                 if shadows_on != 0 and slot >= 0:
-                    if kind == 1:
+                    if kind == TYPE_POINT:
                         slot += cube_face(p - lb.data[li, 2].xyz)
                     cg = ngv.dot(l)
                     sg = 1.0 if cg > 0 else -1.0         # the side of the surface the light is on
@@ -354,10 +274,10 @@ def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, 
             cv = ti.max(n.dot(v), 0.0)
             F = (0.04 + 0.96 * ti.pow(1.0 - cv, 5.0)) * refl
             col = col * (1.0 - F) + F * sky_color(d - 2.0 * d.dot(n) * n, zenith, horizon)
-        if out_mode == 1:
+        if out_mode == OUT_UV:
             col = vec3(uv[0] - ti.floor(uv[0]), uv[1] - ti.floor(uv[1]), 0.0)
-        elif out_mode == 2:
+        elif out_mode == OUT_NORMAL:
             col = n * 0.5 + 0.5
-        elif out_mode == 3:
+        elif out_mode == OUT_DEPTH:
             col = vec3(tt / far)
     return col, fixed, tap, thr

@@ -1,4 +1,4 @@
-"""Shadow mapping (SPEC §2.7, fig. 2.11–2.12) with percentage-closer filtering.
+"""Shadow mapping (docs/theory.md "Shadow mapping and PCF", fig. 2.11–2.12) with percentage-closer filtering.
 
 - One depth map ("slot") per shadow-casting light: orthographic for directional lights (fitted tightly
   to the scene's bounds), perspective for spot lights (covering the outer cone), and a cube map of six
@@ -68,7 +68,7 @@ class ShadowMaps:
         self.drow = ti.Vector.field(4, ti.f32, shape=self.n_slots)
         self.par = ti.Vector.field(4, ti.f32, shape=self.n_slots)   # ortho?, texel size (ortho) or per metre, near, -
         self.offsets = ti.Vector.field(2, ti.f32, shape=26)
-        self.offsets.from_numpy(pcf_offsets())
+        self._offsets = pcf_offsets()
         self.cameras = []
         self.key = None
 
@@ -89,10 +89,16 @@ class ShadowMaps:
                 par[s] = (1.0, 2 * max(c.half_width, c.half_height) / self.size, c.near, 0)
             else:
                 par[s] = (0.0, 2 * np.tan(np.radians(c.fov_deg) / 2) / self.size, c.near, 0)
-        self.vp.from_numpy(vp)
-        self.drow.from_numpy(dr)
-        self.par.from_numpy(par)
+        self._upload(vp, dr, par, self._offsets)      # one kernel, not a from_numpy per field
         return True
+
+    @ti.kernel
+    def _upload(self, vp: ti.types.ndarray(dtype=ti.math.mat4, ndim=1), dr: ti.types.ndarray(dtype=ti.math.vec4, ndim=1),
+                par: ti.types.ndarray(dtype=ti.math.vec4, ndim=1), offsets: ti.types.ndarray(dtype=ti.math.vec2, ndim=1)):
+        for s in self.vp:
+            self.vp[s], self.drow[s], self.par[s] = vp[s], dr[s], par[s]
+        for k in self.offsets:
+            self.offsets[k] = offsets[k]
 
 
 @ti.func

@@ -1,4 +1,4 @@
-"""Fixed update rate (SPEC §1 "Fixed update rate", thesis 3.4): the simulation advances at `rate` steps per
+"""Fixed update rate (thesis section 3.4, docs/theory.md "The step"): the simulation advances at `rate` steps per
 second of (simulated or wall) time independent of the frame rate — catching up when behind, never ahead."""
 import math
 

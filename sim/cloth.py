@@ -1,4 +1,4 @@
-"""The cloth model (SPEC §1 "Model", fig. 3.4): a regular grid of particles and its links, in Taichi fields.
+"""The cloth model (docs/theory.md chapter 3, fig. 3.4): a regular grid of particles and its links, in Taichi fields.
 
 Particle (i, j), i along u, j along v, flat id = i*ny + j. Links are stored per *owning* particle and
 direction: link d of particle (i, j) joins it to (i, j) + DIRS[d]. The 12 links of fig. 3.4 per particle
@@ -14,6 +14,8 @@ Rest lengths are measured once from the rest shape (the initial grid) and kept p
 """
 import numpy as np
 import taichi as ti
+
+from sim.tethers import MAX_TETHERS
 
 NDIR = 8
 STRETCH_DIRS = (0, 1)
@@ -71,6 +73,8 @@ class Cloth:
         self.ch_cp = sp(ti.field(ti.f32, shape=shape))             # scratch of the direct chain solve
         self.ch_dp = sp(ti.field(ti.f32, shape=shape))
         self.ch_n = sp(ti.Vector.field(3, ti.f32, shape=shape))
+        self.tether_id = sp(ti.field(ti.i32, shape=(MAX_TETHERS,) + shape))    # anchor of each tether (sim/tethers.py)
+        self.tether_len = sp(ti.field(ti.f32, shape=(MAX_TETHERS,) + shape))   # its rest distance L
         self.rest_spacing_f = ti.field(ti.f32, shape=())
         self.accel = ti.Vector.field(3, ti.f32, shape=2)        # [gravity, unit wind direction r] (eq. 3.5)
         self.step_args = ti.field(ti.f32, shape=16)             # per-step scalars of the solver kernels
@@ -83,6 +87,7 @@ class Cloth:
         self.x_rest.from_numpy(self.x_rest_np)
         self.rest_spacing = self._measure_spacing()
         self.rest_spacing_f[None] = self.rest_spacing
+        self.tethers_stale = True  # pins, grabs, mask or rest shape changed: World rebuilds the tethers
         self.set_links(bend_distance, extra_ring)
         self.reset()
 
@@ -93,6 +98,7 @@ class Cloth:
         self.x_rest.from_numpy(self.x_rest_np)
         self.rest_spacing = self._measure_spacing()
         self.rest_spacing_f[None] = self.rest_spacing
+        self.tethers_stale = True
         self.set_links(self.bend_distance, self.extra_ring)
 
     def _measure_spacing(self) -> float:
@@ -167,6 +173,7 @@ class Cloth:
         self.refresh_inv_mass()
         self.refresh_links()
         self.update_normals()
+        self.tethers_stale = True
 
     # ---- pins, grabs, holes ----------------------------------------------------------------------------
     def set_pins(self, ids):
@@ -177,6 +184,7 @@ class Cloth:
         p[ids] = 1
         self.pinned.from_numpy(p.reshape(self.nx, self.ny))
         self.refresh_inv_mass()
+        self.tethers_stale = True
 
     @ti.kernel
     def refresh_inv_mass(self):
@@ -206,11 +214,13 @@ class Cloth:
             self._mask_field.from_numpy(np.ascontiguousarray(self._mask_np[::-1].T))
         self._apply_mask()
         self.refresh_links()
+        self.tethers_stale = True
 
     def set_holes_enabled(self, on: bool):
         self.holes_enabled = bool(on)
         self._apply_mask()
         self.refresh_links()
+        self.tethers_stale = True
 
     def _apply_mask(self):
         act = np.ones((self.nx, self.ny), np.int32)

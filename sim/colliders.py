@@ -1,4 +1,4 @@
-"""Colliders handled by projection (SPEC §1 "Collisions", Jakobsen): a penetrating particle is moved to the
+"""Colliders handled by projection (Jakobsen; docs/theory.md eq. 3.7): a penetrating particle is moved to the
 nearest surface point (+ a small tolerance). The Python objects are what the renderer reads; `ColliderSet`
 packs them into Taichi fields for the kernels (re-uploaded when an object changes)."""
 from dataclasses import dataclass, field
@@ -176,7 +176,7 @@ class ColliderSet:
 
     @ti.func
     def terrain_height(self, lx, lz):
-        """Bilinear height value at local (x, z) in [0,1] (eq. of SPEC §1 'Terrain'); -inf off the map."""
+        """Bilinear height value at local (x, z) in [0,1] (the terrain lookup of docs/theory.md eq. 3.7); -inf off the map."""
         h = -1e30
         if 0.0 <= lx <= 1.0 and 0.0 <= lz <= 1.0:
             H, W = self.heights.shape[0], self.heights.shape[1]
@@ -257,7 +257,7 @@ class ColliderSet:
                 else:
                     p.y = y0
                     n_out = ti.Vector([0.0, -1.0, 0.0])
-        # terrain: to terrain space, look the height up, lift, back to world (SPEC §1 'Terrain')
+        # terrain: to terrain space, look the height up, lift, back to world (docs/theory.md eq. 3.7)
         if self.count[4] > 0:
             mi = self.model_inv[None]
             q = mi @ ti.Vector([p.x, p.y, p.z, 1.0])

@@ -1,4 +1,4 @@
-"""Time integration (SPEC §1 "Integration"): Verlet (eq. 3.14) for the constraint solvers and, as the foil,
+"""Time integration (docs/theory.md, eq. 3.9-3.14): Verlet (eq. 3.14) for the constraint solvers and, as the foil,
 explicit Euler with springs (eq. 3.1, 3.9-3.10).
 
 Accelerations (algorithm 3.1): a = gravity + wind, wind per particle w_i = s (n_i . r) n_i (eq. 3.5).

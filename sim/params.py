@@ -1,4 +1,4 @@
-"""Simulation parameters (thesis defaults, SPEC §1) as one dataclass.
+"""Simulation parameters (thesis defaults, docs/theory.md chapter 3) as one dataclass.
 
 Everything here may change between steps (the window's panel edits it): `World.set_params(**changes)`
 applies a change; bend_distance / extra_ring rebuild the link set, the rest are kernel arguments.
@@ -41,6 +41,9 @@ class SimParams:
     friction: float = 0.5        # Coulomb coefficient mu of cloth on colliders (position-based friction)
     direct_chains: bool = True   # gauss-seidel/xpbd: solve each row/column of stretch links exactly (tridiagonal)
     jacobi_omega: float = 1.5    # over-relaxation of the averaged Jacobi update (1 = plain average)
+    # Long-range attachments (sim/tethers.py): each free particle stays within its rest distance of the
+    # pinned / grabbed particles. Off while tearing is on.
+    tethers: bool = True
     speed_limit: float = 100.0   # m/s; caps the implied Verlet velocity so a 10 m teleport cannot fling the cloth away
     max_catchup_steps: int = 10  # FixedClock: at most this many steps per frame when behind
     # Grids up to this many particles (128²) run the whole step on one thread in one launch: on these 2

@@ -26,7 +26,7 @@ class ClothSpec:
     holes: bool = True             # holes of the mask in effect
 
     def rest_positions(self):
-        """(nx, ny, 3) rest shape: a regular grid (SPEC §1 'Model')."""
+        """(nx, ny, 3) rest shape: a regular grid (docs/theory.md chapter 3)."""
         u = np.linspace(-0.5, 0.5, self.nx) if self.nx > 1 else np.zeros(1)
         v = np.linspace(-0.5, 0.5, self.ny) if self.ny > 1 else np.zeros(1)
         U, V = np.meshgrid(u * self.size[0], v * self.size[1], indexing="ij")

@@ -1,4 +1,4 @@
-"""Self-collision (the thesis's future work, SPEC §1): particle-particle separation with a spatial hash that is
+"""Self-collision (the thesis's future work, docs/theory.md): particle-particle separation with a spatial hash that is
 rebuilt every step. Two particles closer than h = min(thickness, rest spacing) are pushed apart to h; as
 h never exceeds a link's rest length, this never fights the distance constraints.
 

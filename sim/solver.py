@@ -16,6 +16,7 @@ from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_T
                              _jacobi_gather, collide_particle)
 from sim.gauss_seidel import order, sweep
 from sim.integrators import verlet_particle
+from sim.tethers import tether_particle
 
 
 @ti.func
@@ -23,26 +24,28 @@ def _predict(c: ti.template(), i, j):
     verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
 
 
-def serial_step_kernel(c, cs, ndir):
+def serial_step_kernel(c, cs, ndir, tethers=0):
     """Kernel(nsub, iters, normals): one fixed step of gauss-seidel (nsub = 1, `iters` iterations) or xpbd
     (`nsub` substeps x 1 iteration) on one thread, in one launch. It closes over the fields of cloth c and
-    colliders cs (a template argument would cost ~20 us of Python per launch)."""
+    colliders cs (a template argument would cost ~20 us of Python per launch). tethers: the tether slots in
+    use (sim/tethers.py; 0 compiles no tether code)."""
     @ti.kernel
     def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32):
-        _step_body(c, cs, ndir, nsub, iters, normals)
+        _step_body(c, cs, ndir, tethers, nsub, iters, normals)
     return step_serial
 
 
-def iteration_kernel(c, cs, ndir, jacobi, serial, parts):
+def iteration_kernel(c, cs, ndir, jacobi, serial, parts, tethers=0):
     """Kernel(predict, rev, normals): one iteration (see _iteration_body), closing over c and cs."""
     @ti.kernel
     def iteration(predict: ti.i32, rev: ti.i32, normals: ti.i32):
-        _iteration_body(c, cs, ndir, jacobi, serial, parts, predict, rev, normals)
+        _iteration_body(c, cs, ndir, jacobi, serial, parts, tethers, predict, rev, normals)
     return iteration
 
 
 @ti.func
-def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub, iters, normals):
+def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers: ti.template(), nsub, iters,
+               normals):
     ti.loop_config(serialize=True)
     for _ in range(1):
         alpha_hat = c.step_args[A_ALPHA]
@@ -57,8 +60,9 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub, i
             for it in range(iters):
                 for d in ti.static(order(ndir)):        # distance constraints (eq. 3.3-3.4)
                     sweep(c, d, 0, 1, it % 2, alpha_hat, direct)
-                for i in range(c.nx):                   # collision constraints (eq. 3.7 ...)
+                for i in range(c.nx):                   # tethers (eq. T.1), collision constraints (eq. 3.7 ...)
                     for j in range(c.ny):
+                        tether_particle(c, i, j, tethers)
                         collide_particle(c, cs, i, j, tol, mu)
         if normals == 1:                                # for the next step's wind and for lighting
             for i in range(c.nx):
@@ -68,8 +72,8 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), nsub, i
 
 @ti.func
 def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
-                    serial: ti.template(), parts: ti.template(), predict, rev, normals):
-    """One launch = [Verlet predict] + one relaxation iteration + the collision pass [+ normals].
+                    serial: ti.template(), parts: ti.template(), tethers: ti.template(), predict, rev, normals):
+    """One launch = [Verlet predict] + one relaxation iteration + the tether and collision pass [+ normals].
     The flags act inside the loop bodies so every loop stays top-level (parallel); a loop whose flag is off
     costs one empty task. serial = True runs every loop on the calling thread."""
     ti.loop_config(serialize=serial)
@@ -93,6 +97,7 @@ def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), ja
                 sweep(c, d, p, parts, rev, c.step_args[A_ALPHA], direct)
     ti.loop_config(serialize=serial)
     for i, j in ti.ndrange(c.nx, c.ny):
+        tether_particle(c, i, j, tethers)
         collide_particle(c, cs, i, j, c.step_args[A_TOL], c.step_args[A_MU])
     ti.loop_config(serialize=serial)
     for i, j in ti.ndrange(c.nx, c.ny):

@@ -1,4 +1,4 @@
-"""Dynamic tearing (SPEC §1 "Holes and tears", fig. 2.14): a stretch link whose stretch l/l0 - 1 exceeds the
+"""Dynamic tearing (docs/theory.md "Holes and tears", fig. 2.14): a stretch link whose stretch l/l0 - 1 exceeds the
 threshold breaks for good; every shear / bend / ring link that spans the broken one breaks with it, so the
 tear opens instead of being held shut by the longer links. cloth.quad_alive follows for the renderer.
 

@@ -19,6 +19,8 @@ from sim import integrators as I
 from sim.cloth import Cloth
 from sim.colliders import ColliderSet, Sphere, Terrain
 from sim.params import SimParams, check_params
+from sim.tethers import Tethers
+from sim.unpenetrate import push_out_start, pushes_kernel
 
 
 @ti.kernel
@@ -63,6 +65,7 @@ class World:
         self.cloth = Cloth(cs.nx, cs.ny, cs.rest_positions(), scene.initial_positions(),
                            scene.params.bend_distance, scene.params.extra_ring)
         self._colset = ColliderSet(scene.colliders)
+        self._tethers = Tethers(self.cloth)
         self._selfcol = None
         self._tearing = None
         self._kernels = {}
@@ -118,6 +121,7 @@ class World:
         ids, tg = self._grab_args(ids, targets)
         _scatter_grab(self.cloth, ids, tg, 1)
         self.cloth.refresh_inv_mass()
+        self.cloth.tethers_stale = True
         self._grab_ids = ids
 
     def move_grab(self, targets):
@@ -130,6 +134,7 @@ class World:
     def release(self):
         _release_all(self.cloth)
         self.cloth.refresh_inv_mass()
+        self.cloth.tethers_stale = True
         self._grab_ids = None
 
     def _grab_args(self, ids, targets):
@@ -145,8 +150,13 @@ class World:
         return ids.astype(np.int32), np.ascontiguousarray(tg)
 
     def reset(self):
-        """Back to the scene's start: positions, tears mended, grab released; pins, mask, parameters kept."""
+        """Back to the scene's start: positions, tears mended, grab released; pins, mask, parameters kept.
+        A free cloth (no pins) that starts inside a collider is first moved out of it as a whole, the shortest
+        way (sim/unpenetrate.py)."""
         self.cloth.reset()
+        if not self.pins:
+            self._colset.upload(self.colliders)
+            push_out_start(self.cloth, self._kernel("pushes"), self.params.collision_tolerance)
         self._grab_ids = None
         self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
         self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
@@ -158,9 +168,10 @@ class World:
         p, c = self.params, self.cloth
         self._colset.upload(self.colliders)        # no-op unless a collider was moved
         self._switch_state(p)
-        key = (tuple(vars(p).values()), c.extra_ring, self._colset.generation)
+        nt = self._tether_slots(p)
+        key = (tuple(vars(p).values()), c.extra_ring, self._colset.generation, nt)
         if key != self._plan_key:                  # parameters changed: upload scalars, pick the kernels
-            self._plan = self._make_plan(p)
+            self._plan = self._make_plan(p, nt)
             self._plan_key = key
         kind, a = self._plan
         if kind == "serial":                       # the whole step in one launch (sim/solver.py)
@@ -171,7 +182,7 @@ class World:
             self._parallel_step(p, *a)
         if p.tear_threshold > 0:
             self.torn_links += self._tear().apply(p.tear_threshold)
-        if p.solver == "explicit" or p.self_collision or p.tear_threshold > 0:
+        if p.solver == "explicit" or p.self_collision:
             c.update_normals()                     # for the next step's wind and for lighting
         if self.steps == 0:
             self.first_step_s = time.perf_counter() - t0   # includes the kernels' JIT compilation
@@ -179,7 +190,16 @@ class World:
         self.time += p.dt
         self.wall_s += time.perf_counter() - t0
 
-    def _make_plan(self, p):
+    def _tether_slots(self, p):
+        """Tether slots the step compiles in (0 = none): off with tearing (a torn-off piece must fall) and for
+        the explicit foil; rebuilt first when pins, grabs, mask or rest shape changed."""
+        if not p.tethers or p.tear_threshold > 0 or p.solver == "explicit":
+            return 0
+        if self.cloth.tethers_stale:
+            self._tethers.rebuild()
+        return self._tethers.slots
+
+    def _make_plan(self, p, nt=0):
         """What a step with parameters p runs; the scalars go to fields once, not into every launch."""
         c = self.cloth
         wr = np.asarray(p.wind_direction, float)
@@ -202,10 +222,12 @@ class World:
         jac = p.solver == "jacobi"
         # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
         serial = c.nx * c.ny <= p.serial_max_particles and self.arch != "gpu"
-        late_normals = p.self_collision or p.tear_threshold > 0
+        # normals in the step's last loop (tearing moves no particle, so they hold after it too); with
+        # self-collision the separation pass runs after the last launch, so they follow it
+        late_normals = p.self_collision
         if serial and not jac and not p.self_collision:
-            return "serial", (self._kernel("serial", ndir), nsub, iters, int(not late_normals))
-        return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts()), nsub, iters, dt, damp,
+            return "serial", (self._kernel("serial", ndir, nt), nsub, iters, int(not late_normals))
+        return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts(), nt), nsub, iters, dt, damp,
                             int(not late_normals))
 
     def _parallel_step(self, p, kern, nsub, iters, dt, damp, normals):
@@ -231,7 +253,7 @@ class World:
         key = (kind, self._colset.generation) + static
         k = self._kernels.get(key)
         if k is None:
-            make = S.serial_step_kernel if kind == "serial" else S.iteration_kernel
+            make = {"serial": S.serial_step_kernel, "iteration": S.iteration_kernel, "pushes": pushes_kernel}[kind]
             k = self._kernels[key] = make(self.cloth, self._colset, *static)
         return k
 

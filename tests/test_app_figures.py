@@ -37,4 +37,4 @@ def test_figures_quick_writes_every_listed_figure(run_cli, tmp_path):
     assert np.abs(img("fig2_12_off.png") - img("fig2_12_pcf16.png")).mean() > 1.0
     assert np.abs(img("fig2_14_no_holes.png") - img("fig2_14_holes.png")).mean() > 0.5
     assert np.abs(img("fig2_7_ambient.png") - img("fig2_7_diffuse.png")).mean() > 2.0
-    assert not list(tmp_path.glob(".figs.partial*"))
+    assert not list(tmp_path.glob(".figs.*"))      # no temporaries left beside the output

@@ -1,9 +1,12 @@
 """The GGUI window under Xvfb + lavapipe, driven by real X pointer events (xdotool)."""
 import os
 import shutil
+import queue
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -15,6 +18,9 @@ from conftest import VENV_BIN, clothlab
 LVP = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
 W, H = 320, 240
 FRAMES = 120
+FRAME_CAP = 20000          # the dragged run ends on Esc; this only bounds a run that never gets it
+SETTLE_FRAMES = 20         # frames held at the final cursor before Esc
+WAIT_S = 240               # the longest wait for any one condition (a loaded machine is slow, not wrong)
 HAVE_X = shutil.which("xvfb-run") and shutil.which("xdotool") and Path(LVP).is_file()
 needs_x = pytest.mark.skipif(not HAVE_X, reason="needs xvfb-run, xdotool and lavapipe "
                                                "(apt-get install xvfb xauth xdotool mesa-vulkan-drivers)")
@@ -85,6 +91,55 @@ def test_no_vulkan_exits_2_with_one_line(xdisplay):
     assert "no Vulkan" in r.stderr and "clothlab render" in r.stderr and "Traceback" not in r.stderr
 
 
+class WindowLog:
+    """The window's stdout read on a thread; `wait(pred)` blocks until a line satisfies it (the window's own
+    reports are the conditions: the window is open, it saw the cursor there, it grabbed, N frames passed)."""
+
+    FRAME = re.compile(r"^frame input: cursor pixel \((-?[\d.]+), (-?[\d.]+)\), dragging (True|False)")
+
+    def __init__(self, proc):
+        self.lines = queue.Queue()
+        self.seen = []
+        threading.Thread(target=self._read, args=(proc.stdout,), daemon=True).start()
+
+    def _read(self, f):
+        for line in f:
+            self.lines.put(line.rstrip("\n"))
+        self.lines.put(None)
+
+    def wait(self, pred, what, timeout=WAIT_S):
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                line = self.lines.get(timeout=max(0.0, end - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"timed out waiting for {what}; last lines: {self.seen[-5:]}") from None
+            if line is None:
+                raise AssertionError(f"the window exited while waiting for {what}; last lines: {self.seen[-5:]}")
+            self.seen.append(line)
+            r = pred(line)
+            if r:
+                return r
+
+    def frame(self, line):
+        m = self.FRAME.match(line)
+        return (float(m[1]), float(m[2]), m[3] == "True") if m else None
+
+    def wait_cursor(self, x, y, dragging=None, what="the cursor"):
+        """Until a frame reads the cursor at window pixel (x, y) (y from the top); -> that frame's (px, py, drag)."""
+        want = (x - 0.5, H - y - 0.5)     # the window's pixel index coordinates, y up
+
+        def at(line):
+            f = self.frame(line)
+            ok = f and abs(f[0] - want[0]) <= 1.5 and abs(f[1] - want[1]) <= 1.5 and dragging in (None, f[2])
+            return f if ok else None
+        return self.wait(at, f"{what} at ({x}, {y})")
+
+    def wait_frames(self, n):
+        for _ in range(n):
+            self.wait(self.frame, "a frame")
+
+
 @needs_x
 def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
     from app.scene_file import load_scene
@@ -102,33 +157,40 @@ def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "left drag" in r.stdout                        # key help printed on start
 
-    # dragged run: real X pointer events while the window runs
-    env = _env(xdisplay)
-    proc = subprocess.Popen(_exe() + [str(a) for a in _run_args(tmp_path, "drag")], env=env, cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # dragged run: real X pointer events while the window runs; every step waits for the window to report
+    # that it has seen the last one, and Esc ends the run (the frame cap only bounds a run that never got it)
+    env = {**_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
+    args = _run_args(tmp_path, "drag")
+    args[args.index("--exit-after-frames") + 1] = FRAME_CAP
+    err_file = tmp_path / "drag.stderr"
+    with open(err_file, "w") as err:          # a file, not a pipe: nothing the window prints can block it
+        proc = subprocess.Popen(_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=err, text=True)
+    xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
     try:
-        t0 = time.time()
-        for line in proc.stdout:
-            if "window open" in line:
-                break
-            assert time.time() - t0 < 240, "window did not open"
+        log = WindowLog(proc)
+        log.wait(lambda line: "window open" in line, "the window to open")
         wid = subprocess.run(["xdotool", "search", "--sync", "--name", "clothlab - hang"], env=env,
-                             capture_output=True, text=True, timeout=30).stdout.split()[0]
-        xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=10)  # noqa: E731
-        xdo("mousemove", "--window", wid, int(p0[0]), int(p0[1]))
-        time.sleep(0.2)
+                             capture_output=True, text=True, timeout=WAIT_S).stdout.split()[0]
+        x0, y0 = int(p0[0]), int(p0[1])
+        xdo("mousemove", "--window", wid, x0, y0)
+        log.wait_cursor(x0, y0, dragging=False, what="the cursor over the cloth")
         xdo("mousedown", 1)
-        time.sleep(0.8)         # GGUI events carry no position: let a few frames see the press where it happened
+        press = log.wait(lambda line: line if line.startswith("press LMB") else None, "the press")
+        assert press.endswith("grab True"), press      # read at the cursor over the cloth: it grabbed
         for k in range(1, 11):
             q = p0 + (p1 - p0) * k / 10
             xdo("mousemove", "--window", wid, int(q[0]), int(q[1]))
-            time.sleep(0.1)
-        out, err = proc.communicate(timeout=240)       # exits after FRAMES frames, button still held
+            log.wait_cursor(int(q[0]), int(q[1]), dragging=True, what=f"drag step {k}")
+        log.wait_frames(SETTLE_FRAMES)                 # held at the final cursor for a while
+        xdo("key", "Escape")                           # to the focused window: the one under test
+        log.wait(lambda line: "frames in" in line, "the window to close after Esc")
+        proc.wait(timeout=WAIT_S)
         xdo("mouseup", 1)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, err
+    assert proc.returncode == 0, err_file.read_text()[-3000:]
 
     still, drag = np.load(tmp_path / "still.npy"), np.load(tmp_path / "drag.npy")
     assert still.shape == drag.shape == (nx, ny, 3) and np.isfinite(drag).all()

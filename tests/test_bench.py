@@ -202,31 +202,66 @@ def test_time_interleaved_runs_round_robin_and_takes_medians():
     assert t["a"].median_s == sorted(t["a"].runs_s)[B.MIN_RUNS // 2]
 
 
-def _reso(ms64):
-    return {"scenes": {s: {"default_ms_per_step": {"32": 0.2, "64": ms64}} for s in ("drape", "tear")}}
-
-
 def test_scene_size_changes_only_when_two_consecutive_full_runs_agree():
     cur = {"drape": 32, "tear": 32}
-    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 64}}, _reso(0.8), None, cur, "run-a")
+    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 64}}, None, cur)
     assert rec["scene_res"] == cur and rec["scene_res_this_run"] == {"drape": 64, "tear": 64}   # one run: stays
-    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 64}}, _reso(0.9), rec, cur, "run-b")
-    assert rec["scene_res"] == {"drape": 64, "tear": 64}                                        # two agree: moves
-    assert list(rec["scene_res_by_run"]) == ["run-a", "run-b"]
-    assert rec["scene_res_measured_ms_per_step"]["run-b"]["tear"]["64"] == 0.9
-    rec = S.two_run_clause({"scene_res": {"drape": 32, "tear": 32}}, _reso(1.1), rec, {"drape": 64, "tear": 64}, "run-c")
-    assert rec["scene_res"] == {"drape": 64, "tear": 64}                                        # disagree: stays
-    for k in range(S.MAX_RUNS + 2):
-        rec = S.two_run_clause({"scene_res": {"drape": 32, "tear": 32}}, _reso(1.1), rec, cur, f"run-{k}")
-    assert len(rec["scene_res_by_run"]) == S.MAX_RUNS == len(rec["scene_res_measured_ms_per_step"])
+    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 32}}, rec, cur)
+    assert rec["scene_res"] == {"drape": 64, "tear": 32}           # drape: two agree, moves; tear: stays
+    rec = S.two_run_clause({"scene_res": {"drape": 32, "tear": 64}}, rec, {"drape": 64, "tear": 32})
+    assert rec["scene_res"] == {"drape": 64, "tear": 32}           # both disagree with the last run: stay
+    assert rec["scene_res_previous_run"] == {"drape": 64, "tear": 32}
 
 
 def test_committed_defaults_follow_the_two_run_clause():
-    """assets/defaults.json's scene sizes are what the clause gives for its own recorded history."""
-    from app.config import ASSETS
+    """assets/defaults.json's scene sizes are what the clause gives for its two recorded runs, and the record
+    holds values only (no run names or dates)."""
+    from app.assets import ASSETS
 
-    rec = json.loads((ASSETS / "defaults.json").read_text())["sim"]
-    picks = list(rec["scene_res_by_run"].values())
-    assert rec["scene_res_this_run"] == picks[-1]
-    if len(picks) >= 2 and picks[-1] == picks[-2]:
-        assert rec["scene_res"] == picks[-1]
+    text = (ASSETS / "defaults.json").read_text()
+    rec = json.loads(text)["sim"]
+    this, last = rec["scene_res_this_run"], rec["scene_res_previous_run"]
+    for k, v in this.items():
+        if last.get(k) == v:
+            assert rec["scene_res"][k] == v
+    import re
+
+    assert not re.search(r"session|bench-s|UTC|\d{4}-\d{2}-\d{2}|\d{1,2}:\d{2}", text)
+
+
+def test_summary_shows_the_defaults_as_tables_without_run_notes(tmp_path):
+    """summary.md: the defaults record as tables (settings, candidates, the scene sizes and the picks behind them);
+    no JSON dumps, and the record's free-text notes and run labels stay out of it."""
+    from app.bench.summary import summary
+
+    rec = {"sim": {"rule": "cheapest passing setting", "solver": "xpbd", "substeps": 3,
+                   "candidates": [{"solver": "gauss-seidel", "iterations": 4, "passes": 4, "ms_per_sim_s": 402.7},
+                                  {"solver": "xpbd", "substeps": 3, "passes": 3, "ms_per_sim_s": 332.9}],
+                   "scene_res": {"drape": 32, "tear": 32}, "scene_res_rule": "per scene, two runs agree",
+                   "scene_res_this_run": {"drape": 64, "tear": 32}, "scene_res_previous_run": {"drape": 32, "tear": 32},
+                   "scene_res_ms_per_step": {"drape": {"32": 0.2, "64": 0.73}, "tear": {"32": 0.37, "64": 1.08}},
+                   "source": "clothlab bench sim --out out/bench-s9, 2026-01-02 (session 4)"},
+           "render": {"rule": "cheapest passing map", "decided_by": "least work", "shadow_size": 1024, "pcf": 1,
+                      "normal_map": True, "ms_per_frame": 28.43, "shadow_error_pct": 0.333,
+                      "superseded_pick": {"shadow_size": 2048, "note": "an older run"}}}
+    (tmp_path / "defaults.json").write_text(json.dumps(rec))
+    text = summary(tmp_path)
+    assert (tmp_path / "summary.md").read_text() == text
+    for row in ("| solver | xpbd |", "| substeps per step | 3 |", "| gauss-seidel | 4 | 403 |", "| xpbd | 3 | 333 |",
+                "| drape | 32² | 64² | 32² | 0.20 | 0.73 |", "| tear | 32² | 32² | 32² | 0.37 | 1.08 |",
+                "| shadow map size | 1024² |", "| PCF taps | 1 |", "| normal mapping | on |", "| decided by | least work |"):
+        assert row in text.splitlines(), row
+    assert "Rule: cheapest passing setting." in text and "Rule: per scene, two runs agree." in text
+    for gone in ("{", "}", "bench-s", "2026", "session", "older run", "2048"):
+        assert gone not in text, gone
+
+
+def test_summary_without_a_run_record_shows_the_bundled_defaults(tmp_path):
+    from app.assets import asset_path
+    from app.bench.summary import summary
+
+    text = summary(tmp_path)
+    rec = json.loads(asset_path("defaults.json").read_text())
+    assert "`assets/defaults.json`" in text
+    assert f"| solver | {rec['sim']['solver']} |" in text.splitlines()
+    assert f"| shadow map size | {rec['render']['shadow_size']}² |" in text.splitlines()

@@ -13,7 +13,7 @@ from fit_data import extract
 REPORT_KEYS = {"samples", "size", "method", "seconds", "total_deviation_pct", "per_ring_pct", "exponent",
                "exponent_sweep", "rmse", "psnr_db", "singular_texels", "normal_convention"}
 OUTPUTS = {"normal.png", "normal16.png", "normal.npy", "ambient.png", "diffuse.png", "albedo.png", "specular.png",
-           "report.json", "report.md", "fig_reconstruction.png", "fig_difference.png", "fig_mse_hist.png",
+           "unusable.png", "report.json", "report.md", "fig_reconstruction.png", "fig_difference.png", "fig_mse_hist.png",
            "fig_light_disc.png"}
 
 
@@ -53,13 +53,15 @@ def test_fit_cli_outputs_and_report_contract(synth_dir, tmp_path, run_cli):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]      # no temp folder left behind
     rep = json.loads((out / "report.json").read_text())
     assert REPORT_KEYS <= set(rep)
-    assert rep["samples"] == 81 and rep["size"] == [24, 24] and rep["method"] == "robust"
+    assert rep["samples"] == 81 and rep["size"] == [24, 24]
+    assert rep["method"] == "trimmed-irls" and rep["method_requested"] == "robust"     # robust names the default
     assert set(rep["seconds"]) == {"load", "fit", "specular", "total"}
     for v in ("none", "thesis", "improved"):
         assert set(rep["per_ring_pct"][v]) == {"0", "15", "30", "45", "60", "75"}
     assert rep["exponent_sweep"]["n"] == list(range(1, 1025))
-    assert set(rep["angular_error_deg"]) == {"mean", "median", "p95"}
-    assert set(rep["methods"]) == {"thesis", "robust"}
+    assert set(rep["angular_error_deg"]) == {"mean", "median", "p95", "over_30_pct", "texels"}
+    assert set(rep["methods"]) == {"thesis", "trimmed-irls"}
+    assert rep["unusable_texels"] == 0 and set(rep["clipped"]) >= {"samples", "texels_with_clipped_samples"}
     n = np.load(out / "normal.npy")
     png = np.asarray(Image.open(out / "normal.png"), np.float64)
     np.testing.assert_allclose(png / 255.0 * 2 - 1, n, atol=1.01 / 255 * 2)             # eq. 2.11, OpenGL green
@@ -124,8 +126,8 @@ def _case(name, src, tmp):
         _copy(src, d)
         shutil.copy(d / "00003 tl015 pl120 tv000 pv000.jpg", d / "09999 tl015 pl120 tv000 pv000.jpg")
         return d, [], "duplicate light angle tl=15 pl=120"
-    if name == "fewer_than_6":
-        return _copy(src, d, keep=5), [], "only 5 light"
+    if name == "fewer_than_3":
+        return _copy(src, d, keep=2), [], "only 2 light"
     if name == "coplanar":
         d.mkdir()
         for f in sorted(src.iterdir()):
@@ -163,7 +165,7 @@ def _case(name, src, tmp):
 
 
 BAD = ["missing", "empty_folder", "empty_zip", "no_names_no_lights", "view_absent", "duplicate_angles",
-       "fewer_than_6", "coplanar", "different_sizes", "truncated_image", "not_an_image", "lights_json_malformed",
+       "fewer_than_3", "coplanar", "different_sizes", "truncated_image", "not_an_image", "lights_json_malformed",
        "lights_json_zero_direction"]
 
 
@@ -185,5 +187,5 @@ def test_output_path_that_is_a_file_is_refused(frontal_folder, tmp_path, run_cli
     out.write_text("keep me")
     r = run_cli("fit", frontal_folder, "--out", out)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
-    assert "taken" in r.stderr and "is a file" in r.stderr
+    assert "taken" in r.stderr and "is not a folder" in r.stderr
     assert out.read_text() == "keep me"

@@ -141,7 +141,9 @@ def _ring_stack(rng, H=4, W=21, clip=True):
     alb = rng.uniform(0.2, 1.6 if clip else 0.6, (H, W, 3))
     img = alb[None] * (0.1 + np.einsum("hwc,sc->shw", nrm, L))[..., None]
     img += rng.normal(0, 0.03, img.shape)
-    return Stack(np.clip(img, 0, 1).astype(np.float32), L, theta, phi, rings, [""] * len(L))
+    # inside (0, 1): no sample is clipped at the input (those never enter the fit: test_fit_clipped.py), while
+    # reconstructions of the bright texels still clip, which is what the closed form must catch
+    return Stack(np.clip(img, 0.01, 0.99).astype(np.float32), L, theta, phi, rings, [""] * len(L))
 
 
 def _maps(f):

@@ -21,7 +21,7 @@ def test_robust_cuts_mean_angular_error_on_cast_shadow_material(tmp_path, materi
     stack, _ = load_stack(z)
     rep = fit_stack(stack, FitParams(method="robust"), gt=ngt).report
     thesis = rep["methods"]["thesis"]["angular_error_deg"]
-    robust = rep["methods"]["robust"]["angular_error_deg"]
+    robust = rep["methods"][rep["method"]]["angular_error_deg"]
     assert rep["angular_error_deg"] == robust            # the written maps are the robust ones
     assert robust["mean"] < ratio * thesis["mean"], (thesis, robust)
     assert robust["p95"] < thesis["p95"]

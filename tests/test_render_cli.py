@@ -29,13 +29,13 @@ def test_render_writes_the_last_frame(run_cli, tmp_path):
     assert [f.name for f in out.parent.iterdir()] == ["drape.png"]     # no temp files left
 
 
-def test_render_every_frame_into_a_folder(tmp_path, capsys):
-    from app.cli import main
-
+def test_render_every_frame_into_a_folder(tmp_path, run_cli):
+    """A real subprocess: it loads the renderer's kernels from the offline cache (a second Renderer in the
+    test process would compile them again)."""
     out = tmp_path / "frames"
-    rc = main(["render", "--scene", "hang", "--out", f"{out}/", "--frames", "3", "--width", "48", "--height", "32",
-               "--no-shadows", "--no-normal-map", "--light", "spot", "--time-of-day", "21", "--res", "8"])
-    assert rc == 0
+    p = run_cli("render", "--scene", "hang", "--out", f"{out}/", "--frames", "3", "--width", "48", "--height", "32",
+                "--no-shadows", "--no-normal-map", "--light", "spot", "--time-of-day", "21", "--res", "8")
+    assert p.returncode == 0, p.stderr
     names = sorted(f.name for f in out.iterdir())
     assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
     assert np.asarray(Image.open(out / names[0])).shape == (32, 48, 3)

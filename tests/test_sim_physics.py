@@ -83,6 +83,9 @@ def _inside(x, cols, slack=1e-4):
 
 def test_nothing_inside_a_collider_after_a_step():
     w, cols = _obstacle_world()
+    x0 = w.cloth.x_init_np                  # put it back where the scene starts (reset moves a free cloth out whole)
+    w.cloth.x.from_numpy(x0)
+    w.cloth.x_prev.from_numpy(x0)
     before = _inside(w.cloth.x.to_numpy().reshape(-1, 3), cols)
     assert all(v > 0 for k, v in before.items() if k != "ground"), before   # the start really penetrates
     for n in range(3):

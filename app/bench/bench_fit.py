@@ -1,6 +1,7 @@
 """Fit benchmarks on the synthetic materials (ground truth known): seconds vs angular error and
-total deviation for the thesis least squares (Taichi), the vectorised numpy baseline, robust and
-ring exclusion; the memory bound (one pass that only reads every sample); the exponent sweep."""
+total deviation for the thesis least squares (Taichi), the vectorised numpy baseline, the robust variants
+(trimmed, trimmed-irls = robust, ls-irls) and ring exclusion; the memory bound (one pass that only reads every
+sample); the exponent sweep; where each method fails (app/bench/fit_failure.py)."""
 import numpy as np
 
 from app.bench import common as B
@@ -24,24 +25,26 @@ def _stack(material, N, seed=0):
     return stack, np.load(d / "normal_gt.npy")
 
 
+ROBUST = ("trimmed", "trimmed-irls", "ls-irls")
+
+
 def _errors(fit, stack, gt, use):
-    from fit.pipeline import _unit
-    from fit.probe import angular_error_deg, ring_summary
+    from fit.probe import angular_error_deg, ring_summary, unit_normals
 
     H, W = stack.size
     labels = fit.ring_labels
     counts = [int((stack.rings == lab).sum()) for lab in labels]
     used = sorted(set(int(r) for r in stack.rings[use]))
     pct, _, _ = ring_summary(fit.ring_sums(), labels, counts, used, H, W)
-    ang = angular_error_deg(_unit(fit.n.to_numpy()), gt)
+    ang = angular_error_deg(unit_normals(fit.n.to_numpy()), gt)
     return ang["mean"], pct
 
 
 def bench_material(material, N, runs):
     from fit.lstsq import BTFFit
     from fit.numpy_ref import fit_probe_numpy
-    from fit.pipeline import FitParams, _unit
-    from fit.probe import angular_error_deg
+    from fit.pipeline import FitParams, run_method
+    from fit.probe import angular_error_deg, unit_normals
     from fit.specular import SpecularSweep
 
     stack, gt = _stack(material, N)
@@ -77,9 +80,16 @@ def bench_material(material, N, runs):
     sw = SpecularSweep(fit, fp.kmax)
     sec["exponent_sweep"] = B.time_runs(lambda: sw.sweep(False), runs, sync=B.ti_sync).median_s
 
-    sec["robust"] = B.time_runs(lambda: (fit.fit_robust(fr, fp.robust_iters, fp.robust_scale, fp.shadow_cos),
-                                         fit.ring_sums()), runs, sync=B.ti_sync).median_s
-    ang["robust"], dev["robust"] = _errors(fit, stack, gt, all_use)
+    # the robust variants (ambient fitted: the fabrics have ambient light), each interleaved with the stream pass
+    # so that its ratio to the stream pass is measured in the same run
+    ratio_robust = {}
+    for m in ROBUST:
+        t = B.time_interleaved({"stream": fit.stream_pass,
+                                m: lambda m=m: (run_method(fit, stack, fp, m, True), fit.ring_sums())},
+                               runs, sync=B.ti_sync)
+        sec[m] = t[m].median_s
+        ratio_robust[m] = float(np.median(np.array(t[m].runs_s) / np.array(t["stream"].runs_s)))
+        ang[m], dev[m] = _errors(fit, stack, gt, all_use)
 
     use = ~np.isin(stack.rings, EXCLUDE)
     fit.set_lights(stack.lights, stack.rings, use)
@@ -93,11 +103,11 @@ def bench_material(material, N, runs):
         res["fit"], res["sse"], _ = fit_probe_numpy(stack.images, stack.lights, stack.rings)
 
     sec["numpy"] = B.time_runs(np_fit, runs, warmup=1).median_s
-    ang["numpy"] = angular_error_deg(_unit(res["fit"]["n"].astype(np.float32)), gt)["mean"]
+    ang["numpy"] = angular_error_deg(unit_normals(res["fit"]["n"].astype(np.float32)), gt)["mean"]
     dev["numpy"] = 100.0 * sum(res["sse"].values()) / (3.0 * H * W * stack.samples)
     B.log(f"fit {material} {N}^2x{stack.samples}: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in sec.items()))
     return {"size": [H, W], "samples": int(stack.samples), "seconds": sec, "angular_error_deg": ang,
-            "total_deviation_pct": dev, "ratio_thesis_over_stream": paired}
+            "total_deviation_pct": dev, "ratio_thesis_over_stream": paired, "ratio_robust_over_stream": ratio_robust}
 
 
 def run(mode, out_dir):
@@ -107,7 +117,7 @@ def run(mode, out_dir):
     mats = list(mode.pick(MATERIALS, MATERIALS[:2], MATERIALS[:1]))
     runs = B.MIN_RUNS
     per = {m: bench_material(m, N, runs) for m in mats}
-    methods = ["thesis", "numpy", "robust", "exclude_rings"]
+    methods = ["thesis", "numpy", *ROBUST, "exclude_rings"]
 
     def med(key, sub):
         return {k: float(np.median([per[m][key][k] for m in mats])) for k in sub}
@@ -131,13 +141,32 @@ def run(mode, out_dir):
     fit["ratio_of_medians"] = s["thesis"] / fit["stream_seconds"]
     fit["ratio_rule"] = "median over materials of median over rounds of (thesis / stream), timed interleaved"
     fit["speedup_numpy_over_thesis"] = s["numpy"] / s["thesis"]
+    fit["ratio_robust_over_stream"] = {m: float(np.median([per[k]["ratio_robust_over_stream"][m] for k in mats]))
+                                       for m in ROBUST}
+    fit["robust_method"] = "trimmed-irls"
+    from app.bench import fit_failure
+
+    fm, expo = fit_failure.run(mode)
+    fit["failure_map"], fit["exponent_recovery"] = fm, expo
+    fit_failure.charts(fm, expo, out_dir)
+    glossy = fm["highlight"]["points"]
+    strong = [p["by_method"]["trimmed-irls"] for p in glossy if p["peak"] >= 1.0]
     t = {"fit_ls_le_2x_stream": {"value": fit["ratio_thesis_over_stream"], "met": fit["ratio_thesis_over_stream"] <= 2.0},
          "fit_ge_10x_faster_than_numpy": {"value": fit["speedup_numpy_over_thesis"],
                                           "met": fit["speedup_numpy_over_thesis"] >= 10.0},
-         "exponent_sweep_le_1s": {"value": s["exponent_sweep"], "met": s["exponent_sweep"] <= 1.0}}
+         "exponent_sweep_le_1s": {"value": s["exponent_sweep"], "met": s["exponent_sweep"] <= 1.0},
+         "robust_le_30x_stream": {"value": fit["ratio_robust_over_stream"]["trimmed-irls"],
+                                  "met": fit["ratio_robust_over_stream"]["trimmed-irls"] <= 30.0},
+         "robust_glossy_mean_le_3deg": {"value": max(r["mean"] for r in strong),
+                                        "met": all(r["mean"] <= 3.0 for r in strong)},
+         "robust_glossy_over30_le_0_5pct": {"value": max(r["over_30_pct"] for r in strong),
+                                            "met": all(r["over_30_pct"] <= 0.5 for r in strong)},
+         "exponent_within_25pct": {"value": max(abs(p["trimmed-irls"] - p["truth"]) / p["truth"]
+                                                for p in expo["points"]),
+                                   "met": all(expo["robust_within_25pct"])}}
     chart(fit, out_dir / "fit_speed_accuracy.png")
     out = {"machine": B.machine_info(), "mode": mode.name, "fit": fit, "targets": t,
-           "charts": ["fit_speed_accuracy.png"]}
+           "charts": ["fit_speed_accuracy.png", "fit_failure_map.png", "fit_exponent.png"]}
     if N != 256:
         out["note"] = f"{N}^2 (tiny mode): targets are defined at 256^2 x 81"
     out["machine"]["load_avg_1min_end"] = B.load_avg()
@@ -147,7 +176,7 @@ def run(mode, out_dir):
 
 def chart(fit, path):
     fig, axes = B.new_figure(2, 1, size=(5.2, 4.0))
-    mk = {"thesis": "o", "numpy": "s", "robust": "^", "exclude_rings": "D"}
+    mk = {"thesis": "o", "numpy": "s", "trimmed": "v", "trimmed-irls": "^", "ls-irls": "P", "exclude_rings": "D"}
     for col, (key, label) in enumerate([("angular_error_deg", "mean angular error vs ground truth (deg)"),
                                         ("total_deviation_pct", "total deviation % (no specular)")]):
         a = axes[0, col]

@@ -93,6 +93,36 @@ class Bench:
         return {k: 1e3 * float(np.median(v)) for k, v in ts.items()}
 
 
+def full_redraw_ms(bench, rounds):
+    """ms per frame with the camera orbiting (0.02 rad a frame) and the cloth moving, at the defaults: every
+    frame re-rasterizes the static scene for the new view and shades every pixel (a full redraw)."""
+    import time
+
+    from render.settings import RenderSettings
+
+    d = RenderSettings()
+    bench.r.settings = dataclasses.replace(bench.base, shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
+    cam0 = bench.camera
+    e, t = np.asarray(cam0.eye, float), np.asarray(cam0.target, float)
+    v = e - t
+    ts = []
+    bench.restore()
+    for k in range(max(rounds, B.MIN_RUNS) + 2):
+        a = 0.02 * (k + 1)
+        c, s = np.cos(a), np.sin(a)
+        eye = t + np.array([c * v[0] - s * v[2], v[1], s * v[0] + c * v[2]])
+        cam = dataclasses.replace(cam0, eye=tuple(eye))
+        bench.world.step()
+        B.ti_sync()
+        t0 = time.perf_counter()
+        bench.r.render(cam, bench.rig)
+        B.ti_sync()
+        if k >= 2:                       # the first frames build the caches' fields
+            ts.append(time.perf_counter() - t0)
+    bench.restore()
+    return 1e3 * float(np.median(ts))
+
+
 def shadow_error(on, off, ref_on, geom):
     """Fraction (%) of receiver pixels whose shadow term s = L_on / L_off differs from the reference by
     more than SHADOW_DIFF. Receivers: geometry pixels with direct light (L_off > 0.02)."""
@@ -107,7 +137,8 @@ def shadow_error(on, off, ref_on, geom):
 
 def ggui_frame(bench, runs):
     """GGUI's scene.mesh (Lambert) on the same cloth (moving), sphere and terrain, in a subprocess."""
-    from render.mesh import collider_meshes, grid_tris
+    from app.world_view import collider_meshes
+    from render.mesh import grid_tris
 
     w = bench.world
     bench.restore()
@@ -197,6 +228,7 @@ def run(mode, out_dir):
     default_ms = b.timed({"default": dict(shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)},
                          rounds)["default"]
     no_shadow = b.timed({"off": dict(shadow_size=d.shadow_size, shadows=False)}, rounds)["off"]
+    full_ms = full_redraw_ms(b, rounds)
     gg = ggui_frame(b, mode.pick(15, 7, 5))
     B.log(f"render default {default_ms:.1f} ms, GGUI scene.mesh {gg.get('ms_per_frame')} ms")
     out = {"machine": B.machine_info(), "mode": mode.name,
@@ -207,11 +239,15 @@ def run(mode, out_dir):
            "grid": grid, "no_shadows_ms": no_shadow,
            "default": {"shadow_size": d.shadow_size, "pcf": d.pcf, "normal_map": d.normal_map, "ms_per_frame": default_ms},
            "ggui": gg}
+    out["full_redraw_ms"] = full_ms
     t = {"render_default_le_16.7ms": {"value": default_ms, "met": default_ms <= 16.7}}
     if gg.get("ms_per_frame"):
         r = default_ms / gg["ms_per_frame"]
         out["ratio_default_over_ggui"] = r
         t["render_default_le_0.75x_ggui"] = {"value": r, "met": r <= 0.75}
+        rf = full_ms / gg["ms_per_frame"]
+        out["ratio_full_redraw_over_ggui"] = rf
+        t["full_redraw_le_0.3x_ggui"] = {"value": rf, "met": rf <= 0.3}
     out["targets"] = t
     out["defaults"] = choose_defaults(grid)
     chart(out, out_dir / "render_speed_shadow_error.png")

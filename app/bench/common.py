@@ -8,7 +8,6 @@ import json
 import os
 import platform
 import statistics
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -120,21 +119,11 @@ def machine_info(arch="cpu"):
 
 
 def _atomic_write(path: Path, write):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results should be readable like any file
-    try:
+    """write(tmp) then rename onto path: app/atomic.py (umask permissions, stale temporaries swept)."""
+    from app.atomic import atomic_file
+
+    with atomic_file(path) as tmp:
         write(tmp)
-        os.chmod(tmp, 0o644)          # mkstemp makes 0600; outputs are ordinary readable files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _clean(obj):

@@ -1,6 +1,10 @@
-"""DIR/summary.md from DIR/{sim,fit,render}.json: the tables the README's Performance section shows.
+"""DIR/summary.md from DIR/{sim,fit,render}.json and the defaults record: the performance tables.
 
-    python -m app.bench.summary DIR      (also written by `clothlab bench` after each part)
+    python -m app.bench.summary DIR [DEFAULTS.json]      (also written by `clothlab bench` after each part)
+
+The defaults record is DIR/defaults.json (what the run's rules picked), else the given file, else the
+bundled assets/defaults.json (the defaults the code uses). Everything is shown as tables; the record's
+free-text notes and the labels of earlier runs stay in the JSON.
 """
 import json
 import sys
@@ -75,6 +79,24 @@ def sim_md(j):
                 f"{n_e}/{len(e['dt']) * len(e['spring_k'])} cells of dt × k (bound dt = 2√(m/k_eff), "
                 f"k_eff = {e['k_eff_over_k']:.2f} k); Verlet + constraints ({v['solver']}) stable in {n_v}/"
                 f"{len(v['dt']) * len(v['iterations'])} cells of dt × {v.get('pass_key', 'iterations')}."]
+    if "tethers" in j:
+        from app.bench.sim_tethers import summary_rows
+
+        tt = j["tethers"]
+        c = tt["cost"]
+        out += ["", f"**Tethers** (hang, default solver, {tt['seconds']:g} s; at rest = max speed <= "
+                    f"{tt['rest_speed_m_s']:g} m/s from then on):", ""] + summary_rows(tt)
+        out += ["", "Cost of the tethers (ms per step, off / on, interleaved in one run): " + ", ".join(
+            f"{r}² {_f(a, 3)} / {_f(b, 3)} ({_f(q, 2)}×)" for r, a, b, q in
+            zip(c["res"], c["ms_per_step_off"], c["ms_per_step_on"], c["ratio_on_over_off"])) + "."]
+    if "failure_map" in j:
+        fm = j["failure_map"]
+        out += ["", f"**Where each solver fails** (hang, {fm['seconds']:g} s; cells of {len(fm['res'])} grids × "
+                    f"{len(fm['passes'])} pass counts: ok / stretches / jitters / explodes):", "",
+                "| solver | tethers off | tethers on |", "|---|---|---|"]
+        for m, by in fm["cells"].items():
+            cnt = {k: [sum(c["class"] == cl for row in by[k] for c in row) for cl in fm["classes"]] for k in by}
+            out.append(f"| {m} | {' / '.join(map(str, cnt['off']))} | {' / '.join(map(str, cnt['on']))} |")
     if "resolution" in j:
         out += ["", "**Cloth resolution per scene** (RMS shape deviation from the finest run, mm):", "",
                 "| scene | " + " | ".join(f"{r}²" for r in j["resolution"]["res"]) + " | chosen | current |",
@@ -91,11 +113,46 @@ def fit_md(j):
     s, a, d = f["seconds"], f["angular_error_deg"], f["total_deviation_pct"]
     out = [f"**Fit** {f['size'][0]}²×{f['samples']} on {', '.join(f['materials'])} ({f['aggregate']}):", "",
            "| method | seconds | mean angular error ° | total deviation % |", "|---|---|---|---|"]
-    for m in ("thesis", "numpy", "robust", "exclude_rings"):
-        out.append(f"| {m} | {s[m]:.3f} | {_f(a[m], 2)} | {_f(d[m], 3)} |")
+    for m in ("thesis", "numpy", "trimmed", "trimmed-irls", "ls-irls", "exclude_rings"):
+        if m in s:
+            out.append(f"| {m} | {s[m]:.3f} | {_f(a[m], 2)} | {_f(d[m], 3)} |")
     out += ["", f"Stream pass (reads every sample once): {f['stream_seconds']:.3f} s → LS + reconstruction + errors = "
                 f"{f['ratio_thesis_over_stream']:.2f} × stream; numpy / Taichi = {f['speedup_numpy_over_thesis']:.1f}×; "
                 f"exponent sweep 1..1024 (both variants): {s['exponent_sweep']:.3f} s."]
+    if "ratio_robust_over_stream" in f:
+        out[-1] += " Robust variants / stream: " + ", ".join(
+            f"{m} {_f(v, 1)}×" for m, v in f["ratio_robust_over_stream"].items()) + "."
+    out += fit_failure_md(f)
+    return out
+
+
+def fit_failure_md(f):
+    """The failure map and the exponent recovery of `clothlab bench fit` as tables."""
+    if "failure_map" not in f:
+        return []
+    fm = f["failure_map"]
+    ms = fm["methods"]
+    out = ["", f"**Where each fit method fails** ({fm['size']}² × 50 lights; mean angular error °, **bold** = fails: "
+               f"{fm['fail_rule']}):", "", "| " + fm["highlight"]["object"] + " | " + " | ".join(ms) + " |",
+           "|---|" + "---|" * len(ms)]
+
+    def cell(r):
+        v = _f(r["mean"], 2)
+        return f"**{v}**" if r["fails"] else v
+
+    for p in fm["highlight"]["points"]:
+        out.append(f"| peak {p['peak']:g}× | " + " | ".join(cell(p["by_method"][m]) for m in ms) + " |")
+    out += ["", "| " + fm["shadow"]["object"] + " | " + " | ".join(ms) + " |", "|---|" + "---|" * len(ms)]
+    for p in fm["shadow"]["points"]:
+        out.append(f"| {100 * p['cast_shadow_fraction']:.0f} % in cast shadow | "
+                   + " | ".join(cell(p["by_method"][m]) for m in ms) + " |")
+    ex = f.get("exponent_recovery")
+    if ex:
+        out += ["", f"**Specular exponent** ({ex['object']}, {ex['variant']}):", "",
+                "| truth | " + " | ".join(str(p["truth"]) for p in ex["points"]) + " |",
+                "|---|" + "---|" * len(ex["points"])]
+        for m in ("thesis", "trimmed-irls"):
+            out.append(f"| {m} | " + " | ".join(str(p[m]) for p in ex["points"]) + " |")
     return out
 
 
@@ -117,14 +174,123 @@ def render_md(j):
                 f"normal map {'on' if d['normal_map'] else 'off'}): **{d['ms_per_frame']:.1f} ms**; GGUI's own "
                 f"`scene.mesh` (Lambert only, lavapipe, same meshes, {gg.get('triangles', '?')} triangles): "
                 f"**{_f(gg.get('ms_per_frame'))} ms** → ratio {_f(j.get('ratio_default_over_ggui'), 2)}."]
+    if j.get("full_redraw_ms") is not None:
+        out[-1] += (f" Full redraw (camera orbiting, cloth moving): **{j['full_redraw_ms']:.1f} ms** → "
+                    f"{_f(j.get('ratio_full_redraw_over_ggui'), 2)} × GGUI.")
     return out
 
 
-def summary(out_dir):
+PASSES = {"xpbd": "substeps", "explicit": None}       # which count a solver's setting is; else iterations
+SIM_SETTINGS = (("solver", "solver"), ("substeps", "substeps per step"), ("iterations", "iterations per step"))
+RENDER_SETTINGS = (("shadow_size", "shadow map size"), ("pcf", "PCF taps"), ("normal_map", "normal mapping"),
+                   ("ms_per_frame", "ms per frame"), ("shadow_error_pct", "shadow error %"),
+                   ("decided_by", "decided by"))
+
+
+def _cell(v):
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool) or v is None:
+        return _f(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return _f(v, 2)
+    return "—"
+
+
+def _settings_table(rec, rows):
+    out = ["| setting | value |", "|---|---|"]
+    for key, label in rows:
+        if key in rec:
+            v = rec[key]
+            out.append(f"| {label} | {f'{v}²' if key == 'shadow_size' else 'on' if v is True else 'off' if v is False else _cell(v)} |")
+    return out
+
+
+def _sim_defaults_md(rec):
+    out = [f"Simulation. Rule: {rec['rule']}.", ""] if rec.get("rule") else []
+    out += _settings_table(rec, [(k, lab) for k, lab in SIM_SETTINGS
+                                 if k == "solver" or k == (PASSES.get(rec.get("solver"), "iterations"))])
+    cand = rec.get("candidates") or []
+    if cand:
+        out += ["", "The cheapest passing setting of each solver (the rule picks among these):", "",
+                "| solver | iterations / substeps | ms per simulated s |", "|---|---|---|"]
+        for c in cand:
+            n = c.get(PASSES.get(c.get("solver"), "iterations") or "passes", c.get("passes"))
+            out.append(f"| {c.get('solver')} | {_cell(n)} | {_f(c.get('ms_per_sim_s'))} |")
+    res = rec.get("scene_res")
+    if res:
+        # the picks the two-run clause compared: this run's and the previous full run's (older records kept
+        # a list of runs, oldest first); ms per step of each scene's default solver, measured by this run
+        picks = [("pick (this run)", rec.get("scene_res_this_run")),
+                 ("pick (the run before)", rec.get("scene_res_previous_run"))]
+        if "scene_res_by_run" in rec:
+            runs = list(rec["scene_res_by_run"].values())
+            picks = [(f"run {k + 1} pick", r) for k, r in enumerate(runs)]
+        picks = [(label, p) for label, p in picks if p]           # a run without a pick: no column
+        ms = rec.get("scene_res_ms_per_step") or (list((rec.get("scene_res_measured_ms_per_step") or {}).values())
+                                                  or [{}])[-1]
+        sizes = sorted({int(r) for by in ms.values() for r in by})
+        out += ["", f"Cloth size per scene. Rule: {rec['scene_res_rule']}." if rec.get("scene_res_rule")
+                else "Cloth size per scene:", ""]
+        head = ["scene", "size used"] + [label for label, _ in picks] + [f"{r}² ms/step" for r in sizes]
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for scene, n in res.items():
+            row = [scene, f"{n}²"] + [f"{p[scene]}²" if scene in p else "—" for _, p in picks]
+            row += [_f((ms.get(scene) or {}).get(str(r)), 2) for r in sizes]
+            out.append("| " + " | ".join(row) + " |")
+        if sizes:
+            out += ["", "ms/step: the scene's default solver, measured by the run that made the record."]
+    return out
+
+
+def _render_defaults_md(rec):
+    out = [f"Rendering. Rule: {rec['rule']}.", ""] if rec.get("rule") else []
+    return out + _settings_table(rec, RENDER_SETTINGS)
+
+
+NOTES = ("source", "note")          # free text about runs: kept in the JSON, not shown
+
+
+def _other_defaults_md(part, rec):
+    rows = [(k, k.replace("_", " ")) for k, v in rec.items()
+            if k not in NOTES and "rule" not in k and isinstance(v, (str, int, float, bool))]
+    out = [f"{part.capitalize()}. Rule: {rec['rule']}.", ""] if rec.get("rule") else [f"{part.capitalize()}:", ""]
+    return out + _settings_table(rec, rows)
+
+
+def defaults_md(d, where):
+    """The defaults record as tables: one settings table per part, the sim candidates and the scene sizes."""
+    out = [f"**Defaults chosen by the rules** ({where}):"]
+    for part, rec in d.items():
+        if not isinstance(rec, dict):
+            continue
+        fn = {"sim": _sim_defaults_md, "render": _render_defaults_md}.get(part)
+        out += [""] + (fn(rec) if fn else _other_defaults_md(part, rec))
+    return out
+
+
+def _defaults_record(out_dir, defaults):
+    """-> (record, how the summary names it) or (None, None)."""
+    from app.assets import asset_path
+
+    for path, where in ((Path(defaults) if defaults else None, f"`{Path(defaults).name}`" if defaults else ""),
+                        (out_dir / "defaults.json", "`defaults.json`"),
+                        (asset_path("defaults.json"), "`assets/defaults.json`, the defaults the code uses")):
+        if path is not None and path.is_file():
+            return json.loads(path.read_text()), where
+    return None, None
+
+
+def summary(out_dir, defaults=None):
     out_dir = Path(out_dir)
     lines = []
     targets = []
-    for part, fn in (("sim", sim_md), ("fit", fit_md), ("render", render_md)):
+    from app.bench.summary_perf import startup_md, window_md
+
+    for part, fn in (("sim", sim_md), ("fit", fit_md), ("render", render_md), ("startup", startup_md),
+                     ("window", window_md)):
         p = out_dir / f"{part}.json"
         if p.is_file():
             j = json.loads(p.read_text())
@@ -132,18 +298,16 @@ def summary(out_dir):
             targets += _targets(j)
     if targets:
         lines += ["| target | measured | |", "|---|---|---|"] + targets + [""]
-    dp = out_dir / "defaults.json"
-    if dp.is_file():
-        d = json.loads(dp.read_text())
-        lines += ["**Defaults chosen by the rules** (`defaults.json`):", ""]
-        for part, rec in d.items():
-            vals = {k: v for k, v in rec.items() if "rule" not in k and k != "candidates"}
-            lines.append(f"- {part}: {json.dumps(vals)} — rule: {rec.get('rule')}"
-                         + (f"; scenes: {rec['scene_res_rule']}" if "scene_res_rule" in rec else ""))
-    text = "\n".join(lines) + "\n"
-    (out_dir / "summary.md").write_text(text)
+    d, where = _defaults_record(out_dir, defaults)
+    if d:
+        lines += defaults_md(d, where) + [""]
+    text = "\n".join(lines).rstrip("\n") + "\n"
+    from app.atomic import atomic_file
+
+    with atomic_file(out_dir / "summary.md") as tmp:
+        Path(tmp).write_text(text)
     return text
 
 
 if __name__ == "__main__":
-    sys.stdout.write(summary(sys.argv[1]))
+    sys.stdout.write(summary(sys.argv[1], sys.argv[2] if len(sys.argv) > 2 else None))

@@ -1,0 +1,165 @@
+"""What every figure recipe shares: the `Figure` record, the sizes, and `FigureMaker`'s plumbing.
+
+One Renderer is shared by all render figures (its kernels are compiled once); variants of a scene
+reuse one World through set_params/reset; fitted materials come from app.bundled's cache. The
+recipes themselves live in ch2.py, ch3.py and ch4.py, one module per thesis chapter.
+"""
+import dataclasses
+import shutil
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from app.errors import UserError
+
+
+@dataclass
+class Figure:
+    key: str                 # "2.7"
+    title: str
+    caption: str
+    panels: list = field(default_factory=list)   # [(label, file name in DIR)]
+    table: str = ""          # markdown (tables 4.1-4.3)
+
+
+@dataclass
+class Sizes:
+    width: int
+    height: int
+    res: int                 # cloth particles per side
+    shadow: int
+    fit_size: int            # texels of the synthetic material used for the fit figures
+    table_size: int          # texels of the five materials behind tables 4.2/4.3
+
+
+QUICK = Sizes(256, 160, 24, 512, 48, 32)
+FULL = Sizes(640, 400, 40, 2048, 128, 64)
+
+
+class FigureMaker:
+    """Worlds, the renderer and fitted materials for the recipes; writes images into `out`."""
+
+    def __init__(self, out: Path, quick: bool, log=print):
+        from app.tiinit import current_arch, init_taichi, is_initialised
+
+        if not is_initialised():
+            init_taichi("cpu")
+        self.arch = current_arch()
+        self.out = Path(out)
+        self.sz = QUICK if quick else FULL
+        self.quick = quick
+        self.log = log
+        self._renderer = None
+        self._worlds = {}
+        self._fits = {}
+
+    @property
+    def renderer(self):
+        if self._renderer is None:
+            from render.renderer import Renderer
+            from render.settings import RenderSettings
+
+            self._renderer = Renderer(RenderSettings(width=self.sz.width, height=self.sz.height,
+                                                     shadow_size=self.sz.shadow))
+        return self._renderer
+
+    def sandbox(self, scene_name, material="plain", lights_fn=None, camera=None, **sim):
+        """A Sandbox on a (cached) World of the scene, sharing the one renderer; the world is reset."""
+        from app.actions import Sandbox
+        from app.sandbox_setup import camera_for
+        from app.scene_file import load_scene
+        from app.scene_render import lights_for
+        from app.world_view import bind_world
+        from sim.world import World
+
+        if scene_name not in self._worlds:
+            scene = load_scene(scene_name, res=self.sz.res)
+            self._worlds[scene_name] = (scene, World(scene, arch=self.arch))
+        scene, world = self._worlds[scene_name]
+        base = dataclasses.asdict(scene.params)
+        base.update(sim)
+        world.set_params(**{k: base[k] for k in ("solver", "iterations", "substeps", "bend_distance", "extra_ring",
+                                                  "wind_strength", "wind_direction", "tear_threshold")})
+        world.release()
+        world.reset()
+        world.set_pins(scene.pin_ids())
+        r = self.renderer
+        r.settings = dataclasses.replace(r.settings, shadows=True, pcf=16, normal_map=True, light="all",
+                                         time_of_day=15.0)
+        bind_world(r, world)
+        sb = Sandbox(scene, world, r, camera or camera_for(scene, r.settings), lights_fn=lights_fn or lights_for)
+        sb.set("material", str(material))
+        return sb
+
+    def settled_drape(self, material="plain", seconds=2.0, camera=None, **sim):
+        sb = self.sandbox("drape", material, camera=camera, **sim)
+        sb.advance(int(round(seconds * sb.rate)))
+        return sb
+
+    @staticmethod
+    def close_camera():
+        from render.camera import Camera
+
+        return Camera((0.0, 1.55, 1.25), (0.0, 0.95, 0.1), fov_deg=40.0)
+
+    def shot(self, sb, name, **settings):
+        """Change the sandbox's panel values (shadows, pcf, normal_map, light, time_of_day), render, save DIR/name."""
+        for k, v in settings.items():
+            sb.set(k, v, where="figures")
+        sb.render()
+        sb.renderer.save_png(self.out / name)
+        return name
+
+    def copy(self, src, name):
+        shutil.copyfile(src, self.out / name)
+        return name
+
+    # ------------------------------------------------------------------ fitted materials
+    def fitted(self, material, size, figures=False):
+        """Fit folder of a bundled synthetic material (the synth zip comes from app.bundled's cache)."""
+        key = (material, size, figures)
+        if key in self._fits:
+            return self._fits[key]
+        from app.bundled import bundled_material
+
+        d = bundled_material(material, size=size)
+        if figures and not (d / "fig_reconstruction.png").is_file():
+            # the cached fit was written without its figures: fit the same synthetic stack again, with them
+            d = self.fit_with_figures(d, material, size)
+        self._fits[key] = d
+        return d
+
+    def fit_with_figures(self, bundled_dir, material, size):
+        from fit.loader import load_stack
+        from fit.pipeline import FitParams, fit_stack
+        from fit.report import write_output
+
+        synth = bundled_dir.parent / "synth"
+        zips = sorted(synth.glob("*.zip"))
+        if not zips:
+            raise UserError(f"figures: no synthetic stack next to {bundled_dir} (delete the cache folder and re-run)")
+        stack, t_load = load_stack(zips[0])
+        gt = np.load(synth / "normal_gt.npy") if (synth / "normal_gt.npy").is_file() else None
+        res = fit_stack(stack, FitParams(method="thesis"), gt=gt, load_seconds=t_load)
+        out = self.out / f"fit_{material}"
+        if out.exists():
+            shutil.rmtree(out)
+        write_output(res, out, figures=True)
+        return out
+
+    def frontal_sample(self, fit_dir, name):
+        """The frontal sample (light and view at theta 0) of a fitted bundled material's stack, as DIR/name."""
+        from PIL import Image
+
+        zips = sorted((fit_dir.parent / "synth").glob("*.zip"))
+        if not zips:
+            return None
+        with zipfile.ZipFile(zips[0]) as z:
+            names = sorted(n for n in z.namelist() if n.lower().endswith((".jpg", ".png")))
+            front = [n for n in names if "tl000" in n.replace(" ", "").replace("_", "") and
+                     "tv000" in n.replace(" ", "").replace("_", "")] or names
+            with z.open(front[0]) as f:
+                Image.open(f).convert("RGB").save(self.out / name)
+        return name

@@ -1,0 +1,127 @@
+"""Long-range attachments (tethers): every free particle is held within its rest distance of the pinned and
+grabbed particles (the anchors), so a long hanging cloth cannot stretch however few passes the solver makes.
+
+A tether is unilateral: it acts only when the particle is farther from its anchor than the rest distance L,
+and then moves the particle (the anchor is kinematic, r = 0) onto the sphere of radius L around it:
+
+    x_i <- a + L (x_i - a) / |x_i - a|        if |x_i - a| > L                                (eq. T.1)
+
+L is the Euclidean distance of the two in the rest shape (a flat start: it never exceeds the distance along
+the cloth, so a tether never holds a particle closer than the cloth would).
+
+Anchors are grouped into pieces (4-connected anchor particles: a clip, an edge, a grab); each free particle
+is tied to the nearest anchor of each group, at most MAX_TETHERS groups (further groups share slots by
+group number, so a particle is still tied to one of them). Only particles of the same connected piece of
+cloth (through its stretch links: holes part pieces) are tied to an anchor. The tethers are rebuilt when the
+pins, grabs, hole mask or rest shape change (`Cloth.tethers_stale`). While tearing is on they stay off (a tether
+would hold a torn-off piece on an invisible thread).
+"""
+import numpy as np
+import taichi as ti
+
+MAX_TETHERS = 4
+_DI, _DJ = (1, 0, -1, 0), (0, 1, 0, -1)     # the 4 grid neighbours
+
+
+@ti.func
+def tether_particle(c: ti.template(), i, j, slots: ti.template()):
+    """eq. T.1 for the `slots` tethers of particle (i, j); reads only kinematic anchors, writes only (i, j)."""
+    if ti.static(slots > 0):
+        if c.active[i, j] == 1 and c.inv_mass[i, j] > 0.0:
+            p = c.x[i, j]
+            moved = 0
+            for s in ti.static(range(slots)):
+                a = c.tether_id[s, i, j]
+                if a >= 0:
+                    q = c.x[a // c.ny, a % c.ny]
+                    d = p - q
+                    ll = c.tether_len[s, i, j]
+                    d2 = d.norm_sqr()
+                    if d2 > ll * ll:
+                        p = q + d * (ll / ti.sqrt(d2))
+                        moved = 1
+            if moved == 1:
+                c.x[i, j] = p
+
+
+@ti.kernel
+def _label(c: ti.template(), lab: ti.template(), anchors: ti.i32):
+    """Connected pieces by label propagation (serial forward/backward sweeps until nothing changes):
+    anchors = 0: active particles joined by live stretch links; anchors = 1: anchor particles that touch."""
+    for i, j in lab:
+        lab[i, j] = -1
+        if c.active[i, j] == 1 and (anchors == 0 or c.inv_mass[i, j] == 0.0):
+            lab[i, j] = i * c.ny + j
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        changed = 1
+        while changed == 1:
+            changed = 0
+            for t in range(c.nx * c.ny * 2):
+                k = t
+                if t >= c.nx * c.ny:
+                    k = 2 * c.nx * c.ny - 1 - t          # the backward sweep
+                i, j = k // c.ny, k % c.ny
+                if lab[i, j] >= 0:
+                    for d in ti.static(range(4)):
+                        ii, jj = i + ti.static(_DI[d]), j + ti.static(_DJ[d])
+                        if 0 <= ii < c.nx and 0 <= jj < c.ny:
+                            if lab[ii, jj] >= 0 and lab[ii, jj] < lab[i, j]:
+                                joined = 0
+                                if anchors == 1:
+                                    joined = 1
+                                else:
+                                    a, b = ti.min(i, ii), ti.min(j, jj)
+                                    joined = c.link_on[ti.static(0 if _DI[d] != 0 else 1), a, b]
+                                if joined == 1:
+                                    lab[i, j] = lab[ii, jj]
+                                    changed = 1
+
+
+@ti.kernel
+def _tie(c: ti.template(), piece: ti.template(), anchors: ti.types.ndarray(dtype=ti.i32, ndim=2),
+         slot: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+    """Each free particle: the nearest anchor (rest shape) of every slot's group, in its own piece of cloth."""
+    for s, i, j in c.tether_id:
+        c.tether_id[s, i, j] = -1
+        c.tether_len[s, i, j] = 0.0
+    for i, j in piece:
+        if c.active[i, j] == 1 and c.inv_mass[i, j] > 0.0:
+            xr = c.x_rest[i, j]
+            for k in range(anchors.shape[0]):
+                ai, aj = anchors[k, 0], anchors[k, 1]
+                if piece[ai, aj] == piece[i, j]:
+                    s = slot[k]
+                    d = (c.x_rest[ai, aj] - xr).norm()
+                    if c.tether_id[s, i, j] < 0 or d < c.tether_len[s, i, j]:
+                        c.tether_id[s, i, j] = ai * c.ny + aj
+                        c.tether_len[s, i, j] = d
+
+
+@ti.data_oriented
+class Tethers:
+    """The tether fields of one cloth (c.tether_id: flat anchor id or -1, c.tether_len: rest distance L)."""
+
+    def __init__(self, cloth):
+        self.cloth = cloth
+        shape = (cloth.nx, cloth.ny)
+        self.piece = ti.field(ti.i32, shape=shape)
+        self.group = ti.field(ti.i32, shape=shape)
+        self.slots = 0          # tether slots in use (0: no anchors, no tether pass is compiled in)
+
+    def rebuild(self):
+        """Tie every free particle to its anchors again (pins, grabs, mask or rest shape changed)."""
+        c = self.cloth
+        c.tethers_stale = False
+        anchor = (c.inv_mass.to_numpy() == 0.0) & (c.active.to_numpy() == 1)
+        if not anchor.any() or anchor.all():
+            self.slots = 0
+            return
+        _label(c, self.piece, 0)
+        _label(c, self.group, 1)
+        ai, aj = np.nonzero(anchor)
+        groups = self.group.to_numpy()[ai, aj]
+        _, gid = np.unique(groups, return_inverse=True)
+        slot = (gid % MAX_TETHERS).astype(np.int32)
+        _tie(c, self.piece, np.ascontiguousarray(np.stack([ai, aj], 1).astype(np.int32)), slot)
+        self.slots = int(min(MAX_TETHERS, gid.max() + 1))
