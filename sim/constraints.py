@@ -60,7 +60,7 @@ def collide_particle(c: ti.template(), cs: ti.template(), i, j, tol, mu):
 
 
 @ti.func
-def _clamped(dx, lim):
+def clamped(dx, lim):
     """dx shortened to length lim if longer (the square root only then)."""
     d2 = dx.norm_sqr()
     out = dx
@@ -70,7 +70,7 @@ def _clamped(dx, lim):
 
 
 @ti.func
-def _jacobi_gather(c: ti.template(), i, j, ndir, omega):
+def jacobi_gather(c: ti.template(), i, j, ndir, omega):
     nx, ny = c.x.shape[0], c.x.shape[1]
     acc = ti.Vector([0.0, 0.0, 0.0])
     cnt = 0
@@ -100,7 +100,7 @@ def _jacobi_gather(c: ti.template(), i, j, ndir, omega):
 def relax_jacobi(c: ti.template(), ndir: ti.i32, omega: ti.f32):
     """One Jacobi iteration: gather per particle from the old positions, then apply (collisions: collide_only)."""
     for i, j in c.x:
-        c.delta[i, j] = _jacobi_gather(c, i, j, ndir, omega)
+        c.delta[i, j] = jacobi_gather(c, i, j, ndir, omega)
     for i, j in c.x:
         c.x[i, j] += c.delta[i, j]
 

@@ -22,7 +22,7 @@ algorithm — in the same wavefront order, with the per-link state in ch_n / ch_
 """
 import taichi as ti
 
-from sim.constraints import _clamped
+from sim.constraints import clamped
 
 
 @ti.func
@@ -168,9 +168,9 @@ def sweep_direct(c: ti.template(), d: ti.template(), p, parts, alpha_hat):
             lam = c.ch_dp[i, j] - c.ch_cp[i, j] * lam_next
             c.ch_dp[i, j] = lam
             nk = c.ch_n[i, j]
-            c.x[ii, jj] += _clamped(c.inv_mass[ii, jj] * (lam * nk - lam_next * n_next), lim)
+            c.x[ii, jj] += clamped(c.inv_mass[ii, jj] * (lam * nk - lam_next * n_next), lim)
             if k == 0:
-                c.x[i, j] += _clamped(-c.inv_mass[i, j] * lam * nk, lim)
+                c.x[i, j] += clamped(-c.inv_mass[i, j] * lam * nk, lim)
 
 
 @ti.func

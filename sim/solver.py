@@ -13,7 +13,7 @@ Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch pass
 import taichi as ti
 
 from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TOL, A_VMAX, A_WIND,
-                             _jacobi_gather, collide_particle)
+                             jacobi_gather, collide_particle)
 from sim.gauss_seidel import order, sweep
 from sim.integrators import verlet_particle
 from sim.tethers import tether_particle
@@ -83,7 +83,7 @@ def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), ja
     if ti.static(jacobi):
         ti.loop_config(serialize=serial)
         for i, j in ti.ndrange(c.nx, c.ny):
-            c.delta[i, j] = _jacobi_gather(c, i, j, ndir, c.step_args[A_OMEGA])
+            c.delta[i, j] = jacobi_gather(c, i, j, ndir, c.step_args[A_OMEGA])
         ti.loop_config(serialize=serial)
         for i, j in ti.ndrange(c.nx, c.ny):
             c.x[i, j] += c.delta[i, j]

@@ -146,10 +146,7 @@ def test_libraries_import_nothing_from_the_app_nor_from_each_other():
 
 # Private names still imported across modules, each to be made public by the module that defines it; this
 # list only shrinks.
-KNOWN = {
-    "sim/gauss_seidel.py imports sim.constraints._clamped",
-    "sim/solver.py imports sim.constraints._jacobi_gather",
-}
+KNOWN = set()
 
 
 def test_no_module_imports_a_private_name_of_another():
