@@ -116,10 +116,10 @@ def install(path):
         out["process_s"] = round(process_age(), 4)
         out["kernels"] = {k: {"front_end_s": round(v[0], 4), "first_launch_s": round(v[1], 4), "launches": v[2]}
                           for k, v in sorted(per.items(), key=lambda kv: -(kv[1][0] + kv[1][1]))}
-        tmp = f"{path}.tmp{os.getpid()}"
-        with open(tmp, "w") as f:
+        from app.atomic import atomic_file
+
+        with atomic_file(path) as tmp, open(tmp, "w") as f:
             json.dump(out, f, indent=1)
-        os.replace(tmp, path)
 
 
 def note(key, seconds):
