@@ -68,15 +68,10 @@ def build_sandbox(scene_name, width, height, material=None, res=None, arch="cpu"
 
 
 def render_settings_for(scene, width, height, **changes):
-    """RenderSettings from the scene's [render] table (renderer's reader when present) plus size/overrides."""
+    """RenderSettings from the scene's [render] table plus size/overrides."""
     import dataclasses
 
-    from render.settings import RenderSettings
+    from app.scene_render import scene_where, settings_for_scene
 
-    try:
-        from app.scene_render import settings_for_scene
-        s = settings_for_scene(scene)
-    except ImportError:
-        s = RenderSettings()
-    s = dataclasses.replace(s, width=int(width), height=int(height), **changes)
-    return s.validate(f"scene {scene.name}")
+    s = dataclasses.replace(settings_for_scene(scene), width=int(width), height=int(height), **changes)
+    return s.validate(scene_where(scene))

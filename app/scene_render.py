@@ -33,12 +33,12 @@ RENDER_KEYS = {"width", "height", "shadows", "shadow_size", "pcf", "pcf_radius",
 
 def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSettings:
     """RenderSettings from a scene's [render] table (unknown keys and bad values name the field).
-    `ambient` (lights.lights_for) and `material` (app) are read elsewhere."""
+    `ambient` (lights_for below) and `material` (app) are read elsewhere."""
     raw = getattr(scene, "raw", None) or {}
     t = raw.get("render", {})
     where = f"{scene_where(scene)}: [render]"
     if not isinstance(t, dict):
-        _raise(f"{where} must be a table")
+        raise UserError(f"{where} must be a table")
     check_keys(t, RENDER_KEYS, where)
     s = dataclasses.replace(base or RenderSettings())
     ints = {"width": (16, 8192), "height": (16, 8192), "shadow_size": (16, 8192)}
@@ -58,10 +58,6 @@ def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSetti
         if k in t:
             setattr(s, k, get_number(t, k, where, lo=lo, hi=hi))
     return s.validate(where)
-
-
-def _raise(msg):
-    raise UserError(msg)
 
 
 # ----------------------------------------------------------------------------------------------

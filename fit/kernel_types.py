@@ -156,3 +156,20 @@ def probe_texel(P: ti.template(), light: ti.template(), onehot: ti.template(), i
         d = sample(P, i, j, k) - clamp01(T * (a + nl))
         acc += d.dot(d) * onehot[k]
     return acc
+
+
+@ti.func
+def store_texel(P: ti.template(), light: ti.template(), onehot: ti.template(), i, j, T, n, a, sing, bad, nc,
+                Tout: ti.template(), nout: ti.template(), aout: ti.template(), singular: ti.template(),
+                unusable: ti.template(), nclip: ti.template(), err_ring: ti.template(), mse: ti.template()):
+    """One texel's robust-fit result into the per-texel outputs, with its probe errors (max() restored)."""
+    Tout[i, j] = T
+    nout[i, j] = n
+    aout[i, j] = a
+    singular[i, j] = sing
+    unusable[i, j] = bad
+    nclip[i, j] = nc
+    e = probe_texel(P, light, onehot, i, j, T, n, a, True)
+    err_ring[i, j] = e
+    mse[i, j] = e.sum() / (3.0 * P.shape[3])
+

@@ -7,7 +7,7 @@ far off (glossy, curved), it does not recover (docs/fitting.md, failure map). fi
 """
 import taichi as ti
 
-from fit.kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, guard_singular, ls_texel, probe_texel, sample,
+from fit.kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, guard_singular, ls_texel, sample, store_texel,
                               solve_rows, usable, vec3)
 
 
@@ -93,12 +93,5 @@ def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v
         if not sing:
             n, a = irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos, tukey_c, 1)
         n, a, sing = guard_singular(n, a, sing)
-        Tout[i, j] = T
-        nout[i, j] = n
-        aout[i, j] = a
-        singular[i, j] = sing
-        unusable[i, j] = bad
-        nclip[i, j] = nc
-        acc = probe_texel(P, light, onehot, i, j, T, n, a, True)      # max() restored
-        err_ring[i, j] = acc
-        mse[i, j] = acc.sum() / (3.0 * S)
+        store_texel(P, light, onehot, i, j, T, n, a, sing, bad, nc, Tout, nout, aout, singular, unusable, nclip,
+                    err_ring, mse)

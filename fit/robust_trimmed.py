@@ -15,7 +15,7 @@ Texels with fewer than `min_usable` usable samples are marked unusable (n = 0, s
 """
 import taichi as ti
 
-from fit.kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, EPS_W, probe_texel, sample, solve_rows, usable,
+from fit.kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, EPS_W, sample, solve_rows, store_texel, usable,
                               vec3, vec4)
 
 MAX_SAMPLES = 256          # local copy of a texel's q_k; stacks with more lights are refused by fit.pipeline
@@ -144,12 +144,5 @@ def fit_trimmed_kernel(P: AP, light: A1v, wuse: A1, onehot: A1R, Tout: A2v, nout
                         sing = 0
         if sing:
             n, a = vec3(0.0), 0.0
-        Tout[i, j] = T
-        nout[i, j] = n
-        aout[i, j] = a
-        singular[i, j] = sing
-        unusable[i, j] = bad
-        nclip[i, j] = nc
-        e = probe_texel(P, light, onehot, i, j, T, n, a, True)     # max() restored
-        err_ring[i, j] = e
-        mse[i, j] = e.sum() / (3.0 * S)
+        store_texel(P, light, onehot, i, j, T, n, a, sing, bad, nc, Tout, nout, aout, singular, unusable, nclip,
+                    err_ring, mse)
