@@ -40,7 +40,9 @@ def add_arch(p):
                    help="Taichi backend passed to ti.init (default: cpu)")
 
 
-def build_parser():
+def build_parser(only=None):
+    """The whole command line, or with `only` = a command's name just that command's parser (what a run of
+    that command needs: the other commands' modules, and what they import, stay unloaded)."""
     parser = OneLineParser(
         prog="clothlab",
         description="clothlab: interactive Verlet cloth sandbox on Taichi "
@@ -48,6 +50,8 @@ def build_parser():
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, modname in COMMANDS.items():
+        if only is not None and name != only:
+            continue
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as e:
@@ -59,7 +63,11 @@ def build_parser():
 
 
 def main(argv=None):
-    parser = build_parser()
+    from app.ti_frontend import install
+
+    install()        # a cheaper Taichi front end, before the commands' kernels are even decorated
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

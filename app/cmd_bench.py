@@ -24,6 +24,8 @@ def register(sub):
     p.add_argument("part", choices=PARTS + ("all",), help="which part to benchmark")
     p.add_argument("--quick", action="store_true", help="reduced grid (a few minutes; what CI runs)")
     p.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # seconds: the contract test
+    p.add_argument("--only", choices=("resolution",), default=None,
+                   help="sim only: run just this part (resolution: each scene's size, the rule's pick)")
     p.add_argument("--out", default="out/bench", metavar="DIR", help="output folder (default out/bench)")
     add_arch(p)
     p.set_defaults(func=run)
@@ -35,6 +37,10 @@ def run(args):
 
     from app.atomic import check_out_place
 
+    if args.only and args.part != "sim":
+        from app.errors import UserError
+
+        raise UserError(f"--only {args.only}: only `clothlab bench sim` has parts to run alone")
     out = Path(check_out_place(args.out, "--out", "dir"))   # before any work; each file is written atomically
     out.mkdir(parents=True, exist_ok=True)
     mode = Mode("tiny" if args.tiny else "quick" if args.quick else "full")
@@ -42,9 +48,9 @@ def run(args):
     parts = PARTS if args.part == "all" else (args.part,)
     t0 = time.perf_counter()
     for part in parts:
-        log(f"{part} ({mode.name}) -> {out}/{part}.json")
+        log(f"{part} ({mode.name}) -> {out}/{part}{'_' + args.only if args.only else ''}.json")
         mod = importlib.import_module(f"app.bench.bench_{part}")
-        res = mod.run(mode, out)
+        res = mod.run(mode, out, only=args.only) if args.only else mod.run(mode, out)
         for name, t in res.get("targets", {}).items():
             log(f"target {name}: {t['value']:.3g} -> {'met' if t['met'] else 'NOT met'}"
                 if isinstance(t.get("value"), (int, float)) else f"target {name}: {t}")

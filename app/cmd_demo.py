@@ -87,11 +87,13 @@ def _material(args):
 
 def _window(args):
     from app.sandbox_setup import build_sandbox, material_choices
+    from app.hold_fps import DEFAULT_FPS
     from app.window import SandboxWindow
 
     mat = _material(args)
     sb, rig = build_sandbox(DEMO_SCENE, 1280, 720, material=str(mat), arch=args.arch)
-    return SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {DEMO_SCENE}").run()
+    return SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {DEMO_SCENE}",
+                         hold_fps=DEFAULT_FPS).run()
 
 
 def drag_script(scene_name, width, height, seconds, res=None, seed=None):

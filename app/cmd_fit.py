@@ -46,8 +46,9 @@ def register(sub):
                         "of samples, least squares on the rest; trimmed-irls (= robust): that, then IRLS with "
                         "max() restored; ls-irls: IRLS from the thesis start (fails on glossy, shadowed surfaces)")
     p.add_argument("--ambient", choices=list(AMBIENT_MODES), default="auto",
-                   help="robust methods: fit the ambient term, hold it at 0, or auto (held at 0 where the fitted "
-                        "ambient is ~0; recorded in report.json)")
+                   help="robust methods: fit the ambient term, hold it at 0, or auto (held at 0 when at least 5 %% "
+                        "of the texels have black samples, i.e. shadows are black: no ambient light; the check "
+                        "is recorded in report.json)")
     p.add_argument("--view", default="0,0", help="camera view THETA,PHI of the Bonn data (default 0,0)")
     p.add_argument("--exclude-rings", nargs="*", default=[], metavar="THETA",
                    help="light rings left out of the fit, e.g. 60,75")
@@ -55,6 +56,10 @@ def register(sub):
                    help="green channel of normal.png: +y up (opengl, default) or down (directx)")
     p.add_argument("--linear", action="store_true", help="convert sRGB input to linear before fitting")
     p.add_argument("--gt", help="ground-truth normals (H, W, 3) .npy -> angular_error_deg in the report")
+    p.add_argument("--compare", action="store_true",
+                   help="also fit the other method (thesis, or robust for --method thesis) on the same stack: a "
+                        "side-by-side table in report.json (\"methods\") and report.md; without it only the chosen "
+                        "method's kernels are built")
     p.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
     add_arch(p)
     p.set_defaults(func=run)
@@ -69,7 +74,8 @@ def run(args):
 
     check_out_place(args.out, "--out", "dir")
     params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
-                       normal_convention=args.normal_convention, linear=args.linear, ambient=args.ambient)
+                       normal_convention=args.normal_convention, linear=args.linear, ambient=args.ambient,
+                       compare=args.compare)
     gt = None
     if args.gt:
         gp = Path(args.gt)

@@ -2,6 +2,7 @@
 import argparse
 
 from app.cli import add_arch
+from app.hold_fps import DEFAULT_FPS as HOLD_FPS_DEFAULT
 
 
 def register(sub):
@@ -30,6 +31,10 @@ def register(sub):
                    help="testing hook: save the cloth positions (nx, ny, 3) on exit")
     p.add_argument("--render-scale", type=float, default=1.0, metavar="S",
                    help="render at S x the window size and upscale (0.25..1, default 1: every pixel rendered)")
+    p.add_argument("--hold-fps", type=int, default=None, metavar="N",
+                   help=f"while the camera or the lights move, adapt the render scale (0.25..1) to hold N frames per "
+                        f"second; back to 1 when the view is still (default {HOLD_FPS_DEFAULT}, or off when "
+                        "--render-scale is given; 0: off)")
     p.add_argument("--profile", metavar="FILE.csv", default=None,
                    help="write per frame: ms of simulation, render, present (what the HUD shows) to a CSV on exit")
     add_arch(p)
@@ -50,6 +55,10 @@ def run(args):
     import math
     if not (math.isfinite(args.render_scale) and 0.25 <= args.render_scale <= 1.0):
         raise UserError(f"--render-scale must be in 0.25..1, got {args.render_scale}")
+    if args.hold_fps is None:
+        args.hold_fps = HOLD_FPS_DEFAULT if args.render_scale == 1.0 else 0
+    if not 0 <= args.hold_fps <= 240:
+        raise UserError(f"--hold-fps must be in 0..240 (0: off), got {args.hold_fps}")
     if args.profile:
         if not args.profile.lower().endswith(".csv"):
             raise UserError(f"--profile must name a .csv file, got {args.profile}")
@@ -86,9 +95,8 @@ def run(args):
         show_status(window, "building the scene ...")      # the window is up at once, saying what it does
         print(KEY_HELP, flush=True)
         try:
-            from render.upscale import scaled_size
-            rw, rh = scaled_size(args.width, args.height, args.render_scale)
-            sb, rig = build_sandbox(args.scene, rw, rh, material=args.material, res=args.res,
+            # the renderer's fields have the window's size; the render scale draws a corner of them
+            sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
                                     arch=args.arch, default_material=True)
         except BaseException:
             window.destroy()
@@ -96,6 +104,7 @@ def run(args):
         win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {Path(args.scene).stem}",
                             exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
                             dump_positions=args.dump_positions, profile=args.profile, fps_limit=fps_limit,
-                            window_res=(args.width, args.height),
+                            window_res=(args.width, args.height), render_scale=args.render_scale,
+                            hold_fps=args.hold_fps,
                             max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
         return win.run(window)

@@ -28,8 +28,9 @@ controls:
   esc              quit
 panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins, tethers, material,
   normal mapping, shadows, PCF, holes, tearing, self-collision, light, day-night speed,
-  pause / step / reset, export; HUD: fps and ms per frame in simulation / render / present,
-  sim steps/s, particles, mean stretch % (--profile FILE.csv writes the same per frame)."""
+  pause / step / reset, export, hold fps (adapts the render scale while the view moves);
+  HUD: fps and ms per frame in simulation / render / present, sim steps/s, particles, mean stretch %,
+  render scale (--profile FILE.csv writes the same per frame)."""
 
 PANEL = (0.0, 0.0, 0.30, 1.0)   # x, y (top-left), width, height as fractions of the window
 
@@ -60,7 +61,7 @@ def _cycle(options, current):
 class SandboxWindow:
     def __init__(self, sandbox, rig, materials, title="clothlab", exit_after_frames=0,
                  screenshot=None, dump_positions=None, fps_limit=60, max_catchup_steps=10, key_help=True,
-                 profile=None, window_res=None):
+                 profile=None, window_res=None, render_scale=1.0, hold_fps=0):
         from sim.clock import FixedClock
 
         self.sb = sandbox
@@ -73,9 +74,14 @@ class SandboxWindow:
         self.profile = profile              # FILE.csv: per frame ms of sim, render, present (written on exit)
         self.frame_log = FrameLog()
         self.drive = None                   # benchmarks: drive(frame) acts for the user before each frame
-        # render scale: the renderer draws at (sb.width, sb.height), the window shows window_res (upscaled)
+        # render scale: the renderer's fields have the window's size (sb.width, sb.height); it draws s× that in
+        # their corner, which set_image gets as an array of that size (GGUI stretches it). --hold-fps adapts s.
         self.window_res = tuple(window_res) if window_res else (sandbox.width, sandbox.height)
-        self.display = None
+        self._small = {}                    # render size -> the array handed to set_image (render/upscale.py)
+        self.render_scale = float(render_scale)    # the scale without hold-fps
+        self.hold = None
+        self.set_hold_fps(hold_fps)
+        self._view_key = None
         self.clock = FixedClock(sandbox.rate, max_catchup_steps)
         self.fps_limit = fps_limit
         self.key_help = key_help
@@ -85,6 +91,33 @@ class SandboxWindow:
         self.hud = ""
         self.status = ""
         self._wind_az, self._wind_el = self._wind_angles()
+
+    # ------------------------------------------------------------------ render scale
+    def set_hold_fps(self, fps):
+        """Hold `fps` frames per second while the view moves by adapting the render scale (app/hold_fps.py); 0: off."""
+        from app.hold_fps import HoldFps
+
+        fps = int(fps or 0)
+        if fps <= 0:
+            self.hold = None
+        elif self.hold is None:
+            self.hold = HoldFps(fps)
+        else:
+            self.hold.fps = fps
+        self.hold_fps = fps
+
+    def _view_moves(self):
+        """Did the camera or the lights (the day-night clock) change since the last frame?"""
+        c = self.sb.camera
+        key = (tuple(c.eye), tuple(c.target), getattr(c, "fov_deg", None), self.sb.time_of_day)
+        moved = self._view_key is not None and key != self._view_key
+        self._view_key = key
+        return moved
+
+    def _pick_scale(self):
+        s = self.hold.before_frame(self._view_moves()) if self.hold else self.render_scale
+        self.sb.renderer.set_render_scale(s)
+        return s
 
     # ------------------------------------------------------------------ helpers
     def _wind_angles(self):
@@ -202,6 +235,11 @@ class SandboxWindow:
             self._toggle(g, "tearing", "tearing")
             self._toggle(g, "self-collision", "self_collision")
             g.text("rendering")
+            hf = g.slider_int("hold fps (0: off)", int(self.hold_fps), 0, 60)
+            if hf != self.hold_fps:
+                self.set_hold_fps(hf)
+            if self.hold:
+                g.text(f"render scale {sb.renderer.size[0] / sb.width:.3f} (moving: {self.hold.moving_scale:.3f})")
             if g.button(f"material: {material_label(sb.material)}"):
                 sb.set("material", _cycle(self.materials, sb.material))
             self._toggle(g, "normal mapping", "normal_map")
@@ -257,17 +295,18 @@ class SandboxWindow:
                 win.destroy()     # ImGui saves imgui.ini now, while still in the cache folder
 
     def _shown(self, img):
-        """The image the window shows: the renderer's own at render scale 1, else upscaled to the window."""
-        if self.window_res == (self.sb.width, self.sb.height):
+        """The image the window shows: the renderer's own at render scale 1, else the corner it drew as an array
+        of the render size, which GGUI's set_image samples bilinearly onto the window (no full-size pass)."""
+        size = self.sb.renderer.size
+        if self.window_res == size:
             return img
-        import taichi as ti
+        from render.upscale import corner_to_array
 
-        from render.upscale import upscale
-
-        if self.display is None:
-            self.display = ti.Vector.field(3, ti.f32, shape=self.window_res)
-        upscale(img, self.display)
-        return self.display
+        buf = self._small.get(size)
+        if buf is None:
+            buf = self._small[size] = np.zeros((*size, 3), np.float32)
+        corner_to_array(img, buf)
+        return buf
 
     def _warm_up(self, win):
         """Compile what the first frames need, saying so in the window (it is open and drawn at once): the
@@ -280,10 +319,15 @@ class SandboxWindow:
         sb.world.advance(1)     # JIT of the step kernels; reset() puts the cloth back where it started
         sb.world.reset()
         show_status(win, "compiling the renderer ...")
+        sb.renderer.set_render_scale(1.0 if self.hold else self.render_scale)
         first = self._shown(sb.render())
         show_status(win, "compiling the incremental frame ...", first)
         print(f"clothlab run: first shaded frame at {process_age():.2f} s after start", flush=True)
         self._shown(sb.render())     # same view again: the incremental frame's kernels
+        if self.hold:              # the scaled frame's copy kernel, before the first moving frame needs it
+            from render.upscale import corner_to_array
+
+            corner_to_array(sb.renderer.image, np.zeros((16, 16, 3), np.float32))
         sb.world.metrics()
         sb.picker.pick(sb.world.cloth, sb.camera.eye, sb.forward())
 
@@ -312,6 +356,7 @@ class SandboxWindow:
                 n = self.clock.due(now - t0)
                 ta = time.perf_counter()
                 steps = sb.advance(n)
+                scale = self._pick_scale()
                 tb = time.perf_counter()
                 img = self._shown(sb.render())
                 tc = time.perf_counter()
@@ -332,7 +377,9 @@ class SandboxWindow:
                     _save_window_image(win, self.screenshot)
                 win.show()
                 td = time.perf_counter()
-                log.add(now - t0, steps, tb - ta, tc - tb, td - tc)
+                log.add(now - t0, steps, tb - ta, tc - tb, td - tc, scale)
+                if self.hold:
+                    self.hold.after_frame(1e3 * (td - ta), 1e3 * (tc - tb))
                 if frames == 1:
                     w, h = self.window_res
                     print(f"clothlab run: window open ({w}x{h}, rendered at {sb.width}x{sb.height}) at "
@@ -356,15 +403,15 @@ class FrameLog:
     """Per frame: wall time, simulation steps, and seconds in simulation, render, present (set_image + panel
     + show). The HUD shows the means over the last half second; --profile writes every frame to a CSV."""
 
-    COLUMNS = ("frame", "t_s", "steps", "frame_ms", "sim_ms", "render_ms", "present_ms")
+    COLUMNS = ("frame", "t_s", "steps", "frame_ms", "sim_ms", "render_ms", "present_ms", "render_scale")
 
     def __init__(self):
         self.rows = []
         self._hud_from = 0
 
-    def add(self, t, steps, sim_s, render_s, present_s):
+    def add(self, t, steps, sim_s, render_s, present_s, scale=1.0):
         self.rows.append((len(self.rows), t, steps, 1e3 * (sim_s + render_s + present_s), 1e3 * sim_s, 1e3 * render_s,
-                          1e3 * present_s))
+                          1e3 * present_s, float(scale)))
 
     def means(self, skip=0, rows=None):
         rs = (self.rows if rows is None else rows)[skip:]
@@ -382,8 +429,9 @@ class FrameLog:
         fps = (len(rs) - 1) / span
         sim, ren, pre = self.means(rows=rs)
         steps = sum(r[2] for r in rs[1:]) / span
+        scale = rs[-1][7]
         return (f"{fps:5.1f} fps | sim {sim:4.1f} ms | render {ren:4.1f} ms | present {pre:4.1f} ms\n"
-                f"{steps:4.0f} steps/s | {particles} particles | stretch {stretch:.2f} %")
+                f"{steps:4.0f} steps/s | {particles} particles | stretch {stretch:.2f} % | scale {scale:.3g}")
 
     def write_csv(self, path):
         from app.atomic import atomic_file
@@ -392,7 +440,7 @@ class FrameLog:
             with open(tmp, "w") as f:
                 f.write(",".join(self.COLUMNS) + "\n")
                 for r in self.rows:
-                    f.write(f"{r[0]},{r[1]:.4f},{r[2]},{r[3]:.3f},{r[4]:.3f},{r[5]:.3f},{r[6]:.3f}\n")
+                    f.write(f"{r[0]},{r[1]:.4f},{r[2]},{r[3]:.3f},{r[4]:.3f},{r[5]:.3f},{r[6]:.3f},{r[7]:g}\n")
 
 
 def show_status(win, text, image=None):

@@ -3,7 +3,8 @@
 readers: btf_reader (Bonn UBO2003 zips/folders), stack_reader (lights.json), loader (dispatch + checks);
 fit (Taichi kernels sharing kernel_types): lstsq (BTFFit, eq. 4.21-4.27), lstsq_rings (closed-form per-ring
 errors), lstsq_clipped (texels with clipped samples), robust_trimmed (trimmed start + IRLS: --method robust),
-robust (IRLS from the LS start), specular (eq. 4.29/4.30 exponent sweep); probe (errors), pipeline (the whole fit),
+robust (IRLS from the LS start), lobe (robust fits: the diffuse part refitted with the lobe modelled, eq. L.1/L.2),
+specular (eq. 4.29/4.30 exponent sweep); probe (errors), pipeline (the whole fit),
 report (output folder, tables, figures); synth (synthetic fabrics) and synth_objects (glossy curved objects) with
 ground truth, numpy_ref (numpy reference and bench baseline).
 """

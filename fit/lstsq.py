@@ -23,16 +23,17 @@ Singular texels (w ~ 0: black; or |n| ~ 0) get n = (0, 0, 0) -> unit normal (0, 
 Layout (why): samples are stored in texel blocks, P[i, jb, c, k] = a vector of 8 floats: channel c of sample k
 for the eight texels j = 8 jb .. 8 jb + 7 of row i (one AVX register). The thesis fit and the stream pass update
 eight texels per thread with 8-wide arithmetic in every lane (no horizontal sums, no per-texel loop overhead:
-those were half of the time of the texel-major layout); per-texel kernels (robust, specular) read one lane with
-`sample()`. Per-ring errors are a vector ndarray: its to_numpy() is ~8x faster than that of a 3-d f32 ndarray
-(Taichi's generic copy), same (H, W, 8) result. Columns past W in the last block hold zeros and are not written.
+those were half of the time of the texel-major layout), and so do the clipped-sample refit and the trimmed robust
+fit (fit.robust_trimmed); per-texel kernels (ls-irls, specular) read one lane with `sample()`. Per-ring errors
+are a vector ndarray: its to_numpy() is ~8x faster than that of a 3-d f32 ndarray (Taichi's generic copy), same
+(H, W, 8) result. Columns past W in the last block hold zeros and are not written.
 
 Kernels take ndarrays (not fields of an instance), so they compile once per process whatever the size.
 """
 import numpy as np
 import taichi as ti
 
-from fit import lstsq_clipped, lstsq_rings, robust, robust_trimmed
+from fit import lobe, lstsq_clipped, lstsq_rings, robust, robust_trimmed
 from fit.kernel_types import (A1, A1d, A1i, A2, A2R, A2i, A2v, A4, AP, CLIP_HI, CLIP_LO, EPS_W, LANES, MAX_RINGS,
                               A1v, clamp01, sample, store_clipped, store_lanes, vec3, vecP, vecR)
 
@@ -57,6 +58,8 @@ class BTFFit:
         self.light4 = ti.ndarray(ti.math.vec4, shape=S)   # the same, padded to 4 (one address per sample)
         self.half = ti.ndarray(vec3, shape=S)            # h_i = normalize(l_i + v), v = view (frontal: (0, 0, 1))
         self.wuse = ti.ndarray(ti.f32, shape=S)          # 1 = sample enters the fit (--exclude-rings), else 0
+        self.qscratch = None                             # fit.robust_trimmed's q_k (H, nb, S) of 8-vectors
+        self.lightq = ti.ndarray(ti.f32, shape=(robust_trimmed.LQ_ROWS, S))   # l, l l^T, use (fit.robust_trimmed)
         self.ring_onehot = ti.ndarray(vecR, shape=S)     # per-ring sums stay in registers
         self.T = ti.ndarray(vec3, shape=(H, W))          # diffuse texture (fig. 4.7)
         self.n = ti.ndarray(vec3, shape=(H, W))          # fitted (unnormalised) normal; |n| carries the albedo
@@ -105,6 +108,7 @@ class BTFFit:
         self.light4.from_numpy(np.concatenate([lights, np.zeros((len(lights), 1))], axis=1).astype(np.float32))
         self.half.from_numpy(h.astype(np.float32))
         self.wuse.from_numpy(use.astype(np.float32))
+        self.lightq.from_numpy(robust_trimmed.light_table(lights, use))
         used = np.flatnonzero(use)
         nxt = np.full(len(use) + 1, len(use), np.int32)          # k -> first used sample after k; [S] -> first
         nxt[len(use)] = used[0] if len(used) else len(use)
@@ -180,10 +184,21 @@ class BTFFit:
         """Rank-trimmed least squares per texel, then `irls_iters` IRLS steps with max() restored (fit.robust_trimmed);
         ambient=False holds a at 0."""
         self._spec_of, self.spec_ready, self._sums = (int(frontal), True), False, "texels"
-        robust_trimmed.fit_trimmed_kernel(self.P, self.light, self.wuse, self.ring_onehot, self.T, self.n, self.amb,
-                                          self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
+        if self.qscratch is None:                     # q_k per block (fit.robust_trimmed), made on first use
+            self.qscratch = ti.ndarray(vecP, shape=(self.H, self.nb, self.S))
+        robust_trimmed.fit_trimmed_blocks(self.P, self.qscratch, self.lightq, self.ring_range, self.T, self.n,
+                                          self.amb, self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
                                           float(trim[0]), float(trim[1]), int(irls_iters), int(bool(ambient)),
-                                          float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable))
+                                          float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable),
+                                          robust_trimmed.MASK, self.n_rings)
+
+    def refit_with_lobe(self, kmax, ambient=True):
+        """After a robust fit: a and |n| refitted with the specular lobe modelled, the exponent by least squares
+        (fit.lobe, eq. L.1/L.2); the normal directions are kept. -> that exponent."""
+        if self._spec_of is None or not self._spec_of[1]:
+            raise RuntimeError("BTFFit.refit_with_lobe: run fit_trimmed() or fit_robust() first")
+        self.spec_ready = False
+        return lobe.refit_with_lobe(self, kmax, ambient)
 
     def specular_map(self):
         """eq. 4.29 for the last fit: self.spec = frontal sample - T (a + n . l_frontal), with max(n . l, 0) after the

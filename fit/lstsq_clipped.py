@@ -54,15 +54,93 @@ def _usable_channel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, 
     return sp, m0, m1, m2, nu, s0, s1, s2, q00, q01, q02, q11, q12, q22
 
 
+@ti.func
+def refit_lanes(P: ti.template(), L: ti.template(), wuse: ti.template(), ring_range: ti.template(), i, jb, has,
+                Tout: ti.template(), nout: ti.template(), aout: ti.template(), singular: ti.template(),
+                unusable: ti.template(), err_ring: ti.template(), mse: ti.template(), min_usable, one, mask,
+                n_rings: ti.template()):
+    """The refit of the lanes of block (i, jb) where has > 0 (sums, solve and probe 8-wide, lane l = texel
+    8 jb + l): writes those texels' maps, unusable flag and per-ring errors; -> their per-ring errors summed
+    (vecR)."""
+    S = P.shape[3]
+    W = Tout.shape[1]
+    eb = vecR(0.0)
+    sp0, mr0, mr1, mr2, nu, sl0, sl1, sl2, c00, c01, c02, c11, c12, c22 = _usable_channel(P, L, wuse, i, jb,
+                                                                                          0, mask)
+    sp1, mg0, mg1, mg2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 1, mask)
+    sp2, mb0, mb1, mb2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 2, mask)
+    t0, t1, t2 = vecP(0.0), vecP(0.0), vecP(0.0)
+    n0, n1, n2, av = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    ok, bad = vecP(0.0), vecP(0.0)
+    it = 0
+    while it < one:     # the closed form, 8-wide, in a one-trip loop (fit.lstsq_rings' code-generation notes)
+        enough = nu >= ti.cast(min_usable, ti.f32)
+        ni = 1.0 / ti.select(enough, nu, 1.0)
+        b0, b1, b2 = sl0 * ni, sl1 * ni, sl2 * ni                      # lbar_u
+        d00, d01, d02 = c00 - nu * b0 * b0, c01 - nu * b0 * b1, c02 - nu * b0 * b2   # C_u
+        d11, d12, d22 = c11 - nu * b1 * b1, c12 - nu * b1 * b2, c22 - nu * b2 * b2
+        a00, a01, a02 = d11 * d22 - d12 * d12, d02 * d12 - d01 * d22, d01 * d12 - d02 * d11   # adj(C_u)
+        a11, a12, a22 = d00 * d22 - d02 * d02, d01 * d02 - d00 * d12, d00 * d11 - d01 * d01
+        det = d00 * a00 + d01 * a01 + d02 * a02
+        tr = (d00 + d11 + d22) / 3.0
+        spread = (tr > 0.0) & (det > MIN_SPREAD * tr * tr * tr)     # the usable lights separate n and a
+        fits = enough & spread
+        t0, t1, t2 = ti.select(fits, sp0 * ni, 0.0), ti.select(fits, sp1 * ni, 0.0), \
+            ti.select(fits, sp2 * ni, 0.0)
+        w = t0 * t0 + t1 * t1 + t2 * t2
+        good = fits & (w > EPS_W)
+        f = 1.0 / ti.select(good, det * w, 1.0)
+        r0 = t0 * mr0 + t1 * mg0 + t2 * mb0 - nu * w * b0
+        r1 = t0 * mr1 + t1 * mg1 + t2 * mb1 - nu * w * b1
+        r2 = t0 * mr2 + t1 * mg2 + t2 * mb2 - nu * w * b2
+        n0 = (a00 * r0 + a01 * r1 + a02 * r2) * f
+        n1 = (a01 * r0 + a11 * r1 + a12 * r2) * f
+        n2 = (a02 * r0 + a12 * r1 + a22 * r2) * f
+        good = good & (n0 * n0 + n1 * n1 + n2 * n2 >= 1e-12)          # |n| >= 1e-6
+        n0, n1, n2 = ti.select(good, n0, 0.0), ti.select(good, n1, 0.0), ti.select(good, n2, 0.0)
+        av = ti.select(good, 1.0 - (b0 * n0 + b1 * n1 + b2 * n2), 0.0)
+        ok = ti.select(good, 1.0, 0.0)
+        bad = ti.select(fits, 0.0, 1.0)
+        it = (it + 1) & mask
+    # probe, 8-wide: squared error per ring over every sample, the clipped ones as measured
+    er = [vecP(0.0) for _ in ti.static(range(MAX_RINGS))]
+    for r in ti.static(range(n_rings)):
+        acc = vecP(0.0)
+        k = ring_range[r]
+        while k < ring_range[r + 1]:
+            q = av + (n0 * L[0, k] + n1 * L[1, k] + n2 * L[2, k])
+            x0, x1, x2 = P[i, jb, 0, k], P[i, jb, 1, k], P[i, jb, 2, k]
+            e0 = ti.select(x0 < 0.0, -1.0 - x0, x0) - clamp01(t0 * q)
+            e1 = ti.select(x1 < 0.0, -1.0 - x1, x1) - clamp01(t1 * q)
+            e2 = ti.select(x2 < 0.0, -1.0 - x2, x2) - clamp01(t2 * q)
+            acc += e0 * e0 + e1 * e1 + e2 * e2
+            k = (k + 1) & mask
+        er[r] = ti.select(has > 0.0, acc, 0.0)
+        eb[r] = er[r].sum()
+    for l in ti.static(range(LANES)):
+        j = jb * LANES + l
+        if j < W and has[l] > 0.0:
+            Tout[i, j] = vec3(t0[l], t1[l], t2[l])
+            nout[i, j] = vec3(n0[l], n1[l], n2[l])
+            aout[i, j] = av[l]
+            singular[i, j] = ti.select(ok[l] > 0.0, 0, 1)
+            unusable[i, j] = ti.select(bad[l] > 0.0, 1, 0)
+            e = vecR(0.0)
+            for r in ti.static(range(MAX_RINGS)):
+                e[r] = er[r][l]
+            err_ring[i, j] = e
+            mse[i, j] = e.sum() / (3.0 * S)
+    return eb
+
+
 @ti.kernel
 def fit_clipped_blocks(P: AP, L: A2, wuse: A1, ring_range: A1i, nclip: A2i, Tout: A2v, nout: A2v, aout: A2,
                        singular: A2i, unusable: A2i, err_ring: A2R, err_cblk: A2R, mse: A2, min_usable: ti.i32,
                        one: ti.i32, mask: ti.i32, n_rings: ti.template()):
-    """The refit for the eight texels of a block at once (fit.lstsq layout; sums, solve and probe 8-wide, lane l =
-    texel 8 jb + l). Blocks without clipped samples only mark their texels usable (one read of nclip each); in a
-    block with some, only the texels with clipped samples are written, and their per-ring errors summed into
-    err_cblk[i, jb] (0 elsewhere) for add_clipped_errors."""
-    S = P.shape[3]
+    """The refit after the thesis kernels, for the eight texels of a block at once (refit_lanes). Blocks
+    without clipped samples only mark their texels usable (one read of nclip each); in a block with some, only the
+    texels with clipped samples are written, and their per-ring errors summed into err_cblk[i, jb] (0 elsewhere)
+    for add_clipped_errors."""
     W = Tout.shape[1]
     for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
         has = vecP(0.0)
@@ -74,71 +152,8 @@ def fit_clipped_blocks(P: AP, L: A2, wuse: A1, ring_range: A1i, nclip: A2i, Tout
                 unusable[i, j] = 0
         eb = vecR(0.0)
         if has.max() > 0.0:
-            sp0, mr0, mr1, mr2, nu, sl0, sl1, sl2, c00, c01, c02, c11, c12, c22 = _usable_channel(P, L, wuse, i, jb,
-                                                                                                  0, mask)
-            sp1, mg0, mg1, mg2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 1, mask)
-            sp2, mb0, mb1, mb2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 2, mask)
-            t0, t1, t2 = vecP(0.0), vecP(0.0), vecP(0.0)
-            n0, n1, n2, av = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
-            ok, bad = vecP(0.0), vecP(0.0)
-            it = 0
-            while it < one:     # the closed form, 8-wide, in a one-trip loop (fit.lstsq_rings' code-generation notes)
-                enough = nu >= ti.cast(min_usable, ti.f32)
-                ni = 1.0 / ti.select(enough, nu, 1.0)
-                b0, b1, b2 = sl0 * ni, sl1 * ni, sl2 * ni                      # lbar_u
-                d00, d01, d02 = c00 - nu * b0 * b0, c01 - nu * b0 * b1, c02 - nu * b0 * b2   # C_u
-                d11, d12, d22 = c11 - nu * b1 * b1, c12 - nu * b1 * b2, c22 - nu * b2 * b2
-                a00, a01, a02 = d11 * d22 - d12 * d12, d02 * d12 - d01 * d22, d01 * d12 - d02 * d11   # adj(C_u)
-                a11, a12, a22 = d00 * d22 - d02 * d02, d01 * d02 - d00 * d12, d00 * d11 - d01 * d01
-                det = d00 * a00 + d01 * a01 + d02 * a02
-                tr = (d00 + d11 + d22) / 3.0
-                spread = (tr > 0.0) & (det > MIN_SPREAD * tr * tr * tr)     # the usable lights separate n and a
-                fits = enough & spread
-                t0, t1, t2 = ti.select(fits, sp0 * ni, 0.0), ti.select(fits, sp1 * ni, 0.0), \
-                    ti.select(fits, sp2 * ni, 0.0)
-                w = t0 * t0 + t1 * t1 + t2 * t2
-                good = fits & (w > EPS_W)
-                f = 1.0 / ti.select(good, det * w, 1.0)
-                r0 = t0 * mr0 + t1 * mg0 + t2 * mb0 - nu * w * b0
-                r1 = t0 * mr1 + t1 * mg1 + t2 * mb1 - nu * w * b1
-                r2 = t0 * mr2 + t1 * mg2 + t2 * mb2 - nu * w * b2
-                n0 = (a00 * r0 + a01 * r1 + a02 * r2) * f
-                n1 = (a01 * r0 + a11 * r1 + a12 * r2) * f
-                n2 = (a02 * r0 + a12 * r1 + a22 * r2) * f
-                good = good & (n0 * n0 + n1 * n1 + n2 * n2 >= 1e-12)          # |n| >= 1e-6
-                n0, n1, n2 = ti.select(good, n0, 0.0), ti.select(good, n1, 0.0), ti.select(good, n2, 0.0)
-                av = ti.select(good, 1.0 - (b0 * n0 + b1 * n1 + b2 * n2), 0.0)
-                ok = ti.select(good, 1.0, 0.0)
-                bad = ti.select(fits, 0.0, 1.0)
-                it = (it + 1) & mask
-            # probe, 8-wide: squared error per ring over every sample, the clipped ones as measured
-            er = [vecP(0.0) for _ in ti.static(range(MAX_RINGS))]
-            for r in ti.static(range(n_rings)):
-                acc = vecP(0.0)
-                k = ring_range[r]
-                while k < ring_range[r + 1]:
-                    q = av + (n0 * L[0, k] + n1 * L[1, k] + n2 * L[2, k])
-                    x0, x1, x2 = P[i, jb, 0, k], P[i, jb, 1, k], P[i, jb, 2, k]
-                    e0 = ti.select(x0 < 0.0, -1.0 - x0, x0) - clamp01(t0 * q)
-                    e1 = ti.select(x1 < 0.0, -1.0 - x1, x1) - clamp01(t1 * q)
-                    e2 = ti.select(x2 < 0.0, -1.0 - x2, x2) - clamp01(t2 * q)
-                    acc += e0 * e0 + e1 * e1 + e2 * e2
-                    k = (k + 1) & mask
-                er[r] = ti.select(has > 0.0, acc, 0.0)
-                eb[r] = er[r].sum()
-            for l in ti.static(range(LANES)):
-                j = jb * LANES + l
-                if j < W and has[l] > 0.0:
-                    Tout[i, j] = vec3(t0[l], t1[l], t2[l])
-                    nout[i, j] = vec3(n0[l], n1[l], n2[l])
-                    aout[i, j] = av[l]
-                    singular[i, j] = ti.select(ok[l] > 0.0, 0, 1)
-                    unusable[i, j] = ti.select(bad[l] > 0.0, 1, 0)
-                    e = vecR(0.0)
-                    for r in ti.static(range(MAX_RINGS)):
-                        e[r] = er[r][l]
-                    err_ring[i, j] = e
-                    mse[i, j] = e.sum() / (3.0 * S)
+            eb = refit_lanes(P, L, wuse, ring_range, i, jb, has, Tout, nout, aout, singular, unusable, err_ring, mse,
+                             min_usable, one, mask, n_rings)
         err_cblk[i, jb] = eb
 
 

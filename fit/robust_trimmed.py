@@ -4,145 +4,293 @@ least-squares start.
 Per texel, with q_k = T . p_k / |T|^2 over the used, unclipped samples (T their mean; q has mean 1 and the model
 is q_k = a + max(n . l_k, 0), fit.robust):
   1. rank trimming: drop the darkest `trim_lo` and the brightest `trim_hi` fraction of the q_k (cast and attached
-     shadows are the darkest, highlights the brightest, whatever the normal), by bisection on the value over a
-     local copy of the q_k (no sort);
+     shadows are the darkest, highlights the brightest, whatever the normal): the two thresholds are found by
+     searching the value, counting the samples below / above seven cuts per pass (ROUNDS passes, each narrowing
+     the interval 8x, no sort);
   2. least squares of q on (1, l) over the rest (ambient held at 0: on l alone);
-  3. `irls_iters` IRLS steps from there (fit.robust.irls_texel's step, on the local q_k): max() restored (samples
-     predicted in attached shadow measure the ambient, q_k = a), Tukey weights, which take back the lit samples the
-     trimming dropped and keep out the shadowed and highlight ones.
+  3. `irls_iters` IRLS steps from there: max() restored (samples predicted in attached shadow measure the
+     ambient, q_k = a), Tukey biweights with c = tukey_c sigma, sigma = 1.4826 x the median |residual| of the lit
+     samples (the same search, the first MAD_STEPS steps; at least `scale`), which take back the lit samples the
+     trimming dropped and keep out the shadowed and highlight ones. Each step solves the weighted 4x4 normal
+     equations of q on (1, l).
 The start does not depend on the thesis LS, which highlights and shadows can pull far off (docs/fitting.md).
 Texels with fewer than `min_usable` usable samples are marked unusable (n = 0, singular).
+
+Layout (why it is fast): fit.lstsq's texel blocks. One thread fits the eight texels of a block (i, jb) at once,
+every line below 8-wide (lane l = texel 8 jb + l). The second pass writes q_k of the eight texels into a scratch
+array Q[i, jb, k] (an 8-vector per sample, S x 32 bytes per block, which stays in L1 while the block is fitted),
+and every later pass reads it back: one load a sample instead of three loads and four multiply-adds (a per-texel
+local array indexed by k, the alternative, spills to the stack and runs scalar). Loops over samples step with
+`k = (k + 1) & mask` (fit.lstsq_rings' code-generation notes: LLVM then vectorises across the lanes, not over k).
+The per-sample light products come from one table (`light_table`): l, the six entries of l l^T, and the use flag.
 """
+import numpy as np
 import taichi as ti
 
-from fit.kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, EPS_W, sample, solve_rows, store_texel, usable,
-                              vec3, vec4)
+from fit.kernel_types import A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, decode, vec3, vecP, vecR
 
-MAX_SAMPLES = 256          # local copy of a texel's q_k; stacks with more lights are refused by fit.pipeline
-BISECT = 12                # trimming thresholds: resolution (max q - min q) / 4096
-BISECT_MAD = 8             # IRLS scale: median |residual| to 1/256 of the largest
+ARITY = 8                  # each search round cuts its interval into 8 (7 counts per pass over the samples)
+ROUNDS = 4                 # trimming thresholds: resolution (max q - min q) / 8^4 = / 4096
+ARITY_MAD = 16             # the scale's search: 15 counts per pass
+ROUNDS_MAD = 2             # IRLS scale: median |residual| to 1/16^2 = 1/256 of the largest
 MAD_STEPS = 2              # IRLS steps that re-estimate the scale (later ones only reweight)
 FLAT_Q = 1e-4              # max q - min q below this (q has mean 1): a constant texel, singular
+DET_MIN = 1e-10            # |det M| of the 4x4 normal equations below this: no solution (the step is skipped)
+LQ_ROWS = 10               # light_table rows: l0 l1 l2, l0l0 l0l1 l0l2 l1l1 l1l2 l2l2, use
+MASK = 0x7FFFFFFF
+AQ = ti.types.ndarray(dtype=vecP, ndim=3)     # Q[i, jb, k]: q_k of the block's eight texels (scratch)
+
+
+def light_table(lights, use):
+    """(LQ_ROWS, S) float32: per sample k the light l_k, the entries of l_k l_k^T and the use flag (0/1)."""
+    L = np.asarray(lights, np.float64)
+    u = np.asarray(use, np.float64)
+    rows = [L[:, 0], L[:, 1], L[:, 2], L[:, 0] * L[:, 0], L[:, 0] * L[:, 1], L[:, 0] * L[:, 2],
+            L[:, 1] * L[:, 1], L[:, 1] * L[:, 2], L[:, 2] * L[:, 2], u]
+    return np.ascontiguousarray(np.stack(rows), dtype=np.float32)
+
+
+@ti.func
+def _q(P: ti.template(), LQ: ti.template(), i, jb, k, t0, t1, t2, wi):
+    """q_k = T . p_k / |T|^2 for the eight lanes, -1 where sample k does not count (clipped or not used)."""
+    x0, x1, x2 = P[i, jb, 0, k], P[i, jb, 1, k], P[i, jb, 2, k]
+    return ti.select((x0 >= 0.0) & (LQ[9, k] > 0.0), (t0 * x0 + t1 * x1 + t2 * x2) * wi, -1.0)
+
+
+@ti.func
+def _nl(LQ: ti.template(), k, n0, n1, n2):
+    return n0 * LQ[0, k] + n1 * LQ[1, k] + n2 * LQ[2, k]
+
+
+@ti.func
+def _safe_inv(x):
+    return 1.0 / ti.select(x != 0.0, x, 1.0)
+
+
+@ti.func
+def _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient):
+    """The symmetric 4x4 system M (a, n) = b lane by lane (Gaussian elimination; M is a weighted sum of x x^T,
+    x = (1, l)); ambient = 0 pins a at 0. -> (ok: |det M| > DET_MIN, a, n0, n1, n2)."""
+    if ambient == 0:
+        m00, m01, m02, m03, b0 = vecP(1.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    i0 = _safe_inv(m00)
+    f1, f2, f3 = m01 * i0, m02 * i0, m03 * i0
+    a11, a12, a13 = m11 - f1 * m01, m12 - f1 * m02, m13 - f1 * m03
+    a22, a23, a33 = m22 - f2 * m02, m23 - f2 * m03, m33 - f3 * m03
+    c1, c2, c3 = b1 - f1 * b0, b2 - f2 * b0, b3 - f3 * b0
+    i1 = _safe_inv(a11)
+    g2, g3 = a12 * i1, a13 * i1
+    e22, e23, e33 = a22 - g2 * a12, a23 - g2 * a13, a33 - g3 * a13
+    d2, d3 = c2 - g2 * c1, c3 - g3 * c1
+    i2 = _safe_inv(e22)
+    h3 = e23 * i2
+    p3 = e33 - h3 * e23
+    z3 = d3 - h3 * d2
+    x3 = z3 * _safe_inv(p3)
+    x2 = (d2 - e23 * x3) * i2
+    x1 = (c1 - a12 * x2 - a13 * x3) * i1
+    x0 = (b0 - m01 * x1 - m02 * x2 - m03 * x3) * i0
+    ok = ti.abs(m00 * a11 * e22 * p3) > DET_MIN
+    return ok, x0, x1, x2, x3
+
+
+@ti.func
+def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
+    """Median of |q_k - a - n . l_k| over the lit samples (q_k counts, n . l_k >= thr), 8-wide, by bisection on
+    the value: ROUNDS_MAD rounds, each keeps the sixteenth of [lo, hi] where the count crosses half."""
+    S = Q.shape[2]
+    rmax, cnt = vecP(0.0), vecP(0.0)
+    k = 0
+    while k < S:
+        v = Q[i, jb, k]
+        nl = _nl(LQ, k, n0, n1, n2)
+        lit = (v >= 0.0) & (nl >= thr)
+        rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
+        cnt += ti.select(lit, 1.0, 0.0)
+        k = (k + 1) & mask
+    lo, hi = vecP(0.0), rmax
+    for _ in range(ROUNDS_MAD):
+        d = (hi - lo) * (1.0 / ARITY_MAD)
+        cut = [lo + (c + 1) * d for c in ti.static(range(ARITY_MAD - 1))]
+        e = [vecP(0.0) for _ in ti.static(range(ARITY_MAD - 1))]
+        k = 0
+        while k < S:
+            v = Q[i, jb, k]
+            nl = _nl(LQ, k, n0, n1, n2)
+            res = ti.select((v >= 0.0) & (nl >= thr), ti.abs(v - a - nl), 1e30)
+            for c in ti.static(range(ARITY_MAD - 1)):
+                e[c] += ti.select(res <= cut[c], 1.0, 0.0)
+            k = (k + 1) & mask
+        m = vecP(0.0)                                   # cuts below the median: 2 count < cnt there
+        for c in ti.static(range(ARITY_MAD - 1)):
+            m += ti.select(2.0 * e[c] >= cnt, 0.0, 1.0)
+        lo, hi = lo + m * d, ti.select(m < ARITY_MAD - 1, lo + (m + 1.0) * d, hi)
+    return hi
 
 
 @ti.kernel
-def fit_trimmed_kernel(P: AP, light: A1v, wuse: A1, onehot: A1R, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
+def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
                        unusable: A2i, nclip: A2i, err_ring: A2R, mse: A2, trim_lo: ti.f32, trim_hi: ti.f32,
                        irls_iters: ti.i32, ambient: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32,
-                       min_usable: ti.i32):
+                       min_usable: ti.i32, mask: ti.i32, n_rings: ti.template()):
+    """Steps 1-3 of the module doc and the probe (squared error per ring of the reconstruction with max()
+    restored, every sample, the clipped ones as measured) for the eight texels of a block at once."""
     S = P.shape[3]
-    for i, j in ti.ndrange(Tout.shape[0], Tout.shape[1]):
-        nu = 0.0
-        sp = vec3(0.0)
-        nc = 0
-        for k in range(S):
-            u = usable(P, i, j, k)
-            nc += ti.cast(1.0 - u, ti.i32)
-            u *= wuse[k]
-            sp += u * sample(P, i, j, k)
+    W = Tout.shape[1]
+    for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
+        # pass 0: usable samples, clipped ones, T = mean of the usable used samples
+        nu, nc, s0, s1, s2 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+        k = 0
+        while k < S:
+            x0, x1, x2 = P[i, jb, 0, k], P[i, jb, 1, k], P[i, jb, 2, k]
+            fine = x0 >= 0.0
+            u = ti.select(fine, LQ[9, k], 0.0)
+            nc += ti.select(fine, 0.0, 1.0)
             nu += u
-        T, n, a = vec3(0.0), vec3(0.0), 0.0
-        sing, bad = 1, 0
-        if nu < min_usable:
-            bad = 1
-        else:
-            T = sp / nu
-            w = T.dot(T)
-            if w > EPS_W:
-                q = ti.Vector([0.0] * MAX_SAMPLES, dt=ti.f32)     # q_k, or -1 where the sample does not count
-                qmin, qmax = 1e30, -1e30
-                for k in range(S):
-                    v = -1.0
-                    if wuse[k] * usable(P, i, j, k) > 0.0:
-                        v = T.dot(sample(P, i, j, k)) / w
-                        qmin = ti.min(qmin, v)
-                        qmax = ti.max(qmax, v)
-                    q[k] = v
-                # thresholds: at most m_lo samples below t_lo, at most m_hi above t_hi
-                m_lo = ti.floor(trim_lo * nu)
-                m_hi = ti.floor(trim_hi * nu)
-                lo0, hi0 = qmin, qmax + 1e-6
-                lo1, hi1 = qmin - 1e-6, qmax
-                for _ in range(BISECT):
-                    mid0 = 0.5 * (lo0 + hi0)
-                    mid1 = 0.5 * (lo1 + hi1)
-                    below, above = 0.0, 0.0
-                    for k in range(S):
-                        v = q[k]
-                        below += ti.select((v >= 0.0) & (v < mid0), 1.0, 0.0)
-                        above += ti.select(v > mid1, 1.0, 0.0)
-                    if below <= m_lo:
-                        lo0 = mid0
-                    else:
-                        hi0 = mid0
-                    if above <= m_hi:
-                        hi1 = mid1
-                    else:
-                        lo1 = mid1
-                M = ti.math.mat4(0.0)
-                rhs = vec4(0.0)
-                for k in range(S):
-                    v = q[k]
-                    if v >= lo0 and v <= hi1 and v >= 0.0:
-                        l = light[k]
-                        x = vec4(1.0, l[0], l[1], l[2])
-                        M += x.outer_product(x)
-                        rhs += v * x
-                ok, a, n = solve_rows(M, rhs, ambient)
-                if ok and qmax - qmin > FLAT_Q:         # samples that do not vary carry no normal: singular
-                    # IRLS with max() restored on the local q_k (fit.robust.irls_texel's step, without re-reading
-                    # the samples): Tukey weights, scale 1.4826 MAD of the lit residuals (first MAD_STEPS steps)
-                    sigma = scale
-                    for it in range(irls_iters):
-                        nn = n.norm()
-                        if it < MAD_STEPS:
-                            rmax = 0.0
-                            cnt = 0.0
-                            for k in range(S):
-                                nl = n.dot(light[k])
-                                if q[k] >= 0.0 and nl >= shadow_cos * nn:
-                                    rmax = ti.max(rmax, ti.abs(q[k] - a - nl))
-                                    cnt += 1.0
-                            lo, hi = 0.0, rmax
-                            for _ in range(BISECT_MAD):
-                                mid = 0.5 * (lo + hi)
-                                below = 0.0
-                                for k in range(S):
-                                    nl = n.dot(light[k])
-                                    lit = (q[k] >= 0.0) & (nl >= shadow_cos * nn)
-                                    below += ti.select(lit & (ti.abs(q[k] - a - nl) <= mid), 1.0, 0.0)
-                                if 2.0 * below >= cnt:
-                                    hi = mid
-                                else:
-                                    lo = mid
-                            sigma = ti.max(1.4826 * hi, scale)
-                        c = tukey_c * sigma
-                        M = ti.math.mat4(0.0)
-                        rhs = vec4(0.0)
-                        for k in range(S):
-                            v = q[k]
-                            if v >= 0.0:
-                                l = light[k]
-                                nl = n.dot(l)
-                                if nl >= shadow_cos * nn:
-                                    r = (v - a - nl) / c
-                                    if ti.abs(r) < 1.0:
-                                        wt = (1.0 - r * r) ** 2
-                                        x = vec4(1.0, l[0], l[1], l[2])
-                                        M += wt * x.outer_product(x)
-                                        rhs += wt * v * x
-                                elif ambient and nl < -shadow_cos * nn:     # in attached shadow: q = a
-                                    r = (v - a) / c
-                                    if ti.abs(r) < 1.0:
-                                        wt = (1.0 - r * r) ** 2
-                                        M[0, 0] += wt
-                                        rhs[0] += wt * v
-                        ok2, a2, n2 = solve_rows(M, rhs, ambient)
-                        if ok2:
-                            a, n = a2, n2
-                    if n.norm() >= 1e-6:
-                        sing = 0
-        if sing:
-            n, a = vec3(0.0), 0.0
-        store_texel(P, light, onehot, i, j, T, n, a, sing, bad, nc, Tout, nout, aout, singular, unusable, nclip,
-                    err_ring, mse)
+            s0 += u * x0
+            s1 += u * x1
+            s2 += u * x2
+            k = (k + 1) & mask
+        enough = nu >= ti.cast(min_usable, ti.f32)
+        ni = _safe_inv(nu)
+        t0, t1, t2 = ti.select(enough, s0 * ni, 0.0), ti.select(enough, s1 * ni, 0.0), ti.select(enough, s2 * ni, 0.0)
+        w = t0 * t0 + t1 * t1 + t2 * t2
+        valid = enough & (w > EPS_W)
+        wi = 1.0 / ti.select(valid, w, 1.0)
+        # pass 1: the range of q
+        qmin, qmax = vecP(1e30), vecP(-1e30)
+        k = 0
+        while k < S:
+            v = _q(P, LQ, i, jb, k, t0, t1, t2, wi)
+            Q[i, jb, k] = v
+            qmin = ti.min(qmin, ti.select(v >= 0.0, v, 1e30))
+            qmax = ti.max(qmax, v)
+            k = (k + 1) & mask
+        # 1. thresholds: at most m_lo samples below t_lo, at most m_hi above t_hi
+        m_lo, m_hi = ti.floor(trim_lo * nu), ti.floor(trim_hi * nu)
+        lo0, hi0 = qmin, qmax + 1e-6
+        lo1, hi1 = qmin - 1e-6, qmax
+        for _ in range(ROUNDS):
+            d0, d1 = (hi0 - lo0) * (1.0 / ARITY), (hi1 - lo1) * (1.0 / ARITY)
+            cut0 = [lo0 + (c + 1) * d0 for c in ti.static(range(ARITY - 1))]
+            cut1 = [lo1 + (c + 1) * d1 for c in ti.static(range(ARITY - 1))]
+            nb = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
+            na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
+            k = 0
+            while k < S:
+                v = Q[i, jb, k]
+                vb = ti.select(v >= 0.0, v, 1e30)            # samples that do not count are never below
+                for c in ti.static(range(ARITY - 1)):
+                    nb[c] += ti.select(vb < cut0[c], 1.0, 0.0)
+                    na[c] += ti.select(v > cut1[c], 1.0, 0.0)
+                k = (k + 1) & mask
+            # the low threshold: the last cut with at most m_lo below; the high one: the first with at most m_hi
+            # above
+            ml, mh = vecP(0.0), vecP(0.0)
+            for c in ti.static(range(ARITY - 1)):
+                ml += ti.select(nb[c] <= m_lo, 1.0, 0.0)
+                mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
+            lo0, hi0 = lo0 + ml * d0, ti.select(ml < ARITY - 1, lo0 + (ml + 1.0) * d0, hi0)
+            lo1, hi1 = lo1 + mh * d1, ti.select(mh < ARITY - 1, lo1 + (mh + 1.0) * d1, hi1)
+        # 2. least squares of q on (1, l) over the kept samples
+        m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+        m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+        b0, b1, b2, b3 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+        k = 0
+        while k < S:
+            v = Q[i, jb, k]
+            wt = ti.select((v >= lo0) & (v <= hi1) & (v >= 0.0), 1.0, 0.0)
+            l0, l1, l2 = LQ[0, k], LQ[1, k], LQ[2, k]
+            wv = wt * v
+            m00 += wt
+            m01 += wt * l0
+            m02 += wt * l1
+            m03 += wt * l2
+            m11 += wt * LQ[3, k]
+            m12 += wt * LQ[4, k]
+            m13 += wt * LQ[5, k]
+            m22 += wt * LQ[6, k]
+            m23 += wt * LQ[7, k]
+            m33 += wt * LQ[8, k]
+            b0 += wv
+            b1 += wv * l0
+            b2 += wv * l1
+            b3 += wv * l2
+            k = (k + 1) & mask
+        ok, a, n0, n1, n2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
+        live = valid & ok & (qmax - qmin > FLAT_Q)       # samples that do not vary carry no normal: singular
+        a, n0, n1, n2 = ti.select(live, a, 0.0), ti.select(live, n0, 0.0), ti.select(live, n1, 0.0), \
+            ti.select(live, n2, 0.0)
+        # 3. IRLS with max() restored
+        sigma = vecP(scale)
+        amb = ti.cast(ambient != 0, ti.f32)
+        for it in range(irls_iters):
+            thr = shadow_cos * ti.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+            if it < MAD_STEPS:
+                sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, mask), scale)
+            ci = 1.0 / (tukey_c * sigma)
+            m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+            m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+            b0, b1, b2, b3 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+            k = 0
+            while k < S:
+                v = Q[i, jb, k]
+                l0, l1, l2 = LQ[0, k], LQ[1, k], LQ[2, k]
+                nl = n0 * l0 + n1 * l1 + n2 * l2
+                lit = (v >= 0.0) & (nl >= thr)
+                shad = (v >= 0.0) & (nl < -thr)                 # in attached shadow: q = a (with the ambient)
+                r = ti.select(lit, v - a - nl, v - a) * ci
+                tk = (1.0 - r * r) * (1.0 - r * r)
+                near = ti.abs(r) < 1.0
+                wl = ti.select(lit & near, tk, 0.0)
+                wt = wl + ti.select(shad & near, tk, 0.0) * amb
+                m00 += wt
+                m01 += wl * l0
+                m02 += wl * l1
+                m03 += wl * l2
+                m11 += wl * LQ[3, k]
+                m12 += wl * LQ[4, k]
+                m13 += wl * LQ[5, k]
+                m22 += wl * LQ[6, k]
+                m23 += wl * LQ[7, k]
+                m33 += wl * LQ[8, k]
+                b0 += wt * v
+                wv = wl * v
+                b1 += wv * l0
+                b2 += wv * l1
+                b3 += wv * l2
+                k = (k + 1) & mask
+            ok2, a2, p0, p1, p2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
+            take = ok2 & live
+            a, n0, n1, n2 = ti.select(take, a2, a), ti.select(take, p0, n0), ti.select(take, p1, n1), \
+                ti.select(take, p2, n2)
+        fitted = live & (n0 * n0 + n1 * n1 + n2 * n2 >= 1e-12)       # |n| >= 1e-6
+        a, n0, n1, n2 = ti.select(fitted, a, 0.0), ti.select(fitted, n0, 0.0), ti.select(fitted, n1, 0.0), \
+            ti.select(fitted, n2, 0.0)
+        # probe: every sample, the clipped ones as measured, max() restored
+        er = [vecP(0.0) for _ in ti.static(range(MAX_RINGS))]
+        for r in ti.static(range(n_rings)):
+            acc = vecP(0.0)
+            k = ring_range[r]
+            while k < ring_range[r + 1]:
+                qq = a + ti.max(_nl(LQ, k, n0, n1, n2), 0.0)
+                e0 = decode(P[i, jb, 0, k]) - clamp01(t0 * qq)
+                e1 = decode(P[i, jb, 1, k]) - clamp01(t1 * qq)
+                e2 = decode(P[i, jb, 2, k]) - clamp01(t2 * qq)
+                acc += e0 * e0 + e1 * e1 + e2 * e2
+                k = (k + 1) & mask
+            er[r] = acc
+        for l in ti.static(range(LANES)):
+            j = jb * LANES + l
+            if j < W:
+                Tout[i, j] = vec3(t0[l], t1[l], t2[l])
+                nout[i, j] = vec3(n0[l], n1[l], n2[l])
+                aout[i, j] = a[l]
+                singular[i, j] = ti.select(fitted[l], 0, 1)
+                unusable[i, j] = ti.select(enough[l], 0, 1)
+                nclip[i, j] = ti.cast(nc[l], ti.i32)
+                e = vecR(0.0)
+                for r in ti.static(range(MAX_RINGS)):
+                    e[r] = er[r][l]
+                err_ring[i, j] = e
+                mse[i, j] = e.sum() / (3.0 * S)

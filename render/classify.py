@@ -65,9 +65,11 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
     triangle (or sky) as the cache, whose shadow lookups cannot reach the cloth's dirty shadow-map rectangles
     (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
     since it would shade the same triangle against the same depth texels. The others are appended to `todo`
-    (pixel id x·H + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice.
-    cam = (eye, right, up, forward, sx, sy) in one array: vector arguments are slow to pass (~5 µs a component)."""
-    W, H = image.shape
+    (pixel id x·HS + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice.
+    cam = (eye, right, up, forward, sx, sy, W, H) in one array: vector arguments are slow to pass (~5 µs a
+    component); (W, H) is the size drawn (the render scale's corner of the fields), pixel ids are x·HS + y."""
+    HS = image.shape[1]
+    W, H = ti.cast(cam[14], ti.i32), ti.cast(cam[15], ti.i32)
     eye, right = vec3(cam[0], cam[1], cam[2]), vec3(cam[3], cam[4], cam[5])
     up, fwd = vec3(cam[6], cam[7], cam[8]), vec3(cam[9], cam[10], cam[11])
     sx, sy = cam[12], cam[13]
@@ -108,7 +110,7 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
                     elif reuse:
                         image[x, y] = img_static[x, y]
                     else:
-                        tl.buf[base0 + n] = x * H + y
+                        tl.buf[base0 + n] = x * HS + y
                         n += 1
         base = ti.atomic_add(todo_n[None], n)
         for i in range(n):

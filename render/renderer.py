@@ -4,7 +4,9 @@
 Per frame (`render`), at most these kernel launches:
   1. cloth vertices, normals, tangents from the simulator's fields           (mesh.update_cloth_vertices)
   2. [only when the light setup changed]  static geometry → shadow maps, copied to their cache
-  3. [only when the camera changed]       static geometry → visibility buffer, copied to its cache
+  3. [camera changed since the last frame] static geometry and cloth → visibility buffer in one pass, no cache
+     (the next frame would move again; steps 4 and 5 then only touch the shadow maps)
+     [first frame repeating the camera]   static geometry → visibility buffer, copied to its cache
   4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
   5. this frame's dirty rectangles (cloth vertex bounds), then the cloth → every shadow map and the
      visibility buffer (alpha-tested holes, dead quads skipped), then the 8×8 map tiles it changed
@@ -17,7 +19,8 @@ Per frame (`render`), at most these kernel launches:
      `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
      those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
      the other tiles keep the cached colour an earlier frame wrote.
-Static meshes are uploaded once (set_meshes); nothing goes through numpy per frame.
+Static meshes are uploaded once (set_meshes); nothing goes through numpy per frame. A frame is drawn into the
+corner self.size of the fields (set_render_scale), so the render scale changes without reallocating anything.
 """
 from pathlib import Path
 
@@ -48,6 +51,10 @@ class Renderer:
         self.settings = (settings or RenderSettings()).validate()
         W, H = self.settings.width, self.settings.height
         self.image = ti.Vector.field(3, ti.f32, shape=(W, H))
+        # The fields have the settings' size; a frame is drawn into the corner (w, h) = self.size of them
+        # (set_render_scale): changing the render scale reallocates nothing and recompiles nothing.
+        self.size = (W, H)
+        self._vis_cached = False     # vis_static holds the static scene for the camera key _cam_key
         self.vis = ti.field(ti.u64, shape=(W, H))
         self.vis_static = ti.field(ti.u64, shape=(W, H))
         self.img_static = ti.Vector.field(3, ti.f32, shape=(W, H))    # the static scene shaded (SHADE_STATIC)
@@ -65,10 +72,10 @@ class Renderer:
         self.trackf = ti.field(ti.i32, shape=MAX_SLOTS + 1)            # 1: grow dirty[k] per triangle
         self._mask1 = ti.field(ti.f32, shape=(1, 1))
         self._alive1 = ti.field(ti.i32, shape=(1, 1))
-        self._init_constants()
         self._own_mask = None
         self.lights = LightBuffer()
         self.shadow = ShadowMaps(16, 1)
+        self._init_constants()        # after the last field: fields declared between launches are allocated together
         self.geom = None
         self.cloth = None
         self._cam_key = None
@@ -148,11 +155,21 @@ class Renderer:
         self.textures.upload((m.albedo, m.ambient, m.specular, nm))
         self._material_uploaded = True
 
+    def set_render_scale(self, scale):
+        """Draw the next frames at scale × the settings' size (0 < scale <= 1; render.upscale.scaled_size) into
+        the corner of the same fields; the camera keeps the settings' aspect ratio. Returns the size."""
+        from render.upscale import scaled_size
+
+        st = self.settings
+        w, h = scaled_size(st.width, st.height, min(float(scale), 1.0))
+        self.size = (min(w, st.width), min(h, st.height))
+        return self.size
+
     # ------------------------------------------------------------------ kernels
     @ti.kernel
-    def _clear_vis(self, f: ti.template()):
-        for I in ti.grouped(f):
-            f[I] = ti.u64(EMPTY_KEY)
+    def _clear_vis(self, f: ti.template(), w: ti.i32, h: ti.i32):
+        for x, y in ti.ndrange(w, h):
+            f[x, y] = ti.u64(EMPTY_KEY)
 
     @ti.kernel
     def _clear_depth(self, f: ti.template()):
@@ -169,8 +186,7 @@ class Renderer:
     @ti.kernel
     def _raster_vis(self, geom: ti.template(), vis: ti.template(), vp: ti.math.mat4, drow: ti.math.vec4,
                     near: ti.f32, mask: ti.template(), has_mask: ti.i32, alive: ti.template(), ny: ti.i32,
-                    t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32):
-        W, H = vis.shape
+                    t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32, W: ti.i32, H: ti.i32):
         for t in range(t0, t1):
             raster_triangle(geom, t, n_cloth, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, TARGET_VIS,
                             self.dirty, 0, track, self.trackf)
@@ -200,6 +216,7 @@ class Renderer:
                 elif c < S:
                     for y in range(ti.max(rect[1], 0), ti.min(rect[3], S - 1) + 1):
                         smd[s - 1, c, y] = sms[s - 1, c, y]
+        ti.loop_config(serialize=True)        # a few items: no worker threads to wake (see _set_dirty)
         for s in range(n_slots + 1):
             self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
 
@@ -220,6 +237,7 @@ class Renderer:
         cube face of a point light) clipping breaks the vertex bound: trackf[k] = 1 makes the rasterizer
         grow that rectangle per triangle instead."""
         S = sm.size
+        ti.loop_config(serialize=True)        # one item per buffer (see _set_dirty)
         for s in range(n_slots + 1):
             M = vp
             dr = drow
@@ -253,7 +271,10 @@ class Renderer:
 
     @ti.kernel
     def _set_dirty(self, s0: ti.i32, s1: ti.i32, full: ti.i32):
-        """Dirty rectangles [s0, s1) (0: the camera, 1 + s: shadow slot s): the whole buffer, or empty."""
+        """Dirty rectangles [s0, s1) (0: the camera, 1 + s: shadow slot s): the whole buffer, or empty.
+        Serial: a parallel loop over a handful of items costs a wake-up of the worker threads, which on a
+        loaded machine can take milliseconds, for microseconds of work."""
+        ti.loop_config(serialize=True)
         for s in range(s0, s1):
             if full != 0:
                 self.dirty[s] = ti.Vector([0, 0, BIG, BIG])
@@ -330,34 +351,43 @@ class Renderer:
         if not self._material_uploaded:
             self._upload_material()
         st = self.settings
-        W, H = st.width, st.height
-        aspect = W / H
+        W, H = self.size
+        aspect = st.width / st.height      # at any render scale the view of the settings' size
         if self.cloth is not None:
             self._update_cloth()
         slots, n_slots, cams = self._setup_shadows(rig.lights)
         mask, has, alive, ny = self._bindings()
         vp = camera.view_proj(aspect).astype(np.float32)
         drow = camera.depth_row().astype(np.float32)
-        ckey = (camera.key(aspect), id(mask), id(self.geom), self._geom_version)
-        if ckey != self._cam_key:
-            g = self.geom
-            self._clear_vis(self.vis)
-            self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, g.n_cloth_tris, g.n_tris,
-                             g.n_cloth_tris, 0)
-            self._copy(self.vis_static, self.vis)
+        ckey = (camera.key(aspect), id(mask), id(self.geom), self._geom_version, self.size)
+        g = self.geom
+        # A camera that differs from the last frame's (an orbit, a fly): every triangle, static and cloth, goes into
+        # `vis` in one pass and no static cache is kept (the next frame would move again). The first frame that
+        # repeats the camera rasterizes the static scene into the cache and, from then on, only the cloth.
+        moved = ckey != self._cam_key
+        whole = moved or not self._vis_cached
+        if whole:
+            self._clear_vis(self.vis, W, H)
+            t0 = 0 if moved else g.n_cloth_tris
+            self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, t0, g.n_tris,
+                             g.n_cloth_tris, 0, W, H)
+            if not moved:
+                self._copy(self.vis_static, self.vis)
             self._set_dirty(0, 1, 0)          # the buffer equals its cache everywhere: nothing to restore
-            self._cam_key = ckey
-            self._static_version += 1
+            if moved:                         # (a repeat frame's shading cache is not valid yet either way)
+                self._static_version += 1
+            self._cam_key, self._vis_cached = ckey, not moved
         self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
         if self.cloth is not None:
             # the cloth's part of the frame: this frame's dirty rectangles, the cloth into every shadow map and
-            # into the visibility buffer, then the shadow-map tiles it changed
-            g, sm = self.geom, self.shadow
+            # into the visibility buffer (already there on a moved frame), then the shadow-map tiles it changed
+            sm = self.shadow
             nct = g.n_cloth_tris
             self._cloth_rects(g, sm, n_slots, vp, drow, camera.near, W, H, g.cloth_shape[0] * g.cloth_shape[1])
             if n_slots:
                 self._raster_shadow(g, sm, n_slots, mask, has, alive, ny, 0, nct, nct, 1)
-            self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, 0, nct, nct, 1)
+            if not moved:
+                self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, 0, nct, nct, 1, W, H)
             if n_slots:
                 self._mark_changed(sm, n_slots)
         spot_vps = [None] * len(rig.lights)
@@ -376,7 +406,7 @@ class Renderer:
         args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
                 rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
                 int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
-                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far)
+                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H)
         # Static pixels are shaded once into img_static and copied while nothing they depend on changes
         # (SHADE_LIST re-shades only the cloth and the pixels its shadow can reach). A frame whose
         # arguments changed (a moving camera, the day-night cycle) is shaded directly (SHADE_FULL); the cache
@@ -397,13 +427,13 @@ class Renderer:
             shade(*fields, *args, *extra, SHADE_STATIC, same)
             if n_slots == 1 and taps == 1 and shadows_on:
                 shade(*fields, *args, *extra, SHADE_DARK, same)
-            build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots)
+            build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots, W, H)
             self.tiles.reset()
             self._cache_ok = True
         if mode == SHADE_LIST:
             select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
-                     self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th], np.float32),
+                     self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th, W, H], np.float32),
                      shadows_on, n_slots, margin, self.tap_static, self.thr_static, self.img_dark, taps)
         shade(*fields, *args, *extra, mode, same)
         return self.image
@@ -416,8 +446,9 @@ class Renderer:
 
     # ------------------------------------------------------------------ output
     def pixels(self):
-        """The image as a (H, W, 3) float array in image order (row 0 = top)."""
-        return self.image.to_numpy().transpose(1, 0, 2)[::-1]
+        """The image as a (h, w, 3) float array in image order (row 0 = top), (w, h) = self.size."""
+        w, h = self.size
+        return self.image.to_numpy()[:w, :h].transpose(1, 0, 2)[::-1]
 
     def save_png(self, path):
         """8-bit PNG (linear values clipped to [0, 1]), written plainly to `path` (its folder must exist).

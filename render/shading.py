@@ -116,7 +116,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           tex: ti.template(), td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
           ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
           shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
-          sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32,
+          sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32, W: ti.i32, H: ti.i32,
           vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
           thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
           mode: ti.i32, same_dims: ti.template()):
@@ -128,16 +128,20 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
     `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
     same_dims (compile-time): the material's four maps share one size, so one bilinear footprint serves all
-    four (sample_packed4); only the variant the material needs is compiled."""
-    W, H = image.shape
-    n_items = W * H
+    four (sample_packed4); only the variant the material needs is compiled.
+    (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y with HS the
+    fields' height (a compile-time constant, so the id's division is a multiply)."""
+    HS = image.shape[1]
+    n_items = W * HS
     if mode == SHADE_LIST:
         n_items = todo_n[None]
     for k in range(n_items):
         pid = k
         if mode == SHADE_LIST:
             pid = todo[k]
-        x, y = pid // H, pid % H
+        x, y = pid // HS, pid % HS
+        if y >= H:
+            continue
         key = vis[x, y]
         static = mode == SHADE_STATIC or mode == SHADE_DARK
         if static:

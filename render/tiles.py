@@ -35,7 +35,8 @@ class ScreenTiles:
         # map position (u, v) in slot 0 of each changeable cached pixel, so that classify need not project it
         # again every frame (one map, the usual sun-only case); u = -INF: behind the light, +INF: on its eye plane
         self.luv = ti.Vector.field(2, ti.f32, shape=(width, height))
-        self.prev.fill(1)
+        # `prev` is set by reset(), which the renderer calls when it builds the cache, before any incremental
+        # frame reads it (a one-frame render never builds the fill kernel)
 
     def reset(self):
         """Every tile counts as changed last frame: the next incremental frame looks at the whole image."""
@@ -52,10 +53,11 @@ def pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy):
 
 @ti.kernel
 def build_light_boxes(tl: ti.template(), sm: ti.template(), vis_static: ti.template(), fixed: ti.template(),
-                      eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_slots: ti.i32):
+                      eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_slots: ti.i32,
+                      W: ti.i32, H: ti.i32):
     """Per tile and slot: light-space (texel) bounding box of the tile's changeable static pixels, the same
-    projection `shading.shadow_touched` makes per pixel. A point on a slot's eye plane makes the box infinite."""
-    W, H = vis_static.shape
+    projection `shading.shadow_touched` makes per pixel. A point on a slot's eye plane makes the box infinite.
+    (W, H): the size drawn (the render scale's corner of the fields)."""
     S = sm.size
     for tx, ty in ti.ndrange(tl.nx, tl.ny):
         for s in range(n_slots):

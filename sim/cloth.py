@@ -48,7 +48,7 @@ class Cloth:
     `x_init` the start positions (rest shape + optional jitter); both in world metres."""
 
     def __init__(self, nx: int, ny: int, x_rest: np.ndarray, x_init: np.ndarray = None,
-                 bend_distance: int = 2, extra_ring: bool = False):
+                 bend_distance: int = 2, extra_ring: bool = False, upload: bool = True):
         self.nx, self.ny = int(nx), int(ny)   # python ints: usable as loop bounds inside kernels
         shape = (self.nx, self.ny)
         self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
@@ -84,14 +84,65 @@ class Cloth:
         self._mask_field = None
         self.holes_enabled = True
         self._mask_np = None       # (H, W) float32 image rows top-down, 1 = cloth
-        self.x_rest.from_numpy(self.x_rest_np)
-        self.rest_spacing = self._measure_spacing()
-        self.rest_spacing_f[None] = self.rest_spacing
+        self._pins_np = np.zeros(shape, np.int32)
         self.tethers_stale = True  # pins, grabs, mask or rest shape changed: World rebuilds the tethers
-        self.set_links(bend_distance, extra_ring)
-        self.reset()
+        self.bend_distance, self.extra_ring = int(bend_distance), bool(extra_ring)
+        if upload:                 # (World loads the state itself, once its other fields exist: see load_state)
+            self.load_state(self.x_rest_np, self.x_init_np, bend_distance, extra_ring)
 
     # ---- set-up -------------------------------------------------------------------------------------
+    def load_state(self, x_rest, x_init, bend_distance: int, extra_ring: bool, mask=None, holes: bool = True,
+                   pins=()):
+        """The whole cloth at once: rest shape (rest lengths), start positions, links (bend distance k, extra
+        ring), hole mask, pins; at rest, nothing torn or grabbed. One kernel launch (`_load`): what the
+        separate set-up calls below do one field at a time. (Fields declared before a process's next kernel
+        launch are allocated together; a launch between declarations makes another allocation, each with its
+        own set-up cost, hence `Cloth(..., upload=False)` for an owner that declares more fields first.)"""
+        self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
+        self.x_init_np = np.asarray(x_init, np.float32).reshape(self.nx, self.ny, 3)
+        self.rest_spacing = self._measure_spacing()
+        self.bend_distance, self.extra_ring = int(bend_distance), bool(extra_ring)
+        self.holes_enabled = bool(holes)
+        self._set_mask_np(mask)
+        self._pins_np = self._pin_array(pins)
+        self._upload_state()
+
+    def _upload_state(self):
+        offs, used = link_offsets(self.bend_distance, self.extra_ring)
+        links = np.concatenate([np.array(offs, np.int32), np.array(used, np.int32)[:, None]], 1)
+        state = np.ascontiguousarray(np.stack([self._active_np(), self._pins_np]).astype(np.int32))
+        self._load(np.ascontiguousarray(self.x_rest_np), np.ascontiguousarray(self.x_init_np), state, links,
+                   self.rest_spacing)
+        self.tethers_stale = True
+
+    @ti.kernel
+    def _load(self, x_rest: ti.types.ndarray(dtype=ti.f32, ndim=3), x_init: ti.types.ndarray(dtype=ti.f32, ndim=3),
+              state: ti.types.ndarray(dtype=ti.i32, ndim=3), links: ti.types.ndarray(dtype=ti.i32, ndim=2),
+              spacing: ti.f32):
+        """state[0] active, state[1] pinned; links[d] = (offset i, offset j, used)."""
+        self.rest_spacing_f[None] = spacing
+        for d in self.dirs:
+            self.dirs[d] = ti.Vector([links[d, 0], links[d, 1]])
+            self.dir_used[d] = links[d, 2]
+        for i, j in self.x:
+            self.x_rest[i, j] = ti.Vector([x_rest[i, j, 0], x_rest[i, j, 1], x_rest[i, j, 2]])
+            xi = ti.Vector([x_init[i, j, 0], x_init[i, j, 1], x_init[i, j, 2]])
+            self.x[i, j] = xi
+            self.x_prev[i, j] = xi
+            self.v[i, j] = ti.Vector([0.0, 0.0, 0.0])
+            self.delta[i, j] = ti.Vector([0.0, 0.0, 0.0])
+            self.grabbed[i, j] = 0
+            self.active[i, j] = state[0, i, j]
+            self.pinned[i, j] = state[1, i, j]
+        for d, i, j in self.torn:
+            self.torn[d, i, j] = 0
+        for d, i, j in self.just_torn:
+            self.just_torn[d, i, j] = 0
+        self._measure_rest_loop()
+        self._inv_mass_loop()
+        self._refresh_links_loops()
+        self._normals_loop()
+
     def set_rest_shape(self, x_rest):
         """Measure the rest lengths from another shape (nx, ny, 3) — e.g. a degenerate one in the fuzz tests."""
         self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
@@ -122,6 +173,10 @@ class Cloth:
 
     @ti.kernel
     def _measure_rest(self):
+        self._measure_rest_loop()
+
+    @ti.func
+    def _measure_rest_loop(self):
         for d, i, j in self.rest:
             o = self.dirs[d]
             ii, jj = i + o[0], j + o[1]
@@ -134,6 +189,10 @@ class Cloth:
     @ti.kernel
     def refresh_links(self):
         """link_on = exists and not torn and both ends in the simulation; quad_alive for the renderer."""
+        self._refresh_links_loops()
+
+    @ti.func
+    def _refresh_links_loops(self):
         for d, i, j in self.rest:
             o = self.dirs[d]
             on = 0
@@ -147,10 +206,10 @@ class Cloth:
                             on = 0
             self.link_on[d, i, j] = on
         for i, j in self.quad_alive:
-            self.quad_alive[i, j] = self._quad_ok(i, j)
+            self.quad_alive[i, j] = self.quad_ok(i, j)
 
     @ti.func
-    def _quad_ok(self, i, j):
+    def quad_ok(self, i, j):
         ok = 0
         if i + 1 < self.x.shape[0] and j + 1 < self.x.shape[1]:
             ok = self.active[i, j] * self.active[i + 1, j] * self.active[i, j + 1] * self.active[i + 1, j + 1]
@@ -162,32 +221,29 @@ class Cloth:
 
     def reset(self):
         """Back to the start positions; tears mended; pins and hole mask kept; grab released."""
-        self.x.from_numpy(self.x_init_np)
-        self.x_prev.from_numpy(self.x_init_np)
-        self.v.fill(0.0)
-        self.delta.fill(0.0)
-        self.grabbed.fill(0)
-        self.torn.fill(0)
-        self.just_torn.fill(0)
-        self._apply_mask()
-        self.refresh_inv_mass()
-        self.refresh_links()
-        self.update_normals()
-        self.tethers_stale = True
+        self._upload_state()      # the same rest shape, links, mask and pins: one launch
 
     # ---- pins, grabs, holes ----------------------------------------------------------------------------
-    def set_pins(self, ids):
+    def _pin_array(self, ids):
         p = np.zeros(self.nx * self.ny, np.int32)
         ids = np.asarray(list(ids), np.int64).ravel()
         if ids.size and (ids.min() < 0 or ids.max() >= self.nx * self.ny):
             raise ValueError(f"pin ids must be in 0..{self.nx * self.ny - 1}")
         p[ids] = 1
-        self.pinned.from_numpy(p.reshape(self.nx, self.ny))
+        return p.reshape(self.nx, self.ny)
+
+    def set_pins(self, ids):
+        self._pins_np = self._pin_array(ids)
+        self.pinned.from_numpy(self._pins_np)
         self.refresh_inv_mass()
         self.tethers_stale = True
 
     @ti.kernel
     def refresh_inv_mass(self):
+        self._inv_mass_loop()
+
+    @ti.func
+    def _inv_mass_loop(self):
         for i, j in self.inv_mass:
             r = 0.5   # equal masses: r = 0.5 (eq. 3.4)
             if self.pinned[i, j] == 1 or self.grabbed[i, j] == 1:
@@ -196,6 +252,12 @@ class Cloth:
 
     def set_mask(self, mask):
         """mask: None (no holes), an (H, W) array in [0, 1] (image rows top-down, 1 = cloth), or a PNG path."""
+        self._set_mask_np(mask)
+        self._apply_mask()
+        self.refresh_links()
+        self.tethers_stale = True
+
+    def _set_mask_np(self, mask):
         if mask is not None and not isinstance(mask, np.ndarray):
             from PIL import Image
             img = np.asarray(Image.open(mask).convert("L"), np.float32) / 255.0
@@ -212,9 +274,8 @@ class Cloth:
                 self._mask_field = ti.field(ti.f32, shape=(w, h))
             # field is [col, row-from-bottom] (OpenGL uv, see docs/ARCHITECTURE.md)
             self._mask_field.from_numpy(np.ascontiguousarray(self._mask_np[::-1].T))
-        self._apply_mask()
-        self.refresh_links()
-        self.tethers_stale = True
+        on = self._mask_np is not None and self.holes_enabled
+        self.hole_mask = self._mask_field if on else None     # what the renderer alpha-tests
 
     def set_holes_enabled(self, on: bool):
         self.holes_enabled = bool(on)
@@ -223,17 +284,21 @@ class Cloth:
         self.tethers_stale = True
 
     def _apply_mask(self):
-        act = np.ones((self.nx, self.ny), np.int32)
         on = self._mask_np is not None and self.holes_enabled
         self.hole_mask = self._mask_field if on else None     # what the renderer alpha-tests
-        if on:
+        self.active.from_numpy(self._active_np())
+
+    def _active_np(self):
+        """1 = in the simulation: every particle, or those the hole mask (while in effect) keeps."""
+        act = np.ones((self.nx, self.ny), np.int32)
+        if self._mask_np is not None and self.holes_enabled:
             h, w = self._mask_np.shape
             u = np.arange(self.nx) / max(self.nx - 1, 1)
             v = np.arange(self.ny) / max(self.ny - 1, 1)
             cols = np.rint(u * (w - 1)).astype(int)
             rows = np.rint((1.0 - v) * (h - 1)).astype(int)   # v up, image rows down
             act = (self._mask_np[rows[None, :], cols[:, None]] >= 0.5).astype(np.int32)
-        self.active.from_numpy(act)
+        return act
 
     # ---- per-step helpers ------------------------------------------------------------------------------
     @ti.func
@@ -262,6 +327,10 @@ class Cloth:
 
     @ti.kernel
     def update_normals(self):
+        self._normals_loop()
+
+    @ti.func
+    def _normals_loop(self):
         for i, j in self.x:
             self.normal[i, j] = self.normal_at(i, j)
 

@@ -104,7 +104,7 @@ class Terrain:
 class ColliderSet:
     """Taichi-side copy of a list of colliders (at most one ground plane and one terrain)."""
 
-    def __init__(self, colliders):
+    def __init__(self, colliders, upload: bool = True):
         self.sph = ti.Vector.field(4, ti.f32, shape=MAX_SPHERES)          # centre, radius
         self.box_lo = ti.Vector.field(3, ti.f32, shape=MAX_BOXES)
         self.box_hi = ti.Vector.field(3, ti.f32, shape=MAX_BOXES)
@@ -119,7 +119,8 @@ class ColliderSet:
         self.model_inv = ti.Matrix.field(4, 4, ti.f32, shape=())
         self._sig = None
         self.generation = 0       # bumped when a field is replaced (kernels that captured the old one rebuild)
-        self.upload(colliders)
+        if upload:                # (World uploads when it loads a scene, after declaring its other fields)
+            self.upload(colliders)
 
     @staticmethod
     def _signature(colliders):
@@ -146,33 +147,47 @@ class ColliderSet:
         if len(sph) > MAX_SPHERES or len(boxes) > MAX_BOXES or len(cyls) > MAX_CYLINDERS or len(planes) > 1 or len(terr) > 1:
             raise SimError(f"too many colliders (at most {MAX_SPHERES} spheres, {MAX_BOXES} boxes, "
                             f"{MAX_CYLINDERS} cylinders, one ground, one terrain)")
-        a = np.zeros((MAX_SPHERES, 4), np.float32)
+        # one table, one launch: spheres (centre, radius), boxes (lo, hi), cylinders (base centre, radius,
+        # height), then the ground height and the terrain's model and inverse (4 x 4 each)
+        sp = np.zeros((MAX_SPHERES, 4), np.float32)
         for k, s in enumerate(sph):
-            a[k, :3], a[k, 3] = s.center, s.radius
-        self.sph.from_numpy(a)
-        lo = np.zeros((MAX_BOXES, 3), np.float32)
-        hi = np.zeros((MAX_BOXES, 3), np.float32)
+            sp[k, :3], sp[k, 3] = s.center, s.radius
+        bx = np.zeros((MAX_BOXES, 6), np.float32)
         for k, b in enumerate(boxes):
-            lo[k], hi[k] = np.minimum(b.lo, b.hi), np.maximum(b.lo, b.hi)
-        self.box_lo.from_numpy(lo)
-        self.box_hi.from_numpy(hi)
-        cy = np.zeros((MAX_CYLINDERS, 4), np.float32)
-        ch = np.zeros(MAX_CYLINDERS, np.float32)
+            bx[k, :3], bx[k, 3:] = np.minimum(b.lo, b.hi), np.maximum(b.lo, b.hi)
+        cy = np.zeros((MAX_CYLINDERS, 5), np.float32)
         for k, c in enumerate(cyls):
-            cy[k, :3], cy[k, 3], ch[k] = c.center, c.radius, c.height
-        self.cyl.from_numpy(cy)
-        self.cyl_h.from_numpy(ch)
-        self.ground_y[None] = planes[0].y if planes else 0.0
+            cy[k, :3], cy[k, 3], cy[k, 4] = c.center, c.radius, c.height
+        models = np.stack([np.eye(4), np.eye(4)]).astype(np.float32)
         if terr:
             t = terr[0]
             if t.heights.shape != self.heights.shape:
                 self.heights = ti.field(ti.f32, shape=t.heights.shape)   # new shape: kernels recompile once
                 self.generation += 1                                      # (World rebuilds its step kernels)
             self.heights.from_numpy(t.heights)
-            self.model.from_numpy(t.model.astype(np.float32))
-            self.model_inv.from_numpy(np.linalg.inv(t.model).astype(np.float32))
-        self.count.from_numpy(np.array([len(sph), len(boxes), len(cyls), len(planes), len(terr)], np.int32))
+            models = np.stack([t.model, np.linalg.inv(t.model)]).astype(np.float32)
+        count = np.array([len(sph), len(boxes), len(cyls), len(planes), len(terr)], np.int32)
+        self._load(sp, bx, cy, np.ascontiguousarray(models), count, planes[0].y if planes else 0.0)
         self._sig = sig
+
+    @ti.kernel
+    def _load(self, sp: ti.types.ndarray(dtype=ti.f32, ndim=2), bx: ti.types.ndarray(dtype=ti.f32, ndim=2),
+              cy: ti.types.ndarray(dtype=ti.f32, ndim=2), models: ti.types.ndarray(dtype=ti.f32, ndim=3),
+              count: ti.types.ndarray(dtype=ti.i32, ndim=1), ground_y: ti.f32):
+        self.ground_y[None] = ground_y
+        for k in range(5):
+            self.count[k] = count[k]
+        for k in self.sph:
+            self.sph[k] = ti.Vector([sp[k, 0], sp[k, 1], sp[k, 2], sp[k, 3]])
+        for k in self.box_lo:
+            self.box_lo[k] = ti.Vector([bx[k, 0], bx[k, 1], bx[k, 2]])
+            self.box_hi[k] = ti.Vector([bx[k, 3], bx[k, 4], bx[k, 5]])
+        for k in self.cyl:
+            self.cyl[k] = ti.Vector([cy[k, 0], cy[k, 1], cy[k, 2], cy[k, 3]])
+            self.cyl_h[k] = cy[k, 4]
+        for r, c in ti.ndrange(4, 4):
+            self.model[None][r, c] = models[0, r, c]
+            self.model_inv[None][r, c] = models[1, r, c]
 
     @ti.func
     def terrain_height(self, lx, lz):

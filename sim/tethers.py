@@ -98,6 +98,13 @@ def _tie(c: ti.template(), piece: ti.template(), anchors: ti.types.ndarray(dtype
                         c.tether_len[s, i, j] = d
 
 
+@ti.kernel
+def _anchors(c: ti.template(), out: ti.types.ndarray(dtype=ti.i32, ndim=2)):
+    """out[i, j] = 1 for an anchor: a particle in the simulation with r = 0 (pinned or grabbed)."""
+    for i, j in c.inv_mass:
+        out[i, j] = 1 if c.active[i, j] == 1 and c.inv_mass[i, j] == 0.0 else 0
+
+
 @ti.data_oriented
 class Tethers:
     """The tether fields of one cloth (c.tether_id: flat anchor id or -1, c.tether_len: rest distance L)."""
@@ -113,7 +120,9 @@ class Tethers:
         """Tie every free particle to its anchors again (pins, grabs, mask or rest shape changed)."""
         c = self.cloth
         c.tethers_stale = False
-        anchor = (c.inv_mass.to_numpy() == 0.0) & (c.active.to_numpy() == 1)
+        anchor = np.empty((c.nx, c.ny), np.int32)
+        _anchors(c, anchor)
+        anchor = anchor == 1
         if not anchor.any() or anchor.all():
             self.slots = 0
             return

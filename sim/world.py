@@ -20,7 +20,7 @@ from sim.cloth import Cloth
 from sim.colliders import ColliderSet, Sphere, Terrain
 from sim.params import SimParams, check_params
 from sim.tethers import Tethers
-from sim.unpenetrate import push_out_start, pushes_kernel
+from sim.unpenetrate import clear_of, push_out_start, pushes_kernel
 
 
 @ti.kernel
@@ -43,6 +43,15 @@ def _release_all(c: ti.template()):
 
 
 @ti.kernel
+def _set_plan(c: ti.template(), accel: ti.types.ndarray(dtype=ti.f32, ndim=2),
+              args: ti.types.ndarray(dtype=ti.f32, ndim=1)):
+    for k in range(2):
+        c.accel[k] = ti.Vector([accel[k, 0], accel[k, 1], accel[k, 2]])
+    for k in range(16):
+        c.step_args[k] = args[k]
+
+
+@ti.kernel
 def _velocity_from_verlet(c: ti.template(), dt: ti.f32):
     for i, j in c.x:
         c.v[i, j] = (c.x[i, j] - c.x_prev[i, j]) / dt
@@ -62,9 +71,11 @@ class World:
             raise ValueError(f"World: arch must be 'cpu' or 'gpu', got {arch!r}")
         self.arch = arch
         cs = scene.cloth
+        # every field first, then load() fills them: fields declared without a kernel launch in between are
+        # allocated together (one allocation's set-up cost, not three)
         self.cloth = Cloth(cs.nx, cs.ny, cs.rest_positions(), scene.initial_positions(),
-                           scene.params.bend_distance, scene.params.extra_ring)
-        self._colset = ColliderSet(scene.colliders)
+                           scene.params.bend_distance, scene.params.extra_ring, upload=False)
+        self._colset = ColliderSet(scene.colliders, upload=False)
         self._tethers = Tethers(self.cloth)
         self._selfcol = None
         self._tearing = None
@@ -81,15 +92,10 @@ class World:
         self.params: SimParams = dataclasses.replace(scene.params)
         self.colliders = list(scene.colliders)
         self._colset.upload(self.colliders, force=True)
-        c.x_init_np = scene.initial_positions()
-        c.bend_distance, c.extra_ring = self.params.bend_distance, self.params.extra_ring
-        c.set_rest_shape(cs.rest_positions())
-        c.holes_enabled = cs.holes
-        c.set_mask(cs.mask)
         self.pins = scene.pin_ids()
-        c.pinned.fill(0)
-        self.reset()
-        self.cloth.set_pins(self.pins)
+        c.load_state(cs.rest_positions(), scene.initial_positions(), self.params.bend_distance,
+                     self.params.extra_ring, mask=cs.mask, holes=cs.holes, pins=self.pins)   # one launch
+        self._restart()
 
     # ---- run-time controls (the window's panel) ----------------------------------------------------------
     def set_params(self, **changes):
@@ -154,9 +160,14 @@ class World:
         A free cloth (no pins) that starts inside a collider is first moved out of it as a whole, the shortest
         way (sim/unpenetrate.py)."""
         self.cloth.reset()
-        if not self.pins:
+        self._restart()
+
+    def _restart(self):
+        """After the cloth's start state was loaded: out of the colliders (a free cloth), counters to zero."""
+        tol = self.params.collision_tolerance
+        if not self.pins and not clear_of(self.colliders, self.cloth.x_init_np, tol):   # (the cloth is at x_init)
             self._colset.upload(self.colliders)
-            push_out_start(self.cloth, self._kernel("pushes"), self.params.collision_tolerance)
+            push_out_start(self.cloth, self._kernel("pushes"), tol)
         self._grab_ids = None
         self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
         self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
@@ -181,7 +192,7 @@ class World:
         else:
             self._parallel_step(p, *a)
         if p.tear_threshold > 0:
-            self.torn_links += self._tear().apply(p.tear_threshold)
+            self.torn_links += self._tear().apply(p.tear_threshold, serial=kind == "serial")
         if p.solver == "explicit" or p.self_collision:
             c.update_normals()                     # for the next step's wind and for lighting
         if self.steps == 0:
@@ -204,13 +215,8 @@ class World:
         c = self.cloth
         wr = np.asarray(p.wind_direction, float)
         nr = np.linalg.norm(wr)
-        # gravity and the unit wind direction r (eq. 3.5) live in a field
-        c.accel.from_numpy(np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32))
         ndir = 8 if c.extra_ring else 6
         tol = p.collision_tolerance
-        if p.solver == "explicit":
-            return "explicit", (c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
-                                p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction)
         nsub = p.substeps if p.solver == "xpbd" else 1
         iters = 1 if p.solver == "xpbd" else p.iterations
         dt = p.dt / nsub
@@ -218,7 +224,12 @@ class World:
         m = p.mass / (c.nx * c.ny)
         alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
         args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega, tol, p.friction)
-        c.step_args.from_numpy(np.array(args + (0.0,) * (16 - len(args)), np.float32))
+        # gravity and the unit wind direction r (eq. 3.5), and the step's scalars, live in fields (one launch)
+        _set_plan(c, np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32),
+                  np.array(args + (0.0,) * (16 - len(args)), np.float32))
+        if p.solver == "explicit":
+            return "explicit", (c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
+                                p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction)
         jac = p.solver == "jacobi"
         # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
         serial = c.nx * c.ny <= p.serial_max_particles and self.arch != "gpu"

@@ -15,4 +15,24 @@ def get_renderer(width, height, **settings):
         r = _renderers[(width, height)] = Renderer(st)
         r.min_shadow_slots = 7            # sun + a point light's cube: no re-allocation between tests
     r.settings = dataclasses.replace(st)
+    r.set_render_scale(1.0)               # a test that drew at another render scale leaves none behind
     return r
+
+
+def drape(width, height, light, pcf, settle_steps, shadow_size=512):
+    """The drape scene (16² cloth) after settle_steps, and the shared renderer of that size bound to it, with the
+    scene's camera and lights: (world, renderer, camera, light rig)."""
+    from app.scene_file import load_scene
+    from app.scene_render import camera_for, lights_for, settings_for_scene
+    from app.world_view import bind_world
+    from sim.world import World
+
+    scene = load_scene("drape", res=16)
+    world = World(scene)
+    world.advance(settle_steps)
+    r = get_renderer(width, height, shadow_size=shadow_size, pcf=pcf, light=light)
+    st = settings_for_scene(scene)
+    st.light = light
+    rig, cam = lights_for(scene, st), camera_for(scene, st)
+    bind_world(r, world)
+    return world, r, cam, rig

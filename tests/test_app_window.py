@@ -263,3 +263,47 @@ def test_a_press_on_the_panel_never_grabs_the_cloth_behind_it():
     win._mouse_and_keys(_ScriptedWindow(cursor), 0.016)
     assert sb.grab is not None and win.dragging
     sb.release()
+
+
+@needs_x
+@pytest.mark.slow
+def test_right_drag_orbit_lowers_the_render_scale_and_a_still_view_returns_to_full_scale(xdisplay, tmp_path):
+    """--hold-fps 240 cannot be held under lavapipe, so while a real right-drag orbits the camera the render
+    scale drops below 1 (app/hold_fps.py); once the view is still it is 1 again (the still image is exact)."""
+    env = {**_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
+    args = _run_args(tmp_path, "orbit") + ["--hold-fps", 240, "--profile", tmp_path / "orbit.csv"]
+    args[args.index("--exit-after-frames") + 1] = FRAME_CAP
+    err_file = tmp_path / "orbit.stderr"
+    with open(err_file, "w") as err:
+        proc = subprocess.Popen(_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=err, text=True)
+    xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
+    try:
+        log = WindowLog(proc)
+        log.wait(lambda line: "window open" in line, "the window to open")
+        wid = subprocess.run(["xdotool", "search", "--sync", "--name", "clothlab - hang"], env=env,
+                             capture_output=True, text=True, timeout=WAIT_S).stdout.split()[0]
+        x0, y0 = int(0.6 * W), H // 2
+        xdo("mousemove", "--window", wid, x0, y0)
+        log.wait_cursor(x0, y0, what="the cursor right of the panel")
+        xdo("mousedown", 3)
+        for k in range(1, 13):
+            x = x0 + 6 * k
+            xdo("mousemove", "--window", wid, x, y0)
+            log.wait_cursor(x, y0, what=f"orbit step {k}")
+        xdo("mouseup", 3)
+        log.wait_frames(SETTLE_FRAMES)
+        xdo("key", "Escape")
+        log.wait(lambda line: "frames in" in line, "the window to close after Esc")
+        proc.wait(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err_file.read_text()[-3000:]
+    rows = (tmp_path / "orbit.csv").read_text().splitlines()
+    assert rows[0].split(",")[-1] == "render_scale"
+    scales = [float(r.split(",")[-1]) for r in rows[1:]]
+    assert min(scales) <= 0.5                       # the orbit was drawn at a reduced scale ...
+    assert scales[-5:] == [1.0] * 5                 # ... and the still view at full scale again
+    from PIL import Image
+    assert np.asarray(Image.open(tmp_path / "orbit.png")).shape[:2] == (H, W)

@@ -83,15 +83,6 @@ def test_k_eff_is_the_largest_lattice_eigenvalue():
     assert S.explicit_bound_dt(k, m) == pytest.approx(2 * np.sqrt(m / lam), rel=0.01)
 
 
-def test_resample_is_exact_on_linear_grids():
-    nf, n = 9, 5
-    u = np.linspace(0, 1, nf)
-    X = np.stack(list(np.meshgrid(u, u, indexing="ij")) + [np.zeros((nf, nf))], -1) * 2 + 1
-    uc = np.linspace(0, 1, n)
-    Xc = np.stack(list(np.meshgrid(uc, uc, indexing="ij")) + [np.zeros((n, n))], -1) * 2 + 1
-    np.testing.assert_allclose(S.resample(X, n), Xc, atol=1e-12)
-
-
 def _acc(points):
     """A speed_accuracy record with one scene/res and the given {method: [(level, stretch %, ms per sim s)]}."""
     curves = {}
@@ -202,33 +193,6 @@ def test_time_interleaved_runs_round_robin_and_takes_medians():
     assert t["a"].median_s == sorted(t["a"].runs_s)[B.MIN_RUNS // 2]
 
 
-def test_scene_size_changes_only_when_two_consecutive_full_runs_agree():
-    cur = {"drape": 32, "tear": 32}
-    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 64}}, None, cur)
-    assert rec["scene_res"] == cur and rec["scene_res_this_run"] == {"drape": 64, "tear": 64}   # one run: stays
-    rec = S.two_run_clause({"scene_res": {"drape": 64, "tear": 32}}, rec, cur)
-    assert rec["scene_res"] == {"drape": 64, "tear": 32}           # drape: two agree, moves; tear: stays
-    rec = S.two_run_clause({"scene_res": {"drape": 32, "tear": 64}}, rec, {"drape": 64, "tear": 32})
-    assert rec["scene_res"] == {"drape": 64, "tear": 32}           # both disagree with the last run: stay
-    assert rec["scene_res_previous_run"] == {"drape": 64, "tear": 32}
-
-
-def test_committed_defaults_follow_the_two_run_clause():
-    """assets/defaults.json's scene sizes are what the clause gives for its two recorded runs, and the record
-    holds values only (no run names or dates)."""
-    from app.assets import ASSETS
-
-    text = (ASSETS / "defaults.json").read_text()
-    rec = json.loads(text)["sim"]
-    this, last = rec["scene_res_this_run"], rec["scene_res_previous_run"]
-    for k, v in this.items():
-        if last.get(k) == v:
-            assert rec["scene_res"][k] == v
-    import re
-
-    assert not re.search(r"session|bench-s|UTC|\d{4}-\d{2}-\d{2}|\d{1,2}:\d{2}", text)
-
-
 def test_summary_shows_the_defaults_as_tables_without_run_notes(tmp_path):
     """summary.md: the defaults record as tables (settings, candidates, the scene sizes and the picks behind them);
     no JSON dumps, and the record's free-text notes and run labels stay out of it."""
@@ -237,8 +201,9 @@ def test_summary_shows_the_defaults_as_tables_without_run_notes(tmp_path):
     rec = {"sim": {"rule": "cheapest passing setting", "solver": "xpbd", "substeps": 3,
                    "candidates": [{"solver": "gauss-seidel", "iterations": 4, "passes": 4, "ms_per_sim_s": 402.7},
                                   {"solver": "xpbd", "substeps": 3, "passes": 3, "ms_per_sim_s": 332.9}],
-                   "scene_res": {"drape": 32, "tear": 32}, "scene_res_rule": "per scene, two runs agree",
-                   "scene_res_this_run": {"drape": 64, "tear": 32}, "scene_res_previous_run": {"drape": 32, "tear": 32},
+                   "scene_res": {"drape": 64, "tear": 32}, "scene_res_rule": "per scene, smooth enough and affordable",
+                   "scene_res_primary": {"drape": 128, "tear": 32},
+                   "scene_res_facet_deg": {"drape": {"32": 6.8, "64": 5.5}, "tear": {"32": 2.9, "64": 3.7}},
                    "scene_res_ms_per_step": {"drape": {"32": 0.2, "64": 0.73}, "tear": {"32": 0.37, "64": 1.08}},
                    "source": "clothlab bench sim --out out/bench-s9, 2026-01-02 (session 4)"},
            "render": {"rule": "cheapest passing map", "decided_by": "least work", "shadow_size": 1024, "pcf": 1,
@@ -248,10 +213,10 @@ def test_summary_shows_the_defaults_as_tables_without_run_notes(tmp_path):
     text = summary(tmp_path)
     assert (tmp_path / "summary.md").read_text() == text
     for row in ("| solver | xpbd |", "| substeps per step | 3 |", "| gauss-seidel | 4 | 403 |", "| xpbd | 3 | 333 |",
-                "| drape | 32² | 64² | 32² | 0.20 | 0.73 |", "| tear | 32² | 32² | 32² | 0.37 | 1.08 |",
+                "| drape | 64² | 128² | 6.80 | 5.50 | 0.20 | 0.73 |", "| tear | 32² | 32² | 2.90 | 3.70 | 0.37 | 1.08 |",
                 "| shadow map size | 1024² |", "| PCF taps | 1 |", "| normal mapping | on |", "| decided by | least work |"):
         assert row in text.splitlines(), row
-    assert "Rule: cheapest passing setting." in text and "Rule: per scene, two runs agree." in text
+    assert "Rule: cheapest passing setting." in text and "Rule: per scene, smooth enough and affordable." in text
     for gone in ("{", "}", "bench-s", "2026", "session", "older run", "2048"):
         assert gone not in text, gone
 

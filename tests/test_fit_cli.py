@@ -47,7 +47,7 @@ def test_synth_writes_bonn_zip_with_two_views_and_ground_truth(synth_dir, tmp_pa
 def test_fit_cli_outputs_and_report_contract(synth_dir, tmp_path, run_cli):
     out = tmp_path / "fit"
     r = run_cli("fit", synth_dir / "UBO_CORDUROY24.zip", "--out", out, "--gt", synth_dir / "normal_gt.npy",
-                "--method", "robust")
+                "--method", "robust", "--compare")
     assert r.returncode == 0, r.stderr
     assert OUTPUTS <= {p.name for p in out.iterdir()}
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]      # no temp folder left behind
@@ -83,7 +83,9 @@ def test_fit_cli_outputs_and_report_contract(synth_dir, tmp_path, run_cli):
     gl = png.astype(np.int32)
     assert np.abs(dx[..., 1] - (255 - gl[..., 1])).max() <= 1
     np.testing.assert_array_equal(dx[..., [0, 2]], gl[..., [0, 2]])
-    assert json.loads((out_dx / "report.json").read_text())["normal_convention"] == "directx"
+    rep_dx = json.loads((out_dx / "report.json").read_text())
+    assert rep_dx["normal_convention"] == "directx"
+    assert "methods" not in rep_dx           # without --compare only the chosen method is fitted
 
 
 # ---------------------------------------------------------------- bad input: one line, exit 2, nothing written

@@ -86,13 +86,18 @@ def test_three_lights_fit_with_the_ambient_held_at_zero_and_thesis_refused(tmp_p
         fit_stack(stack, FitParams(method="robust", ambient="fit", compare=False))
 
 
-@pytest.mark.parametrize("exponent", [50, 200])
+@pytest.mark.parametrize("exponent", [10, 50, 200])
 def test_specular_exponent_recovered_within_25_percent(tmp_path, exponent):
-    """Holds from about 30 up; broader lobes are partly absorbed by the diffuse fit (docs/fitting.md, bench)."""
+    """The extremes of 10-200 and one between: after the robust fit the diffuse part is refitted with the lobe
+    modelled (fit.lobe), so a broad lobe is no longer absorbed by it; without that refit it is (10 -> ~60)."""
     stack, gt = _obj(tmp_path, "sphere", peak=1.0, exponent=exponent, lights="bonn81", shadows=False)
     _, rep = _ae(stack, gt, "robust", kmax=400)
     k = rep["exponent"]["improved"]
     assert abs(k - exponent) <= 0.25 * exponent, rep["exponent"]
+    assert abs(rep["lobe_refit"]["exponent"] - exponent) <= 0.25 * exponent, rep["lobe_refit"]
+    if exponent == 10:                      # what the refit fixes: the broad lobe absorbed by the diffuse fit
+        _, plain = _ae(stack, gt, "robust", kmax=400, lobe_refit=False)
+        assert plain["exponent"]["improved"] > 1.5 * exponent, plain["exponent"]
 
 
 def test_50_light_generic_stack_end_to_end_through_the_cli(tmp_path, run_cli):
@@ -106,7 +111,8 @@ def test_50_light_generic_stack_end_to_end_through_the_cli(tmp_path, run_cli):
 
     img = cv2.imread(str(src / lights[0]["file"]), cv2.IMREAD_UNCHANGED)
     assert img.dtype == np.uint16 and img.ndim == 2                        # 16-bit grey
-    r = run_cli("fit", src, "--out", out, "--method", "robust", "--gt", src / "normal_gt.npy", "--no-figures")
+    r = run_cli("fit", src, "--out", out, "--method", "robust", "--gt", src / "normal_gt.npy", "--no-figures",
+                "--compare")
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     assert rep["samples"] == 50 and rep["input_kind"] == "stack" and len(rep["light_intensities"]) == 50

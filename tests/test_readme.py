@@ -19,8 +19,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
-EQ = re.compile(r"\beqs?\.\s*((?:\d+\.\d+)(?:\s*(?:[-–/,]|and)\s*\d+\.\d+)*)")
-NUM = re.compile(r"\d+\.\d+")
+EQ = re.compile(r"\beqs?\.\s*((?:[A-Z\d]\d*\.\d+)(?:\s*(?:[-–/,]|and)\s*(?:[A-Z]\.)?\d+(?:\.\d+)?)*)")
+NUM = re.compile(r"(?:[A-Z]|\d+)\.\d+")
 
 
 def readme_example() -> str:
@@ -121,7 +121,7 @@ def test_every_cited_equation_is_in_theory_md():
                 where.setdefault(n, f.relative_to(ROOT))
     assert len(code) > 20, "no equation citations found in the code"
     theory = cited((DOCS / "theory.md").read_text(encoding="utf-8"))
-    missing = sorted(code - theory, key=lambda s: tuple(map(int, s.split("."))))
+    missing = sorted(code - theory)
     assert not missing, "cited in the code but not written out in docs/theory.md: " + ", ".join(
         f"eq. {n} ({where[n]})" for n in missing)
 

@@ -4,29 +4,14 @@ them (not covering them, its shadow-map texels out of their PCF reach), and the 
 the static caches inside the cloth's dirty rectangles hold no trace of the cloth's earlier positions."""
 import numpy as np
 
-from render_testutil import get_renderer
+from render_testutil import drape
 
 W, H = 128, 96
 
 
 def _drape(light, pcf, settle_steps):
     """The drape scene (16² cloth) after settle_steps, and a renderer with its camera and lights."""
-    from app.scene_render import lights_for
-    from app.scene_render import camera_for
-    from app.scene_render import settings_for_scene
-    from app.scene_file import load_scene
-    from sim.world import World
-
-    scene = load_scene("drape", res=16)
-    world = World(scene)
-    world.advance(settle_steps)
-    r = get_renderer(W, H, shadow_size=512, pcf=pcf, light=light)
-    st = settings_for_scene(scene)
-    st.light = light
-    rig, cam = lights_for(scene, st), camera_for(scene, st)
-    from app.world_view import bind_world
-    bind_world(r, world)
-    return world, r, cam, rig
+    return drape(W, H, light, pcf, settle_steps)
 
 
 def test_incremental_frames_equal_full_frames(light="all", pcf=16):

@@ -58,6 +58,7 @@ def test_frame_log_hud_and_csv(tmp_path):
     assert rows[0] == ",".join(FrameLog.COLUMNS) and len(rows) == 12
     f = [float(v) for v in rows[5].split(",")]
     assert f[0] == 4 and abs(f[3] - (f[4] + f[5] + f[6])) < 1e-2   # frame = sim + render + present
+    assert f[7] == 1.0                                              # the render scale of the frame
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # written atomically, no temporaries
 
 
@@ -71,3 +72,9 @@ def test_render_scale_out_of_range_is_refused_before_any_window():
     for bad in ("2", "0.1", "nan"):
         r = clothlab("run", "--render-scale", bad, env={"DISPLAY": ""})
         assert r.returncode == 2 and "--render-scale" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_hold_fps_out_of_range_is_refused_before_any_window():
+    for bad in ("-1", "1000"):
+        r = clothlab("run", "--hold-fps", bad, env={"DISPLAY": ""})
+        assert r.returncode == 2 and "--hold-fps" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -14,7 +14,7 @@ def test_upscale_reproduces_an_affine_image_and_keeps_constants():
     src = ti.Vector.field(3, ti.f32, shape=(ws, hs))
     dst = ti.Vector.field(3, ti.f32, shape=(wd, hd))
     src.from_numpy(a)
-    upscale(src, dst)
+    upscale(src, dst, ws, hs)
     b = dst.to_numpy()
     # destination pixel x samples the source at u = (x + 0.5) * ws / wd - 0.5
     xd, yd = np.meshgrid(np.arange(wd), np.arange(hd), indexing="ij")
@@ -24,3 +24,18 @@ def test_upscale_reproduces_an_affine_image_and_keeps_constants():
     np.testing.assert_allclose(b[..., 1], 0.2 + 0.03 * v, atol=1e-6)
     np.testing.assert_allclose(b[..., 2], 0.7, atol=1e-7)
     assert scaled_size(1280, 720, 0.5) == (640, 360) and scaled_size(64, 64, 0.1) == (16, 16)
+
+
+def test_corner_to_array_copies_exactly_the_drawn_corner():
+    """What the window hands set_image at a render scale: the corner w × h of the renderer's image, nothing else."""
+    import taichi as ti
+
+    from render.upscale import corner_to_array
+
+    a = np.random.default_rng(1).random((24, 16, 3)).astype(np.float32)
+    src = ti.Vector.field(3, ti.f32, shape=a.shape[:2])
+    src.from_numpy(a)
+    for w, h in ((24, 16), (9, 5)):
+        out = np.full((w, h, 3), -1.0, np.float32)
+        corner_to_array(src, out)
+        assert np.array_equal(out, a[:w, :h])

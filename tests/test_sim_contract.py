@@ -35,7 +35,7 @@ def test_clock_caps_catch_up_and_does_not_replay_a_stall():
 @pytest.mark.parametrize("name", SCENES)
 def test_scenes_load_and_keep_renderer_tables(name):
     s = load_scene(name)
-    assert s.cloth.nx == s.cloth.ny == 32 and s.raw["name"] == name
+    assert s.cloth.nx == s.cloth.ny and s.cloth.nx in (32, 64, 128) and s.raw["name"] == name   # the size rule's pick
     assert load_scene(name, res=16).cloth.nx == 16
 
 

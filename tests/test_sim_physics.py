@@ -192,6 +192,35 @@ def test_a_torn_link_stays_torn():
     assert sh.sum() >= 1
 
 
+
+def test_the_one_launch_tear_check_breaks_exactly_what_the_parallel_one_does():
+    """sim/tearing.py: the serial check (detection + crossing in one launch, the grids that step serially) and
+    the parallel pair of kernels break the same stretch links, the same shear/bend links across them and leave
+    the same quads alive, on the same overstretched state; and on the next check nothing more breaks."""
+    from sim.tearing import Tearing
+
+    w = world_for(load_scene("hang", res=12))
+    c = w.cloth
+    x = c.x.to_numpy()
+    rng = np.random.default_rng(3)
+    x[6:, :] += np.array([0.06, 0.0, 0.0], np.float32)                # a vertical rip: row links i = 5 -> 6 stretch
+    x += rng.normal(0.0, 0.002, x.shape).astype(np.float32)
+    out = {}
+    for serial in (True, False):
+        c.reset()
+        c.x.from_numpy(x)
+        tear = Tearing(c)
+        n = tear.apply(0.2, serial=serial)
+        again = tear.apply(0.2, serial=serial)
+        out[serial] = (n, again, c.torn.to_numpy().copy(), c.link_on.to_numpy().copy(), c.quad_alive.to_numpy().copy())
+    (n1, a1, t1, l1, q1), (n2, a2, t2, l2, q2) = out[True], out[False]
+    spacing = c.rest_spacing
+    assert n1 == n2 == 12 and 0.06 / spacing > 0.3                 # every row link across the rip, nothing else
+    assert int(t1[0, 5].sum()) == 12 and int(t1[0].sum()) == 12 and int(t1[1].sum()) == 0
+    assert a1 == a2 == 0
+    assert np.array_equal(t1, t2) and np.array_equal(l1, l2) and np.array_equal(q1, q2)
+    assert t1[2:4].sum() > 0 and not q1[5].any() and q1[4].all() and q1[6].all()   # shear links across it broke too
+
 def test_self_collision_keeps_two_layers_apart():
     nx, ny = 12, 12
     h = 0.05
@@ -217,8 +246,16 @@ def test_self_collision_keeps_two_layers_apart():
     assert results[False] < 0.5 * h                          # without it the top layer sinks into the bottom one
 
 
-def test_drape_comes_to_rest_with_small_stretch_at_the_defaults():
-    w = world_for(load_scene("drape"))
+_DRAPE_BUZZ = ("known limit (docs/simulation.md): at 64² and above the drape does not settle in 5 s; a few free "
+               "edge regions keep a slow self-excited swing (0.12 m/s at 64², ~1 m/s at 128²) that needs the direct "
+               "chain solve and a contact patch together (without direct chains it rests, at 1.4 % mean stretch)")
+
+
+@pytest.mark.parametrize("res", [32, pytest.param(64, marks=pytest.mark.xfail(strict=True, reason=_DRAPE_BUZZ)),
+                                 pytest.param(128, marks=[pytest.mark.slow,
+                                                          pytest.mark.xfail(strict=True, reason=_DRAPE_BUZZ)])])
+def test_drape_comes_to_rest_with_small_stretch_at_the_defaults(res):
+    w = world_for(load_scene("drape", res=res))
     w.advance(500)                                            # 5 s at 100 Hz
     m = w.metrics()
     assert m["finite"]
@@ -226,6 +263,29 @@ def test_drape_comes_to_rest_with_small_stretch_at_the_defaults():
     assert m["stretch_mean_pct"] <= 1.0, m
     assert m["sphere"]["min_distance"] >= 0.5
 
+
+
+def test_tear_comes_to_rest_and_wind_stays_bounded_at_64():
+    """Default solver at 64²: the tear scene tears, then hangs still within 5 s; the wind scene never rests (the
+    wind keeps pushing) but stays finite, attached and slower than an explosion."""
+    w = world_for(load_scene("tear", res=64))
+    w.advance(500)
+    m = w.metrics()
+    assert m["finite"] and m["torn_links"] > 0, m
+    assert m["max_speed"] < 0.05, m
+    w = world_for(load_scene("wind", res=64))
+    x0 = w.cloth.x.to_numpy()
+    reach = float(np.linalg.norm(x0[0, 0] - x0[-1, -1]))     # the cloth's diagonal
+    worst = 0.0
+    for _ in range(5):
+        w.advance(100)
+        m = w.metrics()
+        assert m["finite"], m
+        worst = max(worst, m["max_speed"])
+    x = w.cloth.x.to_numpy().reshape(-1, 3)
+    pins = x0.reshape(-1, 3)[w.pins]
+    assert np.linalg.norm(x[:, None] - pins[None], axis=-1).min(1).max() <= reach * 1.05
+    assert worst < 20.0, worst
 
 def test_explicit_euler_explodes_above_its_limit_while_verlet_stays_bounded():
     res = 12

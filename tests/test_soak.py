@@ -38,7 +38,7 @@ def energy_per_kg(world, x, x_prev):
 
 
 def soak(name):
-    scene = load_scene(name)
+    scene = load_scene(name, res=32)                # the size docs/contracts.md quotes
     world = World(scene, arch="cpu")
     nx, ny = scene.cloth.nx, scene.cloth.ny
     grab_id = (nx // 2) * ny + 0                  # the middle of the free (bottom) edge

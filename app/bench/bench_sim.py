@@ -5,18 +5,22 @@ sim_peer, sim_accuracy, sim_stability, sim_scaling, sim_tethers, sim_failure_map
 
 from app.bench import common as B
 from app.bench.sim_accuracy import bench_accuracy, chart_accuracy
-from app.bench.sim_defaults import bench_settled, choose_defaults, previous_sim_record, targets, two_run_clause
+from app.bench.sim_defaults import bench_settled, choose_defaults, targets
 from app.bench.sim_failure_map import bench_failure_map, chart_failure_map
 from app.bench.sim_peer import bench_peer, chart_peer
-from app.bench.sim_resolution import bench_resolution, resample
+from app.bench.sim_resolution import bench_resolution, scene_res_record
 from app.bench.sim_scaling import bench_scaling, chart_scaling
 from app.bench.sim_stability import bench_stability, chart_stability, explicit_bound_dt, k_eff
 from app.bench.sim_tethers import bench_tethers, chart_tethers, tether_targets
 
-__all__ = ["choose_defaults", "explicit_bound_dt", "k_eff", "resample", "run", "two_run_clause"]
+__all__ = ["ONLY", "choose_defaults", "explicit_bound_dt", "k_eff", "run"]
+
+ONLY = ("resolution",)          # parts `clothlab bench sim --only PART` runs alone
 
 
-def run(mode, out_dir):
+def run(mode, out_dir, only=None):
+    if only == "resolution":
+        return run_resolution(mode, out_dir)
     out = {"machine": B.machine_info(), "mode": mode.name}
     out["peer"] = bench_peer(mode)
     chart_peer(out["peer"], out_dir / "sim_peer.png")
@@ -36,13 +40,26 @@ def run(mode, out_dir):
     out["targets"].update(tether_targets(out["tethers"]))
     out["settled"] = bench_settled(mode)
     out["defaults"] = choose_defaults(out["settled"], out["resolution"])
-    if mode.name == "full":                   # only full runs take part in the scene-size history
-        from app.scene_file import load_scene
-
-        current = {k: load_scene(k).cloth.nx for k in out["resolution"]["scenes"]}
-        two_run_clause(out["defaults"], previous_sim_record(out_dir), current)
     out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "sim.json", out)
     B.merge_defaults(out_dir, "sim", out["defaults"])
     return out
 
+
+
+def run_resolution(mode, out_dir):
+    """`clothlab bench sim --only resolution`: the scene sizes alone -> DIR/sim_resolution.json; a full run also
+    puts its pick into the sim record of DIR/defaults.json (the rest of that record is kept: from an earlier run
+    into DIR, else the bundled assets/defaults.json)."""
+    from app.assets import ASSETS
+
+    out = {"machine": B.machine_info(), "mode": mode.name, "resolution": bench_resolution(mode)}
+    out["machine"]["load_avg_1min_end"] = B.load_avg()
+    B.write_json(out_dir / "sim_resolution.json", out)
+    if all("pick" in v for v in out["resolution"]["scenes"].values()):
+        rec = (B.read_defaults(out_dir / "defaults.json").get("sim")
+               or B.read_defaults(ASSETS / "defaults.json").get("sim") or {})
+        rec = {k: v for k, v in rec.items() if not k.startswith("scene_res")}     # no stale scene-size keys
+        rec.update(scene_res_record(out["resolution"]))
+        B.merge_defaults(out_dir, "sim", rec)
+    return out

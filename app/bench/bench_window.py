@@ -4,13 +4,16 @@
 
 In one process and one GGUI window (lavapipe under Xvfb where there is no GPU):
   - floor:  `set_image` of a constant, already computed image + our panel + `show` (what no Taichi sandbox can
-            avoid);
+            avoid), measured again just before every loop below: each loop's ratio is to the floor of its minutes;
   - still:  the sandbox window's real loop (app/window.py: input, simulation steps, render, present) with the
             camera still and the cloth moving;
   - orbit:  the same with the camera orbiting (what a right-drag does): every frame a full redraw;
   - drag:   the same with a particle of the cloth held and moved in a circle (what a left-drag does).
-Medians of the per-frame times (FrameLog), after warm-up frames. `run(mode, out_dir)` (`clothlab bench
-window`) runs it at 640x360 and 1280x720 and writes DIR/window.json.
+The three are run at a fixed render scale and again holding HOLD_FPS frames per second (app/hold_fps.py; the
+render scale adapts while the camera moves), in the same window. Medians of the per-frame times (FrameLog),
+after warm-up frames. `run(mode, out_dir)` (`clothlab bench window`) runs it at 640x360 and 1280x720, times the
+moving-camera full redraw against GGUI's own `scene.mesh` frame (app/bench/bench_render.py) and writes
+DIR/window.json.
 """
 import json
 import math
@@ -22,13 +25,14 @@ import time
 
 SCENE = "drape"
 WARM = 8
+HOLD_FPS = 30
 
 
 def _median_ms(rows, col):
     return statistics.median(r[col] for r in rows) if rows else None
 
 
-def child(width, height, frames, scale=1.0):
+def child(width, height, frames, scale=1.0, hold=HOLD_FPS):
     from app.display import open_window
     from app.sandbox_setup import build_sandbox, material_choices
     from app.tiinit import init_taichi
@@ -38,27 +42,33 @@ def child(width, height, frames, scale=1.0):
     import numpy as np
     import taichi as ti
 
-    from render.upscale import scaled_size
-
     out = {"width": width, "height": height, "render_scale": scale}
     with ui_workdir():
         win = open_window("clothlab bench", (width, height), 1000)
-        rw, rh = scaled_size(width, height, scale)
-        sb, rig = build_sandbox(SCENE, rw, rh, default_material=True)
-        sw = SandboxWindow(sb, rig, material_choices(sb.material), key_help=False, window_res=(width, height))
+        sb, rig = build_sandbox(SCENE, width, height, default_material=True)
+        sw = SandboxWindow(sb, rig, material_choices(sb.material), key_help=False, window_res=(width, height),
+                           render_scale=scale, hold_fps=0)
         # the floor: a constant image + the panel + show
         img = ti.Vector.field(3, ti.f32, shape=(width, height))
         img.from_numpy(np.full((width, height, 3), 0.5, np.float32))
         canvas, gui = win.get_canvas(), win.get_gui()
-        ts = []
-        for k in range(WARM + frames):
-            t0 = time.perf_counter()
-            canvas.set_image(img)
-            sw._panel(gui)
-            win.show()
-            if k >= WARM:
-                ts.append(1e3 * (time.perf_counter() - t0))
-        out["floor_ms"] = statistics.median(ts)
+        floor_all = []
+
+        def floor(n):
+            """Median ms of n floor frames (after a few unmeasured ones); run before every measured loop, so
+            that each loop is compared with the floor of the same minutes (the load of a shared machine drifts)."""
+            ts = []
+            for k in range(WARM // 2 + n):
+                t0 = time.perf_counter()
+                canvas.set_image(img)
+                sw._panel(gui)
+                win.show()
+                if k >= WARM // 2:
+                    ts.append(1e3 * (time.perf_counter() - t0))
+            floor_all.extend(ts)
+            return statistics.median(ts)
+
+        floor(frames)
         # the sandbox loop, three ways; the cloth moves throughout (wind on)
         sb.set("wind_strength", 8.0)
         sw._warm_up(win)
@@ -73,29 +83,41 @@ def child(width, height, frames, scale=1.0):
 
         def drag(k):
             if "pid" not in held:
-                held["pid"] = sb.grab_at(sb.width * 0.55, sb.height * 0.5)
-                held["pid"] = held["pid"] if held["pid"] is not None else -1
+                # grab where the middle particle of the cloth is seen (the pixel its position projects to)
+                x = sb.world.cloth.x.to_numpy()
+                c = sb.camera.view_proj(sb.width / sb.height) @ np.append(x[x.shape[0] // 2, x.shape[1] // 2], 1.0)
+                at = ((c[0] / c[3] * 0.5 + 0.5) * sb.width - 0.5, (c[1] / c[3] * 0.5 + 0.5) * sb.height - 0.5)
+                pid = sb.grab_at(*at)
+                held["pid"], held["at"] = (pid if pid is not None else -1), at
             if held["pid"] >= 0:
                 a = 2 * math.pi * k / 60
-                sb.move_to(sb.width * (0.55 + 0.05 * math.cos(a)), sb.height * (0.5 + 0.05 * math.sin(a)))
+                r = 0.05 * sb.height
+                sb.move_to(held["at"][0] + r * math.cos(a), held["at"][1] + r * math.sin(a))
 
-        for name, fn in (("still", still), ("orbit", orbit), ("drag", drag)):
-            sw.frame_log = type(sw.frame_log)()
-            sw.drive = fn
-            sw.exit_after = WARM + frames
-            sw.clock.reset()                 # each run's clock starts at its own t = 0
-            sw._run(win)
-            rows = sw.frame_log.rows[WARM:]
-            out[name] = {"frame_ms": _median_ms(rows, 3), "sim_ms": _median_ms(rows, 4),
-                         "render_ms": _median_ms(rows, 5), "present_ms": _median_ms(rows, 6)}
-            if name == "drag":
-                out[name]["grabbed"] = held.get("pid", -1) >= 0
-                sb.release()
+        for hold_fps in ((0, hold) if hold else (0,)):
+            sw.set_hold_fps(hold_fps)
+            res = out if hold_fps == 0 else out.setdefault("hold", {"fps": hold_fps})
+            for name, fn in (("still", still), ("orbit", orbit), ("drag", drag)):
+                f_near = floor(max(frames // 2, 5))
+                sw.frame_log = type(sw.frame_log)()
+                sw.drive = fn
+                sw.exit_after = WARM + frames
+                sw.clock.reset()                 # each run's clock starts at its own t = 0
+                held.clear()
+                sw._run(win)
+                rows = sw.frame_log.rows[WARM:]
+                res[name] = {"frame_ms": _median_ms(rows, 3), "sim_ms": _median_ms(rows, 4),
+                             "render_ms": _median_ms(rows, 5), "present_ms": _median_ms(rows, 6),
+                             "render_scale": _median_ms(rows, 7), "floor_ms": f_near}
+                if name == "drag":
+                    res[name]["grabbed"] = held.get("pid", -1) >= 0
+                    sb.release()
+        out["floor_ms"] = statistics.median(floor_all)
         win.destroy()
     print(json.dumps(out), flush=True)
 
 
-def measure(width, height, frames, scale=1.0, timeout=900):
+def measure(width, height, frames, scale=1.0, hold=HOLD_FPS, timeout=1200):
     """Run `child` in its own process (under xvfb-run when there is no display) -> dict or {"error": ...}."""
     from app.bench.bench_startup import display_prefix
 
@@ -105,12 +127,36 @@ def measure(width, height, frames, scale=1.0, timeout=900):
     env = dict(os.environ)
     env.setdefault("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
     p = subprocess.run(pre + [sys.executable, "-m", "app.bench.bench_window", str(width), str(height), str(frames),
-                             str(scale)],
+                             str(scale), str(hold)],
                        capture_output=True, text=True, env=env, timeout=timeout)
     for line in reversed(p.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
     return {"error": (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]}
+
+
+def full_redraw(mode):
+    """The moving-camera full redraw at render scale 1 (bench_render.full_redraw_ms: the camera orbits, the cloth
+    moves, the render defaults) and GGUI's own scene.mesh frame (Lambert, same meshes), in the same run."""
+    from app.bench.bench_render import Bench, full_redraw_ms, ggui_frame
+
+    b = Bench(mode)
+    rounds = mode.pick(15, 7, 5)
+    full = full_redraw_ms(b, rounds)
+    gg = ggui_frame(b, rounds)
+    out = {"width": b.base.width, "height": b.base.height, "full_redraw_ms": full, "ggui": gg}
+    if gg.get("ms_per_frame"):
+        out["ratio_full_redraw_over_ggui"] = full / gg["ms_per_frame"]
+    return out
+
+
+def _ratios(r, floor_ms, tag, log):
+    for k in ("still", "orbit", "drag"):
+        f = r[k].get("floor_ms") or floor_ms     # the floor measured just before this loop
+        r[k]["fps"] = 1e3 / r[k]["frame_ms"]
+        r[k]["over_floor"] = r[k]["frame_ms"] / f
+        log(f"window {tag} {k}: {r[k]['frame_ms']:.1f} ms ({r[k]['fps']:.1f} fps, render scale "
+            f"{r[k].get('render_scale') or 1:g}), {r[k]['over_floor']:.2f}x the floor {f:.1f} ms")
 
 
 def run(mode, out_dir):
@@ -119,23 +165,34 @@ def run(mode, out_dir):
     frames = mode.pick(60, 24, 10)
     sizes = mode.pick([(640, 360, 1.0), (1280, 720, 1.0), (1280, 720, 0.5)],
                       [(640, 360, 1.0), (1280, 720, 1.0)], [(320, 180, 1.0)])
-    res = {"machine": B.machine_info(), "mode": mode.name, "scene": SCENE, "sizes": []}
+    res = {"machine": B.machine_info(), "mode": mode.name, "scene": SCENE, "hold_fps": HOLD_FPS, "sizes": []}
     targets = {}
     for w, h, sc in sizes:
-        r = measure(w, h, frames, sc)
+        r = measure(w, h, frames, sc, HOLD_FPS if sc == 1.0 else 0)
         res["sizes"].append(r)
         if "error" in r:
             B.log(f"window {w}x{h} scale {sc:g}: {r['error']}")
             continue
         f = r["floor_ms"]
-        for k in ("still", "orbit", "drag"):
-            r[k]["fps"] = 1e3 / r[k]["frame_ms"]
-            r[k]["over_floor"] = r[k]["frame_ms"] / f
-            B.log(f"window {w}x{h} scale {sc:g} {k}: {r[k]['frame_ms']:.1f} ms ({r[k]['fps']:.1f} fps), "
-                  f"{r[k]['over_floor']:.2f}x the floor {f:.1f} ms")
+        _ratios(r, f, f"{w}x{h} scale {sc:g}", B.log)
+        if "hold" in r:
+            _ratios(r["hold"], f, f"{w}x{h} hold {r['hold']['fps']} fps", B.log)
         if (w, h) == (1280, 720):
             targets[f"orbit_1280x720_scale_{sc:g}_le_1.5x_floor"] = {"value": r["orbit"]["over_floor"],
-                                                       "met": r["orbit"]["over_floor"] <= 1.5}
+                                                                    "met": r["orbit"]["over_floor"] <= 1.5}
+            if "hold" in r:
+                v = r["hold"]["orbit"]["over_floor"]
+                targets[f"orbit_1280x720_hold_{r['hold']['fps']}fps_le_1.5x_floor"] = {"value": v, "met": v <= 1.5}
+    try:
+        fr = full_redraw(mode)
+    except Exception as e:                    # the window figures above are kept either way
+        fr = {"error": f"{type(e).__name__}: {str(e).strip().splitlines()[-1] if str(e).strip() else ''}"}
+        B.log(f"full redraw: {fr['error']}")
+    res["full_redraw"] = fr
+    if "ratio_full_redraw_over_ggui" in fr:
+        v = fr["ratio_full_redraw_over_ggui"]
+        B.log(f"full redraw {fr['full_redraw_ms']:.1f} ms = {v:.2f}x GGUI scene.mesh {fr['ggui']['ms_per_frame']:.1f} ms")
+        targets["full_redraw_le_0.3x_ggui"] = {"value": v, "met": v <= 0.3}
     res["targets"] = targets
     res["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "window.json", res)
@@ -143,4 +200,5 @@ def run(mode, out_dir):
 
 
 if __name__ == "__main__":
-    child(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]) if len(sys.argv) > 4 else 1.0)
+    child(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]) if len(sys.argv) > 4 else 1.0,
+          int(sys.argv[5]) if len(sys.argv) > 5 else HOLD_FPS)

@@ -62,7 +62,9 @@ def _errors(stack, gt, with_exponent=False):
         ae = angular_error_deg(unit_normals(fit.n.to_numpy()), gt, ~bad)
         r = {"mean": ae["mean"], "over_30_pct": ae["over_30_pct"], "seconds": sec,
              "fails": ae["mean"] > FAIL_MEAN_DEG or ae["over_30_pct"] > FAIL_OVER30_PCT}
-        if with_exponent:
+        if with_exponent:              # the specular stage as fit.pipeline runs it (robust: lobe refit first)
+            if method != "thesis":
+                fit.refit_with_lobe(400, amb)
             fit.specular_map()
             ns, _, sse_i = SpecularSweep(fit, 400).sweep(method != "thesis")
             r["exponent"] = int(ns[np.argmin(sse_i)])

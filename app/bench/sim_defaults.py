@@ -1,8 +1,6 @@
-"""The simulator's defaults rule: its measurement (the settled drape), the rule, the scene-size clause, targets."""
-from pathlib import Path
-
+"""The simulator's defaults rule: its measurement (the settled drape), the rule, the scene sizes, targets."""
 from app.bench import common as B
-from app.bench.sim_resolution import REALTIME_NEED, RES_LIMIT
+from app.bench.sim_resolution import scene_res_record
 from app.bench.sim_worlds import METHODS, PASS_KEY, STRETCH_LIMIT_PCT, configure, make_world, measure, warm
 
 
@@ -66,46 +64,10 @@ def choose_defaults(acc, reso=None):
         rec[PASS_KEY[pick["solver"]]] = pick[PASS_KEY[pick["solver"]]]
     else:
         rec["solver"] = None
-    if reso:
-        # Each scene at the size it needs: the largest size its own default solver affords at REALTIME_NEED.
-        rec["scene_res"] = {k: v["chosen"] for k, v in reso["scenes"].items()}
-        rec["scene_res_rule"] = scene_res_rule(reso["res"])
-        rec["scene_res_ms_per_step"] = {k: {str(r): round(float(ms), 2) for r, ms in v["default_ms_per_step"].items()}
-                                        for k, v in reso["scenes"].items()}
+    if reso and all("pick" in v for v in reso["scenes"].values()):
+        # Each scene at the size it needs (sim_resolution.pick_size); quick runs measure but make no pick
+        rec.update(scene_res_record(reso))
     return rec
-
-
-def scene_res_rule(res_list):
-    return (f"per scene: the largest of {list(res_list)} at which the scene's own default solver runs >= "
-            f"{REALTIME_NEED:g}x real time ({1000.0 / (REALTIME_NEED * 100.0):g} ms a step at 100 Hz), as picked "
-            f"by two consecutive full runs; while the two disagree the scene keeps its size (the run-to-run "
-            f"spread of the timings is wider than the margin). Shape error cannot choose: folds bifurcate, so "
-            f"no coarser mesh comes within RMS {RES_LIMIT * 100:g} % of the cloth size of the finest shape")
-
-
-def two_run_clause(rec, previous, current):
-    """The scene-size rule's last clause, applied by the bench itself, per scene: this run's pick
-    (rec["scene_res"]) is compared with the previous full run's (`scene_res_this_run` of the previous record:
-    DIR/defaults.json of an earlier run into the same folder, else assets/defaults.json); a scene's size
-    changes only when the two agree, else it stays at `current` (the scene's [cloth] res now)."""
-    this = dict(rec["scene_res"])
-    last = dict((previous or {}).get("scene_res_this_run", {}))
-    rec["scene_res_this_run"] = this
-    rec["scene_res_previous_run"] = last
-    rec["scene_res"] = {k: v if last.get(k) == v else current.get(k, v) for k, v in this.items()}
-    return rec
-
-
-def previous_sim_record(out_dir):
-    """The sim record the two-run clause compares with: DIR/defaults.json if an earlier run wrote one, else
-    the committed assets/defaults.json."""
-    from app.assets import ASSETS
-
-    for path in (Path(out_dir) / "defaults.json", ASSETS / "defaults.json"):
-        rec = B.read_defaults(path).get("sim")
-        if rec and "scene_res_this_run" in rec:
-            return rec
-    return None
 
 
 def targets(acc, peer):

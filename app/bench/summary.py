@@ -98,13 +98,21 @@ def sim_md(j):
             cnt = {k: [sum(c["class"] == cl for row in by[k] for c in row) for cl in fm["classes"]] for k in by}
             out.append(f"| {m} | {' / '.join(map(str, cnt['off']))} | {' / '.join(map(str, cnt['on']))} |")
     if "resolution" in j:
-        out += ["", "**Cloth resolution per scene** (RMS shape deviation from the finest run, mm):", "",
-                "| scene | " + " | ".join(f"{r}²" for r in j["resolution"]["res"]) + " | chosen | current |",
-                "|---|" + "---|" * (len(j["resolution"]["res"]) + 2)]
-        for s, r in j["resolution"]["scenes"].items():
-            dev = r["rms_dev_vs_finest_m"]          # JSON keys are strings
-            out.append(f"| {s} | " + " | ".join(_f(dev[str(x)] * 1e3) for x in j["resolution"]["res"])
-                       + f" | {r['chosen']}² | {r['current']}² |")
+        out += resolution_md(j["resolution"])
+    return out
+
+
+def resolution_md(r):
+    """Each scene's facet measure and step cost per size, and the rule's pick (sim_resolution.py)."""
+    sizes = r["sizes"]
+    out = ["", f"**Cloth size per scene** (facet measure: median angle between neighbouring quad normals after "
+               f"{r['settle_s']:g}–{r['settle_s'] + r['window_s']:g} s; CPU ms per step):", "",
+           "| scene | " + " | ".join(f"{x}² °" for x in sizes) + " | " + " | ".join(f"{x}² ms" for x in sizes)
+           + " | pick |", "|---|" + "---|" * (2 * len(sizes) + 1)]
+    for name, sc in r["scenes"].items():
+        f, ms = sc["facet_deg"], sc["cpu_ms_per_step"]      # JSON keys are strings
+        out.append(f"| {name} | " + " | ".join(_f(f[str(x)], 2) for x in sizes) + " | "
+                   + " | ".join(_f(ms[str(x)], 2) for x in sizes) + f" | {str(sc['pick']) + '²' if 'pick' in sc else '—'} |")
     return out
 
 
@@ -221,27 +229,22 @@ def _sim_defaults_md(rec):
             out.append(f"| {c.get('solver')} | {_cell(n)} | {_f(c.get('ms_per_sim_s'))} |")
     res = rec.get("scene_res")
     if res:
-        # the picks the two-run clause compared: this run's and the previous full run's (older records kept
-        # a list of runs, oldest first); ms per step of each scene's default solver, measured by this run
-        picks = [("pick (this run)", rec.get("scene_res_this_run")),
-                 ("pick (the run before)", rec.get("scene_res_previous_run"))]
-        if "scene_res_by_run" in rec:
-            runs = list(rec["scene_res_by_run"].values())
-            picks = [(f"run {k + 1} pick", r) for k, r in enumerate(runs)]
-        picks = [(label, p) for label, p in picks if p]           # a run without a pick: no column
-        ms = rec.get("scene_res_ms_per_step") or (list((rec.get("scene_res_measured_ms_per_step") or {}).values())
-                                                  or [{}])[-1]
-        sizes = sorted({int(r) for by in ms.values() for r in by})
+        # the rule's inputs per scene and size (facet measure, CPU ms per step) and what it picked
+        f, ms = rec.get("scene_res_facet_deg") or {}, rec.get("scene_res_ms_per_step") or {}
+        sizes = sorted({int(x) for by in list(f.values()) + list(ms.values()) for x in by})
         out += ["", f"Cloth size per scene. Rule: {rec['scene_res_rule']}." if rec.get("scene_res_rule")
                 else "Cloth size per scene:", ""]
-        head = ["scene", "size used"] + [label for label, _ in picks] + [f"{r}² ms/step" for r in sizes]
+        head = (["scene", "size used", "smooth enough at"] + [f"{x}² facet °" for x in sizes]
+                + [f"{x}² ms/step" for x in sizes])
         out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        prim = rec.get("scene_res_primary") or {}
         for scene, n in res.items():
-            row = [scene, f"{n}²"] + [f"{p[scene]}²" if scene in p else "—" for _, p in picks]
-            row += [_f((ms.get(scene) or {}).get(str(r)), 2) for r in sizes]
+            row = [scene, f"{n}²", f"{prim[scene]}²" if scene in prim else "—"]
+            row += [_f((f.get(scene) or {}).get(str(x)), 2) for x in sizes]
+            row += [_f((ms.get(scene) or {}).get(str(x)), 2) for x in sizes]
             out.append("| " + " | ".join(row) + " |")
-        if sizes:
-            out += ["", "ms/step: the scene's default solver, measured by the run that made the record."]
+        if ms:
+            out += ["", "ms/step: CPU time of the scene's default solver, measured by the run that made the record."]
     return out
 
 
@@ -296,6 +299,10 @@ def summary(out_dir, defaults=None):
             j = json.loads(p.read_text())
             lines += fn(j) + [""]
             targets += _targets(j)
+    p = out_dir / "sim_resolution.json"          # `bench sim --only resolution`, unless sim.json has it
+    if p.is_file() and "resolution" not in (json.loads((out_dir / "sim.json").read_text())
+                                            if (out_dir / "sim.json").is_file() else {}):
+        lines += resolution_md(json.loads(p.read_text())["resolution"]) + [""]
     if targets:
         lines += ["| target | measured | |", "|---|---|---|"] + targets + [""]
     d, where = _defaults_record(out_dir, defaults)

@@ -27,15 +27,28 @@ def startup_md(j):
 
 def window_md(j):
     lines = ["**Window frame** (ms per frame, medians; floor = `set_image` of a constant image + our panel + `show` "
-             "in the same window):", "",
+             "in the same window, median over the floor runs before every loop; orbit / floor: the floor run just before "
+             "the orbit):", "",
              "| size | render scale | floor | still | orbit | drag | orbit / floor |", "|---|---|---|---|---|---|---|"]
     for r in j.get("sizes", []):
         if "error" in r:
             continue
 
-        def cell(k):
-            return f"{r[k]['frame_ms']:.1f} ({1e3 / r[k]['frame_ms']:.0f} fps)"
+        for v, label in ((r, f"{r.get('render_scale', 1.0):g}"), (r.get("hold"), None)):
+            if not v:
+                continue
+            if label is None:
+                label = f"hold {v['fps']} fps (orbit: {v['orbit'].get('render_scale') or 1:g})"
 
-        lines.append(f"| {r['width']}×{r['height']} | {r.get('render_scale', 1.0):g} | {r['floor_ms']:.1f} | "
-                     f"{cell('still')} | {cell('orbit')} | {cell('drag')} | {r['orbit']['frame_ms'] / r['floor_ms']:.2f} |")
+            def cell(k):
+                return f"{v[k]['frame_ms']:.1f} ({1e3 / v[k]['frame_ms']:.0f} fps)"
+
+            lines.append(f"| {r['width']}×{r['height']} | {label} | {r['floor_ms']:.1f} | {cell('still')} | "
+                         f"{cell('orbit')} | {cell('drag')} | "
+                         f"{v['orbit'].get('over_floor') or v['orbit']['frame_ms'] / r['floor_ms']:.2f} |")
+    fr = j.get("full_redraw") or {}
+    if fr.get("ratio_full_redraw_over_ggui"):
+        lines += ["", f"Moving-camera full redraw at render scale 1 ({fr['width']}×{fr['height']}): "
+                      f"{fr['full_redraw_ms']:.1f} ms = {fr['ratio_full_redraw_over_ggui']:.2f}× GGUI's own `scene.mesh` "
+                      f"frame ({fr['ggui']['ms_per_frame']:.1f} ms, Lambert, same meshes)."]
     return lines
