@@ -18,6 +18,11 @@ def init_taichi(arch: str = "cpu", debug: bool = False, **kwargs) -> str:
         raise UserError(f"--arch must be 'cpu' or 'gpu', got {arch!r}")
     if _state["arch"] == arch:
         return arch
+    # ti.init starts a daemon thread that checks online for a newer Taichi once a day. Without a network it
+    # is still parsing TLS certificates when a short command exits, and OpenSSL's exit clean-up then races
+    # it: about 1 process in 20 died with SIGSEGV/SIGBUS after all its work was done. Off unless the user
+    # set TI_SKIP_VERSION_CHECK themselves.
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
     kwargs.setdefault("default_fp", ti.f32)
     kwargs.setdefault("random_seed", 0)
     kwargs.setdefault("log_level", ti.WARN)

@@ -8,6 +8,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 VENV_BIN = Path(sys.executable).parent
+# Taichi's daily online version check races process exit without a network (app/tiinit.py); the test
+# processes and every subprocess they start (plain Taichi programs too) run without it.
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -78,3 +78,21 @@ def test_hold_fps_out_of_range_is_refused_before_any_window():
     for bad in ("-1", "1000"):
         r = clothlab("run", "--hold-fps", bad, env={"DISPLAY": ""})
         assert r.returncode == 2 and "--hold-fps" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_init_starts_no_online_version_check_thread():
+    """Taichi's daily version check is a daemon thread still parsing TLS certificates when a short command
+    exits without a network; OpenSSL's exit clean-up then crashes the process (app/tiinit.py)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "TI_SKIP_VERSION_CHECK"}
+    code = ("import threading\nstarted = []\nstart = threading.Thread.start\n"
+            "threading.Thread.start = lambda t: (started.append(t.name), start(t))[1]\n"
+            "from app.tiinit import init_taichi\ninit_taichi('cpu')\nprint(started)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
+                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert r.returncode == 0, r.stderr
+    names = r.stdout.strip().splitlines()[-1]
+    assert "[" in names and "try_check_version" not in names, names

@@ -52,6 +52,7 @@ class Runner:
         self.env = dict(os.environ)
         self.env.setdefault("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
         self.env.pop("CLOTHLAB_TI_FULL_NOTES", None)
+        self.env["TI_SKIP_VERSION_CHECK"] = "ON"     # as clothlab sets it (app/tiinit.py): no online check
 
     def commands(self):
         w = self.work
@@ -110,15 +111,23 @@ class Runner:
             rec["first_frame_s"] = float(ff[0].split(" at ")[1].split()[0])
         return rec
 
-    def minimal(self):
+    def minimal(self, tries=3):
+        """Seconds of one run of the minimal program. A run killed by a signal is retried (it measures
+        nothing), up to `tries` runs; any other failure is raised at once."""
         path = self.work / "minimal.py"         # a file: Taichi reads a kernel's source from it
         if not path.exists():
             path.write_text(MINIMAL)
-        t0 = time.perf_counter()
-        p = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, env=self.env, timeout=300)
-        if p.returncode != 0:
-            raise RuntimeError(f"the minimal Taichi program failed: {p.stderr.strip()[-300:]}")
-        return time.perf_counter() - t0
+        for _ in range(tries):
+            t0 = time.perf_counter()
+            p = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, env=self.env,
+                               timeout=300)
+            if p.returncode == 0:
+                return time.perf_counter() - t0
+            if p.returncode > 0:
+                break
+            B.log(f"startup: the minimal Taichi program died of signal {-p.returncode}; running it again")
+        raise RuntimeError(f"the minimal Taichi program failed (exit {p.returncode}): "
+                           f"{(p.stderr.strip() or p.stdout.strip())[-300:]}")
 
 
 def measure_of(name, rec):
