@@ -208,11 +208,16 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
                         uv = bo[0] * uv0 + bo[1] * uv1 + bo[2] * uv2
                         keep = sample_mask(mask, uv) >= 0.5
                     if keep:
+                        # A plain read first skips the atomic where the pixel already holds something nearer:
+                        # values only fall during a pass, so a stale read is never too small.
                         if ti.static(mode == TARGET_VIS):
                             key = (ti.cast(ti.bit_cast(depth, ti.u32), ti.u64) << ti.u64(32)) | ti.cast(tid, ti.u64)
-                            ti.atomic_min(target[px, py], key)
+                            if key < target[px, py]:
+                                ti.atomic_min(target[px, py], key)
                         else:
-                            ti.atomic_min(target[slot, px, py], ti.bit_cast(depth, ti.i32))
+                            di = ti.bit_cast(depth, ti.i32)
+                            if di < target[slot, px, py]:
+                                ti.atomic_min(target[slot, px, py], di)
                 l0 += a0y
                 l1 += a1y
 

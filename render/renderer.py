@@ -2,6 +2,7 @@
 `canvas.set_image`) and for offscreen PNGs.
 
 Per frame (`render`), at most these kernel launches:
+  0. the camera's matrix and the shading constants into their fields         (_set_frame)
   1. cloth vertices, normals, tangents from the simulator's fields           (mesh.update_cloth_vertices)
   2. [only when the light setup changed]  static geometry → shadow maps, copied to their cache
   3. [camera changed since the last frame] static geometry and cloth → visibility buffer in one pass, no cache
@@ -35,7 +36,8 @@ from render.normalmap import PackedTextures
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, raster_triangle
 from render.settings import RenderSettings
 from render.classify import classify
-from render.shading import OUTPUT_MODES, SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
+from render.shading import (N_CONSTANTS, OUTPUT_MODES, SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer,
+                            pack_constants, shade)
 from render.shadows import ShadowMaps, light_cameras, mark_changed
 from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
@@ -75,6 +77,13 @@ class Renderer:
         self._own_mask = None
         self.lights = LightBuffer()
         self.shadow = ShadowMaps(16, 1)
+        # this frame's camera and shading constants (_set_frame), read by the kernels: as kernel arguments the
+        # 4×4 matrix, the depth row and shade's 25 values cost ~0.5 ms of Python per launch that took them,
+        # several times the launch itself
+        self.cam_vp = ti.Matrix.field(4, 4, ti.f32, shape=())
+        self.cam_drow = ti.Vector.field(4, ti.f32, shape=())
+        self.cam_near = ti.field(ti.f32, shape=())
+        self.shade_cst = ti.field(ti.f32, shape=N_CONSTANTS)
         self._init_constants()        # after the last field: fields declared between launches are allocated together
         self.geom = None
         self.cloth = None
@@ -168,8 +177,9 @@ class Renderer:
     # ------------------------------------------------------------------ kernels
     @ti.kernel
     def _clear_vis(self, f: ti.template(), w: ti.i32, h: ti.i32):
-        for x, y in ti.ndrange(w, h):
-            f[x, y] = ti.u64(EMPTY_KEY)
+        for x in range(w):              # columns in parallel, each a contiguous run (an ndrange with runtime
+            for y in range(h):          # bounds divides per element: several times slower here)
+                f[x, y] = ti.u64(EMPTY_KEY)
 
     @ti.kernel
     def _clear_depth(self, f: ti.template()):
@@ -184,12 +194,23 @@ class Renderer:
     # One rasterizer kernel per target kind, for the static geometry (once per camera / light setup, into the
     # live buffer, then copied to the cache) and for the cloth (every frame): half the kernels to build at start.
     @ti.kernel
-    def _raster_vis(self, geom: ti.template(), vis: ti.template(), vp: ti.math.mat4, drow: ti.math.vec4,
-                    near: ti.f32, mask: ti.template(), has_mask: ti.i32, alive: ti.template(), ny: ti.i32,
-                    t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32, W: ti.i32, H: ti.i32):
+    def _raster_vis(self, geom: ti.template(), vis: ti.template(), mask: ti.template(), has_mask: ti.i32,
+                    alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32, W: ti.i32,
+                    H: ti.i32):
         for t in range(t0, t1):
-            raster_triangle(geom, t, n_cloth, vp, drow, near, W, H, alive, ny, mask, has_mask, vis, 0, TARGET_VIS,
-                            self.dirty, 0, track, self.trackf)
+            raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H, alive,
+                            ny, mask, has_mask, vis, 0, TARGET_VIS, self.dirty, 0, track, self.trackf)
+
+    @ti.kernel
+    def _set_frame(self, a: ti.types.ndarray(dtype=ti.f32, ndim=1)):
+        """a = the view-projection matrix (16, row-major), the depth row (4), the near distance, then the
+        shading constants (render.shading.pack_constants)."""
+        self.cam_vp[None] = ti.Matrix([[a[4 * i + j] for j in ti.static(range(4))] for i in ti.static(range(4))])
+        self.cam_drow[None] = ti.Vector([a[16 + i] for i in ti.static(range(4))])
+        self.cam_near[None] = a[20]
+        ti.loop_config(serialize=True)       # a few dozen numbers: no worker wake-up
+        for i in range(N_CONSTANTS):
+            self.shade_cst[i] = a[21 + i]
 
     @ti.kernel
     def _raster_shadow(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, mask: ti.template(),
@@ -221,16 +242,15 @@ class Renderer:
             self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
 
     @ti.kernel
-    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, vp: ti.math.mat4,
-                     drow: ti.math.vec4, near: ti.f32, W: ti.i32, H: ti.i32, nv: ti.i32):
-        self._cloth_rects_body(geom, sm, n_slots, vp, drow, near, W, H, nv)
+    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, W: ti.i32, H: ti.i32, nv: ti.i32):
+        self._cloth_rects_body(geom, sm, n_slots, W, H, nv)
 
     @ti.kernel
     def _mark_changed(self, sm: ti.template(), n_slots: ti.i32):
         mark_changed(sm, self.dirty, n_slots)
 
     @ti.func
-    def _cloth_rects_body(self, geom: ti.template(), sm: ti.template(), n_slots, vp, drow, near, W, H, nv):
+    def _cloth_rects_body(self, geom: ti.template(), sm: ti.template(), n_slots, W, H, nv):
         """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
         and in every shadow map [1 + s] (a superset of the covered pixels), one pass per buffer over the
         vertices instead of four atomics per triangle. Where a vertex is in front of the near plane (e.g. a
@@ -239,9 +259,9 @@ class Renderer:
         S = sm.size
         ti.loop_config(serialize=True)        # one item per buffer (see _set_dirty)
         for s in range(n_slots + 1):
-            M = vp
-            dr = drow
-            nr = near
+            M = self.cam_vp[None]
+            dr = self.cam_drow[None]
+            nr = self.cam_near[None]
             w, h = W, H
             if s > 0:
                 M, dr, nr, w, h = sm.vp[s - 1], sm.drow[s - 1], sm.par[s - 1][2], S, S
@@ -359,6 +379,20 @@ class Renderer:
         mask, has, alive, ny = self._bindings()
         vp = camera.view_proj(aspect).astype(np.float32)
         drow = camera.depth_row().astype(np.float32)
+        r, u, f = camera.basis()
+        th = np.tan(np.radians(getattr(camera, "fov_deg", 45.0)) / 2)
+        m = self.material
+        taps, tap0, rad = {1: (1, 0, 0.0), 9: (9, 1, 1.0), 16: (16, 10, st.pcf_radius)}[st.pcf]
+        out = OUTPUT_MODES[st.output]
+        tx = self.textures
+        dims = list(tx.dims)
+        shadows_on = int(st.shadows and n_slots > 0)
+        args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
+                rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
+                int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
+                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H)
+        # the frame's camera and shading constants reach the kernels through fields, set by one launch
+        self._set_frame(np.concatenate([vp.ravel(), drow, [camera.near], pack_constants(args)]).astype(np.float32))
         ckey = (camera.key(aspect), id(mask), id(self.geom), self._geom_version, self.size)
         g = self.geom
         # A camera that differs from the last frame's (an orbit, a fly): every triangle, static and cloth, goes into
@@ -369,7 +403,7 @@ class Renderer:
         if whole:
             self._clear_vis(self.vis, W, H)
             t0 = 0 if moved else g.n_cloth_tris
-            self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, t0, g.n_tris,
+            self._raster_vis(g, self.vis, mask, has, alive, ny, t0, g.n_tris,
                              g.n_cloth_tris, 0, W, H)
             if not moved:
                 self._copy(self.vis_static, self.vis)
@@ -383,11 +417,11 @@ class Renderer:
             # into the visibility buffer (already there on a moved frame), then the shadow-map tiles it changed
             sm = self.shadow
             nct = g.n_cloth_tris
-            self._cloth_rects(g, sm, n_slots, vp, drow, camera.near, W, H, g.cloth_shape[0] * g.cloth_shape[1])
+            self._cloth_rects(g, sm, n_slots, W, H, g.cloth_shape[0] * g.cloth_shape[1])
             if n_slots:
                 self._raster_shadow(g, sm, n_slots, mask, has, alive, ny, 0, nct, nct, 1)
             if not moved:
-                self._raster_vis(g, self.vis, vp, drow, camera.near, mask, has, alive, ny, 0, nct, nct, 1, W, H)
+                self._raster_vis(g, self.vis, mask, has, alive, ny, 0, nct, nct, 1, W, H)
             if n_slots:
                 self._mark_changed(sm, n_slots)
         spot_vps = [None] * len(rig.lights)
@@ -395,18 +429,6 @@ class Renderer:
             if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
                 spot_vps[k] = light_cameras(lt, *self.shadow_bounds)[0].view_proj(1.0)
         self.lights.upload(rig.lights, slots, spot_vps)
-        r, u, f = camera.basis()
-        th = np.tan(np.radians(getattr(camera, "fov_deg", 45.0)) / 2)
-        m = self.material
-        taps, tap0, rad = {1: (1, 0, 0.0), 9: (9, 1, 1.0), 16: (16, 10, st.pcf_radius)}[st.pcf]
-        out = OUTPUT_MODES[st.output]
-        tx = self.textures
-        dims = list(tx.dims)
-        shadows_on = int(st.shadows and n_slots > 0)
-        args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
-                rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
-                int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
-                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H)
         # Static pixels are shaded once into img_static and copied while nothing they depend on changes
         # (SHADE_LIST re-shades only the cloth and the pixels its shadow can reach). A frame whose
         # arguments changed (a moving camera, the day-night cycle) is shaded directly (SHADE_FULL); the cache
@@ -423,10 +445,11 @@ class Renderer:
                  self.todo, self.todo_n)
         cam_args = (camera.eye, r, u, f, th * aspect, th)
         same = tx.same_dims()
+        cst = self.shade_cst
         if mode == SHADE_LIST and not self._cache_ok:
-            shade(*fields, *args, *extra, SHADE_STATIC, same)
+            shade(*fields, cst, *extra, SHADE_STATIC, same)
             if n_slots == 1 and taps == 1 and shadows_on:
-                shade(*fields, *args, *extra, SHADE_DARK, same)
+                shade(*fields, cst, *extra, SHADE_DARK, same)
             build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots, W, H)
             self.tiles.reset()
             self._cache_ok = True
@@ -435,7 +458,7 @@ class Renderer:
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th, W, H], np.float32),
                      shadows_on, n_slots, margin, self.tap_static, self.thr_static, self.img_dark, taps)
-        shade(*fields, *args, *extra, mode, same)
+        shade(*fields, cst, *extra, mode, same)
         return self.image
 
     def invalidate_cache(self):

@@ -111,12 +111,47 @@ def sky_color(d, zenith, horizon):
     return c
 
 
+# The per-frame shading constants reach `shade` in a 1-D f32 field (filled from `pack_constants`), not as 25 kernel
+# arguments: Taichi spends tens of µs of Python setting each vector argument, which made every `shade` launch
+# cost ~1 ms whatever the image size (the fixed cost of a frame at a small render scale). Integers in it are exact
+# (< 2^24).
+CONSTANTS = (("td", 8), ("eye", 3), ("right", 3), ("up", 3), ("fwd", 3), ("sx", 1), ("sy", 1), ("n_lights", 1),
+             ("ambient", 3), ("zenith", 3), ("horizon", 3), ("mat_k", 4), ("uv_scale", 1), ("use_nmap", 1),
+             ("shadows_on", 1), ("n_taps", 1), ("tap0", 1), ("pcf_radius", 1), ("bias_c", 1), ("bias_s", 1),
+             ("sky_reflect", 1), ("out_mode", 1), ("far", 1), ("W", 1), ("H", 1))
+_OFFSET = {}
+_n = 0
+for _name, _size in CONSTANTS:
+    _OFFSET[_name] = _n
+    _n += _size
+N_CONSTANTS = _n
+
+
+def pack_constants(values):
+    """The values of CONSTANTS, in its order (numbers or sequences of its sizes) -> one f32 array, the content
+    of `shade`'s constants field."""
+    flat = []
+    for (name, size), v in zip(CONSTANTS, values, strict=True):
+        a = np.asarray(v, np.float64).ravel()
+        if a.size != size:
+            raise ValueError(f"shade constant {name}: {a.size} values, expected {size}")
+        flat.append(a)
+    return np.concatenate(flat).astype(np.float32)
+
+
+@ti.func
+def _c(cst: ti.template(), name: ti.template(), size: ti.template()):
+    """Constant `name` of the packed array: a scalar, or a vector of `size` (compile-time)."""
+    o = ti.static(_OFFSET[name])
+    if ti.static(size == 1):
+        return cst[o]
+    else:
+        return ti.Vector([cst[o + i] for i in ti.static(range(size))])
+
+
 @ti.kernel
 def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
-          tex: ti.template(), td: ti.types.vector(8, ti.i32), eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_lights: ti.i32,
-          ambient: vec3, zenith: vec3, horizon: vec3, mat_k: vec4, uv_scale: ti.f32, use_nmap: ti.i32,
-          shadows_on: ti.i32, n_taps: ti.i32, tap0: ti.i32, pcf_radius: ti.f32, bias_c: ti.f32, bias_s: ti.f32,
-          sky_reflect: ti.f32, out_mode: ti.i32, far: ti.f32, W: ti.i32, H: ti.i32,
+          tex: ti.template(), cst: ti.template(),
           vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
           thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
           mode: ti.i32, same_dims: ti.template()):
@@ -127,11 +162,12 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
     `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
-    same_dims (compile-time): the material's four maps share one size, so one bilinear footprint serves all
-    four (sample_packed4); only the variant the material needs is compiled.
-    (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y with HS the
-    fields' height (a compile-time constant, so the id's division is a multiply)."""
+    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (pack_constants). same_dims (compile-time): the material's four maps share one
+    size, so one bilinear footprint serves all four (sample_packed4); only the variant the material needs is
+    compiled. (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y
+    with HS the fields' height (a compile-time constant, so the id's division is a multiply)."""
     HS = image.shape[1]
+    W = ti.cast(_c(cst, "W", 1), ti.i32)
     n_items = W * HS
     if mode == SHADE_LIST:
         n_items = todo_n[None]
@@ -140,16 +176,23 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         if mode == SHADE_LIST:
             pid = todo[k]
         x, y = pid // HS, pid % HS
+        H = ti.cast(_c(cst, "H", 1), ti.i32)
         if y >= H:
             continue
         key = vis[x, y]
         static = mode == SHADE_STATIC or mode == SHADE_DARK
         if static:
             key = vis_static[x, y]
-        col, fx, tap, thr = shade_pixel(geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, sx,
-                          sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap, shadows_on, n_taps,
-                          tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, static,
-                          mode == SHADE_DARK, same_dims)
+        td = ti.cast(_c(cst, "td", 8), ti.i32)
+        col, fx, tap, thr = shade_pixel(
+            geom, lb, sm, key, x, y, W, H, tex, td, _c(cst, "eye", 3), _c(cst, "right", 3), _c(cst, "up", 3),
+            _c(cst, "fwd", 3), _c(cst, "sx", 1), _c(cst, "sy", 1), ti.cast(_c(cst, "n_lights", 1), ti.i32),
+            _c(cst, "ambient", 3), _c(cst, "zenith", 3), _c(cst, "horizon", 3), _c(cst, "mat_k", 4),
+            _c(cst, "uv_scale", 1), ti.cast(_c(cst, "use_nmap", 1), ti.i32),
+            ti.cast(_c(cst, "shadows_on", 1), ti.i32), ti.cast(_c(cst, "n_taps", 1), ti.i32),
+            ti.cast(_c(cst, "tap0", 1), ti.i32), _c(cst, "pcf_radius", 1), _c(cst, "bias_c", 1),
+            _c(cst, "bias_s", 1), _c(cst, "sky_reflect", 1), ti.cast(_c(cst, "out_mode", 1), ti.i32),
+            _c(cst, "far", 1), static, mode == SHADE_DARK, same_dims)
         if mode == SHADE_STATIC:
             img_static[x, y] = col
             fixed[x, y] = ti.cast(fx, ti.u8)
