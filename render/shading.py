@@ -114,7 +114,8 @@ def sky_color(d, zenith, horizon):
 # The per-frame shading constants reach `shade` in a 1-D f32 field (filled from `pack_constants`), not as 25 kernel
 # arguments: Taichi spends tens of µs of Python setting each vector argument, which made every `shade` launch
 # cost ~1 ms whatever the image size (the fixed cost of a frame at a small render scale). Integers in it are exact
-# (< 2^24).
+# (< 2^24). `shade` reads them by plain indexing at the offsets in _OFFSET (a helper function per constant
+# made its front end 2.5× slower at start-up).
 CONSTANTS = (("td", 8), ("eye", 3), ("right", 3), ("up", 3), ("fwd", 3), ("sx", 1), ("sy", 1), ("n_lights", 1),
              ("ambient", 3), ("zenith", 3), ("horizon", 3), ("mat_k", 4), ("uv_scale", 1), ("use_nmap", 1),
              ("shadows_on", 1), ("n_taps", 1), ("tap0", 1), ("pcf_radius", 1), ("bias_c", 1), ("bias_s", 1),
@@ -139,16 +140,6 @@ def pack_constants(values):
     return np.concatenate(flat).astype(np.float32)
 
 
-@ti.func
-def _c(cst: ti.template(), name: ti.template(), size: ti.template()):
-    """Constant `name` of the packed array: a scalar, or a vector of `size` (compile-time)."""
-    o = ti.static(_OFFSET[name])
-    if ti.static(size == 1):
-        return cst[o]
-    else:
-        return ti.Vector([cst[o + i] for i in ti.static(range(size))])
-
-
 @ti.kernel
 def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
           tex: ti.template(), cst: ti.template(),
@@ -167,7 +158,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     compiled. (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y
     with HS the fields' height (a compile-time constant, so the id's division is a multiply)."""
     HS = image.shape[1]
-    W = ti.cast(_c(cst, "W", 1), ti.i32)
+    W = ti.cast(cst[_OFFSET["W"]], ti.i32)
     n_items = W * HS
     if mode == SHADE_LIST:
         n_items = todo_n[None]
@@ -176,23 +167,27 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         if mode == SHADE_LIST:
             pid = todo[k]
         x, y = pid // HS, pid % HS
-        H = ti.cast(_c(cst, "H", 1), ti.i32)
+        H = ti.cast(cst[_OFFSET["H"]], ti.i32)
         if y >= H:
             continue
         key = vis[x, y]
         static = mode == SHADE_STATIC or mode == SHADE_DARK
         if static:
             key = vis_static[x, y]
-        td = ti.cast(_c(cst, "td", 8), ti.i32)
+        td = ti.Vector([ti.cast(cst[_OFFSET["td"] + i], ti.i32) for i in ti.static(range(8))])
+        eye, right = vec3([cst[_OFFSET["eye"] + i] for i in ti.static(range(3))]), vec3([cst[_OFFSET["right"] + i] for i in ti.static(range(3))])
+        up, fwd = vec3([cst[_OFFSET["up"] + i] for i in ti.static(range(3))]), vec3([cst[_OFFSET["fwd"] + i] for i in ti.static(range(3))])
+        ambient = vec3([cst[_OFFSET["ambient"] + i] for i in ti.static(range(3))])
+        zenith = vec3([cst[_OFFSET["zenith"] + i] for i in ti.static(range(3))])
+        horizon = vec3([cst[_OFFSET["horizon"] + i] for i in ti.static(range(3))])
+        mat_k = vec4([cst[_OFFSET["mat_k"] + i] for i in ti.static(range(4))])
         col, fx, tap, thr = shade_pixel(
-            geom, lb, sm, key, x, y, W, H, tex, td, _c(cst, "eye", 3), _c(cst, "right", 3), _c(cst, "up", 3),
-            _c(cst, "fwd", 3), _c(cst, "sx", 1), _c(cst, "sy", 1), ti.cast(_c(cst, "n_lights", 1), ti.i32),
-            _c(cst, "ambient", 3), _c(cst, "zenith", 3), _c(cst, "horizon", 3), _c(cst, "mat_k", 4),
-            _c(cst, "uv_scale", 1), ti.cast(_c(cst, "use_nmap", 1), ti.i32),
-            ti.cast(_c(cst, "shadows_on", 1), ti.i32), ti.cast(_c(cst, "n_taps", 1), ti.i32),
-            ti.cast(_c(cst, "tap0", 1), ti.i32), _c(cst, "pcf_radius", 1), _c(cst, "bias_c", 1),
-            _c(cst, "bias_s", 1), _c(cst, "sky_reflect", 1), ti.cast(_c(cst, "out_mode", 1), ti.i32),
-            _c(cst, "far", 1), static, mode == SHADE_DARK, same_dims)
+            geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, cst[_OFFSET["sx"]], cst[_OFFSET["sy"]],
+            ti.cast(cst[_OFFSET["n_lights"]], ti.i32), ambient, zenith, horizon, mat_k, cst[_OFFSET["uv_scale"]],
+            ti.cast(cst[_OFFSET["use_nmap"]], ti.i32), ti.cast(cst[_OFFSET["shadows_on"]], ti.i32),
+            ti.cast(cst[_OFFSET["n_taps"]], ti.i32), ti.cast(cst[_OFFSET["tap0"]], ti.i32), cst[_OFFSET["pcf_radius"]],
+            cst[_OFFSET["bias_c"]], cst[_OFFSET["bias_s"]], cst[_OFFSET["sky_reflect"]], ti.cast(cst[_OFFSET["out_mode"]], ti.i32),
+            cst[_OFFSET["far"]], static, mode == SHADE_DARK, same_dims)
         if mode == SHADE_STATIC:
             img_static[x, y] = col
             fixed[x, y] = ti.cast(fx, ti.u8)
