@@ -153,9 +153,9 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
     `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
-    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (pack_constants). same_dims (compile-time): the material's four maps share one
-    size, so one bilinear footprint serves all four (sample_packed4); only the variant the material needs is
-    compiled. (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y
+    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (pack_constants). same_dims (compile-time): the
+    material's four maps share one size, so one bilinear footprint serves all four (sample_packed4); only the
+    variant the material needs is compiled. (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y
     with HS the fields' height (a compile-time constant, so the id's division is a multiply)."""
     HS = image.shape[1]
     W = ti.cast(cst[_OFFSET["W"]], ti.i32)
@@ -175,8 +175,10 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         if static:
             key = vis_static[x, y]
         td = ti.Vector([ti.cast(cst[_OFFSET["td"] + i], ti.i32) for i in ti.static(range(8))])
-        eye, right = vec3([cst[_OFFSET["eye"] + i] for i in ti.static(range(3))]), vec3([cst[_OFFSET["right"] + i] for i in ti.static(range(3))])
-        up, fwd = vec3([cst[_OFFSET["up"] + i] for i in ti.static(range(3))]), vec3([cst[_OFFSET["fwd"] + i] for i in ti.static(range(3))])
+        eye = vec3([cst[_OFFSET["eye"] + i] for i in ti.static(range(3))])
+        right = vec3([cst[_OFFSET["right"] + i] for i in ti.static(range(3))])
+        up = vec3([cst[_OFFSET["up"] + i] for i in ti.static(range(3))])
+        fwd = vec3([cst[_OFFSET["fwd"] + i] for i in ti.static(range(3))])
         ambient = vec3([cst[_OFFSET["ambient"] + i] for i in ti.static(range(3))])
         zenith = vec3([cst[_OFFSET["zenith"] + i] for i in ti.static(range(3))])
         horizon = vec3([cst[_OFFSET["horizon"] + i] for i in ti.static(range(3))])
@@ -186,7 +188,8 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
             ti.cast(cst[_OFFSET["n_lights"]], ti.i32), ambient, zenith, horizon, mat_k, cst[_OFFSET["uv_scale"]],
             ti.cast(cst[_OFFSET["use_nmap"]], ti.i32), ti.cast(cst[_OFFSET["shadows_on"]], ti.i32),
             ti.cast(cst[_OFFSET["n_taps"]], ti.i32), ti.cast(cst[_OFFSET["tap0"]], ti.i32), cst[_OFFSET["pcf_radius"]],
-            cst[_OFFSET["bias_c"]], cst[_OFFSET["bias_s"]], cst[_OFFSET["sky_reflect"]], ti.cast(cst[_OFFSET["out_mode"]], ti.i32),
+            cst[_OFFSET["bias_c"]], cst[_OFFSET["bias_s"]], cst[_OFFSET["sky_reflect"]],
+            ti.cast(cst[_OFFSET["out_mode"]], ti.i32),
             cst[_OFFSET["far"]], static, mode == SHADE_DARK, same_dims)
         if mode == SHADE_STATIC:
             img_static[x, y] = col
