@@ -8,6 +8,7 @@ since it would shade the same triangle against the same depth texels.
 """
 import taichi as ti
 
+from render.frame_constants import camera
 from render.raster import EMPTY_KEY
 from render.shadows import CHANGE_TILE
 from render.tiles import EYE_PLANE, TILE, pixel_point
@@ -58,7 +59,7 @@ def reach_changed(sm: ti.template(), rect, s, u, v, margin):
 @ti.kernel
 def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), image: ti.template(),
              img_static: ti.template(), fixed: ti.template(), dirty: ti.template(), tl: ti.template(),
-             todo: ti.template(), todo_n: ti.template(), cam: ti.types.ndarray(dtype=ti.f32, ndim=1),
+             todo: ti.template(), todo_n: ti.template(), cst: ti.template(),
              shadows_on: ti.i32, n_slots: ti.i32, margin: ti.f32, tap_static: ti.template(), thr_static: ti.template(),
              img_dark: ti.template(), n_taps: ti.i32):
     """Incremental frame, step 1, over the tiles `tiles.select_tiles` listed: a pixel showing the same static
@@ -66,13 +67,10 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
     (or all found static occluders when it was cached: `fixed`), gets the cached colour — the same numbers,
     since it would shade the same triangle against the same depth texels. The others are appended to `todo`
     (pixel id x·HS + y) for `shade` mode 2. Parallel over tiles; one atomic per tile reserves its slice.
-    cam = (eye, right, up, forward, sx, sy, W, H) in one array: vector arguments are slow to pass (~5 µs a
-    component); (W, H) is the size drawn (the render scale's corner of the fields), pixel ids are x·HS + y."""
+    cst: the frame's constants field (render.frame_constants), read for the pixel-ray frame; (W, H) is the size
+    drawn (the render scale's corner of the fields), pixel ids are x·HS + y."""
     HS = image.shape[1]
-    W, H = ti.cast(cam[14], ti.i32), ti.cast(cam[15], ti.i32)
-    eye, right = vec3(cam[0], cam[1], cam[2]), vec3(cam[3], cam[4], cam[5])
-    up, fwd = vec3(cam[6], cam[7], cam[8]), vec3(cam[9], cam[10], cam[11])
-    sx, sy = cam[12], cam[13]
+    eye, right, up, fwd, sx, sy, W, H = camera(cst)
     todo_n[None] = 0
     for k in range(tl.n[None]):
         t = tl.list[k]

@@ -156,7 +156,7 @@ def merge(meshes, surface, name):
 
 
 # ---------------------------------------------------------------------------------------------
-# cloth: refreshed from the simulator's fields by one kernel per frame
+# cloth: refreshed from the simulator's fields every frame (one loop in the renderer's frame launch)
 
 @ti.func
 def cloth_frame(x: ti.template(), i, j, nx, ny):
@@ -181,15 +181,15 @@ def cloth_frame(x: ti.template(), i, j, nx, ny):
     return n, t
 
 
-@ti.kernel
-def update_cloth_vertices(x: ti.template(), nx: ti.i32, ny: ti.i32, vpos: ti.template(), vnrm: ti.template(),
-                          vtan: ti.template()):
-    for i, j in ti.ndrange(nx, ny):
-        n, t = cloth_frame(x, i, j, nx, ny)
-        v = i * ny + j
-        vpos[v] = x[i, j]
-        vnrm[v] = n
-        vtan[v] = t
+@ti.func
+def cloth_vertex(x: ti.template(), i, j, nx, ny, vpos: ti.template(), vnrm: ti.template(), vtan: ti.template()):
+    """Vertex i·ny + j of the cloth's mesh (position, normal, tangent) from particle (i, j) of its field x. The
+    renderer runs it over the grid in the launch that sets the frame's constants (Renderer._set_frame)."""
+    n, t = cloth_frame(x, i, j, nx, ny)
+    v = i * ny + j
+    vpos[v] = x[i, j]
+    vnrm[v] = n
+    vtan[v] = t
 
 
 def cloth_uv(nx, ny):

@@ -2,17 +2,19 @@
 `canvas.set_image`) and for offscreen PNGs.
 
 Per frame (`render`), at most these kernel launches:
-  0. the camera's matrix and the shading constants into their fields         (_set_frame)
-  1. cloth vertices, normals, tangents from the simulator's fields           (mesh.update_cloth_vertices)
+  1. the camera's matrix and the shading constants into their fields         (_set_frame)
+     and the cloth's vertices, normals, tangents from the simulator's fields (mesh.cloth_vertex)
   2. [only when the light setup changed]  static geometry → shadow maps, copied to their cache
   3. [camera changed since the last frame] static geometry and cloth → visibility buffer in one pass, no cache
      (the next frame would move again; steps 4 and 5 then only touch the shadow maps)
      [first frame repeating the camera]   static geometry → visibility buffer, copied to its cache
-  4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles
-  5. this frame's dirty rectangles (cloth vertex bounds), then the cloth → every shadow map and the
-     visibility buffer (alpha-tested holes, dead quads skipped), then the 8×8 map tiles it changed
-     (shadows.mark_changed). Steps 2, 3 and 5 share one rasterizer kernel per target kind (visibility,
-     depth), so a process builds two rasterizers, not four.
+     (the buffer is cleared in the rasterizer's launch)
+  4. fused clear: restore all buffers from their caches inside the cloth's last dirty rectangles, and this
+     frame's dirty rectangles (cloth vertex bounds), in one launch
+  5. the cloth → every shadow map and the visibility buffer (alpha-tested holes, dead quads skipped), then
+     [camera not moved] the 8×8 map tiles it changed (shadows.mark_changed; only the incremental shading
+     reads them). Steps 2, 3 and 5 share one rasterizer kernel per target kind (visibility, depth), so a
+     process builds two rasterizers, not four.
   6. deferred shading into `.image` (W, H), y up: in full when the shading arguments changed; else
      [once] the static scene into the cache `img_static` (with `fixed`: pixels whose shadow lookups all
      hit static occluders, and each pixel's shadow tap; with one map and one tap also `img_dark`, the
@@ -36,8 +38,8 @@ from render.normalmap import PackedTextures
 from render.raster import EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, raster_triangle
 from render.settings import RenderSettings
 from render.classify import classify
-from render.shading import (N_CONSTANTS, OUTPUT_MODES, SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer,
-                            pack_constants, shade)
+from render.frame_constants import N_CONSTANTS, pack_constants
+from render.shading import OUTPUT_MODES, SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
 from render.shadows import ShadowMaps, light_cameras, mark_changed
 from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
@@ -108,8 +110,7 @@ class Renderer:
         self.geom.upload(meshes, shape, cloth_surface)
         self._geom_version = getattr(self, "_geom_version", 0) + 1
         lo, hi = self.geom.bounds
-        if cloth is not None:
-            self._update_cloth()
+        if cloth is not None:               # (its vertices reach the geometry buffers in every frame's _set_frame)
             x = cloth.x.to_numpy().reshape(-1, 3)
             c_lo, c_hi = x.min(0), x.max(0)
             ext = float(np.linalg.norm(c_hi - c_lo)) * 0.75 + 0.05   # room for the cloth to move
@@ -176,12 +177,6 @@ class Renderer:
 
     # ------------------------------------------------------------------ kernels
     @ti.kernel
-    def _clear_vis(self, f: ti.template(), w: ti.i32, h: ti.i32):
-        for x in range(w):              # columns in parallel, each a contiguous run (an ndrange with runtime
-            for y in range(h):          # bounds divides per element: several times slower here)
-                f[x, y] = ti.u64(EMPTY_KEY)
-
-    @ti.kernel
     def _clear_depth(self, f: ti.template()):
         for I in ti.grouped(f):
             f[I] = EMPTY_DEPTH
@@ -196,15 +191,24 @@ class Renderer:
     @ti.kernel
     def _raster_vis(self, geom: ti.template(), vis: ti.template(), mask: ti.template(), has_mask: ti.i32,
                     alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32, W: ti.i32,
-                    H: ti.i32):
+                    H: ti.i32, clear: ti.i32):
+        """Triangles [t0, t1) into the visibility buffer (W × H drawn), after clearing it there if `clear`
+        (the clear in the same launch: a launch costs ~0.2 ms of Python here)."""
+        for x in range(W * clear):      # columns in parallel, each a contiguous run (an ndrange with runtime
+            for y in range(H):          # bounds divides per element: several times slower here)
+                vis[x, y] = ti.u64(EMPTY_KEY)
         for t in range(t0, t1):
             raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H, alive,
                             ny, mask, has_mask, vis, 0, TARGET_VIS, self.dirty, 0, track, self.trackf)
 
     @ti.kernel
-    def _set_frame(self, a: ti.types.ndarray(dtype=ti.f32, ndim=1)):
+    def _set_frame(self, a: ti.types.ndarray(dtype=ti.f32, ndim=1), x: ti.template(), nx: ti.i32, ny: ti.i32,
+                   geom: ti.template()):
         """a = the view-projection matrix (16, row-major), the depth row (4), the near distance, then the
-        shading constants (render.shading.pack_constants)."""
+        shading constants (render.frame_constants.pack_constants); and the cloth's nx × ny vertices from its
+        particle field x into geom (none: nx = 0). One launch: each costs ~0.2 ms of Python here."""
+        for i, j in ti.ndrange(nx, ny):
+            M.cloth_vertex(x, i, j, nx, ny, geom.vpos, geom.vnrm, geom.vtan)
         self.cam_vp[None] = ti.Matrix([[a[4 * i + j] for j in ti.static(range(4))] for i in ti.static(range(4))])
         self.cam_drow[None] = ti.Vector([a[16 + i] for i in ti.static(range(4))])
         self.cam_near[None] = a[20]
@@ -222,27 +226,23 @@ class Renderer:
                             sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf)
 
     @ti.kernel
-    def _restore(self, vis: ti.template(), vis_static: ti.template(), smd: ti.template(), sms: ti.template(),
-                 n_slots: ti.i32):
-        """The fused clear: every buffer gets its cached static content back inside its dirty rectangle."""
-        W, H = vis.shape
-        S = smd.shape[1]
-        for s, c in ti.ndrange(n_slots + 1, ti.max(W, S)):     # columns: the inner loop runs along y (contiguous)
+    def _restore(self, vis: ti.template(), vis_static: ti.template(), sm: ti.template(), n_slots: ti.i32,
+                 vis_clean: ti.i32, geom: ti.template(), W: ti.i32, H: ti.i32, nv: ti.i32):
+        """The fused clear: every buffer gets its cached static content back inside its dirty rectangle (the
+        visibility buffer's only if not vis_clean: it was just drawn whole), then this frame's dirty rectangles
+        from the nv cloth vertices (none: nv = 0). One launch: each costs ~0.2 ms of Python here."""
+        WF, HF = vis.shape
+        S = sm.size
+        for s, c in ti.ndrange(n_slots + 1, ti.max(WF, S)):   # columns: the inner loop runs along y (contiguous)
             rect = self.dirty[s]
             if c >= rect[0] and c <= rect[2]:
                 if s == 0:
-                    if c < W:
-                        for y in range(ti.max(rect[1], 0), ti.min(rect[3], H - 1) + 1):
+                    if c < WF and vis_clean == 0:
+                        for y in range(ti.max(rect[1], 0), ti.min(rect[3], HF - 1) + 1):
                             vis[c, y] = vis_static[c, y]
                 elif c < S:
                     for y in range(ti.max(rect[1], 0), ti.min(rect[3], S - 1) + 1):
-                        smd[s - 1, c, y] = sms[s - 1, c, y]
-        ti.loop_config(serialize=True)        # a few items: no worker threads to wake (see _set_dirty)
-        for s in range(n_slots + 1):
-            self.dirty[s] = ti.Vector([BIG, BIG, -1, -1])
-
-    @ti.kernel
-    def _cloth_rects(self, geom: ti.template(), sm: ti.template(), n_slots: ti.i32, W: ti.i32, H: ti.i32, nv: ti.i32):
+                        sm.depth[s - 1, c, y] = sm.static[s - 1, c, y]
         self._cloth_rects_body(geom, sm, n_slots, W, H, nv)
 
     @ti.kernel
@@ -253,9 +253,9 @@ class Renderer:
     def _cloth_rects_body(self, geom: ti.template(), sm: ti.template(), n_slots, W, H, nv):
         """Dirty rectangles of this frame: the pixel bounding box of all cloth vertices in the camera [0]
         and in every shadow map [1 + s] (a superset of the covered pixels), one pass per buffer over the
-        vertices instead of four atomics per triangle. Where a vertex is in front of the near plane (e.g. a
-        cube face of a point light) clipping breaks the vertex bound: trackf[k] = 1 makes the rasterizer
-        grow that rectangle per triangle instead."""
+        vertices instead of four atomics per triangle. Where a vertex is in front of the near plane
+        (e.g. a cube face of a point light) clipping breaks the vertex bound: trackf[k] = 1 makes the
+        rasterizer grow that rectangle per triangle instead. No vertices (nv = 0): every rectangle empty."""
         S = sm.size
         ti.loop_config(serialize=True)        # one item per buffer (see _set_dirty)
         for s in range(n_slots + 1):
@@ -316,10 +316,6 @@ class Renderer:
             return self._own_mask, 1, self._alive1, 2
         return self._mask1, 0, self._alive1, 2
 
-    def _update_cloth(self):
-        nx, ny = self.cloth.x.shape
-        M.update_cloth_vertices(self.cloth.x, nx, ny, self.geom.vpos, self.geom.vnrm, self.geom.vtan)
-
     def _light_cameras(self, lt, lo, hi):
         """shadows.light_cameras, memoised on what the cameras depend on (the fit is numpy work every frame)."""
         k = (lt.kind, *(np.asarray(getattr(lt, a, 0.0), float).tobytes() for a in ("direction", "position", "outer_deg")),
@@ -373,9 +369,7 @@ class Renderer:
         st = self.settings
         W, H = self.size
         aspect = st.width / st.height      # at any render scale the view of the settings' size
-        if self.cloth is not None:
-            self._update_cloth()
-        slots, n_slots, cams = self._setup_shadows(rig.lights)
+        slots, n_slots, cams = self._setup_shadows(rig.lights)   # (static triangles only: no cloth vertex yet)
         mask, has, alive, ny = self._bindings()
         vp = camera.view_proj(aspect).astype(np.float32)
         drow = camera.depth_row().astype(np.float32)
@@ -392,7 +386,11 @@ class Renderer:
                 int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
                 st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H)
         # the frame's camera and shading constants reach the kernels through fields, set by one launch
-        self._set_frame(np.concatenate([vp.ravel(), drow, [camera.near], pack_constants(args)]).astype(np.float32))
+        # no cloth: any 2-D vec3 field stands in for its particles, and nx = 0 reads none of it
+        cx = self.cloth.x if self.cloth is not None else self.img_static
+        nx, ny_c = cx.shape if self.cloth is not None else (0, 0)
+        self._set_frame(np.concatenate([vp.ravel(), drow, [camera.near], pack_constants(args)]).astype(np.float32),
+                        cx, nx, ny_c, self.geom)
         ckey = (camera.key(aspect), id(mask), id(self.geom), self._geom_version, self.size)
         g = self.geom
         # A camera that differs from the last frame's (an orbit, a fly): every triangle, static and cloth, goes into
@@ -401,28 +399,29 @@ class Renderer:
         moved = ckey != self._cam_key
         whole = moved or not self._vis_cached
         if whole:
-            self._clear_vis(self.vis, W, H)
             t0 = 0 if moved else g.n_cloth_tris
-            self._raster_vis(g, self.vis, mask, has, alive, ny, t0, g.n_tris,
-                             g.n_cloth_tris, 0, W, H)
+            self._raster_vis(g, self.vis, mask, has, alive, ny, t0, g.n_tris, g.n_cloth_tris, 0, W, H, 1)
             if not moved:
                 self._copy(self.vis_static, self.vis)
-            self._set_dirty(0, 1, 0)          # the buffer equals its cache everywhere: nothing to restore
             if moved:                         # (a repeat frame's shading cache is not valid yet either way)
                 self._static_version += 1
             self._cam_key, self._vis_cached = ckey, not moved
-        self._restore(self.vis, self.vis_static, self.shadow.depth, self.shadow.static, n_slots)
+        # the caches back inside last frame's dirty rectangles (not the visibility buffer just drawn whole), and
+        # this frame's rectangles around the cloth
+        nv = g.cloth_shape[0] * g.cloth_shape[1] if self.cloth is not None else 0
+        self._restore(self.vis, self.vis_static, self.shadow, n_slots, int(whole), g, W, H, nv)
         if self.cloth is not None:
-            # the cloth's part of the frame: this frame's dirty rectangles, the cloth into every shadow map and
-            # into the visibility buffer (already there on a moved frame), then the shadow-map tiles it changed
+            # the cloth's part of the frame: the cloth into every shadow map and into the visibility buffer
+            # (already there on a moved frame), then the shadow-map tiles it changed
             sm = self.shadow
             nct = g.n_cloth_tris
-            self._cloth_rects(g, sm, n_slots, W, H, g.cloth_shape[0] * g.cloth_shape[1])
             if n_slots:
                 self._raster_shadow(g, sm, n_slots, mask, has, alive, ny, 0, nct, nct, 1)
             if not moved:
-                self._raster_vis(g, self.vis, mask, has, alive, ny, 0, nct, nct, 1, W, H)
-            if n_slots:
+                self._raster_vis(g, self.vis, mask, has, alive, ny, 0, nct, nct, 1, W, H, 0)
+            if n_slots and not moved:
+                # which map tiles the cloth changed: only SHADE_LIST reads them, and a moved frame is always
+                # shaded in full (its camera key bumped the static version), so it skips the pass
                 self._mark_changed(sm, n_slots)
         spot_vps = [None] * len(rig.lights)
         for k, lt in enumerate(rig.lights):
@@ -443,21 +442,20 @@ class Renderer:
         fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
         extra = (self.vis_static, self.img_static, self.fixed, self.tap_static, self.thr_static, self.img_dark,
                  self.todo, self.todo_n)
-        cam_args = (camera.eye, r, u, f, th * aspect, th)
         same = tx.same_dims()
         cst = self.shade_cst
         if mode == SHADE_LIST and not self._cache_ok:
             shade(*fields, cst, *extra, SHADE_STATIC, same)
             if n_slots == 1 and taps == 1 and shadows_on:
                 shade(*fields, cst, *extra, SHADE_DARK, same)
-            build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, *cam_args, n_slots, W, H)
+            build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, cst, n_slots)
             self.tiles.reset()
             self._cache_ok = True
         if mode == SHADE_LIST:
             select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
-                     self.tiles, self.todo, self.todo_n, np.array([*camera.eye, *r, *u, *f, th * aspect, th, W, H], np.float32),
-                     shadows_on, n_slots, margin, self.tap_static, self.thr_static, self.img_dark, taps)
+                     self.tiles, self.todo, self.todo_n, cst, shadows_on, n_slots, margin, self.tap_static,
+                     self.thr_static, self.img_dark, taps)
         shade(*fields, cst, *extra, mode, same)
         return self.image
 

@@ -12,6 +12,7 @@ Two-sided objects (the cloth) seen from behind are shaded with the flipped (norm
 import numpy as np
 import taichi as ti
 
+from render.frame_constants import OFFSET
 from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
 from render.normalmap import perturb_normal, sample_packed, sample_packed4
 from render.raster import EMPTY_KEY
@@ -111,35 +112,6 @@ def sky_color(d, zenith, horizon):
     return c
 
 
-# The per-frame shading constants reach `shade` in a 1-D f32 field (filled from `pack_constants`), not as 25 kernel
-# arguments: Taichi spends tens of µs of Python setting each vector argument, which made every `shade` launch
-# cost ~1 ms whatever the image size (the fixed cost of a frame at a small render scale). Integers in it are exact
-# (< 2^24). `shade` reads them by plain indexing at the offsets in _OFFSET (a helper function per constant
-# made its front end 2.5× slower at start-up).
-CONSTANTS = (("td", 8), ("eye", 3), ("right", 3), ("up", 3), ("fwd", 3), ("sx", 1), ("sy", 1), ("n_lights", 1),
-             ("ambient", 3), ("zenith", 3), ("horizon", 3), ("mat_k", 4), ("uv_scale", 1), ("use_nmap", 1),
-             ("shadows_on", 1), ("n_taps", 1), ("tap0", 1), ("pcf_radius", 1), ("bias_c", 1), ("bias_s", 1),
-             ("sky_reflect", 1), ("out_mode", 1), ("far", 1), ("W", 1), ("H", 1))
-_OFFSET = {}
-_n = 0
-for _name, _size in CONSTANTS:
-    _OFFSET[_name] = _n
-    _n += _size
-N_CONSTANTS = _n
-
-
-def pack_constants(values):
-    """The values of CONSTANTS, in its order (numbers or sequences of its sizes) -> one f32 array, the content
-    of `shade`'s constants field."""
-    flat = []
-    for (name, size), v in zip(CONSTANTS, values, strict=True):
-        a = np.asarray(v, np.float64).ravel()
-        if a.size != size:
-            raise ValueError(f"shade constant {name}: {a.size} values, expected {size}")
-        flat.append(a)
-    return np.concatenate(flat).astype(np.float32)
-
-
 @ti.kernel
 def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.template(), image: ti.template(),
           tex: ti.template(), cst: ti.template(),
@@ -158,7 +130,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     variant the material needs is compiled. (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y
     with HS the fields' height (a compile-time constant, so the id's division is a multiply)."""
     HS = image.shape[1]
-    W = ti.cast(cst[_OFFSET["W"]], ti.i32)
+    W = ti.cast(cst[OFFSET["W"]], ti.i32)
     n_items = W * HS
     if mode == SHADE_LIST:
         n_items = todo_n[None]
@@ -167,30 +139,30 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         if mode == SHADE_LIST:
             pid = todo[k]
         x, y = pid // HS, pid % HS
-        H = ti.cast(cst[_OFFSET["H"]], ti.i32)
+        H = ti.cast(cst[OFFSET["H"]], ti.i32)
         if y >= H:
             continue
         key = vis[x, y]
         static = mode == SHADE_STATIC or mode == SHADE_DARK
         if static:
             key = vis_static[x, y]
-        td = ti.Vector([ti.cast(cst[_OFFSET["td"] + i], ti.i32) for i in ti.static(range(8))])
-        eye = vec3([cst[_OFFSET["eye"] + i] for i in ti.static(range(3))])
-        right = vec3([cst[_OFFSET["right"] + i] for i in ti.static(range(3))])
-        up = vec3([cst[_OFFSET["up"] + i] for i in ti.static(range(3))])
-        fwd = vec3([cst[_OFFSET["fwd"] + i] for i in ti.static(range(3))])
-        ambient = vec3([cst[_OFFSET["ambient"] + i] for i in ti.static(range(3))])
-        zenith = vec3([cst[_OFFSET["zenith"] + i] for i in ti.static(range(3))])
-        horizon = vec3([cst[_OFFSET["horizon"] + i] for i in ti.static(range(3))])
-        mat_k = vec4([cst[_OFFSET["mat_k"] + i] for i in ti.static(range(4))])
+        td = ti.Vector([ti.cast(cst[OFFSET["td"] + i], ti.i32) for i in ti.static(range(8))])
+        eye = vec3([cst[OFFSET["eye"] + i] for i in ti.static(range(3))])
+        right = vec3([cst[OFFSET["right"] + i] for i in ti.static(range(3))])
+        up = vec3([cst[OFFSET["up"] + i] for i in ti.static(range(3))])
+        fwd = vec3([cst[OFFSET["fwd"] + i] for i in ti.static(range(3))])
+        ambient = vec3([cst[OFFSET["ambient"] + i] for i in ti.static(range(3))])
+        zenith = vec3([cst[OFFSET["zenith"] + i] for i in ti.static(range(3))])
+        horizon = vec3([cst[OFFSET["horizon"] + i] for i in ti.static(range(3))])
+        mat_k = vec4([cst[OFFSET["mat_k"] + i] for i in ti.static(range(4))])
         col, fx, tap, thr = shade_pixel(
-            geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, cst[_OFFSET["sx"]], cst[_OFFSET["sy"]],
-            ti.cast(cst[_OFFSET["n_lights"]], ti.i32), ambient, zenith, horizon, mat_k, cst[_OFFSET["uv_scale"]],
-            ti.cast(cst[_OFFSET["use_nmap"]], ti.i32), ti.cast(cst[_OFFSET["shadows_on"]], ti.i32),
-            ti.cast(cst[_OFFSET["n_taps"]], ti.i32), ti.cast(cst[_OFFSET["tap0"]], ti.i32), cst[_OFFSET["pcf_radius"]],
-            cst[_OFFSET["bias_c"]], cst[_OFFSET["bias_s"]], cst[_OFFSET["sky_reflect"]],
-            ti.cast(cst[_OFFSET["out_mode"]], ti.i32),
-            cst[_OFFSET["far"]], static, mode == SHADE_DARK, same_dims)
+            geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, cst[OFFSET["sx"]], cst[OFFSET["sy"]],
+            ti.cast(cst[OFFSET["n_lights"]], ti.i32), ambient, zenith, horizon, mat_k, cst[OFFSET["uv_scale"]],
+            ti.cast(cst[OFFSET["use_nmap"]], ti.i32), ti.cast(cst[OFFSET["shadows_on"]], ti.i32),
+            ti.cast(cst[OFFSET["n_taps"]], ti.i32), ti.cast(cst[OFFSET["tap0"]], ti.i32), cst[OFFSET["pcf_radius"]],
+            cst[OFFSET["bias_c"]], cst[OFFSET["bias_s"]], cst[OFFSET["sky_reflect"]],
+            ti.cast(cst[OFFSET["out_mode"]], ti.i32),
+            cst[OFFSET["far"]], static, mode == SHADE_DARK, same_dims)
         if mode == SHADE_STATIC:
             img_static[x, y] = col
             fixed[x, y] = ti.cast(fx, ti.u8)

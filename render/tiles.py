@@ -12,6 +12,7 @@ the cached static colour from an earlier frame, so it is not touched at all.
 """
 import taichi as ti
 
+from render.frame_constants import camera
 from render.raster import EMPTY_KEY
 from render.shadows import CHANGE_TILE
 
@@ -53,12 +54,13 @@ def pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy):
 
 @ti.kernel
 def build_light_boxes(tl: ti.template(), sm: ti.template(), vis_static: ti.template(), fixed: ti.template(),
-                      eye: vec3, right: vec3, up: vec3, fwd: vec3, sx: ti.f32, sy: ti.f32, n_slots: ti.i32,
-                      W: ti.i32, H: ti.i32):
+                      cst: ti.template(), n_slots: ti.i32):
     """Per tile and slot: light-space (texel) bounding box of the tile's changeable static pixels, the same
     projection `shading.shadow_touched` makes per pixel. A point on a slot's eye plane makes the box infinite.
-    (W, H): the size drawn (the render scale's corner of the fields)."""
+    cst: the frame's constants field (render.frame_constants): the pixel-ray frame and (W, H), the size drawn
+    (the render scale's corner of the fields)."""
     S = sm.size
+    eye, right, up, fwd, sx, sy, W, H = camera(cst)
     for tx, ty in ti.ndrange(tl.nx, tl.ny):
         for s in range(n_slots):
             tl.lbox[s, tx, ty] = vec4(INF, INF, -INF, -INF)

@@ -25,13 +25,14 @@ def _predict(c: ti.template(), i, j):
 
 
 def serial_step_kernel(c, cs, ndir, tethers=0):
-    """Kernel(nsub, iters, normals): one fixed step of gauss-seidel (nsub = 1, `iters` iterations) or xpbd
-    (`nsub` substeps x 1 iteration) on one thread, in one launch. It closes over the fields of cloth c and
-    colliders cs (a template argument would cost ~20 us of Python per launch). tethers: the tether slots in
-    use (sim/tethers.py; 0 compiles no tether code)."""
+    """Kernel(nsub, iters, normals, nsteps): `nsteps` fixed steps of gauss-seidel (nsub = 1, `iters` iterations)
+    or xpbd (`nsub` substeps x 1 iteration) on one thread, in one launch (World.advance runs a frame's steps
+    so when nothing acts between them). It closes over the fields of cloth c and colliders cs (a template
+    argument would cost ~20 us of Python per launch). tethers: the tether slots in use (sim/tethers.py; 0
+    compiles no tether code)."""
     @ti.kernel
-    def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32):
-        _step_body(c, cs, ndir, tethers, nsub, iters, normals)
+    def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32, nsteps: ti.i32):
+        _step_body(c, cs, ndir, tethers, nsub, iters, normals, nsteps)
     return step_serial
 
 
@@ -45,9 +46,9 @@ def iteration_kernel(c, cs, ndir, jacobi, serial, parts, tethers=0):
 
 @ti.func
 def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers: ti.template(), nsub, iters,
-               normals):
+               normals, nsteps):
     ti.loop_config(serialize=True)
-    for _ in range(1):
+    for _ in range(nsteps):
         alpha_hat = c.step_args[A_ALPHA]
         direct = 0
         if c.step_args[A_DIRECT] > 0.5:

@@ -186,7 +186,7 @@ class World:
             self._plan_key = key
         kind, a = self._plan
         if kind == "serial":                       # the whole step in one launch (sim/solver.py)
-            a[0](*a[1:])
+            a[0](*a[1:], 1)
         elif kind == "explicit":
             I.explicit_euler_step(*a)
         else:
@@ -281,7 +281,25 @@ class World:
             K.collide_only(c, self._colset, p.collision_tolerance, 0.0)
 
     def advance(self, n: int):
-        for _ in range(int(n)):
+        """n fixed steps. Where nothing acts between them (the one-thread plan, no tearing check, no
+        self-collision pass), the steps after the first run in one launch: the same operations in the same
+        order as n calls of step(), without n launches' Python time (~0.1 ms each here)."""
+        n = int(n)
+        if n <= 0:
+            return
+        self.step()                                # plans (and, the first time, compiles) the step
+        n -= 1
+        p = self.params
+        if n and self._plan[0] == "serial" and p.tear_threshold <= 0 and not p.self_collision:
+            t0 = time.perf_counter()
+            a = self._plan[1]
+            a[0](*a[1:], n)
+            for _ in range(n):                     # the same float sums as n single steps
+                self.time += p.dt
+            self.steps += n
+            self.wall_s += time.perf_counter() - t0
+            return
+        for _ in range(n):
             self.step()
 
     def _switch_state(self, p):

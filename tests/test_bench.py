@@ -230,3 +230,25 @@ def test_summary_without_a_run_record_shows_the_bundled_defaults(tmp_path):
     assert "`assets/defaults.json`" in text
     assert f"| solver | {rec['sim']['solver']} |" in text.splitlines()
     assert f"| shadow map size | {rec['render']['shadow_size']}² |" in text.splitlines()
+
+
+def test_full_redraw_against_ggui_is_interleaved_and_takes_the_median_ratio(monkeypatch):
+    """GGUI's scene.mesh frame (its own process, kept open) and our full redraw alternate in rounds; the ratio
+    is the median of the rounds' ratios. Without a working Vulkan driver the GGUI side reports its error and
+    no ratio, and the benchmark goes on."""
+    from app.bench import common as B
+    from app.bench.ggui_compare import full_redraw_vs_ggui
+
+    b = R.Bench(B.Mode("tiny"))
+    out = full_redraw_vs_ggui(b, 3, 5)
+    rounds = out["rounds"]
+    assert len(rounds) == 3 and out["ggui"]["interleaved_rounds"] == 3
+    for r in rounds:
+        assert r["full_redraw_ms"] > 0 and r["ggui_ms"] > 0 and r["ratio"] == r["full_redraw_ms"] / r["ggui_ms"]
+    assert out["ratio_full_redraw_over_ggui"] == float(np.median([r["ratio"] for r in rounds]))
+    assert out["ggui"]["ms_per_frame"] == float(np.median([r["ggui_ms"] for r in rounds]))
+    assert out["ggui"]["triangles"] > 2 * (b.res - 1) ** 2
+    monkeypatch.setenv("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+    out = full_redraw_vs_ggui(b, 2, 5)
+    assert out["ggui"]["ms_per_frame"] is None and out["ggui"]["error"]
+    assert "ratio_full_redraw_over_ggui" not in out and out["full_redraw_ms"] > 0

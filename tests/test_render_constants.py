@@ -1,9 +1,9 @@
-"""The frame's shading constants travel in one f32 array (render.shading.pack_constants): every name at its
+"""The frame's shading constants travel in one f32 array (render.frame_constants.pack_constants): every name at its
 offset, integers exact, a wrong size refused."""
 import numpy as np
 import pytest
 
-from render.shading import CONSTANTS, N_CONSTANTS, pack_constants
+from render.frame_constants import CONSTANTS, N_CONSTANTS, pack_constants
 
 
 def _values():

@@ -105,3 +105,25 @@ def test_simulate_bad_arguments_exit_2_with_one_line(run_cli, tmp_path, args):
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert not (out / "positions.npy").exists()
+
+
+@pytest.mark.parametrize("name", ["drape", "hang", "tear"])
+def test_advance_equals_single_steps_bit_for_bit(name):
+    """World.advance(n) runs the steps after the first in one launch where nothing acts between them (the tear
+    scene checks its links after every step, so it steps one by one): the cloth, the clock and the counters
+    equal n calls of step() exactly, with tethers (hang) and a grab held during the steps."""
+    from sim.world import World
+
+    a, b = (World(load_scene(name, res=12)) for _ in range(2))
+    for w in (a, b):
+        w.grab([5], np.array([[0.3, 1.9, 0.4]]))
+    a.advance(37)
+    for _ in range(37):
+        b.step()
+    assert np.array_equal(a.cloth.x.to_numpy(), b.cloth.x.to_numpy())
+    assert np.array_equal(a.cloth.x_prev.to_numpy(), b.cloth.x_prev.to_numpy())
+    assert np.array_equal(a.cloth.normal.to_numpy(), b.cloth.normal.to_numpy())
+    assert (a.steps, a.time, a.torn_links) == (b.steps, b.time, b.torn_links) and a.steps == 37
+    a.release(), b.release()
+    a.advance(1), b.step()
+    assert np.array_equal(a.cloth.x.to_numpy(), b.cloth.x.to_numpy())

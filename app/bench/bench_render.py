@@ -3,15 +3,11 @@ shadow error (vs a 4096², 16-tap reference), and GGUI's own Lambert-only `scene
 same meshes, measured in the same run (issue 6, render)."""
 from app.tiinit import current_arch
 import dataclasses
-import json
-import os
-import subprocess
-import sys
-import tempfile
 
 import numpy as np
 
 from app.bench import common as B
+from app.bench.ggui_compare import full_redraw_vs_ggui
 
 SCENE = "terrain"            # the drape over the sphere, on the 256² height-map terrain
 SHADOW_DIFF = 0.10           # a pixel's shadow differs: |s - s_ref| > 10 % of its unshadowed brightness
@@ -135,43 +131,6 @@ def shadow_error(on, off, ref_on, geom):
     return 100.0 * float(np.mean(np.abs(s - s_ref) > SHADOW_DIFF))
 
 
-def ggui_frame(bench, runs):
-    """GGUI's scene.mesh (Lambert) on the same cloth (moving), sphere and terrain, in a subprocess."""
-    from app.world_view import collider_meshes
-    from render.mesh import grid_tris
-
-    w = bench.world
-    bench.restore()
-    frames = []
-    for _ in range(8):
-        w.step()
-        frames.append(w.cloth.x.to_numpy().reshape(-1, 3))
-    bench.restore()
-    stat = collider_meshes(w.colliders)
-    offs = np.cumsum([0] + [len(m.pos) for m in stat])
-    sun = next((lt for lt in bench.rig.lights if getattr(lt, "direction", None) is not None), None)
-    light_pos = (np.asarray(bench.camera.target) - 20.0 * np.asarray(sun.direction)) if sun is not None \
-        else np.array([3.0, 6.0, 3.0])
-    c = bench.camera
-    with tempfile.TemporaryDirectory() as td:
-        path = os.path.join(td, "meshes.npz")
-        np.savez(path, cloth_frames=np.stack(frames), cloth_tris=grid_tris(w.cloth.nx, w.cloth.ny),
-                 static_pos=np.concatenate([m.pos for m in stat]),
-                 static_tris=np.concatenate([m.tris + o for m, o in zip(stat, offs)]),
-                 eye=np.asarray(c.eye, float), target=np.asarray(c.target, float), up=np.asarray(c.up, float),
-                 fov=float(c.fov_deg), width=bench.base.width, height=bench.base.height, light_pos=light_pos)
-        env = dict(os.environ)
-        env.setdefault("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
-        p = subprocess.run([sys.executable, "-m", "app.bench.ggui_frame", path, str(runs)], capture_output=True,
-                           text=True, env=env, timeout=600)
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            out = json.loads(line)
-            out["triangles"] = int(len(grid_tris(w.cloth.nx, w.cloth.ny)) + sum(len(m.tris) for m in stat))
-            return out
-    return {"ms_per_frame": None, "error": (p.stderr.strip().splitlines() or ["no output"])[-1]}
-
-
 def choose_defaults(grid):
     """Cheapest (shadow_size, pcf) with normal mapping on whose shadow error <= SHADOW_LIMIT_PCT.
     A passing setting with no bigger map and no more taps than every other passing one does the least work by
@@ -228,8 +187,8 @@ def run(mode, out_dir):
     default_ms = b.timed({"default": dict(shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)},
                          rounds)["default"]
     no_shadow = b.timed({"off": dict(shadow_size=d.shadow_size, shadows=False)}, rounds)["off"]
-    full_ms = full_redraw_ms(b, rounds)
-    gg = ggui_frame(b, mode.pick(15, 7, 5))
+    cmp = full_redraw_vs_ggui(b, mode.pick(7, 5, 3), mode.pick(7, 5, 5))
+    full_ms, gg = cmp["full_redraw_ms"], cmp["ggui"]
     B.log(f"render default {default_ms:.1f} ms, GGUI scene.mesh {gg.get('ms_per_frame')} ms")
     out = {"machine": B.machine_info(), "mode": mode.name,
            "setup": {"scene": SCENE, "cloth": f"{b.res}²", "width": b.base.width, "height": b.base.height,
@@ -245,8 +204,9 @@ def run(mode, out_dir):
         r = default_ms / gg["ms_per_frame"]
         out["ratio_default_over_ggui"] = r
         t["render_default_le_0.75x_ggui"] = {"value": r, "met": r <= 0.75}
-        rf = full_ms / gg["ms_per_frame"]
+        rf = cmp["ratio_full_redraw_over_ggui"]          # the median of interleaved rounds' ratios
         out["ratio_full_redraw_over_ggui"] = rf
+        out["full_redraw_rounds"] = cmp["rounds"]
         t["full_redraw_le_0.3x_ggui"] = {"value": rf, "met": rf <= 0.3}
     out["targets"] = t
     out["defaults"] = choose_defaults(grid)

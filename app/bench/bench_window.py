@@ -137,16 +137,14 @@ def measure(width, height, frames, scale=1.0, hold=HOLD_FPS, timeout=1200):
 
 def full_redraw(mode):
     """The moving-camera full redraw at render scale 1 (bench_render.full_redraw_ms: the camera orbits, the cloth
-    moves, the render defaults) and GGUI's own scene.mesh frame (Lambert, same meshes), in the same run."""
-    from app.bench.bench_render import Bench, full_redraw_ms, ggui_frame
+    moves, the render defaults) against GGUI's own scene.mesh frame (Lambert, same meshes), in interleaved
+    rounds (app/bench/ggui_compare.py): the ratio is the median of the rounds' ratios."""
+    from app.bench.bench_render import Bench
+    from app.bench.ggui_compare import full_redraw_vs_ggui
 
     b = Bench(mode)
-    rounds = mode.pick(15, 7, 5)
-    full = full_redraw_ms(b, rounds)
-    gg = ggui_frame(b, rounds)
-    out = {"width": b.base.width, "height": b.base.height, "full_redraw_ms": full, "ggui": gg}
-    if gg.get("ms_per_frame"):
-        out["ratio_full_redraw_over_ggui"] = full / gg["ms_per_frame"]
+    out = {"width": b.base.width, "height": b.base.height}
+    out.update(full_redraw_vs_ggui(b, mode.pick(9, 7, 3), mode.pick(7, 5, 5)))
     return out
 
 

@@ -1,6 +1,9 @@
 """GGUI's own `scene.mesh` frame (Lambert only) on the benchmark's meshes, in its own process.
 
     python -m app.bench.ggui_frame MESHES.npz RUNS  ->  one JSON line {"ms_per_frame": ..., "runs_ms": [...]}
+    python -m app.bench.ggui_frame MESHES.npz serve ->  "ready", then per line N read: N frames' JSON line
+                                                        (an empty line ends it; app/bench/ggui_compare.py
+                                                        interleaves these blocks with its own frames)
 
 Run as a subprocess so the Vulkan window (offscreen, lavapipe) cannot disturb the Taichi runtime of the
 benchmark. The npz holds `cloth_frames` (F, Nc, 3) (the cloth moves every frame, as in the app),
@@ -17,7 +20,8 @@ import numpy as np
 
 
 def main(argv):
-    path, runs = argv[0], max(int(argv[1]), 5)
+    path, serve = argv[0], argv[1] == "serve"
+    runs = 0 if serve else max(int(argv[1]), 5)
     d = np.load(path)
     from app.tiinit import init_taichi
 
@@ -53,15 +57,25 @@ def main(argv):
         canvas.scene(scene)
         return window.get_image_buffer_as_numpy()
 
+    def block(n):
+        ts = []
+        for k in range(n):
+            t0 = time.perf_counter()
+            img = frame(k)
+            ts.append(time.perf_counter() - t0)
+        print(json.dumps({"ms_per_frame": 1e3 * statistics.median(ts), "runs_ms": [1e3 * t for t in ts],
+                          "image_mean": float(np.asarray(img)[..., :3].mean())}), flush=True)
+
     for k in range(3):
         frame(k)                       # warm-up: pipelines, shaders, buffers
-    ts = []
-    for k in range(runs):
-        t0 = time.perf_counter()
-        img = frame(k)
-        ts.append(time.perf_counter() - t0)
-    print(json.dumps({"ms_per_frame": 1e3 * statistics.median(ts), "runs_ms": [1e3 * t for t in ts],
-                      "image_mean": float(np.asarray(img)[..., :3].mean())}))
+    if not serve:
+        block(runs)
+        return
+    print("ready", flush=True)
+    for line in sys.stdin:
+        if not line.strip():
+            break
+        block(max(int(line), 1))
 
 
 if __name__ == "__main__":
