@@ -189,7 +189,8 @@ def run(mode, out_dir):
     res["full_redraw"] = fr
     if "ratio_full_redraw_over_ggui" in fr:
         v = fr["ratio_full_redraw_over_ggui"]
-        B.log(f"full redraw {fr['full_redraw_ms']:.1f} ms = {v:.2f}x GGUI scene.mesh {fr['ggui']['ms_per_frame']:.1f} ms")
+        B.log(f"full redraw {fr['full_redraw_ms']:.1f} ms against GGUI scene.mesh {fr['ggui']['ms_per_frame']:.1f} ms: "
+              f"{v:.2f}x (median of {len(fr['rounds'])} interleaved rounds' ratios)")
         targets["full_redraw_le_0.3x_ggui"] = {"value": v, "met": v <= 0.3}
     res["targets"] = targets
     res["machine"]["load_avg_1min_end"] = B.load_avg()

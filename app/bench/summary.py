@@ -184,7 +184,8 @@ def render_md(j):
                 f"**{_f(gg.get('ms_per_frame'))} ms** → ratio {_f(j.get('ratio_default_over_ggui'), 2)}."]
     if j.get("full_redraw_ms") is not None:
         out[-1] += (f" Full redraw (camera orbiting, cloth moving): **{j['full_redraw_ms']:.1f} ms** → "
-                    f"{_f(j.get('ratio_full_redraw_over_ggui'), 2)} × GGUI.")
+                    f"{_f(j.get('ratio_full_redraw_over_ggui'), 2)} × GGUI (the median of "
+                    f"{len(j.get('full_redraw_rounds', []))} interleaved rounds' ratios).")
     return out
 
 

@@ -49,6 +49,8 @@ def window_md(j):
     fr = j.get("full_redraw") or {}
     if fr.get("ratio_full_redraw_over_ggui"):
         lines += ["", f"Moving-camera full redraw at render scale 1 ({fr['width']}×{fr['height']}): "
-                      f"{fr['full_redraw_ms']:.1f} ms = {fr['ratio_full_redraw_over_ggui']:.2f}× GGUI's own `scene.mesh` "
-                      f"frame ({fr['ggui']['ms_per_frame']:.1f} ms, Lambert, same meshes)."]
+                      f"{fr['full_redraw_ms']:.1f} ms against GGUI's own `scene.mesh` frame "
+                      f"({fr['ggui']['ms_per_frame']:.1f} ms, Lambert, same meshes): "
+                      f"{fr['ratio_full_redraw_over_ggui']:.2f}× (the median of {len(fr.get('rounds', []))} "
+                      f"interleaved rounds' ratios)."]
     return lines
