@@ -24,7 +24,7 @@ def _time_interleaved(cloths, frames):
 
 
 def bench_peer(mode):
-    dims = mode.pick([32, 64, 128], [32, 64, 128], [8, 16])
+    dims = mode.pick([32, 64, 128], [32, 64], [8, 16])      # quick (CI): 128² is ~1 min of cold-cache compiles
     frames = mode.pick(peer_cloth.FRAMES, 30, 6)
     # our kernel as a user gets it (it plans its mode at the first frame: serial or parallel, whichever is faster
     # here and now), and in both fixed modes for the chart
