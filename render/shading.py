@@ -125,10 +125,11 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
     `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
-    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (pack_constants). same_dims (compile-time): the
-    material's four maps share one size, so one bilinear footprint serves all four (sample_packed4); only the
-    variant the material needs is compiled. (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids are x·HS + y
-    with HS the fields' height (a compile-time constant, so the id's division is a multiply)."""
+    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (render/frame_constants.py). same_dims
+    (compile-time): the material's four maps share one size, so one bilinear footprint serves all four
+    (sample_packed4); only the variant the material needs is compiled. (W, H): the size drawn, in the corner
+    of the fields (the render scale); pixel ids are x·HS + y with HS the fields' height (a compile-time
+    constant, so the id's division is a multiply)."""
     HS = image.shape[1]
     W = ti.cast(cst[OFFSET["W"]], ti.i32)
     n_items = W * HS

@@ -3,7 +3,7 @@
 GGUI draws in its own process (app/bench/ggui_frame.py: its Vulkan window cannot disturb our Taichi runtime).
 `full_redraw_vs_ggui` keeps that process open and alternates blocks of frames: GGUI's, then ours, then GGUI's
 again... Each round's ratio compares two medians measured seconds apart, so the machine's load, which drifts
-over minutes on a shared host (the same full redraw measured 64–100 ms in runs minutes apart here), hits both
+over minutes on a shared host (the same full redraw measured 58–118 ms in runs minutes apart here), hits both
 sides alike; the reported ratio is the median of the rounds' ratios. Only one side runs at a time (the other
 waits on its pipe), so they do not compete for the cores.
 """
@@ -55,21 +55,6 @@ def _error(stderr):
     return (stderr.strip().splitlines() or ["no output"])[-1]
 
 
-def ggui_frame(bench, runs):
-    """GGUI's scene.mesh frame on the bench's meshes: one block of `runs` frames in a subprocess."""
-    with tempfile.TemporaryDirectory() as td:
-        path = os.path.join(td, "meshes.npz")
-        n_tris = write_meshes(bench, path)
-        p = subprocess.run([sys.executable, "-m", "app.bench.ggui_frame", path, str(runs)], capture_output=True,
-                           text=True, env=_env(), timeout=600)
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith("{"):
-            out = json.loads(line)
-            out["triangles"] = n_tris
-            return out
-    return {"ms_per_frame": None, "error": _error(p.stderr)}
-
-
 def full_redraw_vs_ggui(bench, rounds, per_round):
     """`rounds` rounds of [GGUI: `per_round` frames, ours: bench_render.full_redraw_ms(bench, per_round)].
     Returns full_redraw_ms and ggui.ms_per_frame (medians over the rounds), ratio_full_redraw_over_ggui (the
@@ -83,15 +68,12 @@ def full_redraw_vs_ggui(bench, rounds, per_round):
         p = subprocess.Popen([sys.executable, "-m", "app.bench.ggui_frame", path, "serve"], stdin=subprocess.PIPE,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
         try:
-            ready = _read_line(p)
-            for _ in range(rounds):
-                if ready != "ready":
-                    break
+            ok = _read_line(p) == "ready"
+            for _ in range(rounds if ok else 0):
                 p.stdin.write(f"{per_round}\n")
                 p.stdin.flush()
                 line = _read_line(p)
-                if not line.startswith("{"):
-                    ready = line
+                if not line.startswith("{"):      # the server died (its stderr says why)
                     break
                 theirs.append(json.loads(line)["ms_per_frame"])
                 ours.append(full_redraw_ms(bench, per_round))
