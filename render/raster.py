@@ -45,6 +45,7 @@ class GeometryBuffers:
         self.vnrm = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
         self.vtan = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
         self.vuv = ti.Vector.field(2, ti.f32, shape=self.cap_verts)
+        self.vscr = ti.Vector.field(4, ti.f32, shape=self.cap_verts)     # camera projection (raster.project)
         self.tri = ti.Vector.field(3, ti.i32, shape=self.cap_tris)
         self.tri_obj = ti.field(ti.i32, shape=self.cap_tris)
         self.obj_color = ti.Vector.field(3, ti.f32, shape=self.MAX_OBJ)
@@ -155,29 +156,38 @@ def edge(a, b, px, py):
 
 
 @ti.func
-def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid, uv0, uv1, uv2, alpha,
+def project(vp, drow, p, W, H):
+    """World point p seen through view-projection vp on a W × H target: its pixel position (x, y), 1/w
+    and its linear depth (drow · p). The camera pass projects every vertex once a frame (vertex stage);
+    the shadow pass and the near-plane clip's new points project per triangle."""
+    c = vp @ vec4(p, 1.0)
+    iw = 1.0 / c[3]
+    return vec4((c[0] * iw * 0.5 + 0.5) * W, (c[1] * iw * 0.5 + 0.5) * H, iw, drow.dot(vec4(p, 1.0)))
+
+
+@ti.func
+def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
                mask: ti.template(), target: ti.template(), slot, mode: ti.template(),
                dirty: ti.template(), dslot, track, trackf: ti.template()):
-    """Rasterize world triangle (p0, p1, p2) (all in front of the near plane); e_i = barycentrics of
-    p_i in the original triangle (for clipped pieces). mode TARGET_VIS: visibility buffer, TARGET_DEPTH:
-    shadow depth (compile-time). track != 0: grow dirty[dslot] by the triangle's pixel box where trackf asks."""
-    c0 = vp @ vec4(p0, 1.0)
-    c1 = vp @ vec4(p1, 1.0)
-    c2 = vp @ vec4(p2, 1.0)
-    d0, d1, d2 = drow.dot(vec4(p0, 1.0)), drow.dot(vec4(p1, 1.0)), drow.dot(vec4(p2, 1.0))
-    iw0, iw1, iw2 = 1.0 / c0[3], 1.0 / c1[3], 1.0 / c2[3]
-    s0 = vec2((c0[0] * iw0 * 0.5 + 0.5) * W, (c0[1] * iw0 * 0.5 + 0.5) * H)
-    s1 = vec2((c1[0] * iw1 * 0.5 + 0.5) * W, (c1[1] * iw1 * 0.5 + 0.5) * H)
-    s2 = vec2((c2[0] * iw2 * 0.5 + 0.5) * W, (c2[1] * iw2 * 0.5 + 0.5) * H)
-    area = edge(s0, s1, s2[0], s2[1])
+    """Rasterize a triangle whose vertices (all in front of the near plane) project to q_i = (x, y, 1/w,
+    depth) (render.raster.project); e_i = barycentrics of vertex i in the original triangle (for clipped
+    pieces). mode TARGET_VIS: visibility buffer, TARGET_DEPTH: shadow depth (compile-time). track != 0:
+    grow dirty[dslot] by the triangle's pixel box where trackf asks."""
+    s0, s1, s2 = q0.xy, q1.xy, q2.xy
+    iw0, iw1, iw2 = q0[2], q1[2], q2[2]
+    d0, d1, d2 = q0[3], q1[3], q2[3]
+    # The pixel box first: most triangles of a fine mesh seen from afar cover no pixel centre at all.
+    x0 = ti.max(ti.cast(ti.ceil(ti.min(s0[0], s1[0], s2[0]) - 0.5), ti.i32), 0)
+    x1 = ti.min(ti.cast(ti.floor(ti.max(s0[0], s1[0], s2[0]) - 0.5), ti.i32), W - 1)
+    y0 = ti.max(ti.cast(ti.ceil(ti.min(s0[1], s1[1], s2[1]) - 0.5), ti.i32), 0)
+    y1 = ti.min(ti.cast(ti.floor(ti.max(s0[1], s1[1], s2[1]) - 0.5), ti.i32), H - 1)
+    area = 0.0
+    if x0 <= x1 and y0 <= y1:
+        area = edge(s0, s1, s2[0], s2[1])
     if ti.abs(area) > 1e-12:
         inv_area = 1.0 / area
-        x0 = ti.max(ti.cast(ti.ceil(ti.min(s0[0], s1[0], s2[0]) - 0.5), ti.i32), 0)
-        x1 = ti.min(ti.cast(ti.floor(ti.max(s0[0], s1[0], s2[0]) - 0.5), ti.i32), W - 1)
-        y0 = ti.max(ti.cast(ti.ceil(ti.min(s0[1], s1[1], s2[1]) - 0.5), ti.i32), 0)
-        y1 = ti.min(ti.cast(ti.floor(ti.max(s0[1], s1[1], s2[1]) - 0.5), ti.i32), H - 1)
         if track != 0:   # per triangle, only for buffers whose vertex bound does not hold (trackf)
-            if x0 <= x1 and y0 <= y1 and trackf[dslot] != 0:
+            if trackf[dslot] != 0:
                 ti.atomic_min(dirty[dslot][0], x0)
                 ti.atomic_min(dirty[dslot][1], y0)
                 ti.atomic_max(dirty[dslot][2], x1)
@@ -198,9 +208,9 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
                     break
                 l2 = 1.0 - l0 - l1
                 if l0 >= 0.0 and l1 >= 0.0 and l2 >= 0.0:
-                    q0, q1, q2 = l0 * iw0, l1 * iw1, l2 * iw2
-                    qs = 1.0 / (q0 + q1 + q2)
-                    b0, b1, b2 = q0 * qs, q1 * qs, q2 * qs          # perspective-correct
+                    r0, r1, r2 = l0 * iw0, l1 * iw1, l2 * iw2
+                    qs = 1.0 / (r0 + r1 + r2)
+                    b0, b1, b2 = r0 * qs, r1 * qs, r2 * qs          # perspective-correct
                     depth = b0 * d0 + b1 * d1 + b2 * d2
                     keep = True
                     if alpha:
@@ -225,51 +235,74 @@ def raster_sub(geom: ti.template(), p0, p1, p2, e0, e1, e2, vp, drow, W, H, tid,
 @ti.func
 def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_alive: ti.template(), cloth_ny,
                     mask: ti.template(), has_mask, target: ti.template(), slot, mode: ti.template(),
-                    dirty: ti.template(), dslot, track, trackf: ti.template()):
-    """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces."""
+                    dirty: ti.template(), dslot, track, trackf: ti.template(), pre: ti.template()):
+    """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces.
+    pre (compile-time): the vertices' projections are in geom.vscr (the camera pass, project_vertices);
+    otherwise each triangle projects its own (the shadow pass: one map per slot)."""
     alive = 1
     if t < n_cloth:
         q = t // 2
         alive = quad_alive[q // (cloth_ny - 1), q % (cloth_ny - 1)]
     if alive != 0:
         ids = geom.tri[t]
-        ob = geom.tri_obj[t]
-        alpha = has_mask != 0 and geom.obj_flags[ob][1] > 0.5
-        p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
-        uv0, uv1, uv2 = geom.vuv[ids[0]], geom.vuv[ids[1]], geom.vuv[ids[2]]
-        d0, d1, d2 = drow.dot(vec4(p0, 1.0)), drow.dot(vec4(p1, 1.0)), drow.dot(vec4(p2, 1.0))
+        q0, q1, q2 = vec4(0.0), vec4(0.0), vec4(0.0)
+        if ti.static(pre):
+            q0, q1, q2 = geom.vscr[ids[0]], geom.vscr[ids[1]], geom.vscr[ids[2]]
+        else:
+            q0 = project(vp, drow, geom.vpos[ids[0]], W, H)
+            q1 = project(vp, drow, geom.vpos[ids[1]], W, H)
+            q2 = project(vp, drow, geom.vpos[ids[2]], W, H)
+        d0, d1, d2 = q0[3], q1[3], q2[3]
         i0, i1, i2 = d0 >= near, d1 >= near, d2 >= near
         n_in = ti.cast(i0, ti.i32) + ti.cast(i1, ti.i32) + ti.cast(i2, ti.i32)
+        ob = geom.tri_obj[t]
+        alpha = has_mask != 0 and geom.obj_flags[ob][1] > 0.5
+        uv0, uv1, uv2 = vec2(0.0), vec2(0.0), vec2(0.0)
+        if alpha:
+            uv0, uv1, uv2 = geom.vuv[ids[0]], geom.vuv[ids[1]], geom.vuv[ids[2]]
         E0, E1, E2 = vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0)
-        # Up to two pieces after clipping; rotate (keeping the winding) so that A is the single inside
-        # vertex (n_in = 1) or C the single outside vertex (n_in = 2). One raster_sub call site keeps
+        # Up to two pieces: (qA, Q1, Q2) and (qA, R1, R2), with barycentrics (eA, f1, f2), (eA, g1, g2).
+        # Unclipped (n_in = 3, nearly every triangle): the triangle itself. One raster_sub call site keeps
         # the kernels small (compile time).
-        A, B, C = p0, p1, p2
-        eA, eB, eC = E0, E1, E2
-        dA, dB, dC = d0, d1, d2
-        if (n_in == 1 and i1) or (n_in == 2 and not i0):
-            A, B, C, eA, eB, eC, dA, dB, dC = p1, p2, p0, E1, E2, E0, d1, d2, d0
-        elif (n_in == 1 and i2) or (n_in == 2 and not i1):
-            A, B, C, eA, eB, eC, dA, dB, dC = p2, p0, p1, E2, E0, E1, d2, d0, d1
-        # piece 0 = (A, B, C) [n_in = 3], (A, AB, AC) [n_in = 1], (A, B, BC) [n_in = 2]; piece 1 = (A, BC, AC)
-        Q1, Q2, f1, f2 = B, C, eB, eC
-        R1, R2, g1, g2 = B, C, eB, eC
+        qA, eA = q0, E0
+        Q1, Q2, f1, f2 = q1, q2, E1, E2
+        R1, R2, g1, g2 = q1, q2, E1, E2
         n_pieces = 1
-        if n_in == 1:
-            tb, tc = (near - dA) / (dB - dA), (near - dA) / (dC - dA)
-            Q1, f1 = A + tb * (B - A), eA + tb * (eB - eA)
-            Q2, f2 = A + tc * (C - A), eA + tc * (eC - eA)
-        elif n_in == 2:
-            tb, ta = (near - dB) / (dC - dB), (near - dA) / (dC - dA)
-            Q2, f2 = B + tb * (C - B), eB + tb * (eC - eB)
-            R1, g1 = Q2, f2
-            R2, g2 = A + ta * (C - A), eA + ta * (eC - eA)
-            n_pieces = 2
-        elif n_in == 0:
+        if n_in == 0:
             n_pieces = 0
+        elif n_in < 3:
+            # Clip in world space: rotate (keeping the winding) so that A is the single inside vertex
+            # (n_in = 1) or C the single outside vertex (n_in = 2).
+            p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
+            A, B, C = p0, p1, p2
+            qB, qC, eB, eC = q1, q2, E1, E2
+            dA, dB, dC = d0, d1, d2
+            if (n_in == 1 and i1) or (n_in == 2 and not i0):
+                A, B, C, qA, qB, qC, eA, eB, eC, dA, dB, dC = p1, p2, p0, q1, q2, q0, E1, E2, E0, d1, d2, d0
+            elif (n_in == 1 and i2) or (n_in == 2 and not i1):
+                A, B, C, qA, qB, qC, eA, eB, eC, dA, dB, dC = p2, p0, p1, q2, q0, q1, E2, E0, E1, d2, d0, d1
+            if n_in == 1:     # piece (A, AB, AC)
+                tb, tc = (near - dA) / (dB - dA), (near - dA) / (dC - dA)
+                Q1, f1 = project(vp, drow, A + tb * (B - A), W, H), eA + tb * (eB - eA)
+                Q2, f2 = project(vp, drow, A + tc * (C - A), W, H), eA + tc * (eC - eA)
+            else:             # pieces (A, B, BC) and (A, BC, AC)
+                tb, ta = (near - dB) / (dC - dB), (near - dA) / (dC - dA)
+                Q1, f1 = qB, eB
+                Q2, f2 = project(vp, drow, B + tb * (C - B), W, H), eB + tb * (eC - eB)
+                R1, g1 = Q2, f2
+                R2, g2 = project(vp, drow, A + ta * (C - A), W, H), eA + ta * (eC - eA)
+                n_pieces = 2
         for piece in range(n_pieces):
             S1, S2, h1, h2 = Q1, Q2, f1, f2
             if piece == 1:
                 S1, S2, h1, h2 = R1, R2, g1, g2
-            raster_sub(geom, A, S1, S2, eA, h1, h2, vp, drow, W, H, t, uv0, uv1, uv2, alpha, mask, target, slot,
+            raster_sub(qA, S1, S2, eA, h1, h2, W, H, t, uv0, uv1, uv2, alpha, mask, target, slot,
                        mode, dirty, dslot, track, trackf)
+
+
+@ti.func
+def project_vertices(geom: ti.template(), vp, drow, v0, v1, W, H):
+    """The vertex stage of the camera pass: vertices [v0, v1) projected once into geom.vscr (each is shared
+    by ~6 triangles, which would otherwise project it each)."""
+    for v in range(v0, v1):
+        geom.vscr[v] = project(vp, drow, geom.vpos[v], W, H)

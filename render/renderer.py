@@ -35,7 +35,8 @@ from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
 from render.cloth_fields import ClothFields
 from render.material import Material, plain_material
 from render.normalmap import PackedTextures
-from render.raster import EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, raster_triangle
+from render.raster import (EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, project_vertices,
+                           raster_triangle)
 from render.settings import RenderSettings
 from render.classify import classify
 from render.frame_constants import N_CONSTANTS, pack_constants
@@ -191,15 +192,16 @@ class Renderer:
     @ti.kernel
     def _raster_vis(self, geom: ti.template(), vis: ti.template(), mask: ti.template(), has_mask: ti.i32,
                     alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32, W: ti.i32,
-                    H: ti.i32, clear: ti.i32):
+                    H: ti.i32, clear: ti.i32, nv: ti.i32):
         """Triangles [t0, t1) into the visibility buffer (W × H drawn), after clearing it there if `clear`
-        (the clear in the same launch: a launch costs ~0.2 ms of Python here)."""
+        and projecting vertices [0, nv) (those the triangles use). One launch: each costs ~0.2 ms of Python."""
         for x in range(W * clear):      # columns in parallel, each a contiguous run (an ndrange with runtime
             for y in range(H):          # bounds divides per element: several times slower here)
                 vis[x, y] = ti.u64(EMPTY_KEY)
+        project_vertices(geom, self.cam_vp[None], self.cam_drow[None], 0, nv, W, H)
         for t in range(t0, t1):
             raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H, alive,
-                            ny, mask, has_mask, vis, 0, TARGET_VIS, self.dirty, 0, track, self.trackf)
+                            ny, mask, has_mask, vis, 0, TARGET_VIS, self.dirty, 0, track, self.trackf, True)
 
     @ti.kernel
     def _set_frame(self, a: ti.types.ndarray(dtype=ti.f32, ndim=1), x: ti.template(), nx: ti.i32, ny: ti.i32,
@@ -223,7 +225,7 @@ class Renderer:
         S = sm.size
         for s, t in ti.ndrange(n_slots, (t0, t1)):
             raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
-                            sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf)
+                            sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
 
     @ti.kernel
     def _restore(self, vis: ti.template(), vis_static: ti.template(), sm: ti.template(), n_slots: ti.i32,
@@ -400,7 +402,7 @@ class Renderer:
         whole = moved or not self._vis_cached
         if whole:
             t0 = 0 if moved else g.n_cloth_tris
-            self._raster_vis(g, self.vis, mask, has, alive, ny, t0, g.n_tris, g.n_cloth_tris, 0, W, H, 1)
+            self._raster_vis(g, self.vis, mask, has, alive, ny, t0, g.n_tris, g.n_cloth_tris, 0, W, H, 1, g.n_verts)
             if not moved:
                 self._copy(self.vis_static, self.vis)
             if moved:                         # (a repeat frame's shading cache is not valid yet either way)
@@ -418,7 +420,7 @@ class Renderer:
             if n_slots:
                 self._raster_shadow(g, sm, n_slots, mask, has, alive, ny, 0, nct, nct, 1)
             if not moved:
-                self._raster_vis(g, self.vis, mask, has, alive, ny, 0, nct, nct, 1, W, H, 0)
+                self._raster_vis(g, self.vis, mask, has, alive, ny, 0, nct, nct, 1, W, H, 0, nv)
             if n_slots and not moved:
                 # which map tiles the cloth changed: only SHADE_LIST reads them, and a moved frame is always
                 # shaded in full (its camera key bumped the static version), so it skips the pass

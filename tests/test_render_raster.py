@@ -104,6 +104,31 @@ def test_perspective_correct_uv_on_a_slanted_quad():
     assert affine_worst > 0.1
 
 
+def test_sub_pixel_triangles_cover_every_pixel_centre_of_their_surface():
+    """A quad cut into triangles far smaller than a pixel (the terrain seen from afar): the vertex stage and
+    the rasterizer's early pixel-box reject may drop only triangles that cover no pixel centre, so every
+    pixel of the surface shows it, at the analytic uv of its ray (a hole would show the sky)."""
+    cam = Camera((0.0, 1.2, 2.4), (0.0, 0.0, -0.5), fov_deg=50)
+    c0, eu, ev = np.array([-1.0, 0.0, 1.0]), np.array([2.0, 0.0, 0.0]), np.array([0.0, 0.0, -3.0])
+    r = get_renderer(W, H, shadows=False, output="uv")
+    r.set_meshes([M.quad_mesh(c0, eu, ev, 300, unlit((1.0, 1.0, 1.0)))])     # 180 000 triangles on 128x96
+    r.set_material(plain_material())
+    r.render(cam, LightRig([], (1.0, 1.0, 1.0)))
+    img = r.image.to_numpy()
+    n = np.cross(eu, ev)
+    count = 0
+    for px in range(W):
+        for py in range(H):
+            o, d = cam.ray(px, py, W, H)
+            t = np.dot(c0 - o, n) / np.dot(d, n)
+            q = o + t * d - c0
+            u, v = np.dot(q, eu) / np.dot(eu, eu), np.dot(q, ev) / np.dot(ev, ev)
+            if t > 0 and 0.01 < u < 0.99 and 0.01 < v < 0.99:
+                count += 1
+                assert abs(img[px, py, 0] - u) < 2e-3 and abs(img[px, py, 1] - v) < 2e-3, (px, py)
+    assert count > 3000
+
+
 def test_camera_ray_hits_the_pixel_it_projects_to():
     for cam in (Camera((1.0, 2.0, 3.0), (0.0, 0.5, 0.0), fov_deg=40),
                 OrthoCamera((0.0, 5.0, 1.0), (0.0, 0.0, 0.0), half_width=2.0, half_height=1.5, near=0.1, far=10)):
