@@ -166,6 +166,21 @@ def project(vp, drow, p, W, H):
 
 
 @ti.func
+def project3(vp, drow, a, b, c, n, W, H):
+    """project() of the first n of the points a, b, c (the rest stay zero), in a runtime loop: one copy of
+    the projection in the kernel instead of n (each copy costs tens of ms of start-up: front end and first
+    launch)."""
+    P = ti.Matrix([[a[0], a[1], a[2]], [b[0], b[1], b[2]], [c[0], c[1], c[2]]])
+    Q = ti.Matrix.zero(ti.f32, 3, 4)
+    for k in range(n):
+        q = project(vp, drow, vec3(P[k, 0], P[k, 1], P[k, 2]), W, H)
+        for m in ti.static(range(4)):
+            Q[k, m] = q[m]
+    return (vec4(Q[0, 0], Q[0, 1], Q[0, 2], Q[0, 3]), vec4(Q[1, 0], Q[1, 1], Q[1, 2], Q[1, 3]),
+            vec4(Q[2, 0], Q[2, 1], Q[2, 2], Q[2, 3]))
+
+
+@ti.func
 def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
                mask: ti.template(), target: ti.template(), slot, mode: ti.template(),
                dirty: ti.template(), dslot, track, trackf: ti.template()):
@@ -173,7 +188,7 @@ def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
     depth) (render.raster.project); e_i = barycentrics of vertex i in the original triangle (for clipped
     pieces). mode TARGET_VIS: visibility buffer, TARGET_DEPTH: shadow depth (compile-time). track != 0:
     grow dirty[dslot] by the triangle's pixel box where trackf asks."""
-    s0, s1, s2 = q0.xy, q1.xy, q2.xy
+    s0, s1, s2 = vec2(q0[0], q0[1]), vec2(q1[0], q1[1]), vec2(q2[0], q2[1])
     iw0, iw1, iw2 = q0[2], q1[2], q2[2]
     d0, d1, d2 = q0[3], q1[3], q2[3]
     # The pixel box first: most triangles of a fine mesh seen from afar cover no pixel centre at all.
@@ -249,9 +264,7 @@ def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_
         if ti.static(pre):
             q0, q1, q2 = geom.vscr[ids[0]], geom.vscr[ids[1]], geom.vscr[ids[2]]
         else:
-            q0 = project(vp, drow, geom.vpos[ids[0]], W, H)
-            q1 = project(vp, drow, geom.vpos[ids[1]], W, H)
-            q2 = project(vp, drow, geom.vpos[ids[2]], W, H)
+            q0, q1, q2 = project3(vp, drow, geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]], 3, W, H)
         d0, d1, d2 = q0[3], q1[3], q2[3]
         i0, i1, i2 = d0 >= near, d1 >= near, d2 >= near
         n_in = ti.cast(i0, ti.i32) + ti.cast(i1, ti.i32) + ti.cast(i2, ti.i32)
@@ -272,25 +285,31 @@ def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_
             n_pieces = 0
         elif n_in < 3:
             # Clip in world space: rotate (keeping the winding) so that A is the single inside vertex
-            # (n_in = 1) or C the single outside vertex (n_in = 2).
+            # (n_in = 1) or C the single outside vertex (n_in = 2); the two new points N1, N2 lie on the
+            # near plane: AB and AC (n_in = 1, piece (A, N1, N2)) or BC and AC (n_in = 2, pieces (A, B, N1)
+            # and (A, N1, N2)).
             p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
             A, B, C = p0, p1, p2
-            qB, qC, eB, eC = q1, q2, E1, E2
+            qB, eB, eC = q1, E1, E2
             dA, dB, dC = d0, d1, d2
             if (n_in == 1 and i1) or (n_in == 2 and not i0):
-                A, B, C, qA, qB, qC, eA, eB, eC, dA, dB, dC = p1, p2, p0, q1, q2, q0, E1, E2, E0, d1, d2, d0
+                A, B, C, qA, qB, eA, eB, eC, dA, dB, dC = p1, p2, p0, q1, q2, E1, E2, E0, d1, d2, d0
             elif (n_in == 1 and i2) or (n_in == 2 and not i1):
-                A, B, C, qA, qB, qC, eA, eB, eC, dA, dB, dC = p2, p0, p1, q2, q0, q1, E2, E0, E1, d2, d0, d1
-            if n_in == 1:     # piece (A, AB, AC)
-                tb, tc = (near - dA) / (dB - dA), (near - dA) / (dC - dA)
-                Q1, f1 = project(vp, drow, A + tb * (B - A), W, H), eA + tb * (eB - eA)
-                Q2, f2 = project(vp, drow, A + tc * (C - A), W, H), eA + tc * (eC - eA)
-            else:             # pieces (A, B, BC) and (A, BC, AC)
-                tb, ta = (near - dB) / (dC - dB), (near - dA) / (dC - dA)
-                Q1, f1 = qB, eB
-                Q2, f2 = project(vp, drow, B + tb * (C - B), W, H), eB + tb * (eC - eB)
-                R1, g1 = Q2, f2
-                R2, g2 = project(vp, drow, A + ta * (C - A), W, H), eA + ta * (eC - eA)
+                A, B, C, qA, qB, eA, eB, eC, dA, dB, dC = p2, p0, p1, q2, q0, E2, E0, E1, d2, d0, d1
+            ta = (near - dA) / (dC - dA)
+            N2, h2 = A + ta * (C - A), eA + ta * (eC - eA)
+            N1, h1 = A, eA
+            if n_in == 1:
+                tb = (near - dA) / (dB - dA)
+                N1, h1 = A + tb * (B - A), eA + tb * (eB - eA)
+            else:
+                tb = (near - dB) / (dC - dB)
+                N1, h1 = B + tb * (C - B), eB + tb * (eC - eB)
+            qN1, qN2, _q = project3(vp, drow, N1, N2, N2, 2, W, H)
+            Q1, Q2, f1, f2 = qN1, qN2, h1, h2
+            if n_in == 2:
+                Q1, Q2, f1, f2 = qB, qN1, eB, h1
+                R1, R2, g1, g2 = qN1, qN2, h1, h2
                 n_pieces = 2
         for piece in range(n_pieces):
             S1, S2, h1, h2 = Q1, Q2, f1, f2
