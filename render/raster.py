@@ -297,19 +297,19 @@ def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_
             elif (n_in == 1 and i2) or (n_in == 2 and not i1):
                 A, B, C, qA, qB, eA, eB, eC, dA, dB, dC = p2, p0, p1, q2, q0, E2, E0, E1, d2, d0, d1
             ta = (near - dA) / (dC - dA)
-            N2, h2 = A + ta * (C - A), eA + ta * (eC - eA)
-            N1, h1 = A, eA
+            N2, k2 = A + ta * (C - A), eA + ta * (eC - eA)
+            N1, k1 = A, eA
             if n_in == 1:
                 tb = (near - dA) / (dB - dA)
-                N1, h1 = A + tb * (B - A), eA + tb * (eB - eA)
+                N1, k1 = A + tb * (B - A), eA + tb * (eB - eA)
             else:
                 tb = (near - dB) / (dC - dB)
-                N1, h1 = B + tb * (C - B), eB + tb * (eC - eB)
+                N1, k1 = B + tb * (C - B), eB + tb * (eC - eB)
             qN1, qN2, _q = project3(vp, drow, N1, N2, N2, 2, W, H)
-            Q1, Q2, f1, f2 = qN1, qN2, h1, h2
+            Q1, Q2, f1, f2 = qN1, qN2, k1, k2
             if n_in == 2:
-                Q1, Q2, f1, f2 = qB, qN1, eB, h1
-                R1, R2, g1, g2 = qN1, qN2, h1, h2
+                Q1, Q2, f1, f2 = qB, qN1, eB, k1
+                R1, R2, g1, g2 = qN1, qN2, k1, k2
                 n_pieces = 2
         for piece in range(n_pieces):
             S1, S2, h1, h2 = Q1, Q2, f1, f2
@@ -320,8 +320,8 @@ def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_
 
 
 @ti.func
-def project_vertices(geom: ti.template(), vp, drow, v0, v1, W, H):
-    """The vertex stage of the camera pass: vertices [v0, v1) projected once into geom.vscr (each is shared
+def project_vertices(geom: ti.template(), vp, drow, nv, W, H):
+    """The vertex stage of the camera pass: vertices [0, nv) projected once into geom.vscr (each is shared
     by ~6 triangles, which would otherwise project it each)."""
-    for v in range(v0, v1):
+    for v in range(nv):
         geom.vscr[v] = project(vp, drow, geom.vpos[v], W, H)

@@ -198,7 +198,7 @@ class Renderer:
         for x in range(W * clear):      # columns in parallel, each a contiguous run (an ndrange with runtime
             for y in range(H):          # bounds divides per element: several times slower here)
                 vis[x, y] = ti.u64(EMPTY_KEY)
-        project_vertices(geom, self.cam_vp[None], self.cam_drow[None], 0, nv, W, H)
+        project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
         for t in range(t0, t1):
             raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H, alive,
                             ny, mask, has_mask, vis, 0, TARGET_VIS, self.dirty, 0, track, self.trackf, True)
