@@ -54,25 +54,35 @@ class Cloth:
         self.x_rest_np = np.asarray(x_rest, np.float32).reshape(self.nx, self.ny, 3)
         self.x_init_np = self.x_rest_np.copy() if x_init is None else np.asarray(x_init, np.float32).reshape(self.nx, self.ny, 3)
         sp = self._spacers = _Spacer()
-        self.x = sp(ti.Vector.field(3, ti.f32, shape=shape))
-        self.x_prev = sp(ti.Vector.field(3, ti.f32, shape=shape))
-        self.v = sp(ti.Vector.field(3, ti.f32, shape=shape))       # explicit Euler only (Verlet has no velocity)
-        self.x_rest = sp(ti.Vector.field(3, ti.f32, shape=shape))
-        self.normal = sp(ti.Vector.field(3, ti.f32, shape=shape))
+        # vectors are stored SOA (all x, then all y, then all z): only so do LLVM's vector loops run over the
+        # grid (sim/gauss_seidel.py "Vector loops"); to_numpy / from_numpy see the same (nx, ny, 3) arrays
+        self.x = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))
+        self.x_prev = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))
+        self.v = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))       # explicit Euler only (Verlet has no velocity)
+        self.x_rest = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))
+        # column-major copy of the positions, for the sweeps of the column directions (sim/gauss_seidel.sweep)
+        self.xT = sp(ti.Vector.field(3, ti.f32, shape=(self.ny, self.nx), layout=ti.Layout.SOA))
+        self.wT = sp(ti.field(ti.f32, shape=(self.ny, self.nx)))
+        self.onT = sp(ti.field(ti.i32, shape=(2, self.ny, self.nx)))     # links d = 1, 5
+        self.restT = sp(ti.field(ti.f32, shape=(2, self.ny, self.nx)))
+        self.normal = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))
         self.inv_mass = sp(ti.field(ti.f32, shape=shape))         # sensitivity r_i of eq. 3.4 (0 = pinned/grabbed)
         self.pinned = sp(ti.field(ti.i32, shape=shape))
         self.grabbed = sp(ti.field(ti.i32, shape=shape))
-        self.grab_target = sp(ti.Vector.field(3, ti.f32, shape=shape))
+        self.grab_target = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))
         self.active = sp(ti.field(ti.i32, shape=shape))            # 0 = in a hole: left the simulation
         self.quad_alive = sp(ti.field(ti.i32, shape=(max(self.nx - 1, 1), max(self.ny - 1, 1))))
-        self.delta = sp(ti.Vector.field(3, ti.f32, shape=shape))    # Jacobi / self-collision gather buffer
+        self.delta = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))    # Jacobi / self-collision gather buffer
         self.rest = sp(ti.field(ti.f32, shape=(NDIR,) + shape))     # l_ij per owned link
         self.link_on = sp(ti.field(ti.i32, shape=(NDIR,) + shape))  # 1 = link is simulated now
         self.torn = sp(ti.field(ti.i32, shape=(NDIR,) + shape))    # 1 = broken for good (tearing)
         self.just_torn = sp(ti.field(ti.i32, shape=(2,) + shape))   # stretch links that broke this step
-        self.ch_cp = sp(ti.field(ti.f32, shape=shape))             # scratch of the direct chain solve
-        self.ch_dp = sp(ti.field(ti.f32, shape=shape))
-        self.ch_n = sp(ti.Vector.field(3, ti.f32, shape=shape))
+        # scratch of the direct chain solve, indexed [link k, chain m] for rows and columns alike, so that the
+        # wavefront's inner loop over chains m reads it contiguously in both directions
+        chains = (max(self.nx, self.ny),) * 2
+        self.ch_cp = sp(ti.field(ti.f32, shape=chains))
+        self.ch_dp = sp(ti.field(ti.f32, shape=chains))
+        self.ch_n = sp(ti.Vector.field(3, ti.f32, shape=chains, layout=ti.Layout.SOA))
         self.tether_id = sp(ti.field(ti.i32, shape=(MAX_TETHERS,) + shape))    # anchor of each tether (sim/tethers.py)
         self.tether_len = sp(ti.field(ti.f32, shape=(MAX_TETHERS,) + shape))   # its rest distance L
         self.rest_spacing_f = ti.field(ti.f32, shape=())
@@ -303,27 +313,20 @@ class Cloth:
     # ---- per-step helpers ------------------------------------------------------------------------------
     @ti.func
     def normal_at(self, i, j):
-        """n_i = (x_j - x_i) x (x_k - x_i), j = next along u, k = next along v (eq. 3.5; one-sided at the edges)."""
-        nx, ny = self.x.shape[0], self.x.shape[1]
-        p = self.x[i, j]
+        """n_i = (x_j - x_i) x (x_k - x_i), j = next along u, k = next along v (eq. 3.5; one-sided at the edges).
+        At the last row/column the difference is taken backwards, x_i - x_(i-1): as the difference between the
+        clamped pair (ia, ia - 1), without a branch, so that LLVM's vector loop runs over the grid."""
         du = ti.Vector([1.0, 0.0, 0.0])
         dv = ti.Vector([0.0, 0.0, -1.0])
-        if nx > 1:   # (ternaries evaluate both sides in Taichi: use if/else)
-            if i + 1 < nx:
-                du = self.x[i + 1, j] - p
-            else:
-                du = p - self.x[i - 1, j]
-        if ny > 1:
-            if j + 1 < ny:
-                dv = self.x[i, j + 1] - p
-            else:
-                dv = p - self.x[i, j - 1]
+        if ti.static(self.nx > 1):
+            ia = ti.min(i + 1, self.nx - 1)
+            du = self.x[ia, j] - self.x[ia - 1, j]
+        if ti.static(self.ny > 1):
+            ja = ti.min(j + 1, self.ny - 1)
+            dv = self.x[i, ja] - self.x[i, ja - 1]
         n = du.cross(dv)
         ln = n.norm()
-        out = ti.Vector([0.0, 1.0, 0.0])
-        if ln > 1e-12:
-            out = n / ln
-        return out
+        return ti.select(ln > 1e-12, n / ln, ti.Vector([0.0, 1.0, 0.0]))
 
     @ti.kernel
     def update_normals(self):

@@ -61,12 +61,9 @@ def collide_particle(c: ti.template(), cs: ti.template(), i, j, tol, mu):
 
 @ti.func
 def clamped(dx, lim):
-    """dx shortened to length lim if longer (the square root only then)."""
+    """dx shortened to length lim if longer (a select, not a branch: see sim/gauss_seidel.sweep_direct)."""
     d2 = dx.norm_sqr()
-    out = dx
-    if d2 > lim * lim:
-        out = dx * (lim / ti.sqrt(d2))
-    return out
+    return dx * ti.select(d2 > lim * lim, lim / ti.sqrt(d2), 1.0)
 
 
 @ti.func
@@ -125,4 +122,4 @@ def constraint_error(c: ti.template(), ndir: ti.i32) -> ti.f32:
 
 
 # slots of Cloth.step_args (set once per step by World.step: fewer kernel arguments = cheaper launches)
-A_DT, A_DAMP, A_WIND, A_VMAX, A_ALPHA, A_DIRECT, A_OMEGA, A_TOL, A_MU = range(9)
+A_DT, A_DAMP, A_WIND, A_VMAX, A_ALPHA, A_DIRECT, A_OMEGA, A_TOL, A_MU, A_TEAR = range(10)

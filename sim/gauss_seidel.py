@@ -7,11 +7,18 @@ each chain is walked in order, so a correction travels a whole row in one pass (
 pass per direction converge far faster than red/black parity colouring).
 
 Wavefront order: instead of walking chain after chain (every link waits for the previous link's sqrt and
-divisions: latency bound, ~20 ns a link), the sweep walks *all* chains of a direction one link at a time —
-step t projects link t of every chain. Links of one step share no particle, so the CPU overlaps them
-(throughput bound, ~5 ns a link), and the result is bit-identical to the chain-by-chain order: each chain
-still sees its links in sequence and chains do not interact. For o = (a, b) with a > 0 step t is grid
-row i = t (chains are indexed by c = j - (b/a) i, constant along a chain); for o = (0, b) it is column j = t.
+divisions: latency bound), the sweep walks *all* chains of a direction one link at a time — step t projects
+link t of every chain. Links of one step share no particle, and the result is bit-identical to the
+chain-by-chain order: each chain still sees its links in sequence and chains do not interact. For o = (a, b)
+with a > 0 step t is grid row i = t (chains are indexed by c = j - (b/a) i, constant along a chain); for
+o = (0, b) it is column j = t.
+
+Vector loops: the inner loop of a step (over the chains) is what LLVM vectorizes, 8 links at a time, and it
+does so only when (1) the positions are laid out SOA (sim/cloth.py: with xyz interleaved, its run-time alias
+check finds the x, y and z ranges of one row overlapping and always takes the scalar loop), (2) the loop
+reads memory contiguously (the column directions sweep a column-major copy, see `sweep`), and (3) no load or
+store sits under a branch that depends on the chain (`sweep_direct` uses selects). Drape 64², one sweep of
+~4000 links: ~3-5 ns a link vectorized, 15-25 ns scalar.
 
 Parallel: the chains of a direction are cut into `parts` contiguous ranges of c (or i); part p sweeps its
 own chains only, so parts never touch the same particle.
@@ -26,22 +33,67 @@ from sim.constraints import clamped
 
 
 @ti.func
-def project_link(c: ti.template(), d: ti.template(), i, j, alpha_hat):
+def _pos(c: ti.template(), tr: ti.template(), i, j):
+    """Position of particle (i, j): from x, or (tr) from its column-major copy xT (see `sweep`)."""
+    if ti.static(tr):
+        return c.xT[j, i]
+    else:
+        return c.x[i, j]
+
+
+@ti.func
+def _set_pos(c: ti.template(), tr: ti.template(), i, j, p):
+    if ti.static(tr):
+        c.xT[j, i] = p
+    else:
+        c.x[i, j] = p
+
+
+@ti.func
+def _w(c: ti.template(), tr: ti.template(), i, j):
+    if ti.static(tr):
+        return c.wT[j, i]
+    else:
+        return c.inv_mass[i, j]
+
+
+@ti.func
+def _on(c: ti.template(), d: ti.template(), tr: ti.template(), i, j):
+    if ti.static(tr):
+        return c.onT[COLUMN_SLOT[d], j, i]
+    else:
+        return c.link_on[d, i, j]
+
+
+@ti.func
+def _rest(c: ti.template(), d: ti.template(), tr: ti.template(), i, j):
+    if ti.static(tr):
+        return c.restT[COLUMN_SLOT[d], j, i]
+    else:
+        return c.rest[d, i, j]
+
+
+@ti.func
+def project_link(c: ti.template(), d: ti.template(), i, j, alpha_hat, tr: ti.template()):
     """Jakobsen projection (eq. 3.3-3.4) of link d owned by particle (i, j):
-    x_i += r_i s (x_j - x_i), x_j -= r_j s (x_j - x_i) with s = (l - l0) / (l (r_i + r_j + alpha~))."""
-    if c.link_on[d, i, j] == 1:
+    x_i += r_i s (x_j - x_i), x_j -= r_j s (x_j - x_i) with s = (l - l0) / (l (r_i + r_j + alpha~)).
+    tr: the positions are read from and written to the column-major copy xT."""
+    if _on(c, d, tr, i, j) == 1:
         o = c.dirs[d]
         ii, jj = i + o[0], j + o[1]
-        ri, rj = c.inv_mass[i, j], c.inv_mass[ii, jj]
+        ri, rj = _w(c, tr, i, j), _w(c, tr, ii, jj)
         den = ri + rj + alpha_hat
-        pi, pj = c.x[i, j], c.x[ii, jj]
+        pi, pj = _pos(c, tr, i, j), _pos(c, tr, ii, jj)
         delta = pj - pi
         l = delta.norm()
         if den > 0.0 and l > 1e-9:            # coincident particles: no direction to push along
-            corr = (l - c.rest[d, i, j]) / (l * den) * delta
-            c.x[i, j] = pi + ri * corr
-            c.x[ii, jj] = pj - rj * corr
+            corr = (l - _rest(c, d, tr, i, j)) / (l * den) * delta
+            _set_pos(c, tr, i, j, pi + ri * corr)
+            _set_pos(c, tr, ii, jj, pj - rj * corr)
 
+
+# the column directions' slots in onT / restT
+COLUMN_SLOT = {1: 0, 5: 1}
 
 # b/a of DIRS[d] for a > 0: 0 (rows, bend along u), +1 ((1,1), (k,k)), -1 ((1,-1), (k,-k))
 SLOPE = {0: 0, 2: 1, 3: -1, 4: 0, 6: 1, 7: -1}
@@ -74,7 +126,7 @@ def sweep_projected(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat
             if rev == 1:
                 j = nj - 1 - t
             for i in range(lo, hi):
-                project_link(c, d, i, j, alpha_hat)
+                project_link(c, d, i, j, alpha_hat, True)
     else:                                    # o = (a, b), a > 0: steps are rows i
         s = ti.static(SLOPE[d])
         ni = c.nx - o[0]
@@ -82,10 +134,12 @@ def sweep_projected(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat
             i = t
             if rev == 1:
                 i = ni - 1 - t
-            j0 = ti.max(lo + s * i, 0)
-            j1 = ti.min(hi + s * i, c.ny)
+            # j stops where the partner j + o[1] leaves the grid: those links are never on, and a range that
+            # reaches them overlaps the next row in memory, which keeps LLVM's vector loop from running
+            j0 = ti.max(lo + s * i, ti.max(0, -o[1]))
+            j1 = ti.min(hi + s * i, c.ny - ti.max(0, o[1]))
             for j in range(j0, j1):
-                project_link(c, d, i, j, alpha_hat)
+                project_link(c, d, i, j, alpha_hat, False)
 
 
 @ti.func
@@ -100,83 +154,133 @@ def _at(d: ti.template(), k, m):
 @ti.func
 def _link_row(c: ti.template(), d: ti.template(), k, m):
     """Unit direction n_k (0 = link left out of the system) and -(l_k - l0_k) of link k of stretch chain m,
-    into ch_n / ch_dp; returns n_k."""
+    into ch_n / ch_dp."""
     i, j = _at(d, k, m)
     ii, jj = _at(d, k + 1, m)
-    q = c.x[ii, jj] - c.x[i, j]
+    tr = ti.static(d == 1)
+    q = _pos(c, tr, ii, jj) - _pos(c, tr, i, j)
     l = q.norm()
-    nk = ti.Vector([0.0, 0.0, 0.0])
-    rhs = 0.0
-    if c.link_on[d, i, j] == 1 and l >= 1e-9 and c.inv_mass[i, j] + c.inv_mass[ii, jj] > 0.0:
-        nk = q / l
-        rhs = c.rest[d, i, j] - l
-    c.ch_n[i, j] = nk
-    c.ch_dp[i, j] = rhs
-    return nk
+    ok = (_on(c, d, tr, i, j) == 1) & (l >= 1e-9) & (_w(c, tr, i, j) + _w(c, tr, ii, jj) > 0.0)
+    c.ch_n[k, m] = ti.select(ok, q / l, ti.Vector([0.0, 0.0, 0.0]))
+    c.ch_dp[k, m] = ti.select(ok, _rest(c, d, tr, i, j) - l, 0.0)
 
 
 @ti.func
 def sweep_direct(c: ti.template(), d: ti.template(), p, parts, alpha_hat):
-    """Solve the stretch chains (d = 0 rows, d = 1 columns) of part p exactly (linearised, Thomas algorithm)."""
+    """Solve the stretch chains (d = 0 rows, d = 1 columns) of part p exactly (linearised, Thomas algorithm).
+
+    Every inner loop (over the chains m) is free of branches around loads and stores: conditions on k hold
+    for the whole loop and stand outside it, per-chain ones are selects. Either kind of `if` inside keeps
+    LLVM from vectorizing the loop; the selects compute the same values (~3x faster)."""
     lo, hi = _chain_range(c, d, p, parts)
+    tr = ti.static(d == 1)
     n = c.nx - 1                               # links per chain
     if ti.static(d == 1):
         n = c.ny - 1
+    zero = ti.Vector([0.0, 0.0, 0.0])
     # forward sweep over rows k = (a_k, b_k, c_k | rhs_k), eliminating the sub-diagonal; the link normal
     # n_k and right-hand side -(l_k - l0_k) of link k + 1 are computed one step ahead (c_k needs n_{k+1})
     if n > 0:
         for m in range(lo, hi):
             _link_row(c, d, 0, m)
     for k in range(n):
+        if k + 1 < n:
+            for m in range(lo, hi):
+                _link_row(c, d, k + 1, m)
+        kp = ti.max(k - 1, 0)                  # row k - 1 (read only for k > 0)
         for m in range(lo, hi):
             i, j = _at(d, k, m)
             ii, jj = _at(d, k + 1, m)
-            n_ahead = ti.Vector([0.0, 0.0, 0.0])
-            if k + 1 < n:
-                n_ahead = _link_row(c, d, k + 1, m)
-            nk = c.ch_n[i, j]
-            rhs = c.ch_dp[i, j]
-            a, b, cc = 0.0, 1.0, 0.0
-            cp_prev, dp_prev = 0.0, 0.0
-            if k > 0:
-                ip, jp = _at(d, k - 1, m)
-                cp_prev, dp_prev = c.ch_cp[ip, jp], c.ch_dp[ip, jp]
-                a = -c.inv_mass[i, j] * c.ch_n[ip, jp].dot(nk)
-            if nk.norm_sqr() > 0.0:
-                wb = c.inv_mass[ii, jj]
-                b = c.inv_mass[i, j] + wb + alpha_hat
-                cc = -wb * nk.dot(n_ahead)
+            n_ahead = ti.select(k + 1 < n, c.ch_n[k + 1, m], zero)
+            nk = c.ch_n[k, m]
+            rhs = c.ch_dp[k, m]
+            wa, wb = _w(c, tr, i, j), _w(c, tr, ii, jj)
+            cp_prev = ti.select(k > 0, c.ch_cp[kp, m], 0.0)
+            dp_prev = ti.select(k > 0, c.ch_dp[kp, m], 0.0)
+            a = ti.select(k > 0, -wa * c.ch_n[kp, m].dot(nk), 0.0)
+            on = nk.norm_sqr() > 0.0
+            b = ti.select(on, wa + wb + alpha_hat, 1.0)
+            cc = ti.select(on, -wb * nk.dot(n_ahead), 0.0)
             mden = b - a * cp_prev
-            if ti.abs(mden) < 1e-6:           # degenerate (folded) chain: leave this link out
-                mden, cc, rhs, a = 1.0, 0.0, 0.0, 0.0
-                c.ch_n[i, j] = ti.Vector([0.0, 0.0, 0.0])
+            bad = ti.abs(mden) < 1e-6          # degenerate (folded) chain: leave this link out
+            mden = ti.select(bad, 1.0, mden)
+            cc = ti.select(bad, 0.0, cc)
+            rhs = ti.select(bad, 0.0, rhs)
+            a = ti.select(bad, 0.0, a)
+            c.ch_n[k, m] = ti.select(bad, zero, nk)
             inv = 1.0 / mden
-            c.ch_cp[i, j] = cc * inv
-            c.ch_dp[i, j] = (rhs - a * dp_prev) * inv
+            c.ch_cp[k, m] = cc * inv
+            c.ch_dp[k, m] = (rhs - a * dp_prev) * inv
     # back substitution lambda_k = d'_k - c'_k lambda_{k+1} (kept in ch_dp), applying dp = W J^T lambda:
-    # dp_{k+1} = w_{k+1} (lambda_k n_k - lambda_{k+1} n_{k+1}), dp_0 = -w_0 lambda_0 n_0
+    # dp_{k+1} = w_{k+1} (lambda_k n_k - lambda_{k+1} n_{k+1}), dp_0 = -w_0 lambda_0 n_0 (after the loop: it
+    # moves particle 0 only, which no other link of the chain touches)
     lim = c.rest_spacing_f[None]               # guard for wild linearisations (folded chains)
     for t in range(n):
         k = n - 1 - t
         for m in range(lo, hi):
-            i, j = _at(d, k, m)
             ii, jj = _at(d, k + 1, m)
-            lam_next = 0.0
-            n_next = ti.Vector([0.0, 0.0, 0.0])
-            if k + 1 < n:
-                lam_next, n_next = c.ch_dp[ii, jj], c.ch_n[ii, jj]
-            lam = c.ch_dp[i, j] - c.ch_cp[i, j] * lam_next
-            c.ch_dp[i, j] = lam
-            nk = c.ch_n[i, j]
-            c.x[ii, jj] += clamped(c.inv_mass[ii, jj] * (lam * nk - lam_next * n_next), lim)
-            if k == 0:
-                c.x[i, j] += clamped(-c.inv_mass[i, j] * lam * nk, lim)
+            lam_next = ti.select(k + 1 < n, c.ch_dp[k + 1, m], 0.0)
+            n_next = ti.select(k + 1 < n, c.ch_n[k + 1, m], zero)
+            lam = c.ch_dp[k, m] - c.ch_cp[k, m] * lam_next
+            c.ch_dp[k, m] = lam
+            nk = c.ch_n[k, m]
+            _set_pos(c, tr, ii, jj, _pos(c, tr, ii, jj) + clamped(_w(c, tr, ii, jj) * (lam * nk - lam_next * n_next), lim))
+    if n > 0:
+        for m in range(lo, hi):
+            i, j = _at(d, 0, m)
+            _set_pos(c, tr, i, j, _pos(c, tr, i, j) + clamped(-_w(c, tr, i, j) * c.ch_dp[0, m] * c.ch_n[0, m], lim))
+
+
+@ti.func
+def column_link_data(c: ti.template(), lo, hi):
+    """Copy what the column sweeps read of columns [lo, hi) besides positions — inverse masses, the links' on
+    flags and rest lengths — into their column-major copies (wT, onT, restT). Run at the start of every step
+    (and relaxation): these change only between steps (pins, grabs, tears, holes, a reset)."""
+    for j in range(c.ny):
+        for i in range(lo, hi):
+            c.wT[j, i] = c.inv_mass[i, j]
+            for d in ti.static(tuple(COLUMN_SLOT)):
+                c.onT[COLUMN_SLOT[d], j, i] = c.link_on[d, i, j]
+                c.restT[COLUMN_SLOT[d], j, i] = c.rest[d, i, j]
+
+
+@ti.func
+def _columns_in(c: ti.template(), lo, hi):
+    """Copy the positions of columns [lo, hi) into xT (xT[j, i] = x[i, j])."""
+    for j in range(c.ny):
+        for i in range(lo, hi):
+            c.xT[j, i] = c.x[i, j]
+
+
+@ti.func
+def _columns_out(c: ti.template(), lo, hi):
+    for i in range(lo, hi):
+        for j in range(c.ny):
+            c.x[i, j] = c.xT[j, i]
 
 
 @ti.func
 def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
-    """Direction d of one Gauss-Seidel iteration, part p of `parts`."""
-    if ti.static(d < 2):
+    """Direction d of one Gauss-Seidel iteration, part p of `parts`.
+
+    The column directions (d = 1, 5: chains along j) run on a column-major copy of their chains' positions.
+    Why: the wavefront's inner loop runs across chains, which in x are ny floats apart; there LLVM's vector
+    loop cannot run (its run-time check sees the strided store and load ranges overlap) and each position is
+    three cache lines. On the copy the inner loop is contiguous like a row direction's; the two copies cost
+    less than the strided sweep (drape 64²: ~3x faster column sweeps with the copies), and the arithmetic is
+    the same, so the result is bit-identical."""
+    if ti.static(d == 1 or d == 5):
+        lo, hi = _chain_range(c, d, p, parts)
+        _columns_in(c, lo, hi)
+        if ti.static(d == 1):
+            if direct == 1:
+                sweep_direct(c, d, p, parts, alpha_hat)
+            else:
+                sweep_projected(c, d, p, parts, rev, alpha_hat)
+        else:
+            sweep_projected(c, d, p, parts, rev, alpha_hat)
+        _columns_out(c, lo, hi)
+    elif ti.static(d == 0):
         if direct == 1:
             sweep_direct(c, d, p, parts, alpha_hat)
         else:
@@ -197,6 +301,8 @@ def order(ndir):
 @ti.kernel
 def relax_gauss_seidel(c: ti.template(), ndir: ti.template(), alpha_hat: ti.f32, direct: ti.i32, rev: ti.i32):
     """One relaxation iteration over all links (tests / World.relax); collisions follow in collide_only."""
+    for p in range(2):
+        column_link_data(c, p * c.nx // 2, (p + 1) * c.nx // 2)
     for d in ti.static(order(ndir)):
         for p in range(2):
             sweep(c, d, p, 2, rev, alpha_hat, direct)

@@ -12,10 +12,11 @@ Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch pass
 """
 import taichi as ti
 
-from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TOL, A_VMAX, A_WIND,
+from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
                              jacobi_gather, collide_particle)
-from sim.gauss_seidel import order, sweep
+from sim.gauss_seidel import column_link_data, order, sweep
 from sim.integrators import verlet_particle
+from sim.tearing import serial_check
 from sim.tethers import tether_particle
 
 
@@ -24,15 +25,18 @@ def _predict(c: ti.template(), i, j):
     verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
 
 
-def serial_step_kernel(c, cs, ndir, tethers=0):
+def serial_step_kernel(c, cs, ndir, tethers=0, torn=None):
     """Kernel(nsub, iters, normals, nsteps): `nsteps` fixed steps of gauss-seidel (nsub = 1, `iters` iterations)
     or xpbd (`nsub` substeps x 1 iteration) on one thread, in one launch (World.advance runs a frame's steps
     so when nothing acts between them). It closes over the fields of cloth c and colliders cs (a template
-    argument would cost ~20 us of Python per launch). tethers: the tether slots in use (sim/tethers.py; 0
-    compiles no tether code)."""
+    argument would cost ~20-100 us of Python per launch). tethers: the tether slots in use (sim/tethers.py; 0
+    compiles no tether code). torn: a 0-d i32 field, or None: with it, each step ends with the tearing check
+    (sim/tearing.serial_check, threshold step_args[A_TEAR]) and adds the links it broke to torn[None]."""
+    tear = torn is not None
+
     @ti.kernel
     def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32, nsteps: ti.i32):
-        _step_body(c, cs, ndir, tethers, nsub, iters, normals, nsteps)
+        _step_body(c, cs, ndir, tethers, tear, torn, nsub, iters, normals, nsteps)
     return step_serial
 
 
@@ -45,8 +49,8 @@ def iteration_kernel(c, cs, ndir, jacobi, serial, parts, tethers=0):
 
 
 @ti.func
-def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers: ti.template(), nsub, iters,
-               normals, nsteps):
+def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers: ti.template(),
+               tear: ti.template(), torn: ti.template(), nsub, iters, normals, nsteps):
     ti.loop_config(serialize=True)
     for _ in range(nsteps):
         alpha_hat = c.step_args[A_ALPHA]
@@ -54,6 +58,7 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers
         if c.step_args[A_DIRECT] > 0.5:
             direct = 1
         tol, mu = c.step_args[A_TOL], c.step_args[A_MU]
+        column_link_data(c, 0, c.nx)
         for s in range(nsub):
             for i in range(c.nx):                       # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14)
                 for j in range(c.ny):
@@ -69,6 +74,8 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers
             for i in range(c.nx):
                 for j in range(c.ny):
                     c.normal[i, j] = c.normal_at(i, j)
+        if ti.static(tear):                             # tearing (moves no particle: the normals hold)
+            torn[None] += serial_check(c, ndir, c.step_args[A_TEAR])
 
 
 @ti.func
@@ -81,6 +88,10 @@ def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), ja
     for i, j in ti.ndrange(c.nx, c.ny):
         if predict == 1:
             _predict(c, i, j)
+    if ti.static(not jacobi):
+        ti.loop_config(serialize=serial, block_dim=1)
+        for p in range(parts):
+            column_link_data(c, p * c.nx // parts, (p + 1) * c.nx // parts)
     if ti.static(jacobi):
         ti.loop_config(serialize=serial)
         for i, j in ti.ndrange(c.nx, c.ny):

@@ -6,11 +6,11 @@ tear opens instead of being held shut by the longer links. cloth.quad_alive foll
 [a, a+1] and whose j-range contains b (the two diagonals of both adjacent quads, the bend links of that
 row over it, ring links over it); likewise for vertical ones with i and j swapped.
 
-The check runs once per fixed step, after the step kernel. Grids that step on one thread (sim/solver.py
-`serial_step_kernel`) check on that thread too, detection and crossing in one launch: a parallel loop over
-the ~2 n^2 stretch links is a few microseconds of work, and the thread-pool hand-off of two parallel
-launches cost more than the whole check (measured at 64²: 0.09 ms at best, ~1 ms on average on the 2 busy
-cores, against ~0.03 ms serial).
+The check runs once per fixed step, after the step. Grids that step on one thread (sim/solver.py
+`serial_step_kernel`) check inside the step kernel, after each step (`serial_check`): a launch of its own and
+reading its count back cost more than the check (at 64², ~0.06 ms and ~0.02 ms against ~0.035 ms), and with
+the check inside, World.advance runs a tearing scene's steps in one launch too. The parallel plan checks in
+two parallel kernels after the step kernel (`Tearing.apply`).
 """
 import taichi as ti
 
@@ -18,20 +18,34 @@ from sim.cloth import NDIR
 
 
 @ti.func
-def _detect_link(c: ti.template(), s, i, j, thr):
-    """Break stretch link s of (i, j) if overstretched; returns 1 if it broke now."""
-    c.just_torn[s, i, j] = 0
-    out = 0
-    if c.link_on[s, i, j] == 1:
-        o = c.dirs[s]
-        l = (c.x[i + o[0], j + o[1]] - c.x[i, j]).norm()
-        l0 = c.rest[s, i, j]
-        if l0 > 0.0 and l > (1.0 + thr) * l0:
-            c.torn[s, i, j] = 1
-            c.link_on[s, i, j] = 0
-            c.just_torn[s, i, j] = 1
-            out = 1
-    return out
+def _overstretched(c: ti.template(), s: ti.template(), i, j, thr):
+    """1 if stretch link s (0: along i, 1: along j) of (i, j) is on and longer than (1 + thr) times its rest
+    length (squared lengths: no square root)."""
+    q = c.x[i + 1 - s, j + s] - c.x[i, j]
+    lim = (1.0 + thr) * c.rest[s, i, j]
+    return ti.select((c.link_on[s, i, j] == 1) & (lim > 0.0) & (q.norm_sqr() > lim * lim), 1, 0)
+
+
+@ti.func
+def _count(c: ti.template(), thr):
+    """How many stretch links are overstretched now. Loads and a sum only, so LLVM vectorizes it; the links
+    are marked broken by a second pass, which runs only when this finds any (stores keep that loop scalar)."""
+    n = 0
+    for s in ti.static(range(2)):
+        for i in range(c.nx - 1 + s):
+            for j in range(c.ny - s):
+                n += _overstretched(c, s, i, j, thr)
+    return n
+
+
+@ti.func
+def _detect_link(c: ti.template(), s: ti.template(), i, j, thr):
+    """Break stretch link s of (i, j) if overstretched; just_torn is zero on entry (cleared after the crossing
+    pass)."""
+    if _overstretched(c, s, i, j, thr) == 1:
+        c.torn[s, i, j] = 1
+        c.link_on[s, i, j] = 0
+        c.just_torn[s, i, j] = 1
 
 
 @ti.func
@@ -55,56 +69,97 @@ def _cross_link(c: ti.template(), ndir: ti.template(), d, i, j):
             c.link_on[d, i, j] = 0
 
 
-@ti.kernel
-def _detect(c: ti.template(), thr: ti.f32) -> ti.i32:
+@ti.func
+def _detect_all(c: ti.template(), thr):
     n = 0
-    for s, i, j in c.just_torn:
-        n += _detect_link(c, s, i, j, thr)
+    for s in ti.static(range(2)):
+        for i, j in ti.ndrange(c.nx - 1 + s, c.ny - s):
+            n += _overstretched(c, s, i, j, thr)
+    if n > 0:
+        for s in ti.static(range(2)):
+            for i, j in ti.ndrange(c.nx - 1 + s, c.ny - s):
+                _detect_link(c, s, i, j, thr)
     return n
 
 
-@ti.kernel
-def _cross(c: ti.template(), ndir: ti.template()):
+@ti.func
+def _cross_all(c: ti.template(), ndir: ti.template()):
     for d, i, j in c.rest:
         _cross_link(c, ndir, d, i, j)
     for i, j in c.quad_alive:
         c.quad_alive[i, j] = c.quad_ok(i, j)
+    for s, i, j in c.just_torn:           # zero again for the next check
+        c.just_torn[s, i, j] = 0
 
 
-@ti.kernel
-def _tear_serial(c: ti.template(), ndir: ti.template(), count: ti.template(), thr: ti.f32):
-    """_detect, then (only if a link broke) _cross, on the calling thread in one launch; count[None] = breaks."""
-    ti.loop_config(serialize=True)
-    for _ in range(1):
-        n = 0
+@ti.func
+def serial_check(c: ti.template(), ndir: ti.template(), thr):
+    """The whole check on the calling thread (inside a serial loop): count, and only if a link broke, mark,
+    cross and clear. Returns how many stretch links broke. The serial step kernel (sim/solver.py) runs it after
+    each step when tearing is on, so a tearing step is one launch too."""
+    n = _count(c, thr)
+    if n > 0:
+        for s in ti.static(range(2)):
+            for i in range(c.nx - 1 + s):
+                for j in range(c.ny - s):
+                    _detect_link(c, s, i, j, thr)
+        for d in range(NDIR):
+            for i in range(c.nx):
+                for j in range(c.ny):
+                    _cross_link(c, ndir, d, i, j)
+        for i in range(c.quad_alive.shape[0]):
+            for j in range(c.quad_alive.shape[1]):
+                c.quad_alive[i, j] = c.quad_ok(i, j)
         for s in range(2):
             for i in range(c.nx):
                 for j in range(c.ny):
-                    n += _detect_link(c, s, i, j, thr)
-        if n > 0:
-            for d in range(NDIR):
-                for i in range(c.nx):
-                    for j in range(c.ny):
-                        _cross_link(c, ndir, d, i, j)
-            for i in range(c.quad_alive.shape[0]):
-                for j in range(c.quad_alive.shape[1]):
-                    c.quad_alive[i, j] = c.quad_ok(i, j)
-        count[None] = n
+                    c.just_torn[s, i, j] = 0
+    return n
+
+
+@ti.func
+def _serial_body(c: ti.template(), ndir: ti.template(), count: ti.template(), thr):
+    """serial_check in a launch of its own; count[None] = breaks."""
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        count[None] = serial_check(c, ndir, thr)
+
+
+def _kernels(c, ndir, count):
+    """The check's kernels, closed over the cloth's fields: a template argument holding the cloth costs ~0.1 ms
+    of Python per launch here (Taichi walks the object to key the instantiation), more than the check itself."""
+    @ti.kernel
+    def detect(thr: ti.f32) -> ti.i32:
+        return _detect_all(c, thr)
+
+    @ti.kernel
+    def cross():
+        _cross_all(c, ndir)
+
+    @ti.kernel
+    def serial(thr: ti.f32):
+        _serial_body(c, ndir, count, thr)
+
+    return detect, cross, serial
 
 
 class Tearing:
     def __init__(self, cloth):
         self.cloth = cloth
         self.count = ti.field(ti.i32, shape=())
+        self._k = {}
 
     def apply(self, threshold: float, serial: bool = False) -> int:
         """Break overstretched stretch links (and the links across them); returns how many stretch links broke.
         serial: check on the calling thread in one launch (the grids that step serially)."""
         ndir = NDIR if self.cloth.extra_ring else 6
+        if ndir not in self._k:
+            self._k[ndir] = _kernels(self.cloth, ndir, self.count)
+        detect, cross, one_launch = self._k[ndir]
         if serial:
-            _tear_serial(self.cloth, ndir, self.count, float(threshold))
+            one_launch(float(threshold))
             return int(self.count[None])
-        n = int(_detect(self.cloth, float(threshold)))
+        n = int(detect(float(threshold)))
         if n:
-            _cross(self.cloth, ndir)
+            cross()
         return n

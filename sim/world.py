@@ -79,6 +79,7 @@ class World:
         self._tethers = Tethers(self.cloth)
         self._selfcol = None
         self._tearing = None
+        self._torn = ti.field(ti.i32, shape=())        # links the serial step kernel's tearing check broke
         self._kernels = {}
         self.load(scene)
 
@@ -169,7 +170,8 @@ class World:
             self._colset.upload(self.colliders)
             push_out_start(self.cloth, self._kernel("pushes"), tol)
         self._grab_ids = None
-        self.time, self.steps, self.wall_s, self.torn_links, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
+        self.time, self.steps, self.wall_s, self._torn_parallel, self.first_step_s = 0.0, 0, 0.0, 0, 0.0
+        self._torn[None] = 0
         self._solver_state = "explicit" if self.params.solver == "explicit" else "verlet"
         self._plan_key = None
 
@@ -191,8 +193,8 @@ class World:
             I.explicit_euler_step(*a)
         else:
             self._parallel_step(p, *a)
-        if p.tear_threshold > 0:
-            self.torn_links += self._tear().apply(p.tear_threshold, serial=kind == "serial")
+        if p.tear_threshold > 0 and kind != "serial":      # (the serial step kernel checks inside)
+            self._torn_parallel += self._tear().apply(p.tear_threshold)
         if p.solver == "explicit" or p.self_collision:
             c.update_normals()                     # for the next step's wind and for lighting
         if self.steps == 0:
@@ -200,6 +202,11 @@ class World:
         self.steps += 1
         self.time += p.dt
         self.wall_s += time.perf_counter() - t0
+
+    @property
+    def torn_links(self) -> int:
+        """Stretch links torn since the start (or the last reset)."""
+        return self._torn_parallel + int(self._torn[None])
 
     def _tether_slots(self, p):
         """Tether slots the step compiles in (0 = none): off with tearing (a torn-off piece must fall) and for
@@ -223,7 +230,8 @@ class World:
         damp = p.damping ** (dt * 100.0)           # damping is per 1/100 s: same air resistance at any rate
         m = p.mass / (c.nx * c.ny)
         alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
-        args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega, tol, p.friction)
+        args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega, tol, p.friction,
+                p.tear_threshold)
         # gravity and the unit wind direction r (eq. 3.5), and the step's scalars, live in fields (one launch)
         _set_plan(c, np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32),
                   np.array(args + (0.0,) * (16 - len(args)), np.float32))
@@ -237,7 +245,8 @@ class World:
         # self-collision the separation pass runs after the last launch, so they follow it
         late_normals = p.self_collision
         if serial and not jac and not p.self_collision:
-            return "serial", (self._kernel("serial", ndir, nt), nsub, iters, int(not late_normals))
+            return "serial", (self._kernel("serial", ndir, nt, p.tear_threshold > 0), nsub, iters,
+                              int(not late_normals))
         return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts(), nt), nsub, iters, dt, damp,
                             int(not late_normals))
 
@@ -264,8 +273,13 @@ class World:
         key = (kind, self._colset.generation) + static
         k = self._kernels.get(key)
         if k is None:
-            make = {"serial": S.serial_step_kernel, "iteration": S.iteration_kernel, "pushes": pushes_kernel}[kind]
-            k = self._kernels[key] = make(self.cloth, self._colset, *static)
+            if kind == "serial":                   # static = (ndir, tether slots, tearing on)
+                ndir, nt, tear = static
+                k = S.serial_step_kernel(self.cloth, self._colset, ndir, nt, self._torn if tear else None)
+            else:
+                make = {"iteration": S.iteration_kernel, "pushes": pushes_kernel}[kind]
+                k = make(self.cloth, self._colset, *static)
+            self._kernels[key] = k
         return k
 
     def relax(self, iterations: int = 1):
@@ -281,16 +295,16 @@ class World:
             K.collide_only(c, self._colset, p.collision_tolerance, 0.0)
 
     def advance(self, n: int):
-        """n fixed steps. Where nothing acts between them (the one-thread plan, no tearing check, no
-        self-collision pass), the steps after the first run in one launch: the same operations in the same
-        order as n calls of step(), without n launches' Python time (~0.1 ms each here)."""
+        """n fixed steps. Where nothing acts between them (the one-thread plan, whose kernel also runs the
+        tearing check; no self-collision pass), the steps after the first run in one launch: the same operations
+        in the same order as n calls of step(), without n launches' Python time (~0.1 ms each here)."""
         n = int(n)
         if n <= 0:
             return
         self.step()                                # plans (and, the first time, compiles) the step
         n -= 1
         p = self.params
-        if n and self._plan[0] == "serial" and p.tear_threshold <= 0 and not p.self_collision:
+        if n and self._plan[0] == "serial" and not p.self_collision:
             t0 = time.perf_counter()
             a = self._plan[1]
             a[0](*a[1:], n)
