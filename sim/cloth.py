@@ -63,8 +63,8 @@ class Cloth:
         # column-major copy of the positions, for the sweeps of the column directions (sim/gauss_seidel.sweep)
         self.xT = sp(ti.Vector.field(3, ti.f32, shape=(self.ny, self.nx), layout=ti.Layout.SOA))
         self.wT = sp(ti.field(ti.f32, shape=(self.ny, self.nx)))
-        self.onT = sp(ti.field(ti.i32, shape=(2, self.ny, self.nx)))     # links d = 1, 5
-        self.restT = sp(ti.field(ti.f32, shape=(2, self.ny, self.nx)))
+        self.onT = sp(ti.field(ti.i32, shape=(6, self.ny, self.nx)))     # links d = 1, 5, 2, 3, 6, 7
+        self.restT = sp(ti.field(ti.f32, shape=(6, self.ny, self.nx)))
         self.normal = sp(ti.Vector.field(3, ti.f32, shape=shape, layout=ti.Layout.SOA))
         self.inv_mass = sp(ti.field(ti.f32, shape=shape))         # sensitivity r_i of eq. 3.4 (0 = pinned/grabbed)
         self.pinned = sp(ti.field(ti.i32, shape=shape))

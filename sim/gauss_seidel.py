@@ -92,8 +92,8 @@ def project_link(c: ti.template(), d: ti.template(), i, j, alpha_hat, tr: ti.tem
             _set_pos(c, tr, ii, jj, pj - rj * corr)
 
 
-# the column directions' slots in onT / restT
-COLUMN_SLOT = {1: 0, 5: 1}
+# slots in onT / restT: the column directions (every plan) and the diagonal ones (the serial step's sweep_all)
+COLUMN_SLOT = {1: 0, 5: 1, 2: 2, 3: 3, 6: 4, 7: 5}
 
 # b/a of DIRS[d] for a > 0: 0 (rows, bend along u), +1 ((1,1), (k,k)), -1 ((1,-1), (k,-k))
 SLOPE = {0: 0, 2: 1, 3: -1, 4: 0, 6: 1, 7: -1}
@@ -232,16 +232,17 @@ def sweep_direct(c: ti.template(), d: ti.template(), p, parts, alpha_hat):
 
 
 @ti.func
-def column_link_data(c: ti.template(), lo, hi):
-    """Copy what the column sweeps read of columns [lo, hi) besides positions — inverse masses, the links' on
+def column_link_data(c: ti.template(), lo, hi, ndir: ti.template()):
+    """Copy what the sweeps on xT read of columns [lo, hi) besides positions — inverse masses, the links' on
     flags and rest lengths — into their column-major copies (wT, onT, restT). Run at the start of every step
     (and relaxation): these change only between steps (pins, grabs, tears, holes, a reset)."""
     for j in range(c.ny):
         for i in range(lo, hi):
             c.wT[j, i] = c.inv_mass[i, j]
             for d in ti.static(tuple(COLUMN_SLOT)):
-                c.onT[COLUMN_SLOT[d], j, i] = c.link_on[d, i, j]
-                c.restT[COLUMN_SLOT[d], j, i] = c.rest[d, i, j]
+                if ti.static(d < ndir):
+                    c.onT[COLUMN_SLOT[d], j, i] = c.link_on[d, i, j]
+                    c.restT[COLUMN_SLOT[d], j, i] = c.rest[d, i, j]
 
 
 @ti.func
@@ -260,6 +261,59 @@ def _columns_out(c: ti.template(), lo, hi):
 
 
 @ti.func
+def _sweep_columns(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
+    """Column direction d (1 or 5) of part p on xT (the copy must hold its columns)."""
+    if ti.static(d == 1):
+        if direct == 1:
+            sweep_direct(c, d, p, parts, alpha_hat)
+        else:
+            sweep_projected(c, d, p, parts, rev, alpha_hat)
+    else:
+        sweep_projected(c, d, p, parts, rev, alpha_hat)
+
+
+@ti.func
+def _sweep_diagonal_T(c: ti.template(), d: ti.template(), rev, alpha_hat):
+    """Diagonal direction d (offset (k, s k), s = +-1) of every chain, on xT: step t is the owners' column
+    j = a (a row of xT), so the inner loop over i reads xT contiguously. Along a chain i and j move together
+    (s = 1) or oppositely (s = -1), so walking a upwards (s = 1) or downwards (s = -1) keeps each chain's order
+    of sweep_projected's row walk: the same links in the same order, bit for bit."""
+    s = ti.static(SLOPE[d])
+    o = c.dirs[d]
+    k = o[0]
+    a0 = ti.max(0, -o[1])                      # owner columns whose partner j + s k is on the grid
+    na = c.ny - ti.max(0, o[1]) - a0
+    for t in range(na):
+        up = rev == 0
+        if ti.static(s == -1):
+            up = rev == 1
+        a = a0 + t
+        if not up:
+            a = a0 + na - 1 - t
+        for i in range(c.nx - k):
+            project_link(c, d, i, a, alpha_hat, True)
+
+
+@ti.func
+def sweep_all(c: ti.template(), ndir: ti.template(), rev, alpha_hat, direct):
+    """One iteration of every direction, whole grid, in `order(ndir)` (the serial step kernel's). The
+    directions between the first (bend u) and the last (stretch u) — bend v, the rings, shear, stretch v —
+    all run on one column-major copy, the diagonals too (`_sweep_diagonal_T`): one copy in and out per
+    iteration instead of one per column direction."""
+    od = ti.static(order(ndir))
+    ti.static_assert(od[0] == 4 and od[-1] == 0)
+    sweep(c, 4, 0, 1, rev, alpha_hat, direct)
+    _columns_in(c, 0, c.nx)
+    for d in ti.static(od[1:-1]):
+        if ti.static(d == 1 or d == 5):
+            _sweep_columns(c, d, 0, 1, rev, alpha_hat, direct)
+        else:
+            _sweep_diagonal_T(c, d, rev, alpha_hat)
+    _columns_out(c, 0, c.nx)
+    sweep(c, 0, 0, 1, rev, alpha_hat, direct)
+
+
+@ti.func
 def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
     """Direction d of one Gauss-Seidel iteration, part p of `parts`.
 
@@ -272,13 +326,7 @@ def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
     if ti.static(d == 1 or d == 5):
         lo, hi = _chain_range(c, d, p, parts)
         _columns_in(c, lo, hi)
-        if ti.static(d == 1):
-            if direct == 1:
-                sweep_direct(c, d, p, parts, alpha_hat)
-            else:
-                sweep_projected(c, d, p, parts, rev, alpha_hat)
-        else:
-            sweep_projected(c, d, p, parts, rev, alpha_hat)
+        _sweep_columns(c, d, p, parts, rev, alpha_hat, direct)
         _columns_out(c, lo, hi)
     elif ti.static(d == 0):
         if direct == 1:
@@ -302,7 +350,7 @@ def order(ndir):
 def relax_gauss_seidel(c: ti.template(), ndir: ti.template(), alpha_hat: ti.f32, direct: ti.i32, rev: ti.i32):
     """One relaxation iteration over all links (tests / World.relax); collisions follow in collide_only."""
     for p in range(2):
-        column_link_data(c, p * c.nx // 2, (p + 1) * c.nx // 2)
+        column_link_data(c, p * c.nx // 2, (p + 1) * c.nx // 2, ndir)
     for d in ti.static(order(ndir)):
         for p in range(2):
             sweep(c, d, p, 2, rev, alpha_hat, direct)

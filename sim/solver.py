@@ -14,7 +14,7 @@ import taichi as ti
 
 from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
                              jacobi_gather, collide_particle)
-from sim.gauss_seidel import column_link_data, order, sweep
+from sim.gauss_seidel import column_link_data, order, sweep, sweep_all
 from sim.integrators import verlet_particle
 from sim.tearing import serial_check
 from sim.tethers import tether_particle
@@ -58,14 +58,13 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers
         if c.step_args[A_DIRECT] > 0.5:
             direct = 1
         tol, mu = c.step_args[A_TOL], c.step_args[A_MU]
-        column_link_data(c, 0, c.nx)
+        column_link_data(c, 0, c.nx, ndir)
         for s in range(nsub):
             for i in range(c.nx):                       # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14)
                 for j in range(c.ny):
                     _predict(c, i, j)
             for it in range(iters):
-                for d in ti.static(order(ndir)):        # distance constraints (eq. 3.3-3.4)
-                    sweep(c, d, 0, 1, it % 2, alpha_hat, direct)
+                sweep_all(c, ndir, it % 2, alpha_hat, direct)   # distance constraints (eq. 3.3-3.4)
                 for i in range(c.nx):                   # tethers (eq. T.1), collision constraints (eq. 3.7 ...)
                     for j in range(c.ny):
                         tether_particle(c, i, j, tethers)
@@ -91,7 +90,7 @@ def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), ja
     if ti.static(not jacobi):
         ti.loop_config(serialize=serial, block_dim=1)
         for p in range(parts):
-            column_link_data(c, p * c.nx // parts, (p + 1) * c.nx // parts)
+            column_link_data(c, p * c.nx // parts, (p + 1) * c.nx // parts, ndir)
     if ti.static(jacobi):
         ti.loop_config(serialize=serial)
         for i, j in ti.ndrange(c.nx, c.ny):
