@@ -41,13 +41,15 @@ class GeometryBuffers:
 
     def __init__(self, n_verts, n_tris):
         self.cap_verts, self.cap_tris = _cap(n_verts), _cap(n_tris)
-        self.vpos = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
-        self.vnrm = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
+        # A vertex's position, normal and uv side by side in one record, and a triangle's corners with its object
+        # (`place` of several fields on one dense node): the shading pass reads them by index per pixel, and
+        # one record is one or two cache lines where separate fields cost a line each.
+        self.vpos, self.vnrm, self.vuv = ti.Vector.field(3, ti.f32), ti.Vector.field(3, ti.f32), ti.Vector.field(2, ti.f32)
+        ti.root.dense(ti.i, self.cap_verts).place(self.vpos, self.vnrm, self.vuv)
         self.vtan = ti.Vector.field(3, ti.f32, shape=self.cap_verts)
-        self.vuv = ti.Vector.field(2, ti.f32, shape=self.cap_verts)
         self.vscr = ti.Vector.field(4, ti.f32, shape=self.cap_verts)     # camera projection (raster.project)
-        self.tri = ti.Vector.field(3, ti.i32, shape=self.cap_tris)
-        self.tri_obj = ti.field(ti.i32, shape=self.cap_tris)
+        self.tri, self.tri_obj = ti.Vector.field(3, ti.i32), ti.field(ti.i32)
+        ti.root.dense(ti.i, self.cap_tris).place(self.tri, self.tri_obj)
         self.obj_color = ti.Vector.field(3, ti.f32, shape=self.MAX_OBJ)
         self.obj_k = ti.Vector.field(4, ti.f32, shape=self.MAX_OBJ)       # K_A, K_D, K_S, exponent
         self.obj_flags = ti.Vector.field(4, ti.f32, shape=self.MAX_OBJ)   # textured, masked, two-sided, checker

@@ -40,7 +40,8 @@ from render.raster import (EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, Geo
 from render.settings import RenderSettings
 from render.classify import classify
 from render.frame_constants import N_CONSTANTS, pack_constants
-from render.shading import OUTPUT_MODES, SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
+from render.lighting import OUTPUT_MODES, light_kinds_code
+from render.shading import SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
 from render.shadows import ShadowMaps, light_cameras, mark_changed
 from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
@@ -429,7 +430,10 @@ class Renderer:
         for k, lt in enumerate(rig.lights):
             if lt.kind == TYPE_SPOT and getattr(lt, "gobo", None) is not None:
                 spot_vps[k] = light_cameras(lt, *self.shadow_bounds)[0].view_proj(1.0)
-        self.lights.upload(rig.lights, slots, spot_vps)
+        # a light that is off (the moon by day) adds nothing: the shading kernel is compiled and run without it
+        on = [k for k, lt in enumerate(rig.lights) if lt.intensity * float(np.sum(lt.color)) > 0]
+        self.lights.upload([rig.lights[k] for k in on], [slots[k] for k in on], [spot_vps[k] for k in on])
+        lk = light_kinds_code([rig.lights[k] for k in on])      # shade unrolls its light loop per kind
         # Static pixels are shaded once into img_static and copied while nothing they depend on changes
         # (SHADE_LIST re-shades only the cloth and the pixels its shadow can reach). A frame whose
         # arguments changed (a moving camera, the day-night cycle) is shaded directly (SHADE_FULL); the cache
@@ -447,9 +451,9 @@ class Renderer:
         same = tx.same_dims()
         cst = self.shade_cst
         if mode == SHADE_LIST and not self._cache_ok:
-            shade(*fields, cst, *extra, SHADE_STATIC, same)
+            shade(*fields, cst, *extra, SHADE_STATIC, same, lk, taps)
             if n_slots == 1 and taps == 1 and shadows_on:
-                shade(*fields, cst, *extra, SHADE_DARK, same)
+                shade(*fields, cst, *extra, SHADE_DARK, same, lk, taps)
             build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, cst, n_slots)
             self.tiles.reset()
             self._cache_ok = True
@@ -458,7 +462,7 @@ class Renderer:
             classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, cst, shadows_on, n_slots, margin, self.tap_static,
                      self.thr_static, self.img_dark, taps)
-        shade(*fields, cst, *extra, mode, same)
+        shade(*fields, cst, *extra, mode, same, lk, taps)
         return self.image
 
     def invalidate_cache(self):

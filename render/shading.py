@@ -1,22 +1,14 @@
-"""Deferred per-pixel shading (docs/theory.md eq. 2.5–2.10), one kernel over the image.
-
-Per pixel: the visibility buffer gives the triangle; the camera ray through the pixel centre is
-intersected with it (exact, perspective-correct barycentrics and position); normal, tangent and uv are
-interpolated, the normal is re-normalised (and normal-mapped, eq. 2.11–2.13), and for every light
-    I_D += max(n·l, 0) · L · a · s,   I_S += max(n·h, 0)^e · L · a · s   (eq. 2.5, 2.8, 2.9)
-with a = attenuation (eq. 2.3/2.4, spot cone), s = shadow visibility (PCF). Then eq. 2.10:
-    P = I_A ⊗ K_A·T_amb + I_D ⊗ K_D·T_alb + I_S ⊗ K_S·T_spec.
-The specular term is taken only where n·l > 0 (no highlights on the side facing away from the light).
-Two-sided objects (the cloth) seen from behind are shaded with the flipped (normal-mapped) normal.
+"""Deferred per-pixel shading (docs/theory.md eq. 2.5–2.10), one kernel over the image, in two stages per
+block of pixels: what each pixel sees (render/surface.py: the triangle behind it, its normals and material,
+scalar code) and its light (render/lighting.py: eq. 2.10 with every light and shadow, vectorized).
 """
 import numpy as np
 import taichi as ti
 
 from render.frame_constants import OFFSET
-from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
-from render.normalmap import perturb_normal, sample_packed, sample_packed4
+from render.lighting import light_pixel, sky_color
 from render.raster import EMPTY_KEY
-from render.shadows import cube_face, shadow_visibility
+from render.surface import fetch, material, pixel_ray, surface
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 
@@ -25,10 +17,6 @@ SHADE_FULL = 0        # every pixel of `vis` into `image`
 SHADE_STATIC = 1      # the static scene (`vis_static`, static shadow maps) into the cache `img_static`
 SHADE_LIST = 2        # only the pixels `classify` listed in `todo`, into `image`
 SHADE_DARK = 3        # the static scene with every shadow lookup occluded, into `img_dark`
-
-# what a pixel shows (RenderSettings.output)
-OUTPUT_MODES = {"color": 0, "uv": 1, "normal": 2, "depth": 3}
-OUT_COLOR, OUT_UV, OUT_NORMAL, OUT_DEPTH = (OUTPUT_MODES[k] for k in ("color", "uv", "normal", "depth"))
 
 MAX_LIGHTS = 16
 MAX_GOBOS = 4
@@ -103,13 +91,14 @@ class LightBuffer:
             self.vp[k] = vp[k]
 
 
-@ti.func
-def sky_color(d, zenith, horizon):
-    t = ti.sqrt(ti.math.clamp(d[1], 0.0, 1.0))
-    c = horizon * (1 - t) + zenith * t
-    if d[1] < 0:
-        c = horizon * (1.0 - 0.5 * ti.min(-d[1] * 4, 1.0))
-    return c
+BLOCK = 32            # pixels of a column (or of the list) that one task shades in its loops
+# a block's local tables, one row per value: R, what `fetch` read (triangle corners); G, what `surface` made of it
+R_P0, R_P1, R_P2, R_N0, R_N1, R_N2, R_UV0, R_UV1, R_UV2, R_FLAGS, R_COLOR, R_K, R_REFL = (0, 3, 6, 9, 12, 15, 18, 20, 22,
+                                                                              24, 28, 31, 35)
+N_R = 36
+G_P, G_N, G_NG, G_ALB, G_AMB, G_SPEC, G_K, G_REFL, G_UV, G_T, G_B1, G_B2, G_SGN = (0, 3, 6, 9, 12, 15, 18, 22, 23, 25,
+                                                                                 26, 27, 28)
+N_G = 29
 
 
 @ti.kernel
@@ -117,7 +106,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           tex: ti.template(), cst: ti.template(),
           vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
           thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
-          mode: ti.i32, same_dims: ti.template()):
+          mode: ti.i32, same_dims: ti.template(), kinds: ti.template(), n_taps: ti.template()):
     """mode SHADE_FULL: shade every pixel of `vis` into `image`. SHADE_STATIC: shade the static scene (`vis_static`,
     the static shadow maps) into the cache `img_static`. SHADE_LIST: shade only the pixels `classify` listed in
     `todo` (the pixel list balances the work: the cloth's pixels are few and clustered). SHADE_STATIC also records in
@@ -125,28 +114,37 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
     `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
-    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (render/frame_constants.py). same_dims
-    (compile-time): the material's four maps share one size, so one bilinear footprint serves all four
-    (sample_packed4); only the variant the material needs is compiled. (W, H): the size drawn, in the corner
-    of the fields (the render scale); pixel ids are x·HS + y with HS the fields' height (a compile-time
-    constant, so the id's division is a multiply)."""
+    cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (render/frame_constants.py). Compile-time:
+    same_dims (the material's four maps share one size, so one bilinear footprint serves all four,
+    sample_packed4), kinds (`lighting.light_kinds_code` of the rig: the light loop is unrolled per kind) and
+    n_taps (PCF taps). (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids
+    are x·HS + y with HS the fields' height.
+
+    A task takes BLOCK pixels (a piece of a column, or of the list) through a loop per stage: `fetch` (the
+    triangle behind each pixel, read by index: scalar), `surface` (the point, normals, uv: vectorized),
+    `material` (the cloth's maps, for the cloth's pixels: scalar), `light_pixel` (eq. 2.10: vectorized) and
+    the stores. The stages pass their values on in local tables (R, G, one row per value, one column per
+    pixel). The vectorized loops read and write only those, so LLVM can tell that nothing in them aliases; a
+    loop that stores into a field stays scalar (after every such store the fields' addresses are reloaded).
+    A block of sky only skips the surface and the lighting."""
     HS = image.shape[1]
     W = ti.cast(cst[OFFSET["W"]], ti.i32)
-    n_items = W * HS
+    H = ti.cast(cst[OFFSET["H"]], ti.i32)
+    nby = (H + BLOCK - 1) // BLOCK
+    n_blocks = W * nby
     if mode == SHADE_LIST:
-        n_items = todo_n[None]
-    for k in range(n_items):
-        pid = k
-        if mode == SHADE_LIST:
-            pid = todo[k]
-        x, y = pid // HS, pid % HS
-        H = ti.cast(cst[OFFSET["H"]], ti.i32)
-        if y >= H:
-            continue
-        key = vis[x, y]
+        n_blocks = (todo_n[None] + BLOCK - 1) // BLOCK
+    for blk in range(n_blocks):
+        listed = mode == SHADE_LIST
         static = mode == SHADE_STATIC or mode == SHADE_DARK
-        if static:
-            key = vis_static[x, y]
+        base = (blk // nby) * HS + (blk % nby) * BLOCK
+        nb = ti.min(BLOCK, H - (blk % nby) * BLOCK)
+        if listed:
+            base = blk * BLOCK
+            nb = ti.min(BLOCK, todo_n[None] - base)
+        # the frame's constants, read per block: values the loops below keep in registers (W and H from above
+        # the loop would be reloaded from Taichi's global temporaries at every use)
+        Wf, Hf = cst[OFFSET["W"]], cst[OFFSET["H"]]
         td = ti.Vector([ti.cast(cst[OFFSET["td"] + i], ti.i32) for i in ti.static(range(8))])
         eye = vec3([cst[OFFSET["eye"] + i] for i in ti.static(range(3))])
         right = vec3([cst[OFFSET["right"] + i] for i in ti.static(range(3))])
@@ -156,146 +154,102 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         zenith = vec3([cst[OFFSET["zenith"] + i] for i in ti.static(range(3))])
         horizon = vec3([cst[OFFSET["horizon"] + i] for i in ti.static(range(3))])
         mat_k = vec4([cst[OFFSET["mat_k"] + i] for i in ti.static(range(4))])
-        col, fx, tap, thr = shade_pixel(
-            geom, lb, sm, key, x, y, W, H, tex, td, eye, right, up, fwd, cst[OFFSET["sx"]], cst[OFFSET["sy"]],
-            ti.cast(cst[OFFSET["n_lights"]], ti.i32), ambient, zenith, horizon, mat_k, cst[OFFSET["uv_scale"]],
-            ti.cast(cst[OFFSET["use_nmap"]], ti.i32), ti.cast(cst[OFFSET["shadows_on"]], ti.i32),
-            ti.cast(cst[OFFSET["n_taps"]], ti.i32), ti.cast(cst[OFFSET["tap0"]], ti.i32), cst[OFFSET["pcf_radius"]],
-            cst[OFFSET["bias_c"]], cst[OFFSET["bias_s"]], cst[OFFSET["sky_reflect"]],
-            ti.cast(cst[OFFSET["out_mode"]], ti.i32),
-            cst[OFFSET["far"]], static, mode == SHADE_DARK, same_dims)
-        if mode == SHADE_STATIC:
-            img_static[x, y] = col
-            fixed[x, y] = ti.cast(fx, ti.u8)
-            tap_static[x, y] = tap
-            thr_static[x, y] = thr
-        elif mode == SHADE_DARK:
-            img_dark[x, y] = col
+        sx, sy, uv_scale, far = cst[OFFSET["sx"]], cst[OFFSET["sy"]], cst[OFFSET["uv_scale"]], cst[OFFSET["far"]]
+        use_nmap = ti.cast(cst[OFFSET["use_nmap"]], ti.i32)
+        shadows_on = ti.cast(cst[OFFSET["shadows_on"]], ti.i32)
+        pcf_radius, bias_c, bias_s = cst[OFFSET["pcf_radius"]], cst[OFFSET["bias_c"]], cst[OFFSET["bias_s"]]
+        sky_reflect = cst[OFFSET["sky_reflect"]]
+        out_mode = ti.cast(cst[OFFSET["out_mode"]], ti.i32)
+        pids = ti.Vector([0] * BLOCK)
+        tids = ti.Vector([-1] * BLOCK)       # the pixel's triangle, -1: sky
+        R = ti.Matrix.zero(ti.f32, N_R, BLOCK)
+        G = ti.Matrix.zero(ti.f32, N_G, BLOCK)
+        n_geo = 0
+        # Every loop but the stores runs over the whole block (a short block repeats its last pixel): the
+        # vectorized loops then never run their scalar remainder, whose rounding can differ in the last bit,
+        # so a pixel gets the same bits whichever mode and block shade it.
+        for i in range(BLOCK):           # fetch: the triangle behind each pixel (scalar: loads by index)
+            pid = base + ti.min(i, nb - 1)
+            if listed:
+                pid = todo[base + ti.min(i, nb - 1)]
+            pids[i] = pid
+            x, y = pid // HS, pid % HS
+            key = vis[x, y]
+            if static:
+                key = vis_static[x, y]
+            if key != ti.u64(EMPTY_KEY):
+                tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
+                p0, p1, p2, n0, n1, n2, uv0, uv1, uv2, ob, flags, color, k, refl = fetch(geom, tid)
+                rv = ti.Vector([p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], n0[0], n0[1], n0[2],
+                                n1[0], n1[1], n1[2], n2[0], n2[1], n2[2], uv0[0], uv0[1], uv1[0], uv1[1], uv2[0], uv2[1],
+                                flags[0], flags[1], flags[2], flags[3], color[0], color[1], color[2],
+                                k[0], k[1], k[2], k[3], refl])
+                for c in ti.static(range(N_R // 2)):       # (two loops: Taichi warns above 32 unrolled steps)
+                    R[c, i], R[c + N_R // 2, i] = rv[c], rv[c + N_R // 2]
+                tids[i] = tid
+                n_geo += 1
+            if n_geo > BLOCK:            # never: an exit keeps LLVM from vectorizing this loop (its loads would be gathers)
+                break
+        n_tex = 0
+        if n_geo > 0:
+            for i in range(BLOCK):       # surface: the point, normals, uv (vectorized)
+                pid = pids[i]
+                d = pixel_ray(pid // HS, pid % HS, Wf, Hf, right, up, fwd, sx, sy)
+                rv = ti.Vector([R[c, i] for c in ti.static(range(N_R))])       # this pixel's column of R
+                p, n, ngv, T_alb, k, uv, tt, b1, b2, sgn, textured = surface(
+                    d, eye, rv[R_P0:R_P0 + 3], rv[R_P1:R_P1 + 3], rv[R_P2:R_P2 + 3], rv[R_N0:R_N0 + 3],
+                    rv[R_N1:R_N1 + 3], rv[R_N2:R_N2 + 3], rv[R_UV0:R_UV0 + 2], rv[R_UV1:R_UV1 + 2],
+                    rv[R_UV2:R_UV2 + 2], rv[R_FLAGS:R_FLAGS + 4], rv[R_COLOR:R_COLOR + 3], rv[R_K:R_K + 4], mat_k)
+                for c in ti.static(range(3)):
+                    G[G_P + c, i], G[G_N + c, i], G[G_NG + c, i] = p[c], n[c], ngv[c]
+                    G[G_ALB + c, i], G[G_AMB + c, i], G[G_SPEC + c, i] = T_alb[c], T_alb[c], 1.0
+                for c in ti.static(range(4)):
+                    G[G_K + c, i] = k[c]
+                G[G_REFL, i], G[G_UV, i], G[G_UV + 1, i], G[G_T, i] = rv[R_REFL] * sky_reflect, uv[0], uv[1], tt
+                G[G_B1, i], G[G_B2, i], G[G_SGN, i] = b1, b2, sgn
+                n_tex += ti.select(textured & (tids[i] >= 0), 1, 0)
+        if n_tex > 0:
+            for i in range(BLOCK):       # material: the cloth's maps (scalar: texture loads by index)
+                if tids[i] >= 0 and R[R_FLAGS, i] > 0.5:
+                    T_alb, T_amb, T_spec, n = material(
+                        geom, tex, tids[i], G[G_B1, i], G[G_B2, i], ti.math.vec2(G[G_UV, i], G[G_UV + 1, i]),
+                        vec3(G[G_N, i], G[G_N + 1, i], G[G_N + 2, i]), G[G_SGN, i], td, uv_scale, use_nmap, same_dims)
+                    for c in ti.static(range(3)):
+                        G[G_ALB + c, i], G[G_AMB + c, i], G[G_SPEC + c, i], G[G_N + c, i] = T_alb[c], T_amb[c], T_spec[c], n[c]
+        cr = ti.Vector([0.0] * BLOCK)
+        cgn = ti.Vector([0.0] * BLOCK)
+        cb = ti.Vector([0.0] * BLOCK)
+        fxb = ti.Vector([0] * BLOCK)
+        tapb = ti.Vector([0] * BLOCK)
+        thrb = ti.Vector([0.0] * BLOCK)
+        if n_geo == 0:                   # all sky
+            for i in range(BLOCK):
+                pid = pids[i]
+                col = sky_color(pixel_ray(pid // HS, pid % HS, Wf, Hf, right, up, fwd, sx, sy), zenith, horizon)
+                cr[i], cgn[i], cb[i] = col[0], col[1], col[2]
+                fxb[i], tapb[i], thrb[i] = 1, -1, 0.0
         else:
-            image[x, y] = col
-
-
-@ti.func
-def shade_pixel(geom: ti.template(), lb: ti.template(), sm: ti.template(), key, x, y, W, H,
-                tex: ti.template(), td, eye, right, up, fwd, sx, sy, n_lights, ambient, zenith, horizon, mat_k, uv_scale, use_nmap,
-                shadows_on, n_taps, tap0, pcf_radius, bias_c, bias_s, sky_reflect, out_mode, far, use_static, dark,
-                same_dims: ti.template()):
-    """Eq. 2.10 at pixel (x, y) showing visibility key `key` (sky if empty). Also returns `fixed`: 1 unless
-    a shadow lookup saw some light (then a lower depth in the map, the cloth, could change the colour)."""
-    fixed = 1
-    tap = -1
-    thr = 0.0
-    d = (fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up).normalized()
-    col = vec3(0.0)
-    if key == ti.u64(EMPTY_KEY):
-        col = sky_color(d, zenith, horizon)
-    else:
-        tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
-        ids = geom.tri[tid]
-        p0, p1, p2 = geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]]
-        # Möller–Trumbore: exact barycentrics of the pixel ray (perspective-correct by construction).
-        e1, e2 = p1 - p0, p2 - p0
-        pv = d.cross(e2)
-        det = e1.dot(pv)
-        b1, b2, tt = 1.0 / 3.0, 1.0 / 3.0, 0.0
-        if ti.abs(det) > 1e-20:
-            inv = 1.0 / det
-            tv = eye - p0
-            qv = tv.cross(e1)
-            b1, b2, tt = tv.dot(pv) * inv, d.dot(qv) * inv, e2.dot(qv) * inv
-        b0 = 1.0 - b1 - b2
-        p = eye + tt * d
-        ob = geom.tri_obj[tid]
-        flags = geom.obj_flags[ob]
-        n = (b0 * geom.vnrm[ids[0]] + b1 * geom.vnrm[ids[1]] + b2 * geom.vnrm[ids[2]]).normalized()
-        tg = b0 * geom.vtan[ids[0]] + b1 * geom.vtan[ids[1]] + b2 * geom.vtan[ids[2]]
-        uv = b0 * geom.vuv[ids[0]] + b1 * geom.vuv[ids[1]] + b2 * geom.vuv[ids[2]]
-        ng = e1.cross(e2).normalized()
-        v = -d
-        sgn = 1.0
-        if flags[2] > 0.5 and ng.dot(v) < 0:
-            sgn = -1.0
-        k = geom.obj_k[ob]
-        T_alb = geom.obj_color[ob]
-        if flags[3] > 0:  # checkerboard (ground)
-            par = (ti.cast(ti.floor(uv[0] / flags[3]), ti.i32) + ti.cast(ti.floor(uv[1] / flags[3]), ti.i32)) & 1
-            T_alb = T_alb * (0.82 + 0.18 * par)
-        T_amb = T_alb
-        T_spec = vec3(1.0, 1.0, 1.0)
-        if flags[0] > 0.5:  # the cloth material's maps
-            us, vs = uv[0] * uv_scale, uv[1] * uv_scale
-            k = mat_k
-            if ti.static(same_dims):        # all four maps of one size (the fit writes them so)
-                T_alb, T_amb, T_spec, T_nrm = sample_packed4(tex, td[0], td[1], us, vs)
-                if use_nmap != 0:
-                    n = perturb_normal(n, tg, T_nrm)
+            for i in range(BLOCK):       # the lighting stage (vectorized)
+                pid = pids[i]
+                d = pixel_ray(pid // HS, pid % HS, Wf, Hf, right, up, fwd, sx, sy)
+                gv = ti.Vector([G[c, i] for c in ti.static(range(N_G))])       # this pixel's column of G
+                col, fx, tap, thr = light_pixel(
+                    lb, sm, tids[i] >= 0, d, gv[G_P:G_P + 3], gv[G_N:G_N + 3], gv[G_NG:G_NG + 3], gv[G_ALB:G_ALB + 3],
+                    gv[G_AMB:G_AMB + 3], gv[G_SPEC:G_SPEC + 3], gv[G_K:G_K + 4], gv[G_REFL], gv[G_UV:G_UV + 2], gv[G_T],
+                    ambient, zenith, horizon, shadows_on, pcf_radius, bias_c, bias_s, out_mode, far, static,
+                    mode == SHADE_DARK, kinds, n_taps)
+                cr[i], cgn[i], cb[i] = col[0], col[1], col[2]
+                fxb[i], tapb[i], thrb[i] = fx, tap, thr
+        for i in range(nb):              # the stores
+            pid = pids[i]
+            x, y = pid // HS, pid % HS
+            col = vec3(cr[i], cgn[i], cb[i])
+            if mode == SHADE_STATIC:
+                img_static[x, y] = col
+                fixed[x, y] = ti.cast(fxb[i], ti.u8)
+                tap_static[x, y] = tapb[i]
+                thr_static[x, y] = thrb[i]
+            elif mode == SHADE_DARK:
+                img_dark[x, y] = col
             else:
-                T_alb = sample_packed(tex, 0, td[0], td[1], us, vs)
-                T_amb = sample_packed(tex, 3, td[2], td[3], us, vs)
-                T_spec = sample_packed(tex, 6, td[4], td[5], us, vs)
-                if use_nmap != 0:
-                    n = perturb_normal(n, tg, sample_packed(tex, 9, td[6], td[7], us, vs))
-        n = n * sgn
-        ngv = ng * sgn if flags[2] > 0.5 else ng
-        diff = vec3(0.0)
-        spec = vec3(0.0)
-        for li in range(n_lights):
-            L = lb.data[li, 1].xyz
-            if L.sum() <= 0:          # a light switched off (the moon by day)
-                continue
-            r0 = lb.data[li, 0]
-            kind = ti.cast(r0[0], ti.i32)
-            l = -lb.data[li, 3].xyz
-            a = 1.0
-            if kind != TYPE_DIRECTIONAL:
-                lp = lb.data[li, 2].xyz - p
-                dist = lp.norm()
-                l = lp / ti.max(dist, 1e-9)
-                if r0[3] > 0:
-                    a = ti.max(1.0 - dist / r0[3], 0.0)                          # eq. 2.4
-                else:
-                    at = lb.data[li, 4]
-                    a = 1.0 / (at[0] + at[1] * dist + at[2] * dist * dist)        # eq. 2.3
-                if kind == TYPE_SPOT:  # spot: smooth falloff between the outer and the inner cone
-                    cos_a = -l.dot(lb.data[li, 3].xyz)
-                    a *= ti.math.smoothstep(lb.data[li, 3][3], lb.data[li, 2][3], cos_a)
-                    if r0[2] >= 0 and a > 0:  # gobo: project p with the spot's camera
-                        c = lb.vp[li] @ vec4(p, 1.0)
-                        if c[3] > 1e-6:
-                            gu = c[0] / c[3] * 0.5 + 0.5
-                            gv = c[1] / c[3] * 0.5 + 0.5
-                            gi = ti.math.clamp(ti.cast(gu * 255.0, ti.i32), 0, 255)
-                            gj = ti.math.clamp(ti.cast(gv * 255.0, ti.i32), 0, 255)
-                            a *= lb.gobo[ti.cast(r0[2], ti.i32), gi, gj].dot(vec3(1.0)) / 3.0
-            nl = n.dot(l)
-            if nl > 0 and a > 0:
-                s = 1.0
-                slot = ti.cast(r0[1], ti.i32)
-                if shadows_on != 0 and slot >= 0:
-                    if kind == TYPE_POINT:
-                        slot += cube_face(p - lb.data[li, 2].xyz)
-                    cg = ngv.dot(l)
-                    sg = 1.0 if cg > 0 else -1.0         # the side of the surface the light is on
-                    s, tap, thr = shadow_visibility(sm, slot, p, ngv * sg, cg * sg, n_taps, tap0, pcf_radius, bias_c,
-                                                    bias_s, use_static)
-                    if s > 0:
-                        fixed = 0
-                    if dark:
-                        s = 0.0
-                if s > 0:
-                    diff += nl * L * a * s                                            # eq. 2.5
-                    h = (l + v).normalized()                                          # eq. 2.9
-                    spec += ti.pow(ti.max(n.dot(h), 0.0), k[3]) * L * a * s           # eq. 2.8
-        col = ambient * k[0] * T_amb + diff * k[1] * T_alb + spec * k[2] * T_spec  # eq. 2.10
-        refl = geom.obj_reflect[ob] * sky_reflect
-        if refl > 0:  # Fresnel (Schlick) sky reflection, fig. 2.8
-            cv = ti.max(n.dot(v), 0.0)
-            F = (0.04 + 0.96 * ti.pow(1.0 - cv, 5.0)) * refl
-            col = col * (1.0 - F) + F * sky_color(d - 2.0 * d.dot(n) * n, zenith, horizon)
-        if out_mode == OUT_UV:
-            col = vec3(uv[0] - ti.floor(uv[0]), uv[1] - ti.floor(uv[1]), 0.0)
-        elif out_mode == OUT_NORMAL:
-            col = n * 0.5 + 0.5
-        elif out_mode == OUT_DEPTH:
-            col = vec3(tt / far)
-    return col, fixed, tap, thr
+                image[x, y] = col

@@ -31,7 +31,7 @@ CHANGE_TILE = 8
 
 def pcf_offsets():
     """Tap offsets in texels: [0] = 1 tap, [1:10] = 3×3, [10:26] = unit Poisson disc (× radius).
-    Each kernel starts with four taps spanning it (early out, shadows.shadow_visibility)."""
+    Each kernel starts with four taps spanning it (when they agree they decide, shadows.shadow_visibility)."""
     g = [(-1, -1), (1, -1), (-1, 1), (1, 1), (0, -1), (-1, 0), (0, 0), (1, 0), (0, 1)]
     far = np.argsort([np.arctan2(p[1], p[0]) for p in POISSON16])          # by angle ...
     radial = np.linalg.norm(POISSON16, axis=1)
@@ -102,66 +102,58 @@ class ShadowMaps:
 
 
 @ti.func
-def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps, tap0, radius, bias_c, bias_s, use_static):
+def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps: ti.template(), radius, bias_c, bias_s, use_static):
     """Fraction of PCF taps that see the light at world point p (1 = lit). ng: geometric normal facing
     the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps.
-    Also returns the texel of the last tap read (iu·S + iv, or −1 if none) and the depth it was compared
-    with (d − bias): with one tap, that pair decides the result (shading.classify re-tests it per frame)."""
+    n_taps (compile-time): 1, 9 or 16 (`pcf_offsets`). Also returns the texel of the last tap read (iu·S + iv,
+    or −1 if p is outside the map) and the depth it was compared with (d − bias): with one tap, that pair
+    decides the result (classify re-tests it per frame).
+    Written without branches (selects, clamped indices, every tap read) so that the shading loop around it
+    vectorizes: a p outside the map reads a clamped texel and discards it."""
     S = sm.size
     par = sm.par[slot]
     dr = sm.drow[slot]
     d_lin = dr.dot(ti.math.vec4(p, 1.0))
-    texel = par[1] if par[0] > 0.5 else par[1] * ti.max(d_lin, 1e-4)
+    texel = ti.select(par[0] > 0.5, par[1], par[1] * ti.max(d_lin, 1e-4))
     q = p + ng * (0.5 * texel)                                 # normal offset
     c = sm.vp[slot] @ ti.math.vec4(q, 1.0)
-    vis = 1.0
-    tap = -1
-    thr = 0.0
-    if c[3] > 1e-6:
-        u = (c[0] / c[3] * 0.5 + 0.5) * S - 0.5
-        v = (c[1] / c[3] * 0.5 + 0.5) * S - 0.5
-        if u >= -0.5 and u <= S - 0.5 and v >= -0.5 and v <= S - 0.5:
-            d = dr.dot(ti.math.vec4(q, 1.0))
-            cn = ti.math.clamp(cos_nl, 0.05, 1.0)
-            tan_t = ti.min(ti.sqrt(1.0 - cn * cn) / cn, 10.0)
-            bias = texel * (bias_c + bias_s * (1.0 + radius) * tan_t)
-            # Taps are ordered so that the first four span the kernel (corners / spread Poisson taps):
-            # if they agree the pixel is fully lit or fully shadowed and the rest is skipped.
-            lit = 0.0
-            n_done = 0
-            for k in range(n_taps):
-                if k == 4 and (lit == 0.0 or lit == 4.0) and n_taps > 4:
-                    break
-                o = sm.offsets[tap0 + k] * (radius if n_taps == 16 else 1.0)
-                iu = ti.math.clamp(ti.cast(ti.round(u + o[0]), ti.i32), 0, S - 1)
-                iv = ti.math.clamp(ti.cast(ti.round(v + o[1]), ti.i32), 0, S - 1)
-                di = 0
-                if use_static:
-                    di = sm.static[slot, iu, iv]
-                else:
-                    di = sm.depth[slot, iu, iv]
-                dm = ti.bit_cast(di, ti.f32)
-                if d - bias <= dm:
-                    lit += 1.0
-                n_done += 1
-                tap = iu * S + iv
-            thr = d - bias
-            vis = lit / n_done
-    return vis, tap, thr
+    cw = ti.select(c[3] > 1e-6, c[3], 1.0)
+    u = (c[0] / cw * 0.5 + 0.5) * S - 0.5
+    v = (c[1] / cw * 0.5 + 0.5) * S - 0.5
+    inside = (c[3] > 1e-6) & (u >= -0.5) & (u <= S - 0.5) & (v >= -0.5) & (v <= S - 0.5)
+    d = dr.dot(ti.math.vec4(q, 1.0))
+    cn = ti.math.clamp(cos_nl, 0.05, 1.0)
+    tan_t = ti.min(ti.sqrt(1.0 - cn * cn) / cn, 10.0)
+    bias = texel * (bias_c + bias_s * (1.0 + radius) * tan_t)
+    thr = d - bias
+    # The taps are ordered so that the first four span the kernel (corners / spread Poisson taps): if they
+    # agree, the pixel is fully lit or fully shadowed and the first four decide (the rest count for nothing).
+    tap0 = {1: 0, 9: 1, 16: 10}[n_taps]
+    lit, lit4, tap, tap4 = 0.0, 0.0, 0, 0
+    for k in ti.static(range(n_taps)):
+        o = sm.offsets[tap0 + k] * (radius if ti.static(n_taps == 16) else 1.0)
+        iu = ti.math.clamp(ti.cast(ti.round(u + o[0]), ti.i32), 0, S - 1)
+        iv = ti.math.clamp(ti.cast(ti.round(v + o[1]), ti.i32), 0, S - 1)
+        di = ti.select(use_static, sm.static[slot, iu, iv], sm.depth[slot, iu, iv])
+        lit += ti.select(thr <= ti.bit_cast(di, ti.f32), 1.0, 0.0)
+        tap = iu * S + iv
+        if ti.static(k == 3):
+            lit4, tap4 = lit, tap
+    vis = lit / n_taps
+    if ti.static(n_taps > 4):
+        early = (lit4 == 0.0) | (lit4 == 4.0)
+        vis = ti.select(early, lit4 / 4.0, vis)
+        tap = ti.select(early, tap4, tap)
+    return ti.select(inside, vis, 1.0), ti.select(inside, tap, -1), ti.select(inside, thr, 0.0)
 
 
 @ti.func
 def cube_face(dv):
     """Cube face index (+x −x +y −y +z −z) of direction dv = p − light position."""
     ax, ay, az = ti.abs(dv[0]), ti.abs(dv[1]), ti.abs(dv[2])
-    f = 0
-    if ax >= ay and ax >= az:
-        f = 0 if dv[0] > 0 else 1
-    elif ay >= az:
-        f = 2 if dv[1] > 0 else 3
-    else:
-        f = 4 if dv[2] > 0 else 5
-    return f
+    fy = ti.select(dv[1] > 0, 2, 3)
+    fz = ti.select(dv[2] > 0, 4, 5)
+    return ti.select((ax >= ay) & (ax >= az), ti.select(dv[0] > 0, 0, 1), ti.select(ay >= az, fy, fz))
 
 
 @ti.func
