@@ -1,4 +1,4 @@
-"""The frame's constants: camera basis, light count, material, settings, the drawn size, in one f32 field.
+"""The frame's constants: camera basis, material, settings, the drawn size, in one f32 field.
 
 The per-frame values reach the kernels (`shading.shade`, `classify.classify`, `tiles.build_light_boxes`) in a 1-D
 field filled from `pack_constants` by one launch a frame, not as kernel arguments: Taichi spends tens of µs of Python
@@ -12,9 +12,9 @@ import taichi as ti
 
 vec3 = ti.math.vec3
 
-CONSTANTS = (("td", 8), ("eye", 3), ("right", 3), ("up", 3), ("fwd", 3), ("sx", 1), ("sy", 1), ("n_lights", 1),
+CONSTANTS = (("td", 8), ("eye", 3), ("right", 3), ("up", 3), ("fwd", 3), ("sx", 1), ("sy", 1),
              ("ambient", 3), ("zenith", 3), ("horizon", 3), ("mat_k", 4), ("uv_scale", 1), ("use_nmap", 1),
-             ("shadows_on", 1), ("n_taps", 1), ("tap0", 1), ("pcf_radius", 1), ("bias_c", 1), ("bias_s", 1),
+             ("shadows_on", 1), ("pcf_radius", 1), ("bias_c", 1), ("bias_s", 1),
              ("sky_reflect", 1), ("out_mode", 1), ("far", 1), ("W", 1), ("H", 1))
 OFFSET = {}
 _n = 0

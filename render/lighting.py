@@ -63,8 +63,9 @@ def light_pixel(lb: ti.template(), sm: ti.template(), geo, d, p, n, ngv, T_alb, 
     fixed = 1
     tap = -1
     thr = 0.0
-    for li in ti.static(range(len(light_kinds(kinds)))):
-        kind = ti.static(light_kinds(kinds)[li])
+    kind_list = ti.static(light_kinds(kinds))
+    for li in ti.static(range(len(kind_list))):
+        kind = ti.static(kind_list[li])
         L = lb.data[li, 1].xyz
         r0 = lb.data[li, 0]
         l = -lb.data[li, 3].xyz

@@ -379,14 +379,14 @@ class Renderer:
         r, u, f = camera.basis()
         th = np.tan(np.radians(getattr(camera, "fov_deg", 45.0)) / 2)
         m = self.material
-        taps, tap0, rad = {1: (1, 0, 0.0), 9: (9, 1, 1.0), 16: (16, 10, st.pcf_radius)}[st.pcf]
+        taps, rad = {1: (1, 0.0), 9: (9, 1.0), 16: (16, st.pcf_radius)}[st.pcf]
         out = OUTPUT_MODES[st.output]
         tx = self.textures
         dims = list(tx.dims)
         shadows_on = int(st.shadows and n_slots > 0)
-        args = (dims, camera.eye, r, u, f, th * aspect, th, len(rig.lights), rig.ambient, rig.sky_zenith,
+        args = (dims, camera.eye, r, u, f, th * aspect, th, rig.ambient, rig.sky_zenith,
                 rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
-                int(st.normal_map and m.normal is not None), shadows_on, taps, tap0, rad,
+                int(st.normal_map and m.normal is not None), shadows_on, rad,
                 st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H)
         # the frame's camera and shading constants reach the kernels through fields, set by one launch
         # no cloth: any 2-D vec3 field stands in for its particles, and nx = 0 reads none of it

@@ -179,7 +179,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                 key = vis_static[x, y]
             if key != ti.u64(EMPTY_KEY):
                 tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
-                p0, p1, p2, n0, n1, n2, uv0, uv1, uv2, ob, flags, color, k, refl = fetch(geom, tid)
+                p0, p1, p2, n0, n1, n2, uv0, uv1, uv2, flags, color, k, refl = fetch(geom, tid)
                 rv = ti.Vector([p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], n0[0], n0[1], n0[2],
                                 n1[0], n1[1], n1[2], n2[0], n2[1], n2[2], uv0[0], uv0[1], uv1[0], uv1[1], uv2[0], uv2[1],
                                 flags[0], flags[1], flags[2], flags[3], color[0], color[1], color[2],

@@ -27,12 +27,12 @@ def pixel_ray(x, y, W, H, right, up, fwd, sx, sy):
 
 @ti.func
 def fetch(geom: ti.template(), tid):
-    """Triangle `tid`'s corners (positions, normals, uvs) and its object (id, flags, colour, K, sky reflection):
+    """Triangle `tid`'s corners (positions, normals, uvs) and its object's flags, colour, K and sky reflection:
     the loads by index, the scalar part."""
     ids = geom.tri[tid]
     ob = geom.tri_obj[tid]
     return (geom.vpos[ids[0]], geom.vpos[ids[1]], geom.vpos[ids[2]], geom.vnrm[ids[0]], geom.vnrm[ids[1]],
-            geom.vnrm[ids[2]], geom.vuv[ids[0]], geom.vuv[ids[1]], geom.vuv[ids[2]], ob, geom.obj_flags[ob],
+            geom.vnrm[ids[2]], geom.vuv[ids[0]], geom.vuv[ids[1]], geom.vuv[ids[2]], geom.obj_flags[ob],
             geom.obj_color[ob], geom.obj_k[ob], geom.obj_reflect[ob])
 
 
