@@ -1,9 +1,8 @@
-"""`clothlab bench sim|fit|render|startup|window|all [--quick] --out DIR`: speed charted against accuracy.
+"""`clothlab bench sim|fit|render|startup|window|all [--quick|--tiny] --out DIR`: speed charted against accuracy.
 
 Writes DIR/<part>.json, DIR/<part>_*.png charts and DIR/defaults.json (the defaults rule and the
 values it picks from the measurements). All ratios are measured in the same run.
 """
-import argparse
 import importlib
 import sys
 import time
@@ -22,8 +21,9 @@ def register(sub):
                                    "stay. Refused (one line, exit 2, before any work): an --out that is a file, "
                                    "lies under a file or cannot be created.")
     p.add_argument("part", choices=PARTS + ("all",), help="which part to benchmark")
-    p.add_argument("--quick", action="store_true", help="reduced grid (a few minutes; what CI runs)")
-    p.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # seconds: the contract test
+    p.add_argument("--quick", action="store_true", help="reduced grid (10-16 minutes on 2 cores)")
+    p.add_argument("--tiny", action="store_true",
+                   help="every part on tiny inputs: the code paths end to end, figures meaningless (what CI runs)")
     p.add_argument("--only", choices=("resolution",), default=None,
                    help="sim only: run just this part (resolution: each scene's size, the rule's pick)")
     p.add_argument("--out", default="out/bench", metavar="DIR", help="output folder (default out/bench)")

@@ -104,6 +104,11 @@ class Terrain:
 class ColliderSet:
     """Taichi-side copy of a list of colliders (at most one ground plane and one terrain)."""
 
+    @staticmethod
+    def flat(kinds):
+        """Whether a set of these kinds (ColliderSet.kinds) is only a ground and spheres: project_flat's case."""
+        return kinds[1] == 0 and kinds[2] == 0 and kinds[4] == 0
+
     def __init__(self, colliders, upload: bool = True):
         self.sph = ti.Vector.field(4, ti.f32, shape=MAX_SPHERES)          # centre, radius
         self.box_lo = ti.Vector.field(3, ti.f32, shape=MAX_BOXES)
@@ -118,6 +123,7 @@ class ColliderSet:
         self.model = ti.Matrix.field(4, 4, ti.f32, shape=())
         self.model_inv = ti.Matrix.field(4, 4, ti.f32, shape=())
         self._sig = None
+        self.kinds = (0, 0, 0, 0, 0)   # how many spheres, boxes, cylinders, grounds, terrains were uploaded
         self.generation = 0       # bumped when a field is replaced (kernels that captured the old one rebuild)
         if upload:                # (World uploads when it loads a scene, after declaring its other fields)
             self.upload(colliders)
@@ -167,6 +173,7 @@ class ColliderSet:
             self.heights.from_numpy(t.heights)
             models = np.stack([t.model, np.linalg.inv(t.model)]).astype(np.float32)
         count = np.array([len(sph), len(boxes), len(cyls), len(planes), len(terr)], np.int32)
+        self.kinds = tuple(int(k) for k in count)      # (the step kernels compile for the kinds present)
         self._load(sp, bx, cy, np.ascontiguousarray(models), count, planes[0].y if planes else 0.0)
         self._sig = sig
 
@@ -285,4 +292,28 @@ class ColliderSet:
                 w = mm @ q
                 p = ti.Vector([w[0], w[1], w[2]])
                 n_out = ti.Vector([mm[0, 1], mm[1, 1], mm[2, 1]]) / ti.max(sy, 1e-9)
+        return p, n_out
+
+    @ti.func
+    def project_flat(self, p, tol, ground: ti.template(), n_sph: ti.template()):
+        """project() for a set of only the ground (if `ground`) and the first n_sph spheres (both compile-time),
+        without branches: each collider's move is computed for every particle and kept by a select, in
+        project's order and with its arithmetic, so the result has the same bits. A loop over a row of
+        particles that calls it runs 8 particles at a time (sim/solver.py)."""
+        n_out = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(ground):
+            gy = self.ground_y[None] + tol
+            below = p.y < gy
+            p.y = ti.select(below, gy, p.y)
+            n_out = ti.select(below, ti.Vector([0.0, 1.0, 0.0]), n_out)
+        for k in ti.static(range(n_sph)):       # eq. 3.7, as in project
+            s = self.sph[k]
+            m = ti.Vector([s[0], s[1], s[2]])
+            r = s[3] + tol
+            d = p - m
+            inside = d.norm_sqr() < r * r
+            l = d.norm()
+            n = ti.select(l > 1e-9, d / l, ti.Vector([0.0, 1.0, 0.0]))
+            p = ti.select(inside, m + r * n, p)
+            n_out = ti.select(inside, n, n_out)
         return p, n_out

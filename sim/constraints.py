@@ -67,6 +67,27 @@ def clamped(dx, lim):
 
 
 @ti.func
+def collide_particle_flat(c: ti.template(), cs: ti.template(), i, j, tol, mu, ground: ti.template(),
+                          n_sph: ti.template()):
+    """collide_particle for a ground and n_sph spheres only (ColliderSet.project_flat), without branches:
+    both projection passes and the friction are computed for every particle and kept by selects, so that a
+    loop over a row of particles is vector code. Same arithmetic, same bits as collide_particle."""
+    p = c.x[i, j]
+    q, n = cs.project_flat(p, tol, ground, n_sph)
+    hit = n.norm_sqr() != 0.0
+    depth = (q - p).norm()
+    disp = q - c.x_prev[i, j]
+    tang = disp - disp.dot(n) * n
+    tl = tang.norm()
+    slide = (mu > 0.0) & (tl > 1e-12)
+    q = ti.select(slide, q - tang * ti.min(1.0, mu * depth / ti.max(tl, 1e-12)), q)
+    q2, n2 = cs.project_flat(q, tol, ground, n_sph)
+    q = ti.select(n2.norm_sqr() != 0.0, q2, q)
+    move = (c.active[i, j] == 1) & (c.inv_mass[i, j] > 0.0) & hit
+    c.x[i, j] = ti.select(move, q, p)
+
+
+@ti.func
 def jacobi_gather(c: ti.template(), i, j, ndir, omega):
     nx, ny = c.x.shape[0], c.x.shape[1]
     acc = ti.Vector([0.0, 0.0, 0.0])

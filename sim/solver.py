@@ -12,8 +12,9 @@ Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch pass
 """
 import taichi as ti
 
+from sim.colliders import ColliderSet
 from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
-                             jacobi_gather, collide_particle)
+                             jacobi_gather, collide_particle, collide_particle_flat)
 from sim.gauss_seidel import column_link_data, order, sweep, sweep_all
 from sim.integrators import verlet_particle
 from sim.tearing import serial_check
@@ -25,18 +26,20 @@ def _predict(c: ti.template(), i, j):
     verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
 
 
-def serial_step_kernel(c, cs, ndir, tethers=0, torn=None):
+def serial_step_kernel(c, cs, ndir, tethers=0, torn=None, kinds=None):
     """Kernel(nsub, iters, normals, nsteps): `nsteps` fixed steps of gauss-seidel (nsub = 1, `iters` iterations)
     or xpbd (`nsub` substeps x 1 iteration) on one thread, in one launch (World.advance runs a frame's steps
     so when nothing acts between them). It closes over the fields of cloth c and colliders cs (a template
     argument would cost ~20-100 us of Python per launch). tethers: the tether slots in use (sim/tethers.py; 0
     compiles no tether code). torn: a 0-d i32 field, or None: with it, each step ends with the tearing check
-    (sim/tearing.serial_check, threshold step_args[A_TEAR]) and adds the links it broke to torn[None]."""
+    (sim/tearing.serial_check, threshold step_args[A_TEAR]) and adds the links it broke to torn[None].
+    kinds: the colliders' kinds (ColliderSet.kinds; default: those cs holds now); the kernel is built for them."""
     tear = torn is not None
+    kinds = tuple(cs.kinds if kinds is None else kinds)
 
     @ti.kernel
     def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32, nsteps: ti.i32):
-        _step_body(c, cs, ndir, tethers, tear, torn, nsub, iters, normals, nsteps)
+        _step_body(c, cs, ndir, tethers, tear, torn, kinds, nsub, iters, normals, nsteps)
     return step_serial
 
 
@@ -50,7 +53,7 @@ def iteration_kernel(c, cs, ndir, jacobi, serial, parts, tethers=0):
 
 @ti.func
 def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers: ti.template(),
-               tear: ti.template(), torn: ti.template(), nsub, iters, normals, nsteps):
+               tear: ti.template(), torn: ti.template(), kinds: ti.template(), nsub, iters, normals, nsteps):
     ti.loop_config(serialize=True)
     for _ in range(nsteps):
         alpha_hat = c.step_args[A_ALPHA]
@@ -65,16 +68,33 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers
                     _predict(c, i, j)
             for it in range(iters):
                 sweep_all(c, ndir, it % 2, alpha_hat, direct)   # distance constraints (eq. 3.3-3.4)
-                for i in range(c.nx):                   # tethers (eq. T.1), collision constraints (eq. 3.7 ...)
-                    for j in range(c.ny):
-                        tether_particle(c, i, j, tethers)
-                        collide_particle(c, cs, i, j, tol, mu)
+                _contact_pass(c, cs, tethers, kinds, tol, mu)   # tethers (eq. T.1), collisions (eq. 3.7 ...)
         if normals == 1:                                # for the next step's wind and for lighting
             for i in range(c.nx):
                 for j in range(c.ny):
                     c.normal[i, j] = c.normal_at(i, j)
         if ti.static(tear):                             # tearing (moves no particle: the normals hold)
             torn[None] += serial_check(c, ndir, c.step_args[A_TEAR])
+
+
+@ti.func
+def _contact_pass(c: ti.template(), cs: ti.template(), tethers: ti.template(), kinds: ti.template(), tol, mu):
+    """The tether and collision constraints of every particle, row by row. With only a ground and spheres
+    (ColliderSet.flat) the collisions of a row are a loop of their own without branches, 8 particles at a
+    time; the tethers stay a scalar loop (an anchor is a load by index). Splitting the two changes nothing:
+    a tether moves only its own free particle and reads only anchors, which no collision moves."""
+    for i in range(c.nx):
+        if ti.static(ColliderSet.flat(kinds)):
+            if ti.static(tethers > 0):
+                for j in range(c.ny):
+                    tether_particle(c, i, j, tethers)
+            if ti.static(kinds[0] > 0 or kinds[3] > 0):          # (no collider: nothing to do)
+                for j in range(c.ny):
+                    collide_particle_flat(c, cs, i, j, tol, mu, kinds[3] > 0, kinds[0])
+        else:
+            for j in range(c.ny):
+                tether_particle(c, i, j, tethers)
+                collide_particle(c, cs, i, j, tol, mu)
 
 
 @ti.func

@@ -182,7 +182,7 @@ class World:
         self._colset.upload(self.colliders)        # no-op unless a collider was moved
         self._switch_state(p)
         nt = self._tether_slots(p)
-        key = (tuple(vars(p).values()), c.extra_ring, self._colset.generation, nt)
+        key = (tuple(vars(p).values()), c.extra_ring, self._colset.generation, self._colset.kinds, nt)
         if key != self._plan_key:                  # parameters changed: upload scalars, pick the kernels
             self._plan = self._make_plan(p, nt)
             self._plan_key = key
@@ -245,7 +245,7 @@ class World:
         # self-collision the separation pass runs after the last launch, so they follow it
         late_normals = p.self_collision
         if serial and not jac and not p.self_collision:
-            return "serial", (self._kernel("serial", ndir, nt, p.tear_threshold > 0), nsub, iters,
+            return "serial", (self._kernel("serial", ndir, nt, p.tear_threshold > 0, self._colset.kinds), nsub, iters,
                               int(not late_normals))
         return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts(), nt), nsub, iters, dt, damp,
                             int(not late_normals))
@@ -273,9 +273,9 @@ class World:
         key = (kind, self._colset.generation) + static
         k = self._kernels.get(key)
         if k is None:
-            if kind == "serial":                   # static = (ndir, tether slots, tearing on)
-                ndir, nt, tear = static
-                k = S.serial_step_kernel(self.cloth, self._colset, ndir, nt, self._torn if tear else None)
+            if kind == "serial":                   # static = (ndir, tether slots, tearing on, collider kinds)
+                ndir, nt, tear, kinds = static
+                k = S.serial_step_kernel(self.cloth, self._colset, ndir, nt, self._torn if tear else None, kinds)
             else:
                 make = {"iteration": S.iteration_kernel, "pushes": pushes_kernel}[kind]
                 k = make(self.cloth, self._colset, *static)

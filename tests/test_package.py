@@ -189,7 +189,7 @@ def test_ci_runs_the_readme_test_command_the_benchmarks_and_the_wheel_smoke_test
     cmd = re.search(r"(\.venv/bin/python -m pytest[^\n`]*)", readme)
     assert cmd, "the README names no test command"
     assert cmd[1].strip() in ci, f"{cmd[1]!r} is not what .ci/run runs"
-    assert "clothlab bench all --quick" in ci
+    assert "clothlab bench all --tiny" in ci   # every benchmark part end to end
     assert re.search(r"pip wheel .*--no-deps", ci) and "pip install" in ci and ".ci/smoke" in ci
     assert '-eq 5' in ci                       # pytest's "no tests collected" fails the run
     smoke = (ROOT / ".ci" / "smoke").read_text()

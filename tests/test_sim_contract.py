@@ -127,3 +127,42 @@ def test_advance_equals_single_steps_bit_for_bit(name):
     a.release(), b.release()
     a.advance(1), b.step()
     assert np.array_equal(a.cloth.x.to_numpy(), b.cloth.x.to_numpy())
+
+
+@pytest.mark.parametrize("colliders", ["sphere and ground", "ground"])
+def test_the_branch_free_collision_pass_equals_the_general_one(colliders):
+    """With only a ground and spheres the serial step runs its collisions branch-free (ColliderSet.project_flat);
+    a box far away from the cloth forces the general pass (a scalar loop over the colliders). From the same
+    state, with the cloth lying on the sphere or the ground, one step of each agrees: bit for bit on the ground
+    alone, to a unit in the last place where a sphere is touched (the vector code rounds differently there; over
+    many steps the contacts' stick-or-slip amplifies that, as it does any rounding)."""
+    from sim.colliders import Box, ColliderSet, Plane, Sphere
+    from sim.world import World
+
+    flat, general = (World(load_scene("drape", res=16)) for _ in range(2))
+    for w in (flat, general):
+        if colliders == "ground":
+            w.colliders[:] = [c for c in w.colliders if not isinstance(c, Sphere)]
+    general.colliders.append(Box(lo=(50.0, 50.0, 50.0), hi=(51.0, 51.0, 51.0)))
+    ground = next(c for c in general.colliders if isinstance(c, Plane))
+    general.advance(40)                                        # on the sphere (reached at about step 15)
+    while colliders == "ground" and general.cloth.x.to_numpy()[..., 1].min() > ground.y + 0.05:
+        general.step()                                         # falling flat: it lands in the next step
+    flat.advance(1)                                            # (builds its kernel)
+    state = general.cloth.x.to_numpy(), general.cloth.x_prev.to_numpy()
+    flat.cloth.x.from_numpy(state[0])
+    flat.cloth.x_prev.from_numpy(state[1])
+    for w in (flat, general):
+        w.step()
+    assert ColliderSet.flat(flat._colset.kinds) and not ColliderSet.flat(general._colset.kinds)
+    a, b = flat.cloth.x.to_numpy(), general.cloth.x.to_numpy()
+    assert np.abs(a - state[0]).max() > 1e-4                                  # the step moved the cloth
+    tol = flat.params.collision_tolerance
+    if colliders == "ground":
+        assert np.isclose(a[..., 1].min(), ground.y + tol)                    # landed on it
+        assert np.array_equal(a, b)
+    else:
+        assert np.abs(a - b).max() <= 1e-6, np.abs(a - b).max()
+        sph = next(c for c in flat.colliders if isinstance(c, Sphere))
+        d = np.linalg.norm(a.reshape(-1, 3) - np.asarray(sph.center), axis=1)
+        assert sph.radius <= d.min() < sph.radius + 0.05                     # lying on it, not inside
