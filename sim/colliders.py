@@ -298,8 +298,8 @@ class ColliderSet:
     def project_flat(self, p, tol, ground: ti.template(), n_sph: ti.template()):
         """project() for a set of only the ground (if `ground`) and the first n_sph spheres (both compile-time),
         without branches: each collider's move is computed for every particle and kept by a select, in
-        project's order and with its arithmetic, so the result has the same bits. A loop over a row of
-        particles that calls it runs 8 particles at a time (sim/solver.py)."""
+        project's order and with its arithmetic (as vector code a sphere contact may round its last bit
+        differently). A loop over a row of particles that calls it runs 8 particles at a time (sim/solver.py)."""
         n_out = ti.Vector([0.0, 0.0, 0.0])
         if ti.static(ground):
             gy = self.ground_y[None] + tol
@@ -313,7 +313,7 @@ class ColliderSet:
             d = p - m
             inside = d.norm_sqr() < r * r
             l = d.norm()
-            n = ti.select(l > 1e-9, d / l, ti.Vector([0.0, 1.0, 0.0]))
+            n = ti.select(l > 1e-9, d / ti.max(l, 1e-9), ti.Vector([0.0, 1.0, 0.0]))
             p = ti.select(inside, m + r * n, p)
             n_out = ti.select(inside, n, n_out)
         return p, n_out

@@ -71,7 +71,8 @@ def collide_particle_flat(c: ti.template(), cs: ti.template(), i, j, tol, mu, gr
                           n_sph: ti.template()):
     """collide_particle for a ground and n_sph spheres only (ColliderSet.project_flat), without branches:
     both projection passes and the friction are computed for every particle and kept by selects, so that a
-    loop over a row of particles is vector code. Same arithmetic, same bits as collide_particle."""
+    loop over a row of particles is vector code. The arithmetic of collide_particle: the same bits on the
+    ground, the last bit of a sphere contact may differ (tests/test_sim_contract.py)."""
     p = c.x[i, j]
     q, n = cs.project_flat(p, tol, ground, n_sph)
     hit = n.norm_sqr() != 0.0
