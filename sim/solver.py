@@ -18,7 +18,7 @@ from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_T
 from sim.gauss_seidel import column_link_data, order, sweep, sweep_all
 from sim.integrators import verlet_particle
 from sim.tearing import serial_check
-from sim.tethers import tether_particle
+from sim.tethers import gather_anchors, tether_particle, tether_particle_flat
 
 
 @ti.func
@@ -66,6 +66,10 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers
             for i in range(c.nx):                       # a := gravity + wind (eq. 3.5); Verlet (eq. 3.14)
                 for j in range(c.ny):
                     _predict(c, i, j)
+            if ti.static(tethers > 0 and ColliderSet.flat(kinds)):
+                if s == 0:                              # the anchors' positions, for the step's tether passes
+                    for i in range(c.nx):
+                        gather_anchors(c, i, tethers)
             for it in range(iters):
                 sweep_all(c, ndir, it % 2, alpha_hat, direct)   # distance constraints (eq. 3.3-3.4)
                 _contact_pass(c, cs, tethers, kinds, tol, mu)   # tethers (eq. T.1), collisions (eq. 3.7 ...)
@@ -80,14 +84,15 @@ def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers
 @ti.func
 def _contact_pass(c: ti.template(), cs: ti.template(), tethers: ti.template(), kinds: ti.template(), tol, mu):
     """The tether and collision constraints of every particle, row by row. With only a ground and spheres
-    (ColliderSet.flat) the collisions of a row are a loop of their own without branches, 8 particles at a
-    time; the tethers stay a scalar loop (an anchor is a load by index). Splitting the two changes nothing:
-    a tether moves only its own free particle and reads only anchors, which no collision moves."""
+    (ColliderSet.flat) the tethers and then the collisions of a row are each a loop without branches, 8
+    particles at a time, the tethers reading their anchors from the step's copy (sim/tethers.gather_anchors).
+    Splitting the two changes nothing: a tether moves only its own free particle and reads only anchors,
+    which no collision moves."""
     for i in range(c.nx):
         if ti.static(ColliderSet.flat(kinds)):
             if ti.static(tethers > 0):
                 for j in range(c.ny):
-                    tether_particle(c, i, j, tethers)
+                    tether_particle_flat(c, i, j, tethers)
             if ti.static(kinds[0] > 0 or kinds[3] > 0):          # (no collider: nothing to do)
                 for j in range(c.ny):
                     collide_particle_flat(c, cs, i, j, tol, mu, kinds[3] > 0, kinds[0])

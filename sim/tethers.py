@@ -44,6 +44,36 @@ def tether_particle(c: ti.template(), i, j, slots: ti.template()):
                 c.x[i, j] = p
 
 
+@ti.func
+def gather_anchors(c: ti.template(), i, slots: ti.template()):
+    """Row i: the position of each tether's anchor into c.tether_ax (the serial step, once a step after its
+    first Verlet predict: anchors are kinematic, so they hold through the step's substeps). Scalar on purpose:
+    loads by index would be gathers as vector code, slower on this host than scalar loads."""
+    for j in range(c.ny):
+        for s in ti.static(range(slots)):
+            a = ti.max(c.tether_id[s, i, j], 0)
+            c.tether_ax[s, i, j] = c.x[a // c.ny, a % c.ny]
+        if j > c.ny:        # never: an exit keeps LLVM from vectorizing this loop
+            break
+
+
+@ti.func
+def tether_particle_flat(c: ti.template(), i, j, slots: ti.template()):
+    """tether_particle with the anchors from c.tether_ax (gather_anchors) and without branches: a loop over a
+    row is vector code. The same arithmetic in the same order."""
+    p0 = c.x[i, j]
+    p = p0
+    for s in ti.static(range(slots)):
+        q = c.tether_ax[s, i, j]
+        d = p - q
+        ll = c.tether_len[s, i, j]
+        d2 = d.norm_sqr()
+        pull = (c.tether_id[s, i, j] >= 0) & (d2 > ll * ll)
+        p = ti.select(pull, q + d * (ll / ti.sqrt(ti.max(d2, 1e-30))), p)
+    free = (c.active[i, j] == 1) & (c.inv_mass[i, j] > 0.0)
+    c.x[i, j] = ti.select(free, p, p0)
+
+
 @ti.kernel
 def _label(c: ti.template(), lab: ti.template(), anchors: ti.i32):
     """Connected pieces by label propagation (serial forward/backward sweeps until nothing changes):
