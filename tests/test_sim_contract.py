@@ -166,3 +166,32 @@ def test_the_branch_free_collision_pass_equals_the_general_one(colliders):
         sph = next(c for c in flat.colliders if isinstance(c, Sphere))
         d = np.linalg.norm(a.reshape(-1, 3) - np.asarray(sph.center), axis=1)
         assert sph.radius <= d.min() < sph.radius + 0.05                     # lying on it, not inside
+
+
+def test_the_branch_free_tether_pass_equals_the_general_one():
+    """The serial step with only a ground runs its tethers branch-free from a copy of the anchors' positions
+    made once a step (sim/tethers.gather_anchors); a box far away forces the general pass, which reads each
+    anchor every substep. With a grabbed particle dragged between steps (a moving anchor), the two stay equal
+    bit for bit; and the tethers act: the same drag without them ends elsewhere."""
+    from sim.colliders import Box, ColliderSet
+    from sim.world import World
+
+    flat, general, off = (World(load_scene("hang", res=16)) for _ in range(3))
+    general.colliders.append(Box(lo=(50.0, 50.0, 50.0), hi=(51.0, 51.0, 51.0)))
+    off.set_params(tethers=False)
+    gid = 8 * 16 + 15                                           # the middle of the bottom edge
+    start = flat.cloth.x.to_numpy().reshape(-1, 3)[gid].astype(np.float64)
+    for w in (flat, general, off):
+        w.grab([gid], start[None])
+    for k in range(30):
+        target = start + np.array([0.0, -0.03, 0.02]) * (k + 1)   # pulled down and out, 1 m in all
+        for w in (flat, general, off):
+            w.move_grab(target[None])
+            w.step()
+    assert ColliderSet.flat(flat._colset.kinds) and not ColliderSet.flat(general._colset.kinds)
+    assert flat._tether_slots(flat.params) > 0
+    a = flat.cloth.x.to_numpy()
+    assert np.array_equal(a, general.cloth.x.to_numpy())
+    assert np.array_equal(flat.cloth.x_prev.to_numpy(), general.cloth.x_prev.to_numpy())
+    assert np.allclose(a.reshape(-1, 3)[gid], target, atol=1e-6)          # the grab holds its particle
+    assert np.abs(a - off.cloth.x.to_numpy()).max() > 1e-3
