@@ -170,9 +170,10 @@ def material_for(scene, material_arg):
 
 def build(args):
     """scene, world, renderer, camera, lights from the arguments (the app's extensions reuse this)."""
+    from app import codegen
     from app.tiinit import init_taichi
 
-    init_taichi(args.arch)
+    init_taichi(args.arch, codegen=codegen.for_run(frames=args.frames))
     from app.scene_render import lights_for
     from render.renderer import Renderer
     from app.scene_render import camera_for

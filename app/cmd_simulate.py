@@ -70,8 +70,9 @@ def run(args):
                        substeps=args.substeps, rate=None if args.rate is None else float(args.rate),
                        where="clothlab simulate")
 
+    from app import codegen
     from app.tiinit import init_taichi
-    init_taichi(args.arch)
+    init_taichi(args.arch, codegen=codegen.for_run(steps=int(round(args.seconds * scene.params.rate))))
     import numpy as np
     from sim.world import World
 

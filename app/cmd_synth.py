@@ -60,7 +60,7 @@ def run(args):
     _check("peak", args.peak, 0.0, 10.0)
     _check("ambient", args.ambient, 0.0, 1.0)
     check_out_place(args.out, "--out", "dir")
-    init_taichi(args.arch)
+    init_taichi(args.arch, codegen="quick")       # each kernel of the synthesis runs a few times (app/codegen.py)
     with atomic_dir(args.out) as d:           # DIR replaced as a whole when complete
         if obj:
             p = ObjectParams(exponent=args.exponent, peak=args.peak, shadows=not args.no_shadows,

@@ -24,6 +24,7 @@ imported (app/cli.py), so that their decorations are cheap too, and again from `
 """
 import ast
 import os
+import textwrap
 
 _done = {"installed": False}
 TRACEBACK_FRAMES = 4      # innermost frames kept in a field's declaration traceback
@@ -134,7 +135,7 @@ def _patch_source_lookup(K, U):
         hit = sources.get(fn)
         if hit is None:
             file = K.getsourcefile(fn)
-            src, start = K.getsourcelines(fn)
+            src, start = source_lines(fn, K.getsourcelines)
             src = [textwrap.fill(line, tabsize=4, width=9999) for line in src]
             hit = sources[fn] = (file, src, start, textwrap.dedent("\n".join(src)))
         return hit
@@ -154,6 +155,34 @@ def _patch_source_lookup(K, U):
                               is_real_function=is_real_function)
 
     K._get_tree_and_ctx = get_tree_and_ctx
+
+
+def source_lines(fn, getsourcelines):
+    """(lines, first line) of a function's source, as `inspect.getsourcelines`, which tokenizes the file from the
+    function on to find where its block ends (~1 ms a function). Here the block ends at the last line any of its
+    instructions (or its nested functions' instructions) stem from; the slice must parse as a function
+    definition, else `getsourcelines` (passed in) answers. Trailing comments are left out; nothing else differs."""
+    import linecache
+
+    code = getattr(fn, "__code__", None)
+    if code is None:
+        return getsourcelines(fn)
+    first, last, todo = code.co_firstlineno, 0, [code]
+    while todo:
+        c = todo.pop()
+        last = max([last] + [e for _, e, _, _ in c.co_positions() if e is not None])
+        todo += [k for k in c.co_consts if hasattr(k, "co_positions")]
+    lines = linecache.getlines(code.co_filename)
+    block = lines[first - 1:last]
+    if not block or last < first:
+        return getsourcelines(fn)
+    try:
+        tree = ast.parse(textwrap.dedent("".join(block)))
+    except SyntaxError:
+        return getsourcelines(fn)
+    if len(tree.body) != 1 or not isinstance(tree.body[0], (ast.FunctionDef, ast.AsyncFunctionDef)):
+        return getsourcelines(fn)
+    return block, first
 
 
 def _patch_inside_class(K):

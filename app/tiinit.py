@@ -4,9 +4,11 @@ import os
 _state = {"arch": None}
 
 
-def init_taichi(arch: str = "cpu", debug: bool = False, **kwargs) -> str:
+def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", **kwargs) -> str:
     """Initialise Taichi once per process. arch is 'cpu' or 'gpu'.
 
+    codegen: how much machine-code generation the CPU kernels get, "lean" (the default), "quick" for a command
+    that launches each kernel a few times, or "taichi" (app/codegen.py; CLOTHLAB_CODEGEN overrides it).
     Calling it again with the same arch is a no-op, so the CLI, tests and
     library entry points can all call it safely. Returns the arch in use.
     """
@@ -44,6 +46,10 @@ def init_taichi(arch: str = "cpu", debug: bool = False, **kwargs) -> str:
     import time
 
     t0 = time.perf_counter()
+    if arch == "cpu":          # (the options are the process's: a GPU backend's code generation is left alone)
+        from app import codegen as cg
+
+        cg.apply(codegen)      # before ti.init, which generates the runtime's machine code
     ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)

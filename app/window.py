@@ -310,19 +310,19 @@ class SandboxWindow:
 
     def _warm_up(self, win):
         """Compile what the first frames need, saying so in the window (it is open and drawn at once): the
-        simulation step, the first (full) render, which is shown at once, then the incremental frame's
-        kernels, metrics and picking, with that first shaded frame on screen."""
+        first (full) render of the scene as it starts, which is shown at once, then with it on screen the
+        simulation step, the incremental frame's kernels, metrics and picking."""
         from app.startup_profile import process_age
 
         sb = self.sb
-        show_status(win, "compiling the simulation step ...")
-        sb.world.advance(1)     # JIT of the step kernels; reset() puts the cloth back where it started
-        sb.world.reset()
         show_status(win, "compiling the renderer ...")
         sb.renderer.set_render_scale(1.0 if self.hold else self.render_scale)
         first = self._shown(sb.render())
-        show_status(win, "compiling the incremental frame ...", first)
+        show_status(win, "compiling the simulation step ...", first)
         print(f"clothlab run: first shaded frame at {process_age():.2f} s after start", flush=True)
+        sb.world.advance(1)     # JIT of the step kernels; reset() puts the cloth back where it started
+        sb.world.reset()
+        show_status(win, "compiling the incremental frame ...", first)
         self._shown(sb.render())     # same view again: the incremental frame's kernels
         if self.hold:              # the scaled frame's copy kernel, before the first moving frame needs it
             from render.upscale import corner_to_array

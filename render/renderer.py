@@ -61,6 +61,7 @@ class Renderer:
         # (set_render_scale): changing the render scale reallocates nothing and recompiles nothing.
         self.size = (W, H)
         self._vis_cached = False     # vis_static holds the static scene for the camera key _cam_key
+        self._maps_fresh = False     # the shadow maps were re-rendered whole this frame (nothing of them to restore)
         self.vis = ti.field(ti.u64, shape=(W, H))
         self.vis_static = ti.field(ti.u64, shape=(W, H))
         self.img_static = ti.Vector.field(3, ti.f32, shape=(W, H))    # the static scene shaded (SHADE_STATIC)
@@ -360,6 +361,7 @@ class Renderer:
             self._set_dirty(1, n + 1, 0)      # the maps equal their cache everywhere: nothing to restore
             self._static_shadow_key = key
             self._static_version += 1
+            self._maps_fresh = True
         return slots, n, cams
 
     def render(self, camera, lights):
@@ -412,7 +414,14 @@ class Renderer:
         # the caches back inside last frame's dirty rectangles (not the visibility buffer just drawn whole), and
         # this frame's rectangles around the cloth
         nv = g.cloth_shape[0] * g.cloth_shape[1] if self.cloth is not None else 0
-        self._restore(self.vis, self.vis_static, self.shadow, n_slots, int(whole), g, W, H, nv)
+        if moved and (n_slots == 0 or self._maps_fresh):
+            # every buffer was just drawn whole (the first frame, a new light): nothing to restore, and the next
+            # frame restores them whole once instead of this frame tracking rectangles (one kernel less to
+            # compile before the first frame)
+            self._set_dirty(0, n_slots + 1, 1)
+        else:
+            self._restore(self.vis, self.vis_static, self.shadow, n_slots, int(whole), g, W, H, nv)
+        self._maps_fresh = False
         if self.cloth is not None:
             # the cloth's part of the frame: the cloth into every shadow map and into the visibility buffer
             # (already there on a moved frame), then the shadow-map tiles it changed

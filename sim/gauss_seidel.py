@@ -261,10 +261,10 @@ def _columns_out(c: ti.template(), lo, hi):
 
 
 @ti.func
-def _sweep_columns(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
+def _sweep_columns(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct: ti.template()):
     """Column direction d (1 or 5) of part p on xT (the copy must hold its columns)."""
     if ti.static(d == 1):
-        if direct == 1:
+        if ti.static(direct):
             sweep_direct(c, d, p, parts, alpha_hat)
         else:
             sweep_projected(c, d, p, parts, rev, alpha_hat)
@@ -295,7 +295,7 @@ def _sweep_diagonal_T(c: ti.template(), d: ti.template(), rev, alpha_hat):
 
 
 @ti.func
-def sweep_all(c: ti.template(), ndir: ti.template(), rev, alpha_hat, direct):
+def sweep_all(c: ti.template(), ndir: ti.template(), rev, alpha_hat, direct: ti.template()):
     """One iteration of every direction, whole grid, in `order(ndir)` (the serial step kernel's). The
     directions between the first (bend u) and the last (stretch u) — bend v, the rings, shear, stretch v —
     all run on one column-major copy, the diagonals too (`_sweep_diagonal_T`): one copy in and out per
@@ -314,7 +314,7 @@ def sweep_all(c: ti.template(), ndir: ti.template(), rev, alpha_hat, direct):
 
 
 @ti.func
-def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
+def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct: ti.template()):
     """Direction d of one Gauss-Seidel iteration, part p of `parts`.
 
     The column directions (d = 1, 5: chains along j) run on a column-major copy of their chains' positions.
@@ -329,7 +329,7 @@ def sweep(c: ti.template(), d: ti.template(), p, parts, rev, alpha_hat, direct):
         _sweep_columns(c, d, p, parts, rev, alpha_hat, direct)
         _columns_out(c, lo, hi)
     elif ti.static(d == 0):
-        if direct == 1:
+        if ti.static(direct):
             sweep_direct(c, d, p, parts, alpha_hat)
         else:
             sweep_projected(c, d, p, parts, rev, alpha_hat)
@@ -347,7 +347,7 @@ def order(ndir):
 
 
 @ti.kernel
-def relax_gauss_seidel(c: ti.template(), ndir: ti.template(), alpha_hat: ti.f32, direct: ti.i32, rev: ti.i32):
+def relax_gauss_seidel(c: ti.template(), ndir: ti.template(), alpha_hat: ti.f32, direct: ti.template(), rev: ti.i32):
     """One relaxation iteration over all links (tests / World.relax); collisions follow in collide_only."""
     for p in range(2):
         column_link_data(c, p * c.nx // 2, (p + 1) * c.nx // 2, ndir)

@@ -13,7 +13,7 @@ Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch pass
 import taichi as ti
 
 from sim.colliders import ColliderSet
-from sim.constraints import (A_ALPHA, A_DAMP, A_DIRECT, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
+from sim.constraints import (A_ALPHA, A_DAMP, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
                              jacobi_gather, collide_particle, collide_particle_flat)
 from sim.gauss_seidel import column_link_data, order, sweep, sweep_all
 from sim.integrators import verlet_particle
@@ -26,40 +26,40 @@ def _predict(c: ti.template(), i, j):
     verlet_particle(c, i, j, c.step_args[A_DT], c.step_args[A_DAMP], c.step_args[A_WIND], c.step_args[A_VMAX])
 
 
-def serial_step_kernel(c, cs, ndir, tethers=0, torn=None, kinds=None):
+def serial_step_kernel(c, cs, ndir, tethers=0, torn=None, kinds=None, direct=True):
     """Kernel(nsub, iters, normals, nsteps): `nsteps` fixed steps of gauss-seidel (nsub = 1, `iters` iterations)
     or xpbd (`nsub` substeps x 1 iteration) on one thread, in one launch (World.advance runs a frame's steps
     so when nothing acts between them). It closes over the fields of cloth c and colliders cs (a template
     argument would cost ~20-100 us of Python per launch). tethers: the tether slots in use (sim/tethers.py; 0
     compiles no tether code). torn: a 0-d i32 field, or None: with it, each step ends with the tearing check
     (sim/tearing.serial_check, threshold step_args[A_TEAR]) and adds the links it broke to torn[None].
-    kinds: the colliders' kinds (ColliderSet.kinds; default: those cs holds now); the kernel is built for them."""
+    kinds: the colliders' kinds (ColliderSet.kinds; default: those cs holds now); the kernel is built for them.
+    direct: the stretch chains solved directly (SimParams.direct_chains): the kernel holds one of the two sweeps."""
     tear = torn is not None
     kinds = tuple(cs.kinds if kinds is None else kinds)
 
     @ti.kernel
     def step_serial(nsub: ti.i32, iters: ti.i32, normals: ti.i32, nsteps: ti.i32):
-        _step_body(c, cs, ndir, tethers, tear, torn, kinds, nsub, iters, normals, nsteps)
+        _step_body(c, cs, ndir, tethers, tear, torn, kinds, bool(direct), nsub, iters, normals, nsteps)
     return step_serial
 
 
-def iteration_kernel(c, cs, ndir, jacobi, serial, parts, tethers=0):
-    """Kernel(predict, rev, normals): one iteration (see _iteration_body), closing over c and cs."""
+def iteration_kernel(c, cs, ndir, jacobi, serial, parts, tethers=0, direct=True):
+    """Kernel(predict, rev, normals): one iteration (see _iteration_body), closing over c and cs; direct as in
+    serial_step_kernel."""
     @ti.kernel
     def iteration(predict: ti.i32, rev: ti.i32, normals: ti.i32):
-        _iteration_body(c, cs, ndir, jacobi, serial, parts, tethers, predict, rev, normals)
+        _iteration_body(c, cs, ndir, jacobi, serial, parts, tethers, bool(direct), predict, rev, normals)
     return iteration
 
 
 @ti.func
 def _step_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), tethers: ti.template(),
-               tear: ti.template(), torn: ti.template(), kinds: ti.template(), nsub, iters, normals, nsteps):
+               tear: ti.template(), torn: ti.template(), kinds: ti.template(), direct: ti.template(), nsub, iters,
+               normals, nsteps):
     ti.loop_config(serialize=True)
     for _ in range(nsteps):
         alpha_hat = c.step_args[A_ALPHA]
-        direct = 0
-        if c.step_args[A_DIRECT] > 0.5:
-            direct = 1
         tol, mu = c.step_args[A_TOL], c.step_args[A_MU]
         column_link_data(c, 0, c.nx, ndir)
         for s in range(nsub):
@@ -104,7 +104,8 @@ def _contact_pass(c: ti.template(), cs: ti.template(), tethers: ti.template(), k
 
 @ti.func
 def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), jacobi: ti.template(),
-                    serial: ti.template(), parts: ti.template(), tethers: ti.template(), predict, rev, normals):
+                    serial: ti.template(), parts: ti.template(), tethers: ti.template(), direct: ti.template(), predict,
+                    rev, normals):
     """One launch = [Verlet predict] + one relaxation iteration + the tether and collision pass [+ normals].
     The flags act inside the loop bodies so every loop stays top-level (parallel); a loop whose flag is off
     costs one empty task. serial = True runs every loop on the calling thread."""
@@ -127,9 +128,6 @@ def _iteration_body(c: ti.template(), cs: ti.template(), ndir: ti.template(), ja
         for d in ti.static(order(ndir)):
             ti.loop_config(serialize=serial, block_dim=1)   # one task per part (the default groups 32)
             for p in range(parts):
-                direct = 0
-                if c.step_args[A_DIRECT] > 0.5:
-                    direct = 1
                 sweep(c, d, p, parts, rev, c.step_args[A_ALPHA], direct)
     ti.loop_config(serialize=serial)
     for i, j in ti.ndrange(c.nx, c.ny):

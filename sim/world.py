@@ -245,10 +245,10 @@ class World:
         # self-collision the separation pass runs after the last launch, so they follow it
         late_normals = p.self_collision
         if serial and not jac and not p.self_collision:
-            return "serial", (self._kernel("serial", ndir, nt, p.tear_threshold > 0, self._colset.kinds), nsub, iters,
-                              int(not late_normals))
-        return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts(), nt), nsub, iters, dt, damp,
-                            int(not late_normals))
+            return "serial", (self._kernel("serial", ndir, nt, p.tear_threshold > 0, self._colset.kinds, p.direct_chains),
+                              nsub, iters, int(not late_normals))
+        return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts(), nt, p.direct_chains), nsub, iters,
+                            dt, damp, int(not late_normals))
 
     def _parallel_step(self, p, kern, nsub, iters, dt, damp, normals):
         """One launch per iteration (or substep), each phase a parallel loop; self-collision in between."""
@@ -273,9 +273,10 @@ class World:
         key = (kind, self._colset.generation) + static
         k = self._kernels.get(key)
         if k is None:
-            if kind == "serial":                   # static = (ndir, tether slots, tearing on, collider kinds)
-                ndir, nt, tear, kinds = static
-                k = S.serial_step_kernel(self.cloth, self._colset, ndir, nt, self._torn if tear else None, kinds)
+            if kind == "serial":           # static = (ndir, tether slots, tearing on, collider kinds, direct chains)
+                ndir, nt, tear, kinds, direct = static
+                k = S.serial_step_kernel(self.cloth, self._colset, ndir, nt, self._torn if tear else None, kinds,
+                                         direct)
             else:
                 make = {"iteration": S.iteration_kernel, "pushes": pushes_kernel}[kind]
                 k = make(self.cloth, self._colset, *static)
@@ -291,7 +292,7 @@ class World:
             if p.solver == "jacobi":
                 K.relax_jacobi(c, ndir, p.jacobi_omega)
             else:
-                GS.relax_gauss_seidel(c, ndir, 0.0, int(p.direct_chains), it % 2)
+                GS.relax_gauss_seidel(c, ndir, 0.0, bool(p.direct_chains), it % 2)
             K.collide_only(c, self._colset, p.collision_tolerance, 0.0)
 
     def advance(self, n: int):
