@@ -25,7 +25,7 @@ import time
 
 SCENE = "drape"
 WARM = 8
-HOLD_FPS = 30
+from app.hold_fps import DEFAULT_FPS as HOLD_FPS      # the window's default
 
 
 def _median_ms(rows, col):
