@@ -171,16 +171,19 @@ def material_for(scene, material_arg):
 def build(args):
     """scene, world, renderer, camera, lights from the arguments (the app's extensions reuse this)."""
     from app import codegen
+    from app.scene_file import load_scene
     from app.tiinit import init_taichi
 
-    init_taichi(args.arch, codegen=codegen.for_run(frames=args.frames))
+    scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
+    # each drawn frame and each step launches the kernels again: a short run takes the quick code generation
+    drawn = args.frames if (out_is_dir(args.out) or getattr(args, "video", None) or getattr(args, "script", None)) else 1
+    steps = int(round(args.frames / args.fps * scene.params.rate))
+    init_taichi(args.arch, codegen=codegen.for_run(frames=drawn, steps=steps))
     from app.scene_render import lights_for
     from render.renderer import Renderer
     from app.scene_render import camera_for
-    from app.scene_file import load_scene
     from sim.world import World
 
-    scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
     settings = settings_from_args(scene, args)
     rig = lights_for(scene, settings)
     camera = camera_for(scene, settings)
