@@ -7,6 +7,7 @@ With CLOTHLAB_STARTUP_PROFILE=FILE.json in the environment, `app.tiinit.init_tai
   - launch_s:    every later launch (the kernels' run time, plus argument passing);
   - io_s:        reading and writing the command's files (fit stack in, outputs out, PNG, .npy);
   - init_s:      ti.init itself; process_s: wall time from the interpreter's start to exit;
+  - codegen:     the code-generation level the process ran at (app/codegen.py);
   - kernels:     per kernel name, front end / first launch seconds and launch count.
 """
 import atexit
@@ -114,6 +115,10 @@ def install(path):
     def _write():
         out = {k: round(v, 4) for k, v in acc.items()}
         out["process_s"] = round(process_age(), 4)
+        import sys
+
+        cg = sys.modules.get("app.codegen")
+        out["codegen"] = (cg.applied() if cg is not None else None) or "taichi"    # the level it ran at
         out["kernels"] = {k: {"front_end_s": round(v[0], 4), "first_launch_s": round(v[1], 4), "launches": v[2]}
                           for k, v in sorted(per.items(), key=lambda kv: -(kv[1][0] + kv[1][1]))}
         from app.atomic import atomic_file

@@ -38,6 +38,11 @@ def test_startup_profile_accounts_for_a_command(tmp_path):
     # the parts are disjoint pieces of the process's life
     assert p["front_end_s"] + p["compile_s"] + p.get("launch_s", 0) + p["init_s"] + p.get("io_s", 0) <= p["process_s"]
     assert p.get("io_s", 0) > 0           # positions.npy was written
+    import platform
+    import sys
+
+    linux_x64 = sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
+    assert p["codegen"] == ("quick" if linux_x64 else "taichi")      # a short run: quick code generation
 
 
 def test_frame_log_hud_and_csv(tmp_path):

@@ -150,6 +150,7 @@ def summarise(recs):
     if "first_frame_s" in ok[0]:
         out["first_frame_s"] = statistics.median([r["first_frame_s"] for r in ok])
     out["runs"] = len(ok)
+    out["codegen"] = ok[0].get("codegen")          # the code-generation level the command ran at (app/codegen.py)
     out["top_kernels"] = ok[len(ok) // 2].get("top_kernels", {})
     return out
 

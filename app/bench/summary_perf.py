@@ -10,16 +10,16 @@ def startup_md(j):
     m = j["minimal_s"]
     lines = [f"**Start-up** (seconds, medians; minimal Taichi program {m:.2f} s in the same run; window: until its "
              "first shaded frame; fit and simulate: beyond file I/O):", "",
-             "| command | cache | measured s | × minimal | ti.init | front end | first launches | later launches "
-             "| file I/O |", "|---|---|---|---|---|---|---|---|---|"]
+             "| command | cache | code generation | measured s | × minimal | ti.init | front end | first launches "
+             "| later launches | file I/O |", "|---|---|---|---|---|---|---|---|---|---|"]
     for temp in ("warm", "cold"):
         for name, s in (j.get(temp) or {}).items():
             if "error" in s:
-                lines.append(f"| {name} | {temp} | – | – | – | – | – | – | – |")
+                lines.append(f"| {name} | {temp} | – | – | – | – | – | – | – | – |")
                 continue
             v = s.get("first_frame_s") if name == "window" else (
                 s["wall_s"] - s.get("io_s", 0.0) if name in ("fit", "simulate") else s["wall_s"])
-            lines.append(f"| {name} | {temp} | {_s(v)} | {_s(v / m)} | {_s(s.get('init_s'))} | "
+            lines.append(f"| {name} | {temp} | {s.get('codegen') or '–'} | {_s(v)} | {_s(v / m)} | {_s(s.get('init_s'))} | "
                          f"{_s(s.get('front_end_s'))} | {_s(s.get('compile_s'))} | {_s(s.get('launch_s'))} | "
                          f"{_s(s.get('io_s'))} |")
     return lines
