@@ -144,4 +144,4 @@ def constraint_error(c: ti.template(), ndir: ti.i32) -> ti.f32:
 
 
 # slots of Cloth.step_args (set once per step by World.step: fewer kernel arguments = cheaper launches)
-A_DT, A_DAMP, A_WIND, A_VMAX, A_ALPHA, A_DIRECT, A_OMEGA, A_TOL, A_MU, A_TEAR = range(10)
+A_DT, A_DAMP, A_WIND, A_VMAX, A_ALPHA, A_OMEGA, A_TOL, A_MU, A_TEAR = range(9)   # (direct chains: a kernel variant)

@@ -230,8 +230,7 @@ class World:
         damp = p.damping ** (dt * 100.0)           # damping is per 1/100 s: same air resistance at any rate
         m = p.mass / (c.nx * c.ny)
         alpha_hat = p.compliance * m / (2.0 * dt * dt) if p.solver == "xpbd" else 0.0
-        args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, float(p.direct_chains), p.jacobi_omega, tol, p.friction,
-                p.tear_threshold)
+        args = (dt, damp, p.wind_strength, p.speed_limit, alpha_hat, p.jacobi_omega, tol, p.friction, p.tear_threshold)
         # gravity and the unit wind direction r (eq. 3.5), and the step's scalars, live in fields (one launch)
         _set_plan(c, np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32),
                   np.array(args + (0.0,) * (16 - len(args)), np.float32))

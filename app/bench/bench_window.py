@@ -23,9 +23,10 @@ import subprocess
 import sys
 import time
 
+from app.hold_fps import DEFAULT_FPS as HOLD_FPS      # the window's default
+
 SCENE = "drape"
 WARM = 8
-from app.hold_fps import DEFAULT_FPS as HOLD_FPS      # the window's default
 
 
 def _median_ms(rows, col):
