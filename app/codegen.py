@@ -33,6 +33,8 @@ import os
 import struct
 import sys
 
+import numpy as np
+
 LEVELS = ("lean", "quick", "taichi")
 LEAN = ("-disable-lsr", "-disable-post-ra", "-enable-misched=false")
 QUICK = LEAN + ("-fast-isel", "-regalloc=fast", "-disable-machine-licm", "-disable-machine-cse",
@@ -54,12 +56,34 @@ def for_run(frames: int = 0, steps: int = 0) -> str:
 
 
 def level_for(requested: str) -> str:
-    """The level a process runs at: CLOTHLAB_CODEGEN if set to a known level, else `requested`."""
+    """The level a process runs at: CLOTHLAB_CODEGEN if set (it must name a level), else `requested`."""
+    from app.errors import UserError
+
     env = os.environ.get("CLOTHLAB_CODEGEN", "").strip().lower()
-    level = env if env in LEVELS else requested
+    if env and env not in LEVELS:
+        raise UserError(f"environment CLOTHLAB_CODEGEN must be one of {', '.join(LEVELS)}, got {env!r}")
+    level = env or requested
     if level not in LEVELS:
         raise ValueError(f"codegen level must be one of {', '.join(LEVELS)}, got {requested!r}")
     return level
+
+
+# options that make LLVM print and end the process instead of setting something
+EXITING = ("-help", "--help", "-help-hidden", "--help-hidden", "-help-list", "--help-list", "-version", "--version",
+           "-print-options", "-print-all-options")
+
+
+def extra_options() -> tuple:
+    """CLOTHLAB_LLVM_OPTIONS, split at spaces: each must be an option (a leading '-') that does not end the
+    process. LLVM itself ignores an option it does not know without a word."""
+    from app.errors import UserError
+
+    opts = tuple(os.environ.get("CLOTHLAB_LLVM_OPTIONS", "").split())
+    for o in opts:
+        if not o.startswith("-") or o.split("=")[0] in EXITING:
+            raise UserError(f"environment CLOTHLAB_LLVM_OPTIONS: {o!r} is not an LLVM option that sets something "
+                            "(options start with '-'; help and version options are refused)")
+    return opts
 
 
 def applied():
@@ -73,14 +97,14 @@ def apply(requested: str = "lean") -> str:
     if _state["level"] is not None:
         return _state["level"]
     level = level_for(requested)
+    extra = extra_options()
     _state["level"] = "taichi"
-    extra = os.environ.get("CLOTHLAB_LLVM_OPTIONS", "").split()
     if not OPTIONS[level] and not extra:
         return "taichi"
     entry = _entry_point()
     if entry is None:
         return "taichi"
-    argv = [b"clothlab"] + [o.encode() for o in OPTIONS[level] + tuple(extra)]
+    argv = [b"clothlab"] + [o.encode() for o in OPTIONS[level] + extra]
     entry(len(argv), (ctypes.c_char_p * len(argv))(*argv), b"")      # (LLVM reports a bad option to nobody)
     _state["level"] = level
     return level
@@ -141,8 +165,6 @@ def elf_symbols(path, names):
             if not offsets:
                 continue
             sym0, nsym, entsize = sh[4], sh[5] // sh[9], sh[9]
-            import numpy as np
-
             if entsize != 24:
                 continue
             table = np.frombuffer(m[sym0:sym0 + nsym * 24], dtype=np.dtype([        # (a copy: m stays closable)

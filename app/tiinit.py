@@ -46,10 +46,12 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     import time
 
     t0 = time.perf_counter()
-    if arch == "cpu":          # (the options are the process's: a GPU backend's code generation is left alone)
-        from app import codegen as cg
+    from app import codegen as cg
 
+    if arch == "cpu":          # (the options are the process's: a GPU backend's code generation is left alone)
         cg.apply(codegen)      # before ti.init, which generates the runtime's machine code
+    else:
+        cg.level_for(codegen), cg.extra_options()      # (checked all the same)
     ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)

@@ -91,10 +91,21 @@ def test_levels_rule_and_override(monkeypatch):
     assert codegen.for_run(steps=codegen.QUICK_MAX_STEPS + 1) == "lean"
     monkeypatch.setenv("CLOTHLAB_CODEGEN", "taichi")
     assert codegen.level_for("quick") == "taichi"
-    monkeypatch.setenv("CLOTHLAB_CODEGEN", "nonsense")            # an unknown value: the command's own choice
+    monkeypatch.delenv("CLOTHLAB_CODEGEN")
     assert codegen.level_for("quick") == "quick"
     with pytest.raises(ValueError):
         codegen.level_for("fastest")
+    monkeypatch.setenv("CLOTHLAB_LLVM_OPTIONS", "-disable-lsr  -debug-pass=Structure")
+    assert codegen.extra_options() == ("-disable-lsr", "-debug-pass=Structure")
+
+
+@pytest.mark.parametrize("env, value", [("CLOTHLAB_CODEGEN", "fastest"), ("CLOTHLAB_LLVM_OPTIONS", "-help"),
+                                        ("CLOTHLAB_LLVM_OPTIONS", "O0")])
+def test_a_bad_environment_value_is_one_line_and_writes_nothing(tmp_path, env, value):
+    out = tmp_path / "sim"
+    r = clothlab("simulate", "--scene", "hang", "--seconds", "0.05", "--res", "8", "--out", out, env={env: value})
+    assert r.returncode == 2 and env in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "Traceback" not in r.stderr and not out.exists() and list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("level", ["quick", "taichi"])
