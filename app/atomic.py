@@ -1,14 +1,17 @@
 """The one atomic-write helper of the app: output places checked up front, files and folders written
 whole or not at all, and the temporaries of killed runs swept.
 
-- `check_out_place(path, flag, kind)`: before any computing, refuse an output place that cannot be
-  made: an existing file where a folder is wanted (or the reverse), a file among its ancestors, a
-  folder where nothing can be created (`/proc/x`, a read-only mount). The check really creates (and
-  removes) an empty probe folder in the nearest existing ancestor, so it holds for root as well.
-- `atomic_dir(out)`: `with atomic_dir(out) as d:` write plain files into `d`; on success `d` replaces
-  `out` as a whole (an old `out` and everything in it goes), on an error or interrupt `d` is removed.
+- `check_out_place(path, flag, kind, inputs)`: before any computing, refuse an output place that cannot
+  be made: an existing file where a folder is wanted (or the reverse), a file among its ancestors, a
+  folder where nothing can be created (`/proc/x`, a read-only mount); a symbolic link; a place that is,
+  holds or lies inside one of the command's `inputs`; a folder that the folder rule keeps (it holds
+  what clothlab did not write: `app/out_rule.py`). The check really creates (and removes) an empty
+  probe folder in the nearest existing ancestor, so it holds for root as well.
+- `atomic_dir(out)`: `with atomic_dir(out) as d:` write plain files into `d`; on success `d` gets its
+  manifest and replaces `out` as a whole (the folder rule is checked again just before), on an error
+  or interrupt `d` is removed.
 - `atomic_file(path)`: `with atomic_file(path) as tmp:` write `tmp` (same suffix, same folder); on
-  success it is renamed onto `path`.
+  success it is renamed onto `path` (and listed in that folder's manifest, where it has one).
 - Temporaries are named `.NAME.clothlab-tmp-PID-XXXXXX[.suffix]` beside the target. Every write sweeps
   the target's folder of those whose owning PID is gone (a SIGKILLed run), so none survive a later run.
 - Everything is created with the user's umask (plain `mkdir`/`open`): no 0700 folders, no 0600 files.
@@ -27,6 +30,7 @@ import shutil
 from pathlib import Path
 
 from app.errors import UserError
+from app.out_rule import check_apart, check_not_link, check_replaceable, note_file, write_manifest
 
 TAG = "clothlab-tmp"
 _TMP_RE = re.compile(r"^\..+\." + TAG + r"-(\d+)-")
@@ -35,6 +39,11 @@ _TMP_RE = re.compile(r"^\..+\." + TAG + r"-(\d+)-")
 def temp_name(target: Path, suffix: str = "") -> Path:
     """A fresh temporary beside `target`, owned by this process."""
     return target.with_name(f".{target.name}.{TAG}-{os.getpid()}-{secrets.token_hex(3)}{suffix}")
+
+
+def is_temporary(name) -> bool:
+    """Whether a file or folder name is one of these temporaries (of any process)."""
+    return bool(_TMP_RE.match(os.fsdecode(name)))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -77,18 +86,24 @@ def _nearest_existing(p: Path) -> Path:
     return anc
 
 
-def check_out_place(path, flag="--out", kind="dir"):
+def check_out_place(path, flag="--out", kind="dir", inputs=()):
     """Refuse an output place that cannot be written, before any work (one line, `UserError`).
-    kind: "dir" (a folder that is created or replaced) or "file" (a file that is created or replaced)."""
+    kind: "dir" (a folder that is created or replaced as a whole: the folder rule), "into" (a folder that
+    files are written into, nothing removed) or "file" (a file that is created or replaced).
+    inputs: (label, path) pairs of the command's inputs, which the output must be apart from."""
     p = Path(os.path.abspath(os.fspath(path)))
-    if kind == "dir":
+    check_not_link(p, flag, path)
+    if kind in ("dir", "into"):
         if p.exists() and not p.is_dir():
             raise UserError(f"{flag} {path}: exists and is not a folder; give a folder path (it is created)")
-        if p.is_dir():
+        if p.is_dir() and kind == "dir":
             _refuse_precious(p, flag, path)
     else:
         if p.is_dir():
             raise UserError(f"{flag} {path}: is a folder; give a file name")
+    check_apart(p, inputs, flag, path)
+    if kind == "dir" and p.is_dir():
+        check_replaceable(p, flag, path)
     anc = _nearest_existing(p.parent)
     if not anc.is_dir():
         raise UserError(f"{flag} {path}: {anc} is a file, so {p.name} cannot be created under it")
@@ -156,7 +171,8 @@ def _replace_dir(tmp: Path, out: Path):
 
 @contextlib.contextmanager
 def atomic_dir(out, flag="--out"):
-    """`with atomic_dir(out) as d:` write into d; on success d replaces out as a whole."""
+    """`with atomic_dir(out) as d:` write into d; on success d, with its manifest, replaces out as a whole,
+    where the folder rule lets it (checked again here: out may have changed while d was written)."""
     out = Path(os.path.abspath(os.fspath(out)))
     out.parent.mkdir(parents=True, exist_ok=True)
     sweep(out.parent)
@@ -164,6 +180,9 @@ def atomic_dir(out, flag="--out"):
     os.mkdir(tmp)                                  # umask applies
     try:
         yield tmp
+        write_manifest(tmp)
+        check_not_link(out, flag)
+        check_replaceable(out, flag)
         _replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -186,6 +205,7 @@ def atomic_file(path):
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+    note_file(path)
 
 
 # ---------------------------------------------------------------------------------------------- writers

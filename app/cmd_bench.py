@@ -11,15 +11,19 @@ from pathlib import Path
 from app.cli import add_arch
 
 PARTS = ("sim", "fit", "render", "startup", "window")
+# every name bench writes in DIR: PART.json, PART_*.json, PART*.png, defaults.json, summary.md
+BENCH_NAMES = rf"^(({'|'.join(PARTS)})(_[^/]*)?\.(json|png)|defaults\.json|summary\.md)$"
 
 
 def register(sub):
     p = sub.add_parser("bench", help="benchmarks: speed vs accuracy, stability maps, peers side by side",
                        description="Benchmarks of the simulator, the fit and the renderer. Writes DIR/<part>.json, "
                                    "DIR/<part>_*.png and DIR/defaults.json, each file renamed into place when "
-                                   "complete (valid JSON: a value that is not finite is null); other files in DIR "
-                                   "stay. Refused (one line, exit 2, before any work): an --out that is a file, "
-                                   "lies under a file or cannot be created.")
+                                   "complete (valid JSON: a value that is not finite is null), and "
+                                   "DIR/.clothlab-manifest.json listing them; other files in DIR stay. Refused (one "
+                                   "line, exit 2, before any work): an --out that is a file, lies under a file, "
+                                   "cannot be created or is a symbolic link, and a DIR holding a file of one of "
+                                   "those names that bench did not write there.")
     p.add_argument("part", choices=PARTS + ("all",), help="which part to benchmark")
     p.add_argument("--quick", action="store_true", help="reduced grid (10-16 minutes on 2 cores)")
     p.add_argument("--tiny", action="store_true",
@@ -41,8 +45,12 @@ def run(args):
         from app.errors import UserError
 
         raise UserError(f"--only {args.only}: only `clothlab bench sim` has parts to run alone")
-    out = Path(check_out_place(args.out, "--out", "dir"))   # before any work; each file is written atomically
+    out = Path(check_out_place(args.out, "--out", "into"))   # before any work; each file is written atomically
+    from app.out_rule import check_names, start_manifest
+
+    check_names(out, BENCH_NAMES, "--out")     # a file of bench's names that bench did not write is refused
     out.mkdir(parents=True, exist_ok=True)
+    start_manifest(out)                        # lists each file bench writes here (app/atomic.atomic_file)
     mode = Mode("tiny" if args.tiny else "quick" if args.quick else "full")
     init_taichi(args.arch)
     parts = PARTS if args.part == "all" else (args.part,)

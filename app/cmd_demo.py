@@ -20,9 +20,10 @@ CONTRACT = """\
 contract:
   refused (one line on stderr, exit 2, nothing written, before any work): --seconds outside 2..600,
     --width/--height outside 16..8192, --material-size outside 8..2048, an --out that is a file,
-    lies under a file or cannot be created (e.g. /proc/x).
-  written (offscreen): DIR/drag.json (the input script), DIR/frames/ (replaced as a whole) and
-    DIR/demo.mp4, each renamed into place when complete; the fitted wool is cached under
+    lies under a file, cannot be created (e.g. /proc/x), is a symbolic link, is, holds or lies
+    inside the material cache, or holds anything clothlab did not write there (the folder rule).
+  written (offscreen): DIR/drag.json (the input script), DIR/frames/, DIR/demo.mp4 and
+    DIR/.clothlab-manifest.json; DIR is replaced as a whole when complete; the fitted wool is cached under
     $CLOTHLAB_CACHE (default ~/.cache/clothlab), complete or absent. An interrupted or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside
     the output, which the next run removes. Permissions follow the umask.
   exit codes: 0 done, 2 refused input, 130 interrupted."""
@@ -35,7 +36,8 @@ def register(sub):
                                    "bundled synthetic wool, render the drape scene with it and a scripted drag, "
                                    "and write frames + MP4 to --out.",
                        epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="out/demo", metavar="DIR", help="offscreen demo output folder (default out/demo)")
+    p.add_argument("--out", default="out/demo", metavar="DIR", help="offscreen demo output folder (default out/demo; replaced as a whole "
+                   "if it is empty or holds only what clothlab wrote there)")
     p.add_argument("--offscreen", action="store_true", help="always run the offscreen demo, even with a display")
     p.add_argument("--seconds", type=float, default=6.0, help="offscreen demo length in simulated seconds (default 6)")
     p.add_argument("--width", type=int, default=640, help="offscreen demo width (default 640)")
@@ -60,7 +62,7 @@ def run(args):
     if args.offscreen:
         from app.atomic import check_out_place
 
-        check_out_place(args.out, "--out", "dir")    # before any work
+        check_out_place(args.out, "--out", "dir", inputs=_inputs())    # before any work
     if not args.offscreen:
         try:
             check_display()
@@ -69,6 +71,13 @@ def run(args):
             print(f"clothlab demo: {e}", file=sys.stderr)
             print("clothlab demo: running the offscreen demo instead", file=sys.stderr)
     return offscreen_demo(args)
+
+
+def _inputs():
+    """The demo reads the bundled material from the cache: its --out must lie apart from it."""
+    from app.out_rule import cache_input
+
+    return cache_input()
 
 
 def _material(args):
@@ -147,24 +156,25 @@ def offscreen_demo(args):
     from app.cmd_render import run as render_run
     from app.tiinit import init_taichi
 
-    from app.atomic import atomic_file, check_out_place
+    from app.atomic import atomic_dir, check_out_place
 
     t0 = time.time()
-    out = Path(check_out_place(args.out, "--out", "dir"))
+    out = Path(check_out_place(args.out, "--out", "dir", inputs=_inputs()))
     mat = _material(args)
     init_taichi(args.arch)
-    out.mkdir(parents=True, exist_ok=True)
     script = out / "drag.json"
-    with atomic_file(script) as tmp:
-        tmp.write_text(json.dumps(drag_script(DEMO_SCENE, args.width, args.height, args.seconds), indent=1))
     fps = 30
     frames = int(round(args.seconds * fps))
-    rargs = build_parser().parse_args([
-        "render", "--scene", DEMO_SCENE, "--out", str(out / "frames") + "/", "--frames", str(frames),
-        "--fps", str(fps), "--width", str(args.width), "--height", str(args.height), "--material", str(mat),
-        "--script", str(script), "--video", str(out / "demo.mp4"), "--arch", args.arch])
-    print(f"clothlab demo: rendering {frames} frames of '{DEMO_SCENE}' with a scripted drag ({script})", flush=True)
-    render_run(rargs)
+    with atomic_dir(out) as work:         # DIR (drag.json, frames/, demo.mp4) replaced as a whole when complete
+        (work / "drag.json").write_text(json.dumps(drag_script(DEMO_SCENE, args.width, args.height, args.seconds),
+                                                   indent=1))
+        rargs = build_parser().parse_args([
+            "render", "--scene", DEMO_SCENE, "--out", str(work / "frames") + "/", "--frames", str(frames),
+            "--fps", str(fps), "--width", str(args.width), "--height", str(args.height), "--material", str(mat),
+            "--script", str(work / "drag.json"), "--video", str(work / "demo.mp4"), "--arch", args.arch])
+        rargs.quiet = True                # its paths are the temporary's: the lines below name DIR's
+        print(f"clothlab demo: rendering {frames} frames of '{DEMO_SCENE}' with a scripted drag ({script})", flush=True)
+        render_run(rargs)
     print(f"clothlab demo: done in {time.time() - t0:.0f} s\n"
           f"  video:  {out / 'demo.mp4'}\n  frames: {out / 'frames'}/frame_00000.png ...\n"
           f"  script: {script}  (replay: clothlab render --scene {DEMO_SCENE} --script {script} ...)\n"

@@ -9,11 +9,14 @@ def register(sub):
                                    "each has a caption naming what it shows and which equation. DIR/index.md shows "
                                    "them side by side. The synthetic materials are fitted on first use and cached "
                                    "($CLOTHLAB_CACHE, default ~/.cache/clothlab). Refused (one line, exit 2, before "
-                                   "any work): an --out that is a file, lies under a file or cannot be created. "
-                                   "Written: every figure and DIR/index.md; DIR is replaced as a whole when every "
-                                   "figure is done; a killed run's hidden "
+                                   "any work): an --out that is a file, lies under a file, cannot be created, is a "
+                                   "symbolic link, is, holds or lies inside the material cache, or holds anything "
+                                   "clothlab did not write there (the folder rule). Written: every figure, "
+                                   "DIR/index.md and DIR/.clothlab-manifest.json; DIR is replaced as a whole when "
+                                   "every figure is done; a killed run's hidden "
                                    "temporary beside DIR is removed by the next run.")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced when complete)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced as a whole when complete, if it is "
+                   "empty or holds only what clothlab wrote there)")
     p.add_argument("--quick", action="store_true", help="small sizes (CI): 256x160 renders, 24x24 cloth, small fits")
     add_arch(p)
     p.set_defaults(func=run)
@@ -26,7 +29,9 @@ def run(args):
     from app.figures import make_figures
     from app.tiinit import init_taichi
 
-    check_out_place(args.out, "--out", "dir")      # before any work
+    from app.out_rule import cache_input
+
+    check_out_place(args.out, "--out", "dir", inputs=cache_input())      # before any work
 
     init_taichi(args.arch)
     t0 = time.time()

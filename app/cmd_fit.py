@@ -35,12 +35,15 @@ def register(sub):
                        description="Refused with one line on stderr and exit code 2, nothing written: unreadable, "
                                    "corrupt or inconsistent input, an --out that cannot be written, and a stack where "
                                    "most texels have too few usable samples (saturated or black samples never enter "
-                                   "the fit). Written atomically into --out: normal/ambient/diffuse/albedo/specular "
-                                   "maps, unusable.png, report.json, report.md, figures. DIR is replaced as a whole when "
-                                   "complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
+                                   "the fit). Refused too: an --out that is a symbolic link, is, holds or lies inside "
+                                   "STACK or --gt, or is a folder holding anything clothlab did not write there (the "
+                                   "folder rule). Written atomically into --out: normal/ambient/diffuse/albedo/specular "
+                                   "maps, unusable.png, report.json, report.md, figures and .clothlab-manifest.json "
+                                   "(what clothlab wrote). DIR is replaced as a whole when complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
                                    "the next run; permissions follow the umask.")
     p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, or a folder with lights.json")
-    p.add_argument("--out", required=True, help="output folder (written atomically)")
+    p.add_argument("--out", required=True, help="output folder (written atomically; replaced as a whole if it is empty or "
+                   "holds only what clothlab wrote there)")
     p.add_argument("--method", choices=list(METHODS) + list(ALIASES), default="thesis",
                    help="thesis: least squares (eq. 4.21-4.27); trimmed: drop each texel's darkest and brightest 30%% "
                         "of samples, least squares on the rest; trimmed-irls (= robust): that, then IRLS with "
@@ -72,7 +75,7 @@ def run(args):
     from app.atomic import atomic_dir, check_out_place
     from fit.report import write_output
 
-    check_out_place(args.out, "--out", "dir")
+    check_out_place(args.out, "--out", "dir", inputs=[("STACK", args.stack), ("--gt", args.gt)])
     params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
                        normal_convention=args.normal_convention, linear=args.linear, ambient=args.ambient,
                        compare=args.compare)

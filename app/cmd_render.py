@@ -23,10 +23,14 @@ contract:
     unknown scene or option, a scene file with an unknown field or a bad value (non-finite numbers
     or vectors, out-of-range values, a zero light or wind direction, a camera 'up' along the view),
     a bad input script, --out not ending in .png or /, an --out or --video that is a folder where a
-    file is wanted (or the reverse), lies under a file or cannot be created (e.g. /proc/x).
+    file is wanted (--out results or photos.png naming an existing folder: frames go into a folder
+    only with the trailing slash, results/), lies under a file, cannot be created (e.g. /proc/x), is a
+    symbolic link, or is, holds or lies inside an input (the scene and the files it names,
+    --material, --script, the material cache); an --out DIR/ that holds anything clothlab did not
+    write there (the folder rule: DIR/.clothlab-manifest.json lists what it wrote).
   written: --out FILE.png: the last frame, renamed into place when complete. --out DIR/: every frame
-    as DIR/frame_00000.png ...; DIR is replaced as a whole when the run completes (no frame of an
-    older render survives). --video: MP4 or GIF, renamed into place when complete. --export FMT:
+    as DIR/frame_00000.png ... and DIR/.clothlab-manifest.json; DIR is replaced as a whole when the
+    run completes (no frame of an older render survives). --video: MP4 or GIF, renamed into place when complete. --export FMT:
     the cloth mesh of each frame as DIR/cloth_00000.FMT ... (or FILE.FMT) and the colliders once. An interrupted
     or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside the output, which
     the next run removes. Permissions follow the umask.
@@ -41,7 +45,9 @@ def register(sub):
                                    "per-pixel renderer (Blinn-Phong, normal maps, PCF shadow maps).",
                        epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", required=True, help="scene name (assets/scenes/NAME.toml) or path to a .toml")
-    p.add_argument("--out", required=True, help="FILE.png for the last frame, or DIR/ for frame_00000.png ...")
+    p.add_argument("--out", required=True, help="FILE.png for the last frame, or DIR/ (with the trailing slash) for "
+                   "DIR/frame_00000.png ...; DIR is replaced as a whole if it is empty or holds only what "
+                   "clothlab wrote there")
     p.add_argument("--frames", type=int, default=60, help="frames to simulate (default 60)")
     p.add_argument("--fps", type=float, default=30.0, help="frames per simulated second (default 30)")
     p.add_argument("--width", type=int, default=None, help="image width (default: scene [render] or 1280)")
@@ -76,7 +82,18 @@ def register(sub):
 
 
 def out_is_dir(out: str) -> bool:
-    return out.endswith(("/", os.sep)) or Path(out).is_dir()
+    """Frames go into a folder only when asked for one: an --out ending with a slash."""
+    return out.endswith(("/", os.sep))
+
+
+def _inputs(args, scene=None):
+    """The command's inputs, which no output may be, hold or lie inside (app/out_rule.py)."""
+    from app.out_rule import cache_input, scene_file, scene_inputs
+
+    ins = scene_inputs(scene) if scene is not None else [("--scene", scene_file(args.scene))]
+    ins += [("--material", args.material if args.material != "plain" else None),
+            ("--script", getattr(args, "script", None))]
+    return ins + (cache_input() if args.material is None else [])
 
 
 def check_args(args):
@@ -94,17 +111,21 @@ def check_args(args):
         raise UserError(f"--time-of-day must be in 0..24 hours, got {args.time_of_day}")
     from app.atomic import check_out_place
 
+    ins = _inputs(args)
     if not out_is_dir(args.out):
+        if Path(args.out).is_dir() and not Path(args.out).is_symlink():
+            raise UserError(f"--out {args.out}: is a folder; give FILE.png, or {args.out}/ (with the "
+                            "trailing slash) to write every frame into it")
         if Path(args.out).suffix.lower() != ".png":
             raise UserError(f"--out {args.out}: give a .png file, or a folder ending with / for every frame")
-        check_out_place(args.out, "--out", "file")
+        check_out_place(args.out, "--out", "file", inputs=ins)
     else:
-        check_out_place(args.out.rstrip("/\\") or ".", "--out", "dir")
+        check_out_place(args.out.rstrip("/\\") or ".", "--out", "dir", inputs=ins)
     if getattr(args, "video", None):
         from app.video import check_video_path
 
         check_video_path(args.video)
-        check_out_place(args.video, "--video", "file")
+        check_out_place(args.video, "--video", "file", inputs=ins)
     if args.material is not None and args.material != "plain" and not Path(args.material).is_dir():
         raise UserError(f"--material {args.material}: no such folder (give the --out folder of `clothlab fit`)")
 
@@ -175,6 +196,11 @@ def build(args):
     from app.tiinit import init_taichi
 
     scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
+    from app.out_rule import check_apart
+
+    for flag in ("--out", "--video"):     # apart from the files the scene names, too (mask, height map, material)
+        if getattr(args, flag[2:], None):
+            check_apart(getattr(args, flag[2:]).rstrip("/\\") or ".", _inputs(args, scene), flag)
     # each drawn frame and each step launches the kernels again: a short run takes the quick code generation
     drawn = args.frames if (out_is_dir(args.out) or getattr(args, "video", None) or getattr(args, "script", None)) else 1
     steps = int(round(args.frames / args.fps * scene.params.rate))
@@ -275,6 +301,8 @@ def run(args):
         written += hooks.finish()
     dt = time.perf_counter() - t0
     st = renderer.settings
+    if getattr(args, "quiet", False):    # the demo renders into its own temporary folder and says where it put it
+        return 0
     print(f"render: {scene.name} {st.width}x{st.height}, {args.frames} frames "
           f"(t = {args.frames / args.fps:.2f} s, {world.steps} steps) -> {written} in {dt:.1f} s")
     return 0

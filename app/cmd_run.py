@@ -65,10 +65,12 @@ def run(args):
         from app.atomic import check_out_place
         check_out_place(args.profile, "--profile", kind="file")
     from app.atomic import check_out_place
+    from app.out_rule import scene_file
 
+    ins = [("--scene", scene_file(args.scene)), ("--material", None if args.material == "plain" else args.material)]
     for flag, v in (("--screenshot", args.screenshot), ("--dump-positions", args.dump_positions)):
         if v:
-            check_out_place(v, flag, "file")          # before any work
+            check_out_place(v, flag, "file", inputs=ins)          # before any work
     from app.scene_file import load_scene
     load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
     check_display()   # before any Taichi work: the no-display path is instant

@@ -12,11 +12,14 @@ contract:
     option, a scene file with an unknown field or a bad value (non-finite numbers or vectors, values
     out of range, e.g. [sim] rate other than 60 or 100, gravity beyond 1000 m/s^2, a zero wind
     direction), --seconds <= 0 or > 1e5, an --out that is a file, lies under a file or cannot be
-    created (e.g. /proc/x), or is the working, home or root folder.
+    created (e.g. /proc/x), is a symbolic link, is the working, home or root folder, is, holds or
+    lies inside an input (the scene file, its mask or height map), or is a folder that holds anything
+    clothlab did not write there (the folder rule: its .clothlab-manifest.json lists what it wrote).
   written: DIR/positions.npy (float32 (res, res, 3)) and DIR/metrics.json (valid JSON; a value that
     is not finite is null); with --export FMT also DIR/cloth_00000.FMT ... (the cloth after every
-    --every K steps: positions, normals, uv, live quads) and DIR/colliders.FMT (once). DIR is replaced as a whole when the run completes (an older DIR and all
-    in it go); until then nothing in DIR changes. An interrupted or killed run leaves only a hidden
+    --every K steps: positions, normals, uv, live quads) and DIR/colliders.FMT (once), and
+    DIR/.clothlab-manifest.json. DIR is replaced as a whole when the run completes (an older DIR that
+    clothlab wrote goes); until then nothing in DIR changes. An interrupted or killed run leaves only a hidden
     .DIR.clothlab-tmp-PID-* beside DIR, which the next run removes. Permissions follow the umask.
   exit codes: 0 done, 2 refused input, 130 interrupted."""
 
@@ -31,7 +34,8 @@ def register(sub):
                        epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", required=True, help=f"scene name ({', '.join(list_scenes())}) or path to a .toml")
     p.add_argument("--seconds", required=True, type=float, help="simulated seconds (> 0)")
-    p.add_argument("--out", required=True, help="output folder (created, or replaced as a whole when the run is done)")
+    p.add_argument("--out", required=True, help="output folder (created, or replaced as a whole when the run is done, if it "
+                   "is empty or holds only what clothlab wrote there)")
     p.add_argument("--res", type=int, help="particles per side (overrides the scene; 2..1024)")
     p.add_argument("--solver", choices=SOLVERS, help="constraint solver (default: the scene's, else xpbd with 3 substeps)")
     p.add_argument("--iterations", type=int, help="relaxation iterations per step, gauss-seidel and jacobi (>= 1)")
@@ -63,12 +67,15 @@ def run(args):
         raise UserError(f"--every must be in 1..1000000 steps, got {args.every}")
     from app.atomic import atomic_dir, check_out_place, dump_json
 
-    out = check_out_place(args.out, "--out", "dir")
+    from app.out_rule import check_apart, scene_file, scene_inputs
+
+    out = check_out_place(args.out, "--out", "dir", inputs=[("--scene", scene_file(args.scene))])
 
     from app.scene_file import load_scene
     scene = load_scene(args.scene, res=args.res, seed=args.seed, solver=args.solver, iterations=args.iterations,
                        substeps=args.substeps, rate=None if args.rate is None else float(args.rate),
                        where="clothlab simulate")
+    check_apart(out, scene_inputs(scene), "--out")      # the files the scene names (mask, height map)
 
     from app import codegen
     from app.tiinit import init_taichi

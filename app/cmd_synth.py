@@ -19,12 +19,15 @@ def register(sub):
                                      "stack), with ground-truth normal_gt.npy + albedo_gt.npy",
                        description="Fabrics: UBO_<NAME><size>.zip. Objects (sphere, bumps): img_XXX.png + "
                                    "lights.json. Refused with one line and exit code 2, nothing written: an --out "
-                                   "that cannot be written, out-of-range or non-finite options. DIR is replaced as "
-                                   "a whole when complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR "
+                                   "that cannot be written, is a symbolic link or a folder holding anything clothlab "
+                                   "did not write there (the folder rule), out-of-range or non-finite options. DIR "
+                                   "(with .clothlab-manifest.json: what clothlab wrote) is replaced as a whole when "
+                                   "complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR "
                                    "is removed by the next run; permissions follow the umask.")
     p.add_argument("material", choices=MATERIALS + OBJECTS, metavar="NAME",
                    help=f"fabric ({', '.join(MATERIALS)}) or object ({', '.join(OBJECTS)})")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder (replaced as a whole if it is empty or holds only "
+                   "what clothlab wrote there)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", type=int, default=None, help="texels per side (default: fabrics 256, objects 128)")
     g = p.add_argument_group("objects only")

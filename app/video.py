@@ -68,6 +68,9 @@ class VideoWriter:
                 return None
             self._gen.close()
         os.replace(self.tmp, self.path)
+        from app.out_rule import note_file
+
+        note_file(self.path)          # listed in its folder's manifest, where that folder has one
         return self.path
 
     def abort(self):

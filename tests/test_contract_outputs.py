@@ -1,5 +1,6 @@
-"""Nothing left behind: output places checked before any work, folders replaced as a whole, stale
-temporaries of killed runs swept, permissions from the umask (app/atomic.py and every command using it)."""
+"""Nothing left behind: output places checked before any work, folders clothlab wrote replaced as a whole,
+stale temporaries of killed runs swept, permissions from the umask (app/atomic.py and every command using it).
+What an output may replace (the folder rule, inputs, links) is tested in tests/test_never_destroy.py."""
 import json
 import os
 import stat
@@ -11,6 +12,7 @@ import pytest
 
 from app.atomic import TAG, atomic_dir, atomic_file, check_out_place, sweep, temp_name
 from app.errors import UserError
+from app.out_rule import MANIFEST
 
 
 def main(argv, capsys):
@@ -93,17 +95,33 @@ def test_out_that_is_a_file_or_a_precious_folder(tmp_path, capsys, monkeypatch):
 
 def test_atomic_dir_replaces_the_folder_as_a_whole_or_not_at_all(tmp_path):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "stale.txt").write_text("old")
+    with atomic_dir(out) as d:                                            # an older output clothlab wrote
+        (d / "stale.txt").write_text("old")
+        (d / "sub").mkdir()
+        (d / "sub" / "old.txt").write_text("old")
+    assert sorted(p.name for p in out.iterdir()) == sorted([MANIFEST, "stale.txt", "sub"])
     with pytest.raises(RuntimeError):
         with atomic_dir(out) as d:
             (d / "new.txt").write_text("half")
             raise RuntimeError("boom")
-    assert sorted(p.name for p in out.iterdir()) == ["stale.txt"]        # untouched on failure
+    assert sorted(p.name for p in out.iterdir()) == sorted([MANIFEST, "stale.txt", "sub"])   # untouched on failure
     with atomic_dir(out) as d:
         (d / "new.txt").write_text("new")
-    assert sorted(p.name for p in out.iterdir()) == ["new.txt"]          # replaced, not merged
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "new.txt"]      # replaced, not merged
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]         # no temporaries beside it
+
+
+def test_atomic_dir_checks_the_folder_rule_again_before_it_replaces(tmp_path):
+    """A file put into the old folder while the new one is written keeps the old folder where it is."""
+    out = tmp_path / "out"
+    with atomic_dir(out) as d:
+        (d / "a.txt").write_text("old")
+    with pytest.raises(UserError, match="notes.txt"):
+        with atomic_dir(out) as d:
+            (d / "a.txt").write_text("new")
+            (out / "notes.txt").write_text("the user's")
+    assert (out / "notes.txt").read_text() == "the user's" and (out / "a.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
 def test_atomic_file_renames_only_a_complete_file(tmp_path):
@@ -158,22 +176,22 @@ def test_outputs_get_the_users_umask(tmp_path):
 
 def test_render_into_an_existing_folder_leaves_no_stale_frame(tmp_path, run_cli):
     out = tmp_path / "frames"
-    out.mkdir()
-    (out / "frame_00009.png").write_bytes(b"stale")
+    with atomic_dir(out) as d:                                     # an older render's folder (with its manifest)
+        (d / "frame_00009.png").write_bytes(b"stale")
     stale = tmp_path / f".frames.{TAG}-{dead_pid()}-abcdef"        # a killed run's temporary
     stale.mkdir()
     p = run_cli("render", "--scene", "hang", "--out", f"{out}/", "--frames", "2", "--width", "32",
                 "--height", "24", "--no-shadows", "--res", "6")
     assert p.returncode == 0, p.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["frame_00000.png", "frame_00001.png"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "frame_00000.png", "frame_00001.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frames"]
 
 
 def test_simulate_replaces_its_folder_sweeps_and_writes_valid_json_with_umask(tmp_path, run_cli):
     out = tmp_path / "sim"
-    out.mkdir()
-    (out / "positions.npy").write_bytes(b"half-written")
-    (out / "stale_extra.txt").write_text("old")
+    with atomic_dir(out) as d:                                     # an older output clothlab wrote
+        (d / "positions.npy").write_bytes(b"older")
+        (d / "stale_extra.txt").write_text("old")
     stale = tmp_path / f".sim.{TAG}-{dead_pid()}-abcdef"
     stale.mkdir()
     old = os.umask(0o022)          # the child inherits it
@@ -182,10 +200,11 @@ def test_simulate_replaces_its_folder_sweeps_and_writes_valid_json_with_umask(tm
     finally:
         os.umask(old)
     assert p.returncode == 0, p.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "positions.npy"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "metrics.json", "positions.npy"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sim"]
     assert stat.S_IMODE(out.stat().st_mode) == 0o755
     assert stat.S_IMODE((out / "metrics.json").stat().st_mode) == 0o644
+    assert stat.S_IMODE((out / MANIFEST).stat().st_mode) == 0o644
 
     def refuse(token):
         raise AssertionError(f"bare {token}")

@@ -45,10 +45,12 @@ def write_index(out: Path, figs, quick):
 
 
 def make_figures(out, quick=False, log=print):
-    """Build every figure into a temporary folder beside `out`; it replaces `out` as a whole when complete."""
+    """Build every figure into a temporary folder beside `out`; it replaces `out` as a whole when complete
+    (where the folder rule of app/out_rule.py lets it)."""
     from app.atomic import atomic_dir, check_out_place
+    from app.out_rule import cache_input
 
-    out = Path(check_out_place(out, "--out", "dir"))
+    out = Path(check_out_place(out, "--out", "dir", inputs=cache_input()))
     with atomic_dir(out) as tmp:
         figs = build_all(FigureMaker(tmp, quick, log))
         write_index(tmp, figs, quick)
