@@ -36,12 +36,13 @@ def _is_temporary(name) -> bool:
 
 
 def _walk(folder: Path):
-    """(relative path with '/', lstat) of every entry under folder, parents first, names sorted; the top
+    """(relative path with '/', lstat) of every entry under folder, parents first, visible names first; the top
     manifest and clothlab's temporaries left out. An unreadable sub-folder raises OSError."""
     stack = [""]
     while stack:
         rel_dir = stack.pop(0)
-        names = sorted(os.listdir(folder / rel_dir) if rel_dir else os.listdir(folder))
+        names = sorted(os.listdir(folder / rel_dir) if rel_dir else os.listdir(folder),
+                       key=lambda n: (n.startswith("."), n))      # a visible name is the example given
         for name in names:
             if _is_temporary(name) or (not rel_dir and name == MANIFEST):
                 continue

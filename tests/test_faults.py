@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from app.out_rule import MANIFEST
 from conftest import ROOT, VENV_BIN
 
 FRAMES = 12
@@ -42,14 +43,14 @@ def fit_args(out, stack):
 
 
 def check_simulate(out):
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "positions.npy"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "metrics.json", "positions.npy"]
     assert np.load(out / "positions.npy").shape == (8, 8, 3)
     assert json.loads((out / "metrics.json").read_text())["steps"] == 50
 
 
 def check_render(out):
-    names = sorted(p.name for p in out.iterdir())
-    assert names == [f"frame_{k:05d}.png" for k in range(FRAMES)]
+    names = sorted(p.name for p in out.iterdir() if p.name != MANIFEST)
+    assert names == [f"frame_{k:05d}.png" for k in range(FRAMES)] and (out / MANIFEST).is_file()
     for n in names:
         with Image.open(out / n) as im:
             im.load()
@@ -67,7 +68,8 @@ def check_fit(out):
 
 def no_leftovers(out: Path):
     hidden_beside = [p.name for p in out.parent.iterdir() if p.name.startswith(".")]
-    hidden_inside = [p.name for p in out.iterdir() if p.name.startswith(".")] if out.is_dir() else []
+    hidden_inside = [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != MANIFEST] \
+        if out.is_dir() else []
     assert hidden_beside == [] and hidden_inside == [], (hidden_beside, hidden_inside)
 
 

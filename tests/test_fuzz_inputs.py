@@ -18,6 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from app.out_rule import MANIFEST
 from conftest import clothlab
 
 HEALTH = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.data_too_large]
@@ -165,7 +166,7 @@ def scenes(draw):
 
 
 def check_simulated(out: Path, doc):
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "positions.npy"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "metrics.json", "positions.npy"]
     m = strict_json((out / "metrics.json").read_text())
     x = np.load(out / "positions.npy").reshape(-1, 3)
     assert np.isfinite(x).all() and m["finite"] is True

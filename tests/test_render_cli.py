@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from app.out_rule import MANIFEST
+
 
 def write_material(mat):
     mat.mkdir()
@@ -36,8 +38,8 @@ def test_render_every_frame_into_a_folder(tmp_path, run_cli):
     p = run_cli("render", "--scene", "hang", "--out", f"{out}/", "--frames", "3", "--width", "48", "--height", "32",
                 "--no-shadows", "--no-normal-map", "--light", "spot", "--time-of-day", "21", "--res", "8")
     assert p.returncode == 0, p.stderr
-    names = sorted(f.name for f in out.iterdir())
-    assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    names = sorted(f.name for f in out.iterdir() if f.name != MANIFEST)
+    assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"] and (out / MANIFEST).is_file()
     assert np.asarray(Image.open(out / names[0])).shape == (32, 48, 3)
     assert [f.name for f in tmp_path.iterdir()] == ["frames"]
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from app.errors import UserError
+from app.out_rule import MANIFEST
 from sim.clock import FixedClock
 from app.scene_file import load_scene
 
@@ -78,7 +79,7 @@ def test_simulate_writes_the_contract_files(run_cli, tmp_path):
     assert m["particles"] == 81 and m["steps"] == 30 and m["finite"] is True
     assert set(m["sphere"]) >= {"center", "radius", "min_distance"} and m["sphere"]["min_distance"] >= m["sphere"]["radius"]
     assert "terrain" not in m
-    assert not [p for p in out.iterdir() if p.name not in ("positions.npy", "metrics.json")]   # no temp left
+    assert not [p for p in out.iterdir() if p.name not in ("positions.npy", "metrics.json", MANIFEST)]   # no temp left
 
 
 def test_simulate_terrain_with_flags(run_cli, tmp_path):
