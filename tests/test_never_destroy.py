@@ -269,3 +269,17 @@ def test_apart_resolves_links(tmp_path):
         with pytest.raises(UserError, match=word):
             check_apart(out, [("--scene", d / "s.toml"), ("--material", d)])
     check_apart(tmp_path / "other", [("--scene", d / "s.toml"), ("--gt", None), ("--x", tmp_path / "nope")])
+
+
+@pytest.mark.slow
+def test_the_demo_replaces_the_folder_it_wrote(tmp_path, run_cli):
+    out = tmp_path / "demo"
+    argv = ["demo", "--offscreen", "--seconds", "2", "--width", "32", "--height", "24", "--material-size", "8",
+            "--out", out]
+    for _ in range(2):                    # the second run replaces the first's DIR as a whole
+        p = run_cli(*argv, env={"CLOTHLAB_CACHE": str(tmp_path / "cache")})
+        assert p.returncode == 0, p.stderr
+        assert sorted(q.name for q in out.iterdir()) == [MANIFEST, "demo.mp4", "drag.json", "frames"]
+        assert len(list((out / "frames").glob("frame_*.png"))) == 60
+        assert sorted(q.name for q in tmp_path.iterdir()) == ["cache", "demo"]     # no temporaries beside it
+    assert foreign_entry(out) is None
