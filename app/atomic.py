@@ -170,9 +170,10 @@ def _replace_dir(tmp: Path, out: Path):
 
 
 @contextlib.contextmanager
-def atomic_dir(out, flag="--out"):
+def atomic_dir(out, flag="--out", owned=False):
     """`with atomic_dir(out) as d:` write into d; on success d, with its manifest, replaces out as a whole,
-    where the folder rule lets it (checked again here: out may have changed while d was written)."""
+    where the folder rule lets it (checked again here: out may have changed while d was written).
+    owned: out is a folder of clothlab's own cache, replaced whatever it holds (a damaged entry too)."""
     out = Path(os.path.abspath(os.fspath(out)))
     out.parent.mkdir(parents=True, exist_ok=True)
     sweep(out.parent)
@@ -182,7 +183,8 @@ def atomic_dir(out, flag="--out"):
         yield tmp
         write_manifest(tmp)
         check_not_link(out, flag)
-        check_replaceable(out, flag)
+        if not owned:
+            check_replaceable(out, flag)
         _replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -59,6 +59,6 @@ def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=Fal
         res = fit_stack(stack, FitParams(method=method), gt=gt, load_seconds=t_load)
         from app.atomic import atomic_dir
 
-        with atomic_dir(out) as d:                 # a cached material is complete or absent
+        with atomic_dir(out, owned=True) as d:     # a cached material is complete or absent
             write_output(res, d, figures=figures)
     return out

@@ -36,8 +36,9 @@ def register(sub):
                                    "bundled synthetic wool, render the drape scene with it and a scripted drag, "
                                    "and write frames + MP4 to --out.",
                        epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="out/demo", metavar="DIR", help="offscreen demo output folder (default out/demo; replaced as a whole "
-                   "if it is empty or holds only what clothlab wrote there)")
+    p.add_argument("--out", default="out/demo", metavar="DIR",
+                   help="offscreen demo output folder (default out/demo; replaced as a whole if it is empty or "
+                        "holds only what clothlab wrote there)")
     p.add_argument("--offscreen", action="store_true", help="always run the offscreen demo, even with a display")
     p.add_argument("--seconds", type=float, default=6.0, help="offscreen demo length in simulated seconds (default 6)")
     p.add_argument("--width", type=int, default=640, help="offscreen demo width (default 640)")

@@ -15,8 +15,9 @@ def register(sub):
                                    "DIR/index.md and DIR/.clothlab-manifest.json; DIR is replaced as a whole when "
                                    "every figure is done; a killed run's hidden "
                                    "temporary beside DIR is removed by the next run.")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced as a whole when complete, if it is "
-                   "empty or holds only what clothlab wrote there)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (replaced as a whole when complete, if it is empty or holds only what "
+                        "clothlab wrote there)")
     p.add_argument("--quick", action="store_true", help="small sizes (CI): 256x160 renders, 24x24 cloth, small fits")
     add_arch(p)
     p.set_defaults(func=run)

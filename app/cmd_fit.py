@@ -42,8 +42,9 @@ def register(sub):
                                    "(what clothlab wrote). DIR is replaced as a whole when complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
                                    "the next run; permissions follow the umask.")
     p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, or a folder with lights.json")
-    p.add_argument("--out", required=True, help="output folder (written atomically; replaced as a whole if it is empty or "
-                   "holds only what clothlab wrote there)")
+    p.add_argument("--out", required=True,
+                   help="output folder (written atomically; replaced as a whole if it is empty or holds only what "
+                        "clothlab wrote there)")
     p.add_argument("--method", choices=list(METHODS) + list(ALIASES), default="thesis",
                    help="thesis: least squares (eq. 4.21-4.27); trimmed: drop each texel's darkest and brightest 30%% "
                         "of samples, least squares on the rest; trimmed-irls (= robust): that, then IRLS with "

@@ -30,7 +30,8 @@ contract:
     write there (the folder rule: DIR/.clothlab-manifest.json lists what it wrote).
   written: --out FILE.png: the last frame, renamed into place when complete. --out DIR/: every frame
     as DIR/frame_00000.png ... and DIR/.clothlab-manifest.json; DIR is replaced as a whole when the
-    run completes (no frame of an older render survives). --video: MP4 or GIF, renamed into place when complete. --export FMT:
+    run completes (no frame of an older render survives). --video: MP4 or GIF, renamed into place
+    when complete. --export FMT:
     the cloth mesh of each frame as DIR/cloth_00000.FMT ... (or FILE.FMT) and the colliders once. An interrupted
     or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside the output, which
     the next run removes. Permissions follow the umask.

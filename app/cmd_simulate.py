@@ -34,8 +34,9 @@ def register(sub):
                        epilog=CONTRACT, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", required=True, help=f"scene name ({', '.join(list_scenes())}) or path to a .toml")
     p.add_argument("--seconds", required=True, type=float, help="simulated seconds (> 0)")
-    p.add_argument("--out", required=True, help="output folder (created, or replaced as a whole when the run is done, if it "
-                   "is empty or holds only what clothlab wrote there)")
+    p.add_argument("--out", required=True,
+                   help="output folder (created, or replaced as a whole when the run is done, if it is empty or "
+                        "holds only what clothlab wrote there)")
     p.add_argument("--res", type=int, help="particles per side (overrides the scene; 2..1024)")
     p.add_argument("--solver", choices=SOLVERS, help="constraint solver (default: the scene's, else xpbd with 3 substeps)")
     p.add_argument("--iterations", type=int, help="relaxation iterations per step, gauss-seidel and jacobi (>= 1)")

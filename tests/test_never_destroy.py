@@ -259,6 +259,16 @@ def test_the_folder_rule(tmp_path):
     assert "no clothlab manifest" in foreign_entry(out)
 
 
+def test_a_cache_entry_is_replaced_whatever_it_holds(tmp_path):
+    """The material cache is clothlab's own (no output may lie in it): a damaged entry is rebuilt."""
+    entry = tmp_path / "fit"
+    entry.mkdir()
+    (entry / "normal.png").write_bytes(b"truncated, no manifest")
+    with atomic_dir(entry, owned=True) as d:
+        (d / "normal.png").write_bytes(b"rebuilt")
+    assert (entry / "normal.png").read_bytes() == b"rebuilt" and foreign_entry(entry) is None
+
+
 def test_apart_resolves_links(tmp_path):
     d = tmp_path / "d"
     d.mkdir()
