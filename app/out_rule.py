@@ -16,6 +16,7 @@
 import json
 import os
 import re
+import stat
 from pathlib import Path
 
 from app.errors import UserError
@@ -36,8 +37,8 @@ def _is_temporary(name) -> bool:
 
 
 def _walk(folder: Path):
-    """(relative path with '/', lstat) of every entry under folder, parents first, visible names first; the top
-    manifest and clothlab's temporaries left out. An unreadable sub-folder raises OSError."""
+    """(relative path with '/', lstat) of every entry under folder, parents first, visible names first; the
+    top manifest and clothlab's temporaries left out. An unreadable sub-folder raises OSError."""
     stack = [""]
     while stack:
         rel_dir = stack.pop(0)
@@ -54,8 +55,6 @@ def _walk(folder: Path):
 
 
 def _kind(st) -> str:
-    import stat
-
     if stat.S_ISLNK(st.st_mode):
         return "link"
     if stat.S_ISDIR(st.st_mode):
@@ -122,9 +121,9 @@ def note_file(path):
     if m is None:
         return
     files, folders = m
-    with_st = os.lstat(path)
-    if _kind(with_st) == "file":
-        files[path.name] = _stamp(with_st)
+    st = os.lstat(path)
+    if _kind(st) == "file":
+        files[path.name] = _stamp(st)
         _write(path.parent, files, folders)
 
 

@@ -112,6 +112,7 @@ INPUT_CASES = {
                                         "--out", f"{d}/"],
     "render video into the material": lambda d: ["render", "--scene", "hang", *RENDER, "--material", d,
                                                  "--out", d.parent / "a.png", "--video", d / "v.gif"],
+    "run, screenshot into the material": lambda d: ["run", "--material", d, "--screenshot", d / "shot.png"],
     "fit, folder stack": lambda d: ["fit", d, "--out", d],
     "fit, inside the folder stack": lambda d: ["fit", d, "--out", d / "fit"],
     "fit, zip": lambda d: ["fit", d / "UBO_X8.zip", "--out", d],
@@ -131,7 +132,7 @@ def test_an_output_that_is_holds_or_lies_inside_an_input_is_refused(tmp_path, ru
     p = run_cli(*INPUT_CASES[case](d), env={"CLOTHLAB_CACHE": str(d / "cache")})
     err = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(err) == 1 and "Traceback" not in p.stderr, p.stderr
-    assert "the input" in err[0] and ("--out" in err[0] or "--video" in err[0]), err
+    assert "the input" in err[0] and any(f in err[0] for f in ("--out", "--video", "--screenshot")), err
     assert snapshot(tmp_path) == before
 
 
