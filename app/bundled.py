@@ -4,9 +4,15 @@ Cache: $CLOTHLAB_CACHE (default ~/.cache/clothlab)/materials/<name>_<size>_s<see
   synth/  UBO_<NAME><size>.zip, normal_gt.npy, albedo_gt.npy
   fit/    the `clothlab fit` output folder (what render.material.load_material reads)  <- returned
 Nothing large is committed to the repository; a second call returns the cached folder at once.
+
+A cache heals: an entry is used only when render.material.load_material reads it; a damaged one (a cut or
+changed file, a missing map) is reported in one line on stderr, removed and fitted again. A cache place that
+cannot be written falls back to a temporary folder for the run, with one line (app/cache_dirs.py).
 """
 import fcntl
 import os
+import shutil
+import sys
 from pathlib import Path
 
 from app.errors import UserError
@@ -14,15 +20,67 @@ from fit.synth import MATERIALS
 
 VERSION = 3  # bump when synth or fit output changes, so stale caches are not reused
 DEFAULT_NAME, DEFAULT_SIZE = "wool", 128   # the default look: `clothlab render`, the window and the demo
+_checked = set()                            # entries read whole by this process
 
 
 def cache_root() -> Path:
     return Path(os.environ.get("CLOTHLAB_CACHE") or Path.home() / ".cache" / "clothlab")
 
 
+def writable_root() -> Path:
+    """cache_root(), or a temporary folder for this run where it cannot be written (one line on stderr)."""
+    from app.cache_dirs import usable
+
+    return usable(cache_root(), "the material cache (CLOTHLAB_CACHE)", "cache")
+
+
+def _key(name, size, seed, method):
+    return Path("materials") / f"{name}_{size}_s{seed}_{method}_v{VERSION}"
+
+
+def damage(out: Path):
+    """None if `out` is a complete fitted folder (report.json and maps as load_material reads them), else why."""
+    from render.errors import RenderError
+    from render.material import load_material
+
+    if not (out / "report.json").is_file():
+        return "no report.json"
+    try:
+        load_material(out)
+    except (RenderError, OSError, ValueError) as e:
+        return str(e)
+    return None
+
+
+def _valid(out: Path, heal: bool) -> bool:
+    """Is `out` a usable entry? A damaged one is reported and (heal) removed, to be fitted again."""
+    if out in _checked:
+        return True
+    if not out.exists():
+        return False
+    why = damage(out)
+    if why is None:
+        _checked.add(out)
+        return True
+    if heal:
+        sys.stderr.write(f"clothlab: cached material {out} is damaged ({why}); fitting it again\n")
+        shutil.rmtree(out, ignore_errors=True)       # (the cache's own folder: clothlab wrote it)
+    return False
+
+
+def _cached(key, heal=False):
+    """The usable entry for `key` in the cache (or in this run's temporary cache), else None."""
+    from app.cache_dirs import chosen
+
+    for root in dict.fromkeys((cache_root(), chosen(cache_root(), "cache"))):
+        if root is not None and _valid(root / key / "fit", heal):
+            return root / key / "fit"
+    return None
+
+
 def is_cached(name=DEFAULT_NAME, size=DEFAULT_SIZE, seed=0, method="thesis") -> bool:
     """Whether bundled_material(name, size, seed, method) would return at once (no synthesis, no fit)."""
-    return (cache_root() / "materials" / f"{name}_{size}_s{seed}_{method}_v{VERSION}" / "fit" / "report.json").is_file()
+    return _cached(_key(name, size, seed, method)) is not None
 
 
 def default_material() -> Path:
@@ -34,14 +92,16 @@ def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=Fal
     """-> Path of the fitted folder for a synthetic material (normal.png, albedo.png, ..., report.json)."""
     if name not in MATERIALS:
         raise UserError(f"unknown bundled material {name!r} (choose from {', '.join(MATERIALS)})")
-    base = cache_root() / "materials" / f"{name}_{size}_s{seed}_{method}_v{VERSION}"
+    key = _key(name, size, seed, method)
+    found = _cached(key, heal=True)
+    if found is not None:
+        return found
+    base = writable_root() / key
     out = base / "fit"
-    if (out / "report.json").is_file():
-        return out
     base.mkdir(parents=True, exist_ok=True)
     with open(base / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)          # concurrent callers wait for one synthesis + fit
-        if (out / "report.json").is_file():
+        if _valid(out, heal=True):
             return out
         from app.tiinit import init_taichi, is_initialised
         from fit.loader import load_stack
@@ -61,4 +121,8 @@ def bundled_material(name="wool", size=256, seed=0, method="thesis", figures=Fal
 
         with atomic_dir(out) as d:                 # a cached material is complete or absent
             write_output(res, d, figures=figures)
+        why = damage(out)
+        if why is not None:
+            raise UserError(f"the material cache {out}: the fitted folder just written cannot be read ({why})")
+        _checked.add(out)
     return out

@@ -2,12 +2,14 @@
 
 Each module `app/cmd_<name>.py` defines `register(subparsers)` that adds its
 parser and sets `func=run`. User errors (`app.errors.UserError`, argparse
-errors) become one line on stderr and exit code 2 — never a traceback.
+errors) become one line on stderr and exit code 2 — never a traceback. Python warnings raised while a
+command runs are held back: shown when it ends, dropped when it refuses its input (the refusal is one line).
 """
 import argparse
 import importlib
 import os
 import sys
+import warnings
 
 # Taichi prints a version banner to stdout at import; keep the CLI's output to what it says.
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
@@ -83,15 +85,38 @@ def main(argv=None):
         from app import startup_profile
 
         startup_profile.install(os.environ["CLOTHLAB_STARTUP_PROFILE"])   # before a command imports its readers
-    try:
-        rc = args.func(args)
-    except INPUT_ERRORS as e:
-        sys.stderr.write(f"clothlab {args.command}: error: {e}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("interrupted\n")
-        return 130
+    with warnings.catch_warnings(record=True) as said:    # third-party warnings (numpy, PIL): held back
+        try:
+            rc = args.func(args)
+        except INPUT_ERRORS as e:
+            _quiet_taichi()
+            sys.stderr.write(f"clothlab {args.command}: error: {' '.join(str(e).split())}\n")
+            return 2                                       # a refusal is its one line: the warnings are dropped
+        except KeyboardInterrupt:
+            sys.stderr.write("interrupted\n")
+            return 130
+        except BaseException:
+            _show(said)
+            raise
+    _show(said)
     return 0 if rc is None else int(rc)
+
+
+def _show(said):
+    """The warnings held back while a command ran, shown as Python would have shown them."""
+    for w in said:
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
+
+
+def _quiet_taichi():
+    """After a refusal Taichi has nothing to say: its exit-time notes (the kernel cache's lock) stay off stderr."""
+    if "taichi" in sys.modules:
+        from app.tiinit import is_initialised
+
+        if is_initialised():
+            import taichi as ti
+
+            ti.set_logging_level(ti.ERROR)
 
 
 if __name__ == "__main__":

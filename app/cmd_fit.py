@@ -26,6 +26,38 @@ def _rings(vals):
     return tuple(sorted(set(out)))
 
 
+GT_MAX_TEXELS = 8192 * 8192       # as an image of the stack (fit/safe_io.py)
+
+
+def _ground_truth(name):
+    """--gt: one .npy array of finite non-zero real normals (H, W, 3); its header is read before its data."""
+    gp = Path(name)
+    try:
+        with open(gp, "rb") as f:
+            fmt = np.lib.format
+            version = fmt.read_magic(f)
+            read_header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}.get(version)
+            if read_header is None:
+                raise ValueError(f".npy format version {version[0]}.{version[1]} (clothlab reads 1.0 and 2.0)")
+            shape, _, dtype = read_header(f)
+    except (OSError, ValueError, EOFError, SyntaxError, TypeError) as e:
+        raise UserError(f"--gt {gp}: not a .npy array file ({' '.join(str(e).split()) or type(e).__name__}); "
+                        "give the normal_gt.npy of `clothlab synth`") from None
+    if len(shape) != 3 or shape[-1] != 3 or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer)) \
+            or shape[0] * shape[1] > GT_MAX_TEXELS or 0 in shape:
+        raise UserError(f"--gt {gp}: needs real normals of shape (H, W, 3) with H x W <= {GT_MAX_TEXELS}, got "
+                        f"{dtype} {shape}")
+    try:
+        gt = np.load(gp, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as e:
+        raise UserError(f"--gt {gp}: cannot be read as a .npy array ({' '.join(str(e).split())})") from None
+    with np.errstate(all="ignore"):
+        bad = not np.all(np.isfinite(gt)) or np.any(np.linalg.norm(gt.astype(np.float64), axis=-1) < 1e-6)
+    if bad:
+        raise UserError(f"--gt {gp}: needs finite non-zero normals of shape (H, W, 3), got {gt.dtype} {gt.shape}")
+    return gt
+
+
 def register(sub):
     from app.cli import add_arch
 
@@ -76,16 +108,7 @@ def run(args):
     params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
                        normal_convention=args.normal_convention, linear=args.linear, ambient=args.ambient,
                        compare=args.compare)
-    gt = None
-    if args.gt:
-        gp = Path(args.gt)
-        try:
-            gt = np.load(gp)
-        except (OSError, ValueError) as e:
-            raise UserError(f"--gt {gp}: cannot be read as a .npy array ({e})") from None
-        if gt.ndim != 3 or gt.shape[-1] != 3 or not np.issubdtype(gt.dtype, np.number) or \
-                not np.all(np.isfinite(gt)) or np.any(np.linalg.norm(gt, axis=-1) < 1e-6):
-            raise UserError(f"--gt {gp}: needs finite non-zero normals of shape (H, W, 3), got {gt.dtype} {gt.shape}")
+    gt = _ground_truth(args.gt) if args.gt else None
     stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear)
     if gt is not None and gt.shape != (*stack.size, 3):
         raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "

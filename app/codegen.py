@@ -19,7 +19,8 @@ LEVELS:
     `simulate`); the window and the benchmarks stay "lean". The IR stays O3: the same cached kernels.
   - "taichi": Taichi's own settings, untouched.
 CLOTHLAB_CODEGEN overrides what a command asks for; CLOTHLAB_LLVM_OPTIONS adds options of your own (space
-separated, e.g. `-debug-pass=Structure` lists the passes each kernel's code generation runs).
+separated, from the list ALLOWED below, e.g. `-debug-pass=Structure` lists the passes each kernel's code
+generation runs; any other option is refused).
 
 Taichi does not expose LLVM's options, but its core library links LLVM statically and keeps LLVM's C entry
 point `LLVMParseCommandLineOptions` in its symbol table. `apply()` finds it there (ELF symbol table of the
@@ -68,21 +69,29 @@ def level_for(requested: str) -> str:
     return level
 
 
-# options that make LLVM print and end the process instead of setting something
-EXITING = ("-help", "--help", "-help-hidden", "--help-hidden", "-help-list", "--help-list", "-version", "--version",
-           "-print-options", "-print-all-options")
+# The options CLOTHLAB_LLVM_OPTIONS may give, and the values each takes ("bool": none, or =true/false/1/0).
+# Only these: LLVM ends the process on an option it cannot honour (a pass name -stop-after does not know is a
+# fatal error), prints its help and exits on -help-*, and its other options reach into every pass it runs.
+BOOL = ("true", "false", "1", "0")
+ALLOWED = {o: BOOL for o in QUICK if "=" not in o}
+ALLOWED.update({"-enable-misched": BOOL, "-regalloc": ("fast", "greedy", "basic"), "-time-passes": BOOL,
+                "-debug-pass": ("Structure", "Arguments", "Executions", "Details")})
 
 
 def extra_options() -> tuple:
-    """CLOTHLAB_LLVM_OPTIONS, split at spaces: each must be an option (a leading '-') that does not end the
-    process. LLVM itself ignores an option it does not know without a word."""
+    """CLOTHLAB_LLVM_OPTIONS, split at spaces: each must be one of ALLOWED (written -name or --name) with a value
+    it takes; anything else is refused (one line, exit 2) before LLVM sees it."""
     from app.errors import UserError
 
     opts = tuple(os.environ.get("CLOTHLAB_LLVM_OPTIONS", "").split())
     for o in opts:
-        if not o.startswith("-") or o.split("=")[0] in EXITING:
-            raise UserError(f"environment CLOTHLAB_LLVM_OPTIONS: {o!r} is not an LLVM option that sets something "
-                            "(options start with '-'; help and version options are refused)")
+        name, eq, value = o.partition("=")
+        name = "-" + name[2:] if name.startswith("--") else name
+        values = ALLOWED.get(name)
+        if values is None or (eq and value not in values) or (not eq and values is not BOOL):
+            shown = " ".join(sorted(n + ("" if v is BOOL else "=" + "|".join(v)) for n, v in ALLOWED.items()))
+            raise UserError(f"environment CLOTHLAB_LLVM_OPTIONS: {o!r} is not one of the options clothlab passes to "
+                            f"LLVM ({shown})")
     return opts
 
 

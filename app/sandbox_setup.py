@@ -1,6 +1,5 @@
 """Builds a `Sandbox` (scene -> World, Renderer, Camera, lights, material) for the window, the demo and the figures."""
 from app.tiinit import current_arch
-import os
 from pathlib import Path
 
 from app.errors import UserError
@@ -14,11 +13,18 @@ def camera_for(scene, settings):
 
 
 def bundled_materials_found():
-    """Fitted material folders already in the cache (never fits anything here: the window must start fast)."""
-    root = Path(os.environ.get("CLOTHLAB_CACHE", Path.home() / ".cache" / "clothlab"))
-    if not root.is_dir():
+    """Fitted material folders already in the cache that load (never fits anything here: the window must start
+    fast); a damaged entry is left out here and healed when `app.bundled` is asked for it."""
+    from app.bundled import cache_root, damage
+
+    root = cache_root()
+    try:
+        if not root.is_dir():
+            return []
+        found = [p.parent for p in root.rglob("normal.png") if (p.parent / "report.json").is_file()]
+    except OSError:
         return []
-    return sorted(str(p.parent.resolve()) for p in root.rglob("normal.png") if (p.parent / "report.json").is_file())
+    return sorted(str(d.resolve()) for d in found if damage(d) is None)
 
 
 def material_choices(current):

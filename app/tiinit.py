@@ -14,10 +14,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     """
     import taichi as ti
 
-    if arch not in ("cpu", "gpu"):
-        from app.errors import UserError
-
-        raise UserError(f"--arch must be 'cpu' or 'gpu', got {arch!r}")
+    arch = arch_for(arch)
     if _state["arch"] == arch:
         return arch
     # ti.init starts a daemon thread that checks online for a newer Taichi once a day. Without a network it
@@ -35,9 +32,8 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     kwargs.setdefault("cfg_optimization", False)
     # Offline cache is left on deliberately: it turns the ~0.5 s cold JIT of the
     # large kernels into a disk load on every later run. CLOTHLAB_TI_CACHE moves it.
-    cache = os.environ.get("CLOTHLAB_TI_CACHE")
-    if cache:
-        kwargs.setdefault("offline_cache_file_path", cache)
+    # A place that cannot be written (under a file, read-only) made Taichi die by a signal: a temporary one instead.
+    kwargs.setdefault("offline_cache_file_path", str(kernel_cache()))
     profile = os.environ.get("CLOTHLAB_STARTUP_PROFILE")
     if profile:
         from app import startup_profile
@@ -52,7 +48,8 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
         cg.apply(codegen)      # before ti.init, which generates the runtime's machine code
     else:
         cg.level_for(codegen), cg.extra_options()      # (checked all the same)
-    ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
+    with _without(TAICHI_READS):     # Taichi reads them itself: TI_ARCH=cpu was an assertion failure (SIGABRT)
+        ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
     if not os.environ.get("CLOTHLAB_TI_FULL_NOTES"):
@@ -61,6 +58,51 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
         install()      # one source note per statement: halves the front end's time (app/ti_frontend.py)
     _state["arch"] = arch
     return arch
+
+
+TAICHI_READS = ("TI_ARCH", "TI_OFFLINE_CACHE_FILE_PATH")      # checked here, then hidden from ti.init
+
+
+def arch_for(arch: str) -> str:
+    """The backend a process runs on: TI_ARCH if set (it overrides --arch, as in Taichi), else `arch`; each
+    must be 'cpu' or 'gpu' (one line, exit 2 otherwise: Taichi aborts or crashes on a name it cannot use)."""
+    from app.errors import UserError
+
+    env = os.environ.get("TI_ARCH")
+    if env is not None:
+        if env.strip().lower() not in ("cpu", "gpu"):
+            raise UserError(f"environment TI_ARCH must be 'cpu' or 'gpu' (as --arch), got {env!r}; unset it or "
+                            "give --arch")
+        return env.strip().lower()
+    if arch not in ("cpu", "gpu"):
+        raise UserError(f"--arch must be 'cpu' or 'gpu', got {arch!r}")
+    return arch
+
+
+def kernel_cache():
+    """Taichi's offline kernel cache: CLOTHLAB_TI_CACHE, else TI_OFFLINE_CACHE_FILE_PATH, else Taichi's default
+    (~/.cache/taichi/ticache); a temporary folder for this run where that cannot be written (app/cache_dirs.py)."""
+    from app.cache_dirs import usable
+
+    path = os.environ.get("CLOTHLAB_TI_CACHE") or os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+    if not path:
+        from taichi.lang import impl
+
+        path = impl.default_cfg().offline_cache_file_path
+    return usable(path, "Taichi's kernel cache", "ticache")
+
+
+class _without:
+    """Environment variables removed for the duration of a `with` block, then restored."""
+
+    def __init__(self, names):
+        self.names, self.saved = names, {}
+
+    def __enter__(self):
+        self.saved = {n: os.environ.pop(n) for n in self.names if n in os.environ}
+
+    def __exit__(self, *exc):
+        os.environ.update(self.saved)
 
 
 def current_arch():

@@ -4,7 +4,6 @@ File names look like `00000 tl000 pl000 tv000 pv000.jpg`; separators (space or u
 prefixes vary between downloads, so the four angles are parsed with independent regexes. Only one
 view is used (default the frontal one, as in the thesis: 81 lights); other views are ignored.
 """
-import io
 import re
 import zipfile
 from pathlib import Path
@@ -13,6 +12,7 @@ import numpy as np
 
 from fit.errors import FitError
 from fit.images import decode_image, is_image_name
+from fit.safe_io import PixelBudget, ZipBudget, check_member, open_zip, read_file, read_member
 from fit.stack import Stack, light_dir
 
 _ANGLE = {k: re.compile(rf"(?<![a-z]){k}(\d+)", re.IGNORECASE) for k in ("tl", "pl", "tv", "pv")}
@@ -40,27 +40,21 @@ class Entry:
         return self._read()
 
 
-def _zip_entries(zf: zipfile.ZipFile, where: str, out: list):
+def _zip_entries(zf: zipfile.ZipFile, where: str, out: list, budget: ZipBudget):
+    """Every image member (recursing into nested zips), each checked by method, encryption and declared size
+    before it is read (fit/safe_io.py)."""
     for info in zf.infolist():
         if info.is_dir():
             continue
         base = info.filename.rsplit("/", 1)[-1]
         label = f"{where}:{info.filename}"
         if base.lower().endswith(".zip"):
-            try:
-                inner = zipfile.ZipFile(io.BytesIO(zf.read(info)))
-            except (zipfile.BadZipFile, OSError) as e:
-                raise FitError(f"{label}: corrupt nested zip ({e})") from None
-            _zip_entries(inner, label, out)
+            check_member(info, label, budget)
+            inner = open_zip(read_member(zf, info, label), label)
+            _zip_entries(inner, label, out, budget)
         elif is_image_name(base) and not base.startswith("._"):
-            out.append(Entry(label, base, lambda zf=zf, info=info, label=label: _zip_read(zf, info, label)))
-
-
-def _zip_read(zf, info, label):
-    try:
-        return zf.read(info)
-    except (zipfile.BadZipFile, OSError, EOFError) as e:
-        raise FitError(f"{label}: cannot be read from the zip ({e})") from None
+            check_member(info, label, budget)
+            out.append(Entry(label, base, lambda zf=zf, info=info, label=label: read_member(zf, info, label)))
 
 
 def list_entries(path: Path) -> list:
@@ -73,14 +67,9 @@ def list_entries(path: Path) -> list:
             if p.suffix.lower() == ".zip":
                 out.extend(list_entries(p))
             elif is_image_name(p.name) and not p.name.startswith("._"):
-                out.append(Entry(str(p), p.name, p.read_bytes))
+                out.append(Entry(str(p), p.name, lambda p=p: read_file(p)))
         return out
-    try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as e:
-        raise FitError(f"{path}: not a readable zip file ({e}); pass a Bonn zip, a folder of images or a "
-                        "folder with lights.json") from None
-    _zip_entries(zf, str(path), out)
+    _zip_entries(open_zip(path, str(path)), str(path), out, ZipBudget(str(path)))
     return out
 
 
@@ -111,9 +100,11 @@ def read_btf(path, view=(0, 0), parsed=None) -> Stack:
         if (a[0], a[1]) == (b[0], b[1]):
             raise FitError(f"{path}: duplicate light angle tl={a[0]} pl={a[1]} in view {tv},{pv}: "
                             f"{a[4].where} and {b[4].where}; remove one")
-    images = []
+    images, pixels = [], PixelBudget(str(path))
     for p in sel:
-        img = decode_image(p[4].read(), p[4].where)
+        data = p[4].read()
+        pixels.take(data, p[4].where)                 # the header's size, before the pixels are decoded
+        img = decode_image(data, p[4].where)
         if images and img.shape != images[0].shape:
             raise FitError(f"{p[4].where}: image size {img.shape[1]}x{img.shape[0]} differs from "
                             f"{images[0].shape[1]}x{images[0].shape[0]} of {sel[0][4].where}; all samples must match")

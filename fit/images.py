@@ -4,10 +4,13 @@ Corrupt, truncated or non-image files raise `FitError` naming the file, so a bro
 download never turns into a silently wrong fit.
 """
 import io
+import struct
+import warnings
 
 import numpy as np
 
 from fit.errors import FitError
+from fit.safe_io import declared_size, folded_stderr, one_line
 
 PNG_SIG = b"\x89PNG\r\n\x1a\n"
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
@@ -29,16 +32,20 @@ def _to_rgb_float(arr: np.ndarray, scale: float) -> np.ndarray:
 
 
 def decode_image(data: bytes, where: str) -> np.ndarray:
-    """bytes of one image file -> float32 (H, W, 3) in [0, 1]."""
+    """bytes of one image file -> float32 (H, W, 3) in [0, 1]. The header's size is checked before the pixels
+    are decoded (fit/safe_io.py)."""
+    declared_size(data, where)
     if data[:8] == PNG_SIG:
         import cv2
 
         # A PNG without its IEND chunk is truncated even if zlib happened to decode.
         if b"IEND" not in data[-32:]:
             raise FitError(f"{where}: truncated PNG (no IEND chunk); re-download or re-export the image")
-        arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        with folded_stderr() as said:           # libpng's and OpenCV's warnings: into the error, if one
+            arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         if arr is None:
-            raise FitError(f"{where}: corrupt PNG (cannot be decoded); re-export the image")
+            raise FitError(f"{where}: corrupt PNG (cannot be decoded{': ' + said.text if said.text else ''}); "
+                           "re-export the image")
         if arr.ndim == 3 and arr.shape[2] >= 3:  # OpenCV gives BGR(A)
             arr = arr[:, :, [2, 1, 0] + ([3] if arr.shape[2] == 4 else [])]
         scale = 65535.0 if arr.dtype == np.uint16 else 255.0
@@ -46,17 +53,21 @@ def decode_image(data: bytes, where: str) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        im = Image.open(io.BytesIO(data))
-        im.load()  # raises OSError on a truncated JPEG ("image file is truncated")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # (PIL's EXIF and palette warnings: the pixels are what counts)
+            im = Image.open(io.BytesIO(data))
+            im.load()  # raises OSError on a truncated JPEG ("image file is truncated")
+            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
+                return _to_rgb_float(np.asarray(im, dtype=np.uint16 if im.mode.startswith("I;16") else np.int32),
+                                     65535.0)
+            if im.mode not in ("RGB", "L"):
+                im = im.convert("RGB")
+            return _to_rgb_float(np.asarray(im), 255.0)
     except UnidentifiedImageError:
         raise FitError(f"{where}: not an image file (the name says image, the bytes do not)") from None
-    except (OSError, SyntaxError, ValueError) as e:
-        raise FitError(f"{where}: corrupt or truncated image ({e})") from None
-    if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-        return _to_rgb_float(np.asarray(im, dtype=np.uint16 if im.mode.startswith("I;16") else np.int32), 65535.0)
-    if im.mode not in ("RGB", "L"):
-        im = im.convert("RGB")
-    return _to_rgb_float(np.asarray(im), 255.0)
+    except (OSError, SyntaxError, ValueError, EOFError, IndexError, KeyError, TypeError, struct.error,
+            Image.DecompressionBombError) as e:
+        raise FitError(f"{where}: corrupt or truncated image ({one_line(e)})") from None
 
 
 def srgb_to_linear(x: np.ndarray) -> np.ndarray:

@@ -25,8 +25,11 @@ def _png(path, arr01, bits=8):
         img = np.rint(a * 255.0).astype(np.uint8)
     if img.ndim == 3:
         img = img[:, :, ::-1]  # RGB -> BGR for OpenCV
-    if not cv2.imwrite(str(path), img):
-        raise FitError(f"{path}: cannot be written")
+    ok, buf = cv2.imencode(".png", img)       # encoded in memory, written by Python: any bytes in the path
+    if not ok:
+        raise FitError(f"{path}: cannot be encoded as PNG")
+    with open(path, "wb") as f:
+        f.write(buf.tobytes())
 
 
 def encode_normals(normal, convention="opengl"):
@@ -210,7 +213,7 @@ def write_output(res, out, convention="opengl", figures=True):
     write_maps(res, d, convention)
     (d / "report.json").write_text(json.dumps(_clean(res.report), indent=1, default=_json_default,
                                               allow_nan=False))
-    (d / "report.md").write_text(report_md(res.report))
+    (d / "report.md").write_text(report_md(res.report), encoding="utf-8", errors="backslashreplace")  # (any path bytes)
     if figures:
         write_figures(res, d)
     return d

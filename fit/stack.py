@@ -1,8 +1,8 @@
 """`Stack`: the photometric stack every fit works on (one view, many lights).
 
 Both readers (`btf_reader`, `stack_reader`) produce one; `check_stack` enforces what every fit needs (>= 3
-lights, equal sizes, directions not all in one plane through the surface point). The thesis least squares needs
-more (>= 4 lights, not all in one plane or at one elevation: fit.pipeline checks it).
+lights, equal sizes, no light direction twice, directions not all in one plane through the surface point). The
+thesis least squares needs more (>= 4 lights, not all in one plane or at one elevation: fit.pipeline checks it).
 """
 from dataclasses import dataclass, field
 
@@ -11,6 +11,7 @@ import numpy as np
 from fit.errors import FitError
 
 MIN_LIGHTS = 3       # the normal (3 unknowns) with the ambient held at 0; the thesis fit needs 4 (see above)
+DUPLICATE_DEG = 0.5  # two lights closer than this are one light given twice (a copied file, a repeated entry)
 
 
 def light_dir(theta_deg, phi_deg):
@@ -65,6 +66,26 @@ def check_stack(stack: Stack, where: str):
     if stack.samples < MIN_LIGHTS:
         raise FitError(f"{where}: only {stack.samples} light(s); the fit needs at least {MIN_LIGHTS} "
                         "(3 unknowns per texel: the normal)")
+    check_distinct_lights(stack, where)
     if np.linalg.matrix_rank(np.asarray(stack.lights, np.float64), tol=1e-6) < 3:
         raise FitError(f"{where}: all {stack.samples} light directions lie in one plane through the surface point "
                         "(rank-deficient: the normal cannot be determined); add lights at other elevations")
+
+
+def check_distinct_lights(stack: Stack, where: str, tol_deg: float = DUPLICATE_DEG):
+    """Refuse two samples whose light directions are within `tol_deg` of each other: the same light twice
+    would count its photograph twice in the least squares, and two different photographs under one light say
+    the scene changed between them."""
+    lights = np.asarray(stack.lights, np.float64)
+    lights = lights / np.maximum(np.linalg.norm(lights, axis=1, keepdims=True), 1e-30)
+    cos_tol = np.cos(np.radians(tol_deg))
+    s = len(lights)
+    for i0 in range(0, s, 512):                  # (blocks of rows: S x S dot products never held at once)
+        dots = lights[i0:i0 + 512] @ lights.T
+        rows, cols = np.nonzero((dots > cos_tol) & (np.arange(s)[None, :] > np.arange(i0, i0 + len(dots))[:, None]))
+        if len(rows):
+            i, j = i0 + int(rows[0]), int(cols[0])
+            deg = float(np.degrees(np.arccos(np.clip(dots[rows[0], j], -1.0, 1.0))))
+            name = (lambda k: stack.names[k] if k < len(stack.names) else f"sample {k}")
+            raise FitError(f"{where}: duplicate light direction: {name(i)} and {name(j)} are lit from directions "
+                           f"{deg:.2f} deg apart (at most {tol_deg} deg is one light); remove one")

@@ -13,6 +13,7 @@ import numpy as np
 
 from fit.errors import FitError
 from fit.images import decode_image
+from fit.safe_io import PixelBudget, one_line, read_file
 from fit.stack import Stack, light_dir
 
 RING_STEP_DEG = 15  # generic stacks are grouped into 15-degree theta rings for the per-ring report
@@ -25,9 +26,9 @@ def _num(v):
 def parse_lights(path: Path):
     """lights.json -> [(file, direction unit vector, intensity)]; every problem names the entry."""
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise FitError(f"{path}: malformed lights.json ({e})") from None
+        doc = json.loads(read_file(path).decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise FitError(f"{path}: malformed lights.json ({one_line(e)})") from None
     items = doc.get("images") if isinstance(doc, dict) else None
     if not isinstance(items, list) or not items:
         raise FitError(f"{path}: needs a non-empty list 'images' of {{\"file\": ..., \"direction\": [x, y, z]}}")
@@ -67,12 +68,14 @@ def read_stack(folder) -> Stack:
     folder = Path(folder)
     lights_path = folder / "lights.json"
     entries = parse_lights(lights_path)
-    images = []
+    images, pixels = [], PixelBudget(str(folder))
     for name, _, _ in entries:
         p = folder / name
         if not p.is_file():
             raise FitError(f"{lights_path}: image {name!r} listed but {p} does not exist")
-        img = decode_image(p.read_bytes(), str(p))
+        data = read_file(p)
+        pixels.take(data, str(p))                     # the header's size, before the pixels are decoded
+        img = decode_image(data, str(p))
         if images and img.shape != images[0].shape:
             raise FitError(f"{p}: image size {img.shape[1]}x{img.shape[0]} differs from "
                             f"{images[0].shape[1]}x{images[0].shape[0]} of {folder / entries[0][0]}; all images must match")

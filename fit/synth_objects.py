@@ -116,8 +116,10 @@ def write_object_stack(out_dir, name, N=128, seed=0, p: ObjectParams = None):
         arr = np.rint(np.clip(img, 0.0, 1.0) * scale).astype(np.uint16 if p.bits == 16 else np.uint8)
         arr = arr[:, :, 0] if p.grey else arr[:, :, ::-1]          # OpenCV writes BGR
         fname = f"img_{k:03d}.png"
-        if not cv2.imwrite(str(out_dir / fname), arr):
-            raise OSError(f"{out_dir / fname}: cannot be written")
+        ok, buf = cv2.imencode(".png", arr)      # encoded in memory, written by Python: any bytes in the path
+        if not ok:
+            raise OSError(f"{out_dir / fname}: cannot be encoded as PNG")
+        (out_dir / fname).write_bytes(buf.tobytes())
         entry = {"file": fname, "direction": [float(x) for x in l]}
         if p.intensities:
             entry["intensity"] = float(e)

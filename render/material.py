@@ -47,18 +47,38 @@ def decode_normal_map(rgb8, convention="opengl"):
     return n
 
 
+MAX_MAP_PIXELS = 8192 * 8192     # a map's size, read from its header before its pixels are decoded
+
+
 def _read_rgb(path: Path, what: str):
+    import struct
+    import warnings
+
     from PIL import Image, UnidentifiedImageError
 
+    again = "re-run `clothlab fit` or replace the file"
     try:
-        with Image.open(path) as im:
-            im.load()
-            if im.mode in ("I;16", "I;16B", "I"):
-                a = np.asarray(im, dtype=np.float32) / 65535.0
-                return np.repeat(a[..., None], 3, axis=2), 16
-            return np.asarray(im.convert("RGB")), 8
-    except (UnidentifiedImageError, OSError, SyntaxError) as e:
-        raise RenderError(f"{path}: cannot read the {what} image ({e}); re-run `clothlab fit` or replace the file") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")              # PIL's DecompressionBombWarning, EXIF warnings
+            with Image.open(path) as im:                 # (lazy: the header only)
+                w, h = im.size
+                if w * h > MAX_MAP_PIXELS:
+                    raise RenderError(f"{path}: the {what} image declares {w} x {h} pixels, more than the "
+                                      f"{MAX_MAP_PIXELS} (8192 x 8192) a map may have; {again}")
+                im.load()
+                if im.mode in ("I;16", "I;16B", "I"):
+                    a = np.asarray(im, dtype=np.float32) / 65535.0
+                    return np.repeat(a[..., None], 3, axis=2), 16
+                return np.asarray(im.convert("RGB")), 8
+    except RenderError:
+        raise
+    except Image.DecompressionBombError:
+        raise RenderError(f"{path}: the {what} image declares more than {MAX_MAP_PIXELS} (8192 x 8192) pixels; "
+                          f"{again}") from None
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, EOFError, IndexError, KeyError, TypeError,
+            struct.error) as e:
+        msg = " ".join(str(e).split())
+        raise RenderError(f"{path}: cannot read the {what} image ({msg}); {again}") from None
 
 
 def _unit(img8):
@@ -76,8 +96,10 @@ def load_material(directory) -> Material:
     if rp.is_file():
         try:
             report = json.loads(rp.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
             raise RenderError(f"{rp}: not valid JSON ({e})") from None
+        except OSError as e:
+            raise RenderError(f"{rp}: cannot be read ({e.strerror})") from None
         if not isinstance(report, dict):
             raise RenderError(f"{rp}: expected a JSON object")
     conv = report.get("normal_convention", "opengl")
