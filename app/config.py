@@ -22,6 +22,10 @@ def read_toml(path) -> dict:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise UserError(f"{path}: not valid TOML ({e})") from None
+    except UnicodeDecodeError as e:
+        raise UserError(f"{path}: not valid TOML (not UTF-8 text: byte {e.start})") from None
+    except RecursionError:
+        raise UserError(f"{path}: not valid TOML (nested too deeply)") from None
 
 
 def check_keys(table: dict, allowed, where: str):

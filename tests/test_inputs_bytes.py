@@ -16,7 +16,7 @@ import pytest
 from PIL import Image
 
 from app.cli import main
-from tests.conftest import clothlab
+from conftest import clothlab
 
 # ------------------------------------------------------------------------------------------------ helpers
 
