@@ -64,7 +64,10 @@ def _valid(out: Path, heal: bool) -> bool:
         return True
     if heal:
         sys.stderr.write(f"clothlab: cached material {out} is damaged ({why}); fitting it again\n")
-        shutil.rmtree(out, ignore_errors=True)       # (the cache's own folder: clothlab wrote it)
+        if out.is_symlink() or not out.is_dir():     # (the cache's own folder: clothlab wrote it)
+            out.unlink(missing_ok=True)
+        else:
+            shutil.rmtree(out, ignore_errors=True)
     return False
 
 

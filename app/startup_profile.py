@@ -101,6 +101,7 @@ def install(path):
         _wrap(cv2, "imdecode", acc, "io_s")
         _wrap(cv2, "imread", acc, "io_s")
         _wrap(cv2, "imwrite", acc, "io_s")
+        _wrap(cv2, "imencode", acc, "io_s")     # (images are encoded in memory, then written by Python)
     except ImportError:
         pass
     for modname, names in (("fit.loader", ("load_stack",)), ("fit.report", ("write_output",))):
