@@ -75,6 +75,9 @@ def main(argv=None):
     from app.ti_frontend import install
 
     install()        # a cheaper Taichi front end, before the commands' kernels are even decorated
+    for stream in (sys.stdout, sys.stderr):      # a name the terminal cannot show is escaped, never a traceback
+        if hasattr(stream, "reconfigure") and stream.errors == "strict":
+            stream.reconfigure(errors="backslashreplace")
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)

@@ -423,3 +423,14 @@ def test_warnings_before_a_refusal_are_folded(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(app.cmd_fit, "run", fine)
     with pytest.warns(UserWarning, match="a library's note"):     # shown when the command succeeds
         assert main(["fit", str(tmp_path / "x"), "--out", str(tmp_path / "o")]) == 0
+
+
+def test_names_an_ascii_terminal_cannot_show_are_escaped(tmp_path):
+    out = tmp_path / "sé"
+    r = clothlab("simulate", "--scene", "hang", "--seconds", "0.05", "--res", "4", "--out", out,
+                 env={"PYTHONIOENCODING": "ascii"})
+    assert r.returncode == 0 and (out / "positions.npy").is_file(), r.stderr
+    assert "s\\xe9" in r.stdout
+    r = clothlab("simulate", "--scene", tmp_path / "nopé.toml", "--seconds", "0.05", "--out", tmp_path / "o",
+                 env={"PYTHONIOENCODING": "ascii"})
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "nop\\xe9" in r.stderr, r.stderr
