@@ -109,13 +109,15 @@ def read_file(path: Path, where: str = None) -> bytes:
     """The bytes of a file of at most MAX_MEMBER_BYTES; FitError naming it otherwise or when unreadable."""
     where = where or str(path)
     try:
-        size = os.stat(path).st_size
-        if size > MAX_MEMBER_BYTES:
-            raise FitError(f"{where}: {_mib(size)}, more than the {_mib(MAX_MEMBER_BYTES)} a file of a stack may have")
         with open(path, "rb") as f:
-            return f.read(MAX_MEMBER_BYTES + 1)[:MAX_MEMBER_BYTES]
+            size = os.fstat(f.fileno()).st_size
+            data = f.read(MAX_MEMBER_BYTES + 1) if size <= MAX_MEMBER_BYTES else b""
     except OSError as e:
         raise FitError(f"{where}: cannot be read ({e.strerror or one_line(e)})") from None
+    if size > MAX_MEMBER_BYTES or len(data) > MAX_MEMBER_BYTES:
+        raise FitError(f"{where}: {_mib(max(size, len(data)))}, more than the {_mib(MAX_MEMBER_BYTES)} a file of a "
+                       "stack may have")
+    return data
 
 
 # ------------------------------------------------------------------------------------------------ zips
