@@ -6,13 +6,12 @@ Cache: $CLOTHLAB_CACHE (default ~/.cache/clothlab)/materials/<name>_<size>_s<see
 Nothing large is committed to the repository; a second call returns the cached folder at once.
 
 A cache heals: an entry is used only when render.material.load_material reads it; a damaged one (a cut or
-changed file, a missing map) is reported in one line on stderr, removed and fitted again. A cache place that
+changed file, a missing map) is reported in one line (app.cache_dirs.note), removed and fitted again. A cache place that
 cannot be written falls back to a temporary folder for the run, with one line (app/cache_dirs.py).
 """
 import fcntl
 import os
 import shutil
-import sys
 from pathlib import Path
 
 from app.errors import UserError
@@ -63,7 +62,9 @@ def _valid(out: Path, heal: bool) -> bool:
         _checked.add(out)
         return True
     if heal:
-        sys.stderr.write(f"clothlab: cached material {out} is damaged ({why}); fitting it again\n")
+        from app.cache_dirs import note
+
+        note(f"cached material {out} is damaged ({why}); fitting it again")
         if out.is_symlink() or not out.is_dir():     # (the cache's own folder: clothlab wrote it)
             out.unlink(missing_ok=True)
         else:

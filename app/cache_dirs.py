@@ -2,16 +2,27 @@
 
 A cache is only ever a speed-up, so a cache place that cannot be written (`CLOTHLAB_CACHE` under a file, a
 read-only home, a full disk) never stops a command: `usable(path, what)` probes it and, when it cannot be
-written, says so in one line on stderr and returns a private temporary folder for this run instead
+written, says so in one line (a `CacheNote`) and returns a private temporary folder for this run instead
 (`$TMPDIR/clothlab-<what>-<uid>`, created 0700 and used only when it is a real folder owned by this user;
 otherwise a fresh `mkdtemp`). The same place gives one answer (and one line) per process.
+
+A `CacheNote` is a Python warning: `clothlab` (app/cli.py) shows it as one line `clothlab: ...` when the command
+ends and drops it when the command refuses its input, whose one line is then all that stderr holds.
 """
 import os
-import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 _chosen = {}
+
+
+class CacheNote(UserWarning):
+    """A cache moved to a temporary place or an entry rebuilt: one line for the user, never an error."""
+
+
+def note(text: str):
+    warnings.warn(text, CacheNote, stacklevel=2)
 
 
 def cannot_write(path: Path):
@@ -50,7 +61,7 @@ def usable(path, what: str, tag: str) -> Path:
             _chosen[key] = path
         else:
             alt = _private_temp(tag)
-            sys.stderr.write(f"clothlab: {what} {path} cannot be written ({why}); using {alt} for this run\n")
+            note(f"{what} {path} cannot be written ({why}); using {alt} for this run")
             _chosen[key] = alt
     return _chosen[key]
 

@@ -88,7 +88,10 @@ def main(argv=None):
         from app import startup_profile
 
         startup_profile.install(os.environ["CLOTHLAB_STARTUP_PROFILE"])   # before a command imports its readers
+    from app.cache_dirs import CacheNote
+
     with warnings.catch_warnings(record=True) as said:    # third-party warnings (numpy, PIL): held back
+        warnings.simplefilter("always", CacheNote)        # (a note is never an error, whatever -W says)
         try:
             rc = args.func(args)
         except INPUT_ERRORS as e:
@@ -106,9 +109,15 @@ def main(argv=None):
 
 
 def _show(said):
-    """The warnings held back while a command ran, shown as Python would have shown them."""
+    """The warnings held back while a command ran, shown as Python would have shown them; a cache's note
+    (app/cache_dirs.py) as one line."""
+    from app.cache_dirs import CacheNote
+
     for w in said:
-        warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
+        if issubclass(w.category, CacheNote):
+            sys.stderr.write(f"clothlab: {' '.join(str(w.message).split())}\n")
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
 
 
 def _quiet_taichi():

@@ -356,17 +356,49 @@ def fresh_cache_choice(monkeypatch):
 
 
 def test_an_unwritable_kernel_cache_falls_back_with_one_line(tmp_path, monkeypatch, capsys, fresh_cache_choice):
+    from app.cache_dirs import CacheNote
     from app.tiinit import kernel_cache
 
     (tmp_path / "file").write_text("x")
     monkeypatch.setenv("CLOTHLAB_TI_CACHE", str(tmp_path / "file" / "ticache"))
-    got = kernel_cache()
-    err = capsys.readouterr().err
+    with pytest.warns(CacheNote) as said:
+        got = kernel_cache()
     assert got != tmp_path / "file" / "ticache" and got.is_dir() and os.access(got, os.W_OK)
-    assert len(err.strip().splitlines()) == 1 and "kernel cache" in err and "file/ticache" in err
-    assert kernel_cache() == got and capsys.readouterr().err == ""          # one line per process
-    monkeypatch.setenv("CLOTHLAB_TI_CACHE", str(tmp_path / "ok"))
-    assert kernel_cache() == tmp_path / "ok" and capsys.readouterr().err == ""
+    assert len(said) == 1 and "kernel cache" in str(said[0].message) and "file/ticache" in str(said[0].message)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert kernel_cache() == got                                        # one note per process
+        monkeypatch.setenv("CLOTHLAB_TI_CACHE", str(tmp_path / "ok"))
+        assert kernel_cache() == tmp_path / "ok"
+
+
+def test_a_kernel_cache_under_a_file_runs_with_one_line(tmp_path):
+    """Taichi died by SIGSEGV on it; now a temporary cache and one line on stderr."""
+    (tmp_path / "file").write_text("x")
+    out = tmp_path / "s"
+    r = clothlab("simulate", "--scene", "hang", "--seconds", "0.05", "--res", "4", "--out", out,
+                 env={"CLOTHLAB_TI_CACHE": str(tmp_path / "file" / "c")})
+    assert r.returncode == 0 and (out / "positions.npy").is_file(), r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("clothlab: Taichi's kernel cache") and "file/c" in lines[0], lines
+
+
+def test_a_cache_note_is_one_line_on_success_and_dropped_on_refusal(tmp_path, capsys, monkeypatch):
+    import app.cmd_fit
+    from app.cache_dirs import note
+    from app.errors import UserError
+
+    def refused(args):
+        note("the cache moved\nfor this run")
+        raise UserError("x: refused")
+
+    def done(args):
+        note("the cache moved\nfor this run")
+
+    for run, rc, err in ((refused, 2, "clothlab fit: error: x: refused\n"), (done, 0, "clothlab: the cache moved for this run\n")):
+        monkeypatch.setattr(app.cmd_fit, "run", run)
+        assert main(["fit", str(tmp_path / "x"), "--out", str(tmp_path / "o")]) == rc
+        assert capsys.readouterr().err == err
 
 
 def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_path, monkeypatch, capsys,
@@ -374,9 +406,10 @@ def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_
     import app.bundled as bundled
     from render.material import load_material
 
+    from app.cache_dirs import CacheNote
+
     monkeypatch.setenv("CLOTHLAB_CACHE", str(tmp_path / "cache"))
     d = bundled.bundled_material("granite", size=16, seed=1)
-    capsys.readouterr()
     for damage in ("cut_normal", "bad_report", "no_albedo"):
         if damage == "cut_normal":
             (d / "normal.png").write_bytes((d / "normal.png").read_bytes()[:40])
@@ -387,17 +420,19 @@ def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_
             (d / "diffuse.png").unlink()
         monkeypatch.setattr(bundled, "_checked", set())                 # a later process
         assert not bundled.is_cached("granite", 16, 1)
-        assert bundled.bundled_material("granite", size=16, seed=1) == d
-        err = capsys.readouterr().err
-        assert len(err.strip().splitlines()) == 1 and "damaged" in err and str(d) in err, (damage, err)
+        with pytest.warns(CacheNote) as said:
+            assert bundled.bundled_material("granite", size=16, seed=1) == d
+        err = str(said[0].message)
+        assert len(said) == 1 and "damaged" in err and str(d) in err, (damage, err)
         load_material(d)
         assert bundled.is_cached("granite", 16, 1)
     # a cache place under a file: a temporary cache for the run, one line
     (tmp_path / "afile").write_text("x")
     monkeypatch.setenv("CLOTHLAB_CACHE", str(tmp_path / "afile" / "cache"))
-    d2 = bundled.bundled_material("granite", size=16, seed=1)
-    err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "cannot be written" in err and "afile" in err, err
+    with pytest.warns(CacheNote) as said:
+        d2 = bundled.bundled_material("granite", size=16, seed=1)
+    err = str(said[0].message)
+    assert len(said) == 1 and "cannot be written" in err and "afile" in err, err
     assert not d2.is_relative_to(tmp_path) and load_material(d2).extra["size"] == [16, 16]
     assert (tmp_path / "afile").read_text() == "x"
 
