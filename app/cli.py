@@ -2,12 +2,14 @@
 
 Each module `app/cmd_<name>.py` defines `register(subparsers)` that adds its
 parser and sets `func=run`. User errors (`app.errors.UserError`, argparse
-errors) become one line on stderr and exit code 2 — never a traceback.
+errors) become one line on stderr and exit code 2 — never a traceback. Python warnings raised while a
+command runs are held back: shown when it ends, dropped when it refuses its input (the refusal is one line).
 """
 import argparse
 import importlib
 import os
 import sys
+import warnings
 
 # Taichi prints a version banner to stdout at import; keep the CLI's output to what it says.
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
@@ -73,6 +75,9 @@ def main(argv=None):
     from app.ti_frontend import install
 
     install()        # a cheaper Taichi front end, before the commands' kernels are even decorated
+    for stream in (sys.stdout, sys.stderr):      # a name the terminal cannot show is escaped, never a traceback
+        if hasattr(stream, "reconfigure") and stream.errors == "strict":
+            stream.reconfigure(errors="backslashreplace")
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
@@ -83,15 +88,47 @@ def main(argv=None):
         from app import startup_profile
 
         startup_profile.install(os.environ["CLOTHLAB_STARTUP_PROFILE"])   # before a command imports its readers
-    try:
-        rc = args.func(args)
-    except INPUT_ERRORS as e:
-        sys.stderr.write(f"clothlab {args.command}: error: {e}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("interrupted\n")
-        return 130
+    from app.cache_dirs import CacheNote
+
+    with warnings.catch_warnings(record=True) as said:    # third-party warnings (numpy, PIL): held back
+        warnings.simplefilter("always", CacheNote)        # (a note is never an error, whatever -W says)
+        try:
+            rc = args.func(args)
+        except INPUT_ERRORS as e:
+            _quiet_taichi()
+            sys.stderr.write(f"clothlab {args.command}: error: {' '.join(str(e).split())}\n")
+            return 2                                       # a refusal is its one line: the warnings are dropped
+        except KeyboardInterrupt:
+            sys.stderr.write("interrupted\n")
+            return 130
+        except BaseException:
+            _show(said)
+            raise
+    _show(said)
     return 0 if rc is None else int(rc)
+
+
+def _show(said):
+    """The warnings held back while a command ran, shown as Python would have shown them; a cache's note
+    (app/cache_dirs.py) as one line."""
+    from app.cache_dirs import CacheNote
+
+    for w in said:
+        if issubclass(w.category, CacheNote):
+            sys.stderr.write(f"clothlab: {' '.join(str(w.message).split())}\n")
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
+
+
+def _quiet_taichi():
+    """After a refusal Taichi has nothing to say: its exit-time notes (the kernel cache's lock) stay off stderr."""
+    if "taichi" in sys.modules:
+        from app.tiinit import is_initialised
+
+        if is_initialised():
+            import taichi as ti
+
+            ti.set_logging_level(ti.ERROR)
 
 
 if __name__ == "__main__":
