@@ -62,8 +62,20 @@ def build_parser(only=None):
     return parser
 
 
+def _printable_streams():
+    """A name the terminal's encoding cannot show (an ASCII-only LANG=C or PYTHONIOENCODING=ascii) is printed
+    as a backslash escape, never a UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError):
+            pass            # not a text stream that can be reconfigured (a test's capture)
+
+
 def main(argv=None):
     import gc
+
+    _printable_streams()
 
     # Start-up makes a few million short-lived objects (Taichi's front end walks every kernel's AST): with the
     # default thresholds the collector runs thousands of times over the whole heap of taichi, numpy and

@@ -15,11 +15,13 @@ from pathlib import Path
 from app.cli import add_arch
 
 DEMO_SCENE = "drape"
+DEMO_FPS = 30
 
 CONTRACT = """\
 contract:
   refused (one line on stderr, exit 2, nothing written, before any work): --seconds outside 2..600,
-    --width/--height outside 16..8192, --material-size outside 8..2048, an --out that is a file,
+    --width/--height outside 16..8192, --material-size outside 8..2048, a run beyond the work budget
+    (width x height x 30 frames/s x seconds over 1e11 pixels), an --out that is a file,
     lies under a file or cannot be created (e.g. /proc/x).
   written (offscreen): DIR/drag.json (the input script), DIR/frames/ (replaced as a whole) and
     DIR/demo.mp4, each renamed into place when complete; the fitted wool is cached under
@@ -57,6 +59,11 @@ def run(args):
             raise UserError(f"--{name} must be in 16..8192, got {getattr(args, name)}")
     if not 8 <= args.material_size <= 2048:
         raise UserError(f"--material-size must be in 8..2048, got {args.material_size}")
+    from app.budget import check_work
+
+    frames = round(args.seconds * DEMO_FPS)
+    check_work(f"--seconds {args.seconds:g} at {DEMO_FPS} frames/s, {args.width}x{args.height}", frames=frames,
+               pixels=float(args.width) * args.height * frames)
     if args.offscreen:
         from app.atomic import check_out_place
 
@@ -157,7 +164,7 @@ def offscreen_demo(args):
     script = out / "drag.json"
     with atomic_file(script) as tmp:
         tmp.write_text(json.dumps(drag_script(DEMO_SCENE, args.width, args.height, args.seconds), indent=1))
-    fps = 30
+    fps = DEMO_FPS
     frames = int(round(args.seconds * fps))
     rargs = build_parser().parse_args([
         "render", "--scene", DEMO_SCENE, "--out", str(out / "frames") + "/", "--frames", str(frames),

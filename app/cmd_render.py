@@ -23,13 +23,17 @@ contract:
     unknown scene or option, a scene file with an unknown field or a bad value (non-finite numbers
     or vectors, out-of-range values, a zero light or wind direction, a camera 'up' along the view),
     a bad input script, --out not ending in .png or /, an --out or --video that is a folder where a
-    file is wanted (or the reverse), lies under a file or cannot be created (e.g. /proc/x).
+    file is wanted (or the reverse), lies under a file or cannot be created (e.g. /proc/x), an --export
+    place that is a folder, --seed outside 0..2^32-1, a run beyond the work budget (at most 1e7 steps
+    (--frames / --fps x rate), 1e11 particle-steps, 1e5 frames, 1e11 pixels: width x height x frames
+    drawn).
   written: --out FILE.png: the last frame, renamed into place when complete. --out DIR/: every frame
     as DIR/frame_00000.png ...; DIR is replaced as a whole when the run completes (no frame of an
     older render survives). --video: MP4 or GIF, renamed into place when complete. --export FMT:
     the cloth mesh of each frame as DIR/cloth_00000.FMT ... (or FILE.FMT) and the colliders once. An interrupted
     or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside the output, which
     the next run removes. Permissions follow the umask.
+  Ctrl-C stops the run within a fraction of a second (exit 130; temporaries removed).
   exit codes: 0 done, 2 refused input, 130 interrupted."""
 
 
@@ -80,8 +84,10 @@ def out_is_dir(out: str) -> bool:
 
 
 def check_args(args):
-    if args.frames is None or args.frames < 1:
-        raise UserError(f"--frames must be >= 1, got {args.frames}")
+    from app.budget import MAX_FRAMES
+
+    if args.frames is None or not 1 <= args.frames <= MAX_FRAMES:
+        raise UserError(f"--frames must be in 1..{MAX_FRAMES} (the work budget), got {args.frames}")
     if not (args.fps > 0 and args.fps <= 1000):
         raise UserError(f"--fps must be in (0, 1000], got {args.fps}")
     for name in ("width", "height"):
@@ -98,6 +104,10 @@ def check_args(args):
         if Path(args.out).suffix.lower() != ".png":
             raise UserError(f"--out {args.out}: give a .png file, or a folder ending with / for every frame")
         check_out_place(args.out, "--out", "file")
+        if getattr(args, "export", None):     # FILE.FMT and FILE_colliders.FMT beside FILE.png, checked now
+            stem = Path(args.out).with_suffix("")
+            for p in (f"{stem}.{args.export}", f"{stem}_colliders.{args.export}"):
+                check_out_place(p, "--export", "file")
     else:
         check_out_place(args.out.rstrip("/\\") or ".", "--out", "dir")
     if getattr(args, "video", None):
@@ -175,16 +185,16 @@ def build(args):
     from app.tiinit import init_taichi
 
     scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
+    settings = settings_from_args(scene, args)
     # each drawn frame and each step launches the kernels again: a short run takes the quick code generation
     drawn = args.frames if (out_is_dir(args.out) or getattr(args, "video", None) or getattr(args, "script", None)) else 1
-    steps = int(round(args.frames / args.fps * scene.params.rate))
+    steps = check_budget(args, scene, settings, drawn)
     init_taichi(args.arch, codegen=codegen.for_run(frames=drawn, steps=steps))
     from app.scene_render import lights_for
     from render.renderer import Renderer
     from app.scene_render import camera_for
     from sim.world import World
 
-    settings = settings_from_args(scene, args)
     rig = lights_for(scene, settings)
     camera = camera_for(scene, settings)
     material = material_for(scene, args.material)
@@ -196,13 +206,28 @@ def build(args):
     return scene, world, renderer, camera, rig
 
 
+def check_budget(args, scene, settings, drawn):
+    """The steps, particle-steps and pixels the arguments ask for, within the work budget (app/budget.py),
+    before any work; returns the steps."""
+    from app.budget import check_work
+
+    rate = scene.params.rate
+    steps = args.frames / args.fps * rate          # a float: 1e302 is refused, never converted
+    check_work(f"--frames {args.frames} at --fps {args.fps:g} ({rate:g} steps/s, {scene.cloth.nx}x{scene.cloth.ny} "
+               f"cloth, {settings.width}x{settings.height})", steps=steps, particles=scene.cloth.nx * scene.cloth.ny,
+               frames=args.frames, pixels=float(settings.width) * settings.height * drawn)
+    return int(steps)
+
+
 def render_frames(world, renderer, camera, lights, n_frames, fps=30.0, on_frame=None, before_frame=None,
-                  render_all=True, advance=None):
+                  render_all=True, advance=None, on_steps=None):
     """Advance the world at its fixed rate and render frame k at t = (k + 1)/fps; yields k after each frame.
     before_frame(k, t) runs before the steps of frame k (input scripts), on_frame(k, renderer) after its
     render (PNG/video writers); advance(n) replaces world.advance (input scripts fire events between
-    steps). With render_all=False only the last frame is rendered (and on_frame'd).
+    steps). With render_all=False only the last frame is rendered (and on_frame'd). on_steps(n) after each
+    slice of n steps (a progress bar).
     `lights` may be a callable (k, t) -> LightRig (a moving sun)."""
+    from app.budget import advance_sliced
     from sim.clock import FixedClock
 
     clock = FixedClock(world.params.rate, max_catchup_steps=1 << 30)
@@ -210,7 +235,7 @@ def render_frames(world, renderer, camera, lights, n_frames, fps=30.0, on_frame=
         t = (k + 1) / fps
         if before_frame is not None:
             before_frame(k, t)
-        (advance or world.advance)(clock.due(t))
+        advance_sliced(advance or world.advance, clock.due(t), on_steps)     # bounded launches: Ctrl-C is seen
         if render_all or k == n_frames - 1:
             rig = lights(k, t) if callable(lights) else lights
             renderer.render(camera, rig)
@@ -228,7 +253,13 @@ def run(args):
     scene, world, renderer, camera, rig = build(args)
     hooks = ScriptHooks(args, scene, world, renderer, camera) if scripted else None
     wrap = hooks.wrap if hooks else (lambda f: f)
-    loop = dict(advance=hooks.advance) if hooks else {}
+    if hooks:
+        loop = dict(advance=hooks.advance)
+    else:                   # a bar of steps on a terminal (the scripted render shows one of frames)
+        from app.budget import step_bar
+
+        bar = step_bar(int(args.frames / args.fps * world.params.rate), "render")
+        loop = dict(on_steps=bar.update)
     if hooks:
         rig = hooks.lights     # the script's `set` events may change the lights
     from app.atomic import atomic_dir, atomic_file
@@ -270,9 +301,13 @@ def run(args):
     except BaseException:
         if hooks:
             hooks.abort()
+        else:
+            bar.close()
         raise
     if hooks:
         written += hooks.finish()
+    else:
+        bar.close()
     dt = time.perf_counter() - t0
     st = renderer.settings
     print(f"render: {scene.name} {st.width}x{st.height}, {args.frames} frames "

@@ -11,13 +11,15 @@ contract:
   refused (one line on stderr, exit 2, nothing written, before any simulating): an unknown scene or
     option, a scene file with an unknown field or a bad value (non-finite numbers or vectors, values
     out of range, e.g. [sim] rate other than 60 or 100, gravity beyond 1000 m/s^2, a zero wind
-    direction), --seconds <= 0 or > 1e5, an --out that is a file, lies under a file or cannot be
+    direction), --seconds <= 0, > 1e5 or shorter than one step, --seed outside 0..2^32-1, a run beyond
+    the work budget (at most 1e7 steps and 1e11 particle-steps, particles x steps), an --out that is a file, lies under a file or cannot be
     created (e.g. /proc/x), or is the working, home or root folder.
   written: DIR/positions.npy (float32 (res, res, 3)) and DIR/metrics.json (valid JSON; a value that
     is not finite is null); with --export FMT also DIR/cloth_00000.FMT ... (the cloth after every
     --every K steps: positions, normals, uv, live quads) and DIR/colliders.FMT (once). DIR is replaced as a whole when the run completes (an older DIR and all
     in it go); until then nothing in DIR changes. An interrupted or killed run leaves only a hidden
     .DIR.clothlab-tmp-PID-* beside DIR, which the next run removes. Permissions follow the umask.
+  Ctrl-C stops the stepping within a fraction of a second (exit 130; the temporary is removed).
   exit codes: 0 done, 2 refused input, 130 interrupted."""
 
 
@@ -40,7 +42,9 @@ def register(sub):
 
     p.add_argument("--rate", type=int, choices=[int(r) for r in RATES],
                    help="fixed steps per second (default 100)")
-    p.add_argument("--seed", type=int, help="seed of the scene's initial jitter (default 0)")
+    from app.config import seed_arg
+
+    p.add_argument("--seed", type=seed_arg, help="seed of the scene's initial jitter, 0..2^32-1 (default 0)")
     from app.export import FORMATS
 
     p.add_argument("--export", choices=FORMATS, help="also write the cloth mesh every K steps as "
@@ -72,12 +76,27 @@ def run(args):
 
     from app import codegen
     from app.tiinit import init_taichi
-    init_taichi(args.arch, codegen=codegen.for_run(steps=int(round(args.seconds * scene.params.rate))))
+    n = check_steps(args.seconds, scene)
+    if args.export:
+        from app.budget import check_work
+
+        check_work(f"--export every {args.every} steps of {n}", frames=n // args.every)
+    init_taichi(args.arch, codegen=codegen.for_run(steps=n))
     import numpy as np
     from sim.world import World
 
     world = World(scene, arch=current_arch())
-    n = int(round(args.seconds * world.params.rate))
+    from app.budget import advance_sliced, step_bar
+
+    bar = step_bar(n, "simulate")
+    advance = world.advance
+
+    def sliced(k):              # bounded launches, so that Ctrl-C is seen (app/budget.py)
+        try:
+            advance_sliced(advance, k, on_slice=bar.update)
+        except BaseException:
+            bar.close()         # the bar's last line ends before the error's
+            raise
     # the whole of DIR is written into a temporary beside it, which then replaces it (app/atomic.py)
     with atomic_dir(out) as d:
         if args.export:
@@ -85,11 +104,12 @@ def run(args):
 
             ex = Exporter(d, args.export)
             for _ in range(n // args.every):
-                world.advance(args.every)
+                sliced(args.every)
                 ex.frame(world)
-            world.advance(n % args.every)
+            sliced(n % args.every)
         else:
-            world.advance(n)
+            sliced(n)
+        bar.close()
         metrics = world.metrics()
         metrics["scene"] = scene.name
         metrics["seconds"] = float(args.seconds)
@@ -100,6 +120,20 @@ def run(args):
           f"{metrics['wall_s']:.2f} s wall): mean stretch {_fmt(metrics['stretch_mean_pct'])} %, "
           f"max speed {_fmt(metrics['max_speed'])} m/s -> {out}/positions.npy, metrics.json")
     return 0
+
+
+def check_steps(seconds, scene):
+    """The steps --seconds asks for at the scene's rate: at least one, within the work budget."""
+    from app.budget import check_work
+
+    rate = scene.params.rate
+    steps = seconds * rate
+    check_work(f"--seconds {seconds:g} at {rate:g} steps/s on a {scene.cloth.nx}x{scene.cloth.ny} cloth", steps=steps,
+               particles=scene.cloth.nx * scene.cloth.ny)
+    n = int(round(steps))
+    if n < 1:
+        raise UserError(f"--seconds {seconds:g} is less than one step (at least {1 / rate:g} s at {rate:g} steps/s)")
+    return n
 
 
 def _fmt(v):

@@ -25,7 +25,9 @@ def register(sub):
     p.add_argument("material", choices=MATERIALS + OBJECTS, metavar="NAME",
                    help=f"fabric ({', '.join(MATERIALS)}) or object ({', '.join(OBJECTS)})")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--seed", type=int, default=0)
+    from app.config import seed_arg
+
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the synthetic material, 0..2^32-1 (default 0)")
     p.add_argument("--size", type=int, default=None, help="texels per side (default: fabrics 256, objects 128)")
     g = p.add_argument_group("objects only")
     g.add_argument("--lights", choices=LIGHT_SETS, default="hemi50",

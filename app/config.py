@@ -13,14 +13,56 @@ from app.errors import UserError
 from app.assets import ASSETS, SCENES_DIR  # noqa: F401  (re-exported for the scene readers)
 
 
-def read_toml(path) -> dict:
+MAX_TEXT_BYTES = 16 << 20
+"""Largest scene file or input script read (16 MiB): every real one is a few kB."""
+
+MAX_NESTING = 32
+"""Deepest nesting of arrays and tables (objects) in a scene file or input script: real ones nest 4 deep;
+the parsers recurse per level, so this bound comes before them."""
+
+
+def read_text(path, what) -> str:
+    """A text input file as str: UTF-8, at most MAX_TEXT_BYTES, nested at most MAX_NESTING deep.
+    Errors name the file (`what` is e.g. "scene" or "script")."""
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"{path}: no such file")
+        raise UserError(f"{what} {path}: no such file")
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
+        size = path.stat().st_size
+        if size > MAX_TEXT_BYTES:
+            raise UserError(f"{what} {path}: {size} bytes, more than a {what} file may hold ({MAX_TEXT_BYTES} bytes)")
+        data = path.read_bytes()
+    except OSError as e:
+        raise UserError(f"{what} {path}: cannot read ({e.strerror or e})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise UserError(f"{what} {path}: not a UTF-8 text file (byte 0x{data[e.start]:02x} at offset {e.start})") from None
+    depth = nesting_depth(text)
+    if depth > MAX_NESTING:
+        raise UserError(f"{what} {path}: nested {depth} deep, more than the {MAX_NESTING} levels a {what} file may have")
+    return text
+
+
+def nesting_depth(text: str) -> int:
+    """Deepest nesting of [ ] and { } outside quoted strings (an upper bound on what a TOML or JSON parser
+    recurses through; comments are counted too, which can only over-count)."""
+    import re
+
+    import numpy as np
+
+    bare = re.sub(r'"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'', "", text)
+    b = np.frombuffer(bare.encode("utf-8"), np.uint8)
+    step = (b == ord("[")).astype(np.int64) + (b == ord("{")) - (b == ord("]")) - (b == ord("}"))
+    return int(np.cumsum(step).max(initial=0))
+
+
+def read_toml(path) -> dict:
+    path = Path(path)
+    text = read_text(path, "scene")
+    try:
+        return tomllib.loads(text)
+    except ValueError as e:            # TOMLDecodeError, or an integer of over 4300 digits
         raise UserError(f"{path}: not valid TOML ({e})") from None
 
 
@@ -100,6 +142,29 @@ def get_choice(table, key, where, choices, default=None):
     v = table.get(key, default)
     if v not in choices:
         raise UserError(f"{where}: field {key!r} must be one of {', '.join(map(str, choices))}, got {v!r}")
+    return v
+
+
+SEED_MAX = 2 ** 32 - 1
+"""Seeds are integers 0..SEED_MAX (the jitter of a scene, synthetic materials): one rule on every command."""
+
+
+def check_seed(v, where):
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= SEED_MAX:
+        raise UserError(f"{where} must be an integer in 0..{SEED_MAX}, got {v!r}")
+    return v
+
+
+def seed_arg(text):
+    """argparse type of every --seed: an integer in 0..SEED_MAX (argparse prints the one line)."""
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        v = None
+    if v is None or not 0 <= v <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be an integer in 0..{SEED_MAX}, got {text!r}")
     return v
 
 

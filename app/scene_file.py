@@ -11,6 +11,7 @@ from app import config as C
 from app.errors import UserError
 from app.settings_table import SETTINGS
 from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain
+from sim.errors import SimError
 from sim.params import SOLVERS, SimParams, check_params
 from sim.scene import CORNERS, EDGES, ClothSpec, Scene
 
@@ -22,11 +23,26 @@ TOP_LEVEL = {"name", "description", "cloth", "sim", "wind", "sphere", "ground", 
 
 
 def _asset(path_str, folder, where, base):
+    if not isinstance(path_str, str) or not path_str:
+        raise UserError(f"{where}: a file name (in assets/{folder}/ or next to the scene) is wanted, got {path_str!r}")
     p = Path(path_str)
     for cand in (p, base / p, C.ASSETS / folder / p, C.ASSETS / p):
         if cand.is_file():
             return cand
     raise UserError(f"{where}: file {path_str!r} not found (looked next to the scene and in assets/{folder}/)")
+
+
+def _mask(path_str, where, base):
+    """[cloth] mask: an image file, decoded now (the cloth reads it again once Taichi runs)."""
+    from PIL import Image
+
+    p = _asset(path_str, "masks", where, base)
+    try:
+        with Image.open(p) as im:
+            im.convert("L").load()
+    except (OSError, ValueError, Image.DecompressionBombError) as e:
+        raise UserError(f"{where}: field 'mask': {p} is not a readable image ({e})") from None
+    return p
 
 
 def _sim_params(tab, where):
@@ -56,9 +72,15 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
     label = f"scene {path.name if path else name}"
     base = path.parent if path else C.SCENES_DIR
     C.check_keys(raw, TOP_LEVEL, label)
-    for t in ("cloth", "sim", "wind", "sphere", "ground", "terrain", "pins"):
+    for t in ("cloth", "sim", "wind", "sphere", "ground", "terrain", "pins", "camera", "render"):
         if t in raw and not isinstance(raw[t], dict):
-            raise UserError(f"{label}: [{t}] must be a table")
+            raise UserError(f"{label}: [{t}] must be a table, got {raw[t]!r}")
+    for t in ("box", "cylinder", "light"):
+        if t in raw and (not isinstance(raw[t], list) or not all(isinstance(x, dict) for x in raw[t])):
+            raise UserError(f"{label}: [[{t}]] must be an array of tables ([[{t}]] headers), got {raw[t]!r}")
+    for t in ("name", "description"):
+        if t in raw and not isinstance(raw[t], str):
+            raise UserError(f"{label}: field {t!r} must be a string, got {raw[t]!r}")
     # [cloth]
     ct = raw.get("cloth", {})
     w = f"{label}: [cloth]"
@@ -71,7 +93,7 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
         center=C.get_vec(ct, "center", w, default=(0.0, 1.2, 0.0)),  # m, components within +-VEC_LIMIT
         plane=C.get_choice(ct, "plane", w, ("xz", "xy"), default="xz"),
         jitter=C.get_number(ct, "jitter", w, default=0.0, lo=0.0, hi=1.0),
-        mask=_asset(ct["mask"], "masks", w, base) if "mask" in ct else None,
+        mask=_mask(ct["mask"], w, base) if "mask" in ct else None,
         holes=C.get_bool(ct, "holes", w, default=True),
     )
     if min(cloth.size) <= 0:
@@ -103,12 +125,15 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
         if "heightmap" not in t:
             raise UserError(f"{w}: field 'heightmap' is required (a PNG in assets/heightmaps/)")
         hp = _asset(t["heightmap"], "heightmaps", w, base)
+        from PIL import Image
         size = C.get_vec(t, "size", w, default=(4.0, 0.5, 4.0))
         if min(size) <= 0:
             raise UserError(f"{w}: field 'size' must be three positive lengths, got {list(size)}")
         try:
             colliders.append(Terrain.from_png(hp, C.get_vec(t, "origin", w, default=(-2.0, 0.0, -2.0)), size))
-        except OSError as e:
+        except (OSError, ValueError, Image.DecompressionBombError) as e:   # not an image, too large, bad texels
+            if isinstance(e, SimError):
+                raise SimError(f"{w}: {e}") from None
             raise UserError(f"{w}: cannot read height map {hp} ({e})") from None
     for kind, cls, keys in (("box", Box, ("lo", "hi")), ("cylinder", Cylinder, ("center", "radius", "height"))):
         items = raw.get(kind, [])
@@ -157,13 +182,17 @@ def apply_overrides(scene: Scene, res=None, seed=None, where="command line", sce
             raise UserError(f"{where}: --res must be an integer in 2..1024, got {res!r}")
         scene.cloth = dataclasses.replace(scene.cloth, nx=res, ny=res)
     if seed is not None:
-        scene.seed = int(seed)
+        scene.seed = C.check_seed(seed, f"{where}: --seed")
     if changes:
         scene.params = C.replace_checked(scene.params, where, **changes)
+    p = getattr(scene, "path", None)
+    label = f"scene {Path(p).name if p else scene.name}"
     if scene_where is None:
-        p = getattr(scene, "path", None)
-        scene_where = f"scene {Path(p).name if p else scene.name}: [sim]"
+        scene_where = f"{label}: [sim]"
     check_params(scene.params, where if changes else scene_where)
+    with_res = f" (with --res {res})" if res is not None else ""
+    scene.cloth.check(f"{label}: [cloth]{with_res}")
+    scene.check_pins(f"{label}: [pins]{with_res}")
     return scene
 
 

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from app.budget import MAX_SECONDS
 from app.errors import UserError
 from app.settings_table import check_setting, check_wind_direction
 
@@ -85,8 +86,8 @@ def parse_script(data, name="script", width=None, height=None) -> Script:
         if "t" not in e:
             raise UserError(f"{where}.t is required (simulated seconds)")
         t = e["t"]
-        if not _is_num(t) or t < 0:
-            raise UserError(f"{where}.t must be a number >= 0, got {t!r}")
+        if not _is_num(t) or not 0 <= t <= MAX_SECONDS:
+            raise UserError(f"{where}.t must be a number >= 0 and <= {MAX_SECONDS:g} s (the work budget), got {t!r}")
         kinds = [k for k in e if k != "t"]
         if len(kinds) != 1 or kinds[0] not in KINDS:
             bad = [k for k in kinds if k not in KINDS]
@@ -148,12 +149,13 @@ def _check_grab_order(events, pre):
 
 
 def load_script(path, width=None, height=None) -> Script:
+    from app.config import read_text
+
     p = Path(path)
-    if not p.is_file():
-        raise UserError(f"script {p}: no such file")
+    text = read_text(p, "script")       # UTF-8, bounded size and nesting (json recurses per level)
     try:
-        data = json.loads(p.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        data = json.loads(text)
+    except ValueError as e:            # JSONDecodeError, or an integer of over 4300 digits
         raise UserError(f"script {p.name}: not valid JSON ({e})") from None
     return parse_script(data, p.name, width, height)
 

@@ -16,7 +16,10 @@ def add_arguments(p):
                    help="input script: timeline of grab/move/release/wind/set events (see README)")
     p.add_argument("--video", metavar="out.mp4|out.gif", default=None,
                    help="also write every frame to an MP4 (H.264, imageio-ffmpeg) or GIF")
-    p.add_argument("--seed", type=int, default=None, help="scene seed (cloth jitter); default: the scene's")
+    from app.config import seed_arg
+
+    p.add_argument("--seed", type=seed_arg, default=None,
+                   help="scene seed (cloth jitter), 0..2^32-1; default: the scene's")
 
 
 def check_arguments(args):
@@ -27,7 +30,23 @@ def check_arguments(args):
     if getattr(args, "script", None):
         from app.script import load_script
 
-        load_script(args.script)          # syntax and fields now; pixel ranges once the size is known
+        script = load_script(args.script)   # syntax and fields now; pixel ranges once the size is known
+        check_materials(script)
+
+
+def check_materials(script):
+    """Every material a script's `set` events switch to is read now, as it will be when the event fires: a
+    missing or corrupt map is refused before any work, not in the middle of the render."""
+    from render.errors import RenderError
+    from render.material import load_material
+
+    for ev in script.events:
+        m = ev.args.get("material") if ev.kind == "set" else None
+        if m is not None and m != "plain":
+            try:
+                load_material(m)
+            except RenderError as e:
+                raise UserError(f"script {script.path}: events[{ev.index}].set.material: {e}") from None
 
 
 class ScriptHooks:

@@ -6,7 +6,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
+from sim.errors import SimError
+
 MAX_SPHERES, MAX_BOXES, MAX_CYLINDERS = 4, 16, 16
+HEIGHT_TEXEL_MAX = 65535.0
+"""Largest height-map texel (a 16-bit image's white): a float image's values are read on the same scale."""
 
 
 @dataclass
@@ -62,12 +66,23 @@ class Terrain:
 
     @classmethod
     def from_png(cls, path, origin=(0, 0, 0), size=(1, 1, 1)):
+        """An image's first channel as heights: 8-bit values / 255, 16-bit (or any value above 255) / 65535.
+        Texels must be finite and in 0..HEIGHT_TEXEL_MAX (a float image's NaN, inf or 1e38 is refused:
+        SimError naming the file)."""
         from PIL import Image
         img = Image.open(path)
         a = np.asarray(img)
         if a.ndim == 3:
             a = a[..., 0]
-        scale = 65535.0 if a.dtype == np.uint16 or a.max() > 255 else 255.0
+        if a.ndim != 2 or a.size == 0:
+            raise SimError(f"height map {path}: not a 2-D image")
+        af = a.astype(np.float64)
+        bad = ~np.isfinite(af) | (af < 0) | (af > HEIGHT_TEXEL_MAX)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise SimError(f"height map {path}: texels must be finite and in 0..{HEIGHT_TEXEL_MAX:g}, "
+                           f"got {float(af[r, c]):g} at row {r}, column {c} ({int(bad.sum())} such texels)")
+        scale = 65535.0 if a.dtype == np.uint16 or af.max() > 255 else 255.0
         return cls(a.astype(np.float32) / scale, terrain_model(origin, size), str(path))
 
     def _local_height(self, lx, lz):

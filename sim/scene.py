@@ -8,7 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.errors import SimError
 from sim.params import SimParams
+
+MIN_SPACING = 1e-4
+"""m: the shortest rest spacing of the grid (size / (particles - 1) along each side), 0.1 mm. Below it the
+float32 positions (a few ulp of 1e-7 m at a metre from the origin) cannot hold the rest lengths."""
 
 CORNERS = ("bottom-left", "bottom-right", "top-left", "top-right")
 EDGES = ("bottom", "top", "left", "right")
@@ -24,6 +29,15 @@ class ClothSpec:
     jitter: float = 0.0            # m of seeded random offset along the normal (breaks the symmetry of a drape)
     mask: Path = None              # hole mask PNG (white = cloth, black = hole)
     holes: bool = True             # holes of the mask in effect
+
+    def check(self, where="cloth"):
+        """Raise SimError for a grid the solver cannot use: a rest spacing below MIN_SPACING."""
+        for n, side, axis in ((self.nx, self.size[0], "u"), (self.ny, self.size[1], "v")):
+            spacing = side / max(n - 1, 1)
+            if not spacing >= MIN_SPACING:
+                raise SimError(f"{where}: field 'size' gives a rest spacing of {spacing:g} m along {axis} "
+                               f"({side:g} m over {n} particles); it must be at least {MIN_SPACING:g} m "
+                               f"(a size of at least {MIN_SPACING * max(n - 1, 1):g} m)")
 
     def rest_positions(self):
         """(nx, ny, 3) rest shape: a regular grid (docs/theory.md chapter 3)."""
@@ -52,6 +66,14 @@ class Scene:
     pins: dict = field(default_factory=dict)     # {"corners": [...], "edges": [...], "ids": [...]}
     seed: int = 0
     raw: dict = field(default_factory=dict)
+
+    def check_pins(self, where="pins"):
+        """Raise SimError for pinned particle ids outside the grid (0..nx*ny-1): never silently dropped."""
+        n = self.cloth.nx * self.cloth.ny
+        bad = [i for i in self.pins.get("ids", []) if not 0 <= int(i) < n]
+        if bad:
+            raise SimError(f"{where}: field 'ids' must be particle ids i*ny + j inside the {self.cloth.nx}x"
+                           f"{self.cloth.ny} grid (0..{n - 1}), got {bad[0]!r}")
 
     def pin_ids(self):
         nx, ny = self.cloth.nx, self.cloth.ny
