@@ -28,10 +28,6 @@ MAX_SECONDS = 1e5
 SLICE_S = 0.1
 """Target wall seconds of one stepping launch: Ctrl-C is seen at the end of the launch under way."""
 
-CAPS_TEXT = ("the work budget: at most 1e7 steps, 1e11 particle-steps (particles x steps), 1e5 frames and "
-             "1e11 pixels (width x height x frames drawn) per run")
-"""The caps in one line, for --help and the docs."""
-
 
 def _fmt(v):
     return f"{v:.3g}" if v >= 1e6 or v != int(v) else f"{int(v)}"

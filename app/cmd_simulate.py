@@ -11,9 +11,9 @@ contract:
   refused (one line on stderr, exit 2, nothing written, before any simulating): an unknown scene or
     option, a scene file with an unknown field or a bad value (non-finite numbers or vectors, values
     out of range, e.g. [sim] rate other than 60 or 100, gravity beyond 1000 m/s^2, a zero wind
-    direction), --seconds <= 0, > 1e5 or shorter than one step, --seed outside 0..2^32-1, a run beyond
-    the work budget (at most 1e7 steps and 1e11 particle-steps, particles x steps), an --out that is a file, lies under a file or cannot be
-    created (e.g. /proc/x), or is the working, home or root folder.
+    direction), --seconds <= 0, > 1e5 or shorter than one step, --seed outside 0..2^32-1, a run
+    beyond the work budget (at most 1e7 steps, 1e11 particle-steps: particles x steps, 1e5 --export
+    files), an --out that is a file, lies under a file or cannot be created (e.g. /proc/x), or is the working, home or root folder.
   written: DIR/positions.npy (float32 (res, res, 3)) and DIR/metrics.json (valid JSON; a value that
     is not finite is null); with --export FMT also DIR/cloth_00000.FMT ... (the cloth after every
     --every K steps: positions, normals, uv, live quads) and DIR/colliders.FMT (once). DIR is replaced as a whole when the run completes (an older DIR and all

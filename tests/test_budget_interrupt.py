@@ -36,7 +36,7 @@ OVER_BUDGET = [
 ]
 
 
-@pytest.mark.parametrize("args, words", OVER_BUDGET, ids=[" ".join(a[:1] + a[-3:-1]) for a, _ in OVER_BUDGET])
+@pytest.mark.parametrize("args, words", OVER_BUDGET, ids=[f"{a[0]}-{i}-{w}" for i, (a, w) in enumerate(OVER_BUDGET)])
 def test_runs_beyond_the_budget_are_refused_in_one_line(tmp_path, capsys, args, words):
     rc = main([a.format(d=tmp_path) for a in args])
     err = capsys.readouterr().err
