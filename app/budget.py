@@ -45,25 +45,31 @@ def check_work(what: str, steps: float = 0.0, particles: int = 1, frames: float 
                             f"of {_fmt(cap)} {name} per run (see --help)")
 
 
-def advance_sliced(advance, n: int, on_slice=None, slice_s: float = SLICE_S):
-    """advance(k) repeatedly until n steps are done, k chosen so that each call takes about `slice_s` of wall
-    time (doubling from 1 while calls are quick, halving when slow). The same steps in the same order as one
-    advance(n): the world's step kernels give identical results however a run is sliced. on_slice(k) after
-    each call (a progress bar)."""
-    n = int(n)
-    k = 1
-    while n > 0:
-        m = min(k, n)
-        t0 = time.perf_counter()
-        advance(m)
-        dt = time.perf_counter() - t0
-        n -= m
-        if on_slice is not None:
-            on_slice(m)
-        if dt < slice_s / 2 and m == k:
-            k *= 2
-        elif dt > slice_s and k > 1:
-            k = max(1, int(k * slice_s / dt))
+class Sliced:
+    """advance(n) in slices: calls advance(k) until n steps are done, k chosen so that each call takes about
+    `slice_s` of wall time (doubling from 1 while calls are quick, cut back when slow) and kept from one call
+    to the next (a render's few steps a frame go in one launch once warm). The same steps in the same order
+    as one advance(n): the world's step kernels give identical results however a run is sliced.
+    on_slice(k) after each call (a progress bar)."""
+
+    def __init__(self, advance, on_slice=None, slice_s: float = SLICE_S):
+        self.advance, self.on_slice, self.slice_s = advance, on_slice, slice_s
+        self.k = 1
+
+    def __call__(self, n: int):
+        n = int(n)
+        while n > 0:
+            m = min(self.k, n)
+            t0 = time.perf_counter()
+            self.advance(m)
+            dt = time.perf_counter() - t0
+            n -= m
+            if self.on_slice is not None:
+                self.on_slice(m)
+            if dt < self.slice_s / 2 and m == self.k:
+                self.k *= 2
+            elif dt > self.slice_s and self.k > 1:
+                self.k = max(1, int(m * self.slice_s / dt))
 
 
 def step_bar(total: int, desc: str):

@@ -227,15 +227,16 @@ def render_frames(world, renderer, camera, lights, n_frames, fps=30.0, on_frame=
     steps). With render_all=False only the last frame is rendered (and on_frame'd). on_steps(n) after each
     slice of n steps (a progress bar).
     `lights` may be a callable (k, t) -> LightRig (a moving sun)."""
-    from app.budget import advance_sliced
+    from app.budget import Sliced
     from sim.clock import FixedClock
 
     clock = FixedClock(world.params.rate, max_catchup_steps=1 << 30)
+    steps = Sliced(advance or world.advance, on_steps)      # bounded launches, so that Ctrl-C is seen
     for k in range(n_frames):
         t = (k + 1) / fps
         if before_frame is not None:
             before_frame(k, t)
-        advance_sliced(advance or world.advance, clock.due(t), on_steps)     # bounded launches: Ctrl-C is seen
+        steps(clock.due(t))
         if render_all or k == n_frames - 1:
             rig = lights(k, t) if callable(lights) else lights
             renderer.render(camera, rig)

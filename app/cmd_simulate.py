@@ -86,14 +86,14 @@ def run(args):
     from sim.world import World
 
     world = World(scene, arch=current_arch())
-    from app.budget import advance_sliced, step_bar
+    from app.budget import Sliced, step_bar
 
     bar = step_bar(n, "simulate")
-    advance = world.advance
+    advance = Sliced(world.advance, on_slice=bar.update)
 
     def sliced(k):              # bounded launches, so that Ctrl-C is seen (app/budget.py)
         try:
-            advance_sliced(advance, k, on_slice=bar.update)
+            advance(k)
         except BaseException:
             bar.close()         # the bar's last line ends before the error's
             raise

@@ -54,8 +54,8 @@ def test_the_budget_is_stated_in_every_commands_help(capsys):
 
 
 def test_slicing_does_not_change_the_result():
-    """advance_sliced(world.advance, n) is n steps in the same order as one world.advance(n): bit for bit."""
-    from app.budget import advance_sliced
+    """Sliced(world.advance)(n) is n steps in the same order as one world.advance(n): bit for bit."""
+    from app.budget import Sliced
     from app.scene_file import load_scene
     from sim.world import World
 
@@ -66,10 +66,12 @@ def test_slicing_does_not_change_the_result():
     def advance(k):
         calls.append(k)
         b.advance(k)
-    advance_sliced(advance, 300, slice_s=1e-9)         # every launch "slow": slices shrink back to 1 step
-    advance_sliced(advance, 0)
+    Sliced(advance, slice_s=1e-9)(300)          # every launch "slow": slices stay at 1 step
+    Sliced(advance)(0)
     assert sum(calls) == 300 and len(calls) == 300
-    advance_sliced(b.advance, 700)                      # quick launches: slices double
+    sliced = Sliced(b.advance)                  # quick launches: slices double, and stay large for the next call
+    for n in (1, 2, 3, 694):
+        sliced(n)
     a.advance(700)
     assert a.steps == b.steps == 1000
     np.testing.assert_array_equal(a.cloth.x.to_numpy(), b.cloth.x.to_numpy())
@@ -80,17 +82,24 @@ def test_slices_grow_while_quick_and_shrink_when_slow(monkeypatch):
 
     from app import budget
 
-    clock = {"t": 0.0}
+    clock = {"t": 0.0, "launches": 0}
     calls = []
 
-    def advance(k):                                     # 1 ms a step, the first one (compiling) 5 s
+    def advance(k):                                     # 1 ms a step, the first launch (compiling) 5 s
         calls.append(k)
-        clock["t"] += 5.0 if len(calls) == 1 else 1e-3 * k
+        clock["launches"] += 1
+        clock["t"] += 5.0 if clock["launches"] == 1 else 1e-3 * k
     monkeypatch.setattr(budget, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"]))
-    budget.advance_sliced(advance, 10_000, slice_s=0.1)
+    sliced = budget.Sliced(advance, slice_s=0.1)
+    sliced(10_000)
     assert sum(calls) == 10_000
     # never more than twice the target per launch after the first, and not thousands of tiny launches
     assert max(calls[1:]) * 1e-3 <= 0.2 and len(calls) < 200, calls
+    # warm: a frame's few steps go in one launch
+    del calls[:]
+    for _ in range(10):
+        sliced(3)
+    assert calls == [3] * 10
 
 
 def popen_on_tty(args, cwd):
