@@ -125,10 +125,11 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
         if "heightmap" not in t:
             raise UserError(f"{w}: field 'heightmap' is required (a PNG in assets/heightmaps/)")
         hp = _asset(t["heightmap"], "heightmaps", w, base)
-        from PIL import Image
         size = C.get_vec(t, "size", w, default=(4.0, 0.5, 4.0))
         if min(size) <= 0:
             raise UserError(f"{w}: field 'size' must be three positive lengths, got {list(size)}")
+        from PIL import Image
+
         try:
             colliders.append(Terrain.from_png(hp, C.get_vec(t, "origin", w, default=(-2.0, 0.0, -2.0)), size))
         except (OSError, ValueError, Image.DecompressionBombError) as e:   # not an image, too large, bad texels
