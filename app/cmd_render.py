@@ -27,7 +27,10 @@ contract:
     only with the trailing slash, results/), lies under a file, cannot be created (e.g. /proc/x), is a
     symbolic link, or is, holds or lies inside an input (the scene and the files it names,
     --material, --script, the material cache); an --out DIR/ that holds anything clothlab did not
-    write there (the folder rule: DIR/.clothlab-manifest.json lists what it wrote).
+    write there (the folder rule: DIR/.clothlab-manifest.json lists what it wrote); an --export
+    place that is a folder, --seed outside 0..2^32-1, a run beyond the work budget (at most 1e7 steps
+    (--frames / --fps x rate), 1e11 particle-steps, 1e5 frames, 1e11 pixels: width x height x frames
+    drawn).
   written: --out FILE.png: the last frame, renamed into place when complete. --out DIR/: every frame
     as DIR/frame_00000.png ... and DIR/.clothlab-manifest.json; DIR is replaced as a whole when the
     run completes (no frame of an older render survives). --video: MP4 or GIF, renamed into place
@@ -35,6 +38,7 @@ contract:
     the cloth mesh of each frame as DIR/cloth_00000.FMT ... (or FILE.FMT) and the colliders once. An interrupted
     or killed run leaves only hidden .NAME.clothlab-tmp-PID-* temporaries beside the output, which
     the next run removes. Permissions follow the umask.
+  Ctrl-C stops the run within a fraction of a second (exit 130; temporaries removed).
   exit codes: 0 done, 2 refused input, 130 interrupted."""
 
 
@@ -98,8 +102,10 @@ def _inputs(args, scene=None):
 
 
 def check_args(args):
-    if args.frames is None or args.frames < 1:
-        raise UserError(f"--frames must be >= 1, got {args.frames}")
+    from app.budget import MAX_FRAMES
+
+    if args.frames is None or not 1 <= args.frames <= MAX_FRAMES:
+        raise UserError(f"--frames must be in 1..{MAX_FRAMES} (the work budget), got {args.frames}")
     if not (args.fps > 0 and args.fps <= 1000):
         raise UserError(f"--fps must be in (0, 1000], got {args.fps}")
     for name in ("width", "height"):
@@ -120,6 +126,10 @@ def check_args(args):
         if Path(args.out).suffix.lower() != ".png":
             raise UserError(f"--out {args.out}: give a .png file, or a folder ending with / for every frame")
         check_out_place(args.out, "--out", "file", inputs=ins)
+        if getattr(args, "export", None):     # FILE.FMT and FILE_colliders.FMT beside FILE.png, checked now
+            stem = Path(args.out).with_suffix("")
+            for p in (f"{stem}.{args.export}", f"{stem}_colliders.{args.export}"):
+                check_out_place(p, "--export", "file", inputs=ins)
     else:
         check_out_place(args.out.rstrip("/\\") or ".", "--out", "dir", inputs=ins)
     if getattr(args, "video", None):
@@ -202,16 +212,16 @@ def build(args):
     for flag in ("--out", "--video"):     # apart from the files the scene names, too (mask, height map, material)
         if getattr(args, flag[2:], None):
             check_apart(getattr(args, flag[2:]).rstrip("/\\") or ".", _inputs(args, scene), flag)
+    settings = settings_from_args(scene, args)
     # each drawn frame and each step launches the kernels again: a short run takes the quick code generation
     drawn = args.frames if (out_is_dir(args.out) or getattr(args, "video", None) or getattr(args, "script", None)) else 1
-    steps = int(round(args.frames / args.fps * scene.params.rate))
+    steps = check_budget(args, scene, settings, drawn)
     init_taichi(args.arch, codegen=codegen.for_run(frames=drawn, steps=steps))
     from app.scene_render import lights_for
     from render.renderer import Renderer
     from app.scene_render import camera_for
     from sim.world import World
 
-    settings = settings_from_args(scene, args)
     rig = lights_for(scene, settings)
     camera = camera_for(scene, settings)
     material = material_for(scene, args.material)
@@ -223,21 +233,37 @@ def build(args):
     return scene, world, renderer, camera, rig
 
 
+def check_budget(args, scene, settings, drawn):
+    """The steps, particle-steps and pixels the arguments ask for, within the work budget (app/budget.py),
+    before any work; returns the steps."""
+    from app.budget import check_work
+
+    rate = scene.params.rate
+    steps = args.frames / args.fps * rate          # a float: 1e302 is refused, never converted
+    check_work(f"--frames {args.frames} at --fps {args.fps:g} ({rate:g} steps/s, {scene.cloth.nx}x{scene.cloth.ny} "
+               f"cloth, {settings.width}x{settings.height})", steps=steps, particles=scene.cloth.nx * scene.cloth.ny,
+               frames=args.frames, pixels=float(settings.width) * settings.height * drawn)
+    return int(steps)
+
+
 def render_frames(world, renderer, camera, lights, n_frames, fps=30.0, on_frame=None, before_frame=None,
-                  render_all=True, advance=None):
+                  render_all=True, advance=None, on_steps=None):
     """Advance the world at its fixed rate and render frame k at t = (k + 1)/fps; yields k after each frame.
     before_frame(k, t) runs before the steps of frame k (input scripts), on_frame(k, renderer) after its
     render (PNG/video writers); advance(n) replaces world.advance (input scripts fire events between
-    steps). With render_all=False only the last frame is rendered (and on_frame'd).
+    steps). With render_all=False only the last frame is rendered (and on_frame'd). on_steps(n) after each
+    slice of n steps (a progress bar).
     `lights` may be a callable (k, t) -> LightRig (a moving sun)."""
+    from app.budget import Sliced
     from sim.clock import FixedClock
 
     clock = FixedClock(world.params.rate, max_catchup_steps=1 << 30)
+    steps = Sliced(advance or world.advance, on_steps)      # bounded launches, so that Ctrl-C is seen
     for k in range(n_frames):
         t = (k + 1) / fps
         if before_frame is not None:
             before_frame(k, t)
-        (advance or world.advance)(clock.due(t))
+        steps(clock.due(t))
         if render_all or k == n_frames - 1:
             rig = lights(k, t) if callable(lights) else lights
             renderer.render(camera, rig)
@@ -255,7 +281,13 @@ def run(args):
     scene, world, renderer, camera, rig = build(args)
     hooks = ScriptHooks(args, scene, world, renderer, camera) if scripted else None
     wrap = hooks.wrap if hooks else (lambda f: f)
-    loop = dict(advance=hooks.advance) if hooks else {}
+    if hooks:
+        loop = dict(advance=hooks.advance)
+    else:                   # a bar of steps on a terminal (the scripted render shows one of frames)
+        from app.budget import step_bar
+
+        bar = step_bar(int(args.frames / args.fps * world.params.rate), "render")
+        loop = dict(on_steps=bar.update)
     if hooks:
         rig = hooks.lights     # the script's `set` events may change the lights
     from app.atomic import atomic_dir, atomic_file
@@ -297,9 +329,13 @@ def run(args):
     except BaseException:
         if hooks:
             hooks.abort()
+        else:
+            bar.close()
         raise
     if hooks:
         written += hooks.finish()
+    else:
+        bar.close()
     dt = time.perf_counter() - t0
     st = renderer.settings
     if getattr(args, "quiet", False):    # the demo renders into its own temporary folder and says where it put it
