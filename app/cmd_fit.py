@@ -55,7 +55,13 @@ def register(sub):
     p.add_argument("--normal-convention", choices=["opengl", "directx"], default="opengl",
                    help="green channel of normal.png: +y up (opengl, default) or down (directx)")
     p.add_argument("--linear", action="store_true", help="convert sRGB input to linear before fitting")
-    p.add_argument("--gt", help="ground-truth normals (H, W, 3) .npy -> angular_error_deg in the report")
+    p.add_argument("--gt", help="ground-truth normals (H, W, 3): .npy, .mat (MATLAB level 5) or an RGB .png "
+                                "(n = 2v - 1) -> angular_error_deg in the report (a DiLiGenT folder's Normal_gt is "
+                                "used without it)")
+    p.add_argument("--mask", help="object mask PNG (non-zero = object, the stack's size); default: a DiLiGenT "
+                                  "folder's mask.png, else the texels dark in every image are background")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="fit a Bonn view that lacks light directions of its layout (refused without it)")
     p.add_argument("--compare", action="store_true",
                    help="also fit the other method (thesis, or robust for --method thesis) on the same stack: a "
                         "side-by-side table in report.json (\"methods\") and report.md; without it only the chosen "
@@ -71,6 +77,9 @@ def run(args):
     from fit.pipeline import FitParams, fit_stack
     from app.atomic import atomic_dir, check_out_place
     from fit.report import write_output
+    from fit.diligent_reader import load_normals
+    from fit.errors import FitError
+    from fit.mask import read_mask
 
     check_out_place(args.out, "--out", "dir")
     params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
@@ -80,16 +89,25 @@ def run(args):
     if args.gt:
         gp = Path(args.gt)
         try:
-            gt = np.load(gp)
-        except (OSError, ValueError) as e:
-            raise UserError(f"--gt {gp}: cannot be read as a .npy array ({e})") from None
-        if gt.ndim != 3 or gt.shape[-1] != 3 or not np.issubdtype(gt.dtype, np.number) or \
+            gt = load_normals(gp)
+        except FitError as e:
+            raise UserError(f"--gt {e}") from None
+        if gt.ndim != 3 or gt.shape[-1] != 3 or \
                 not np.all(np.isfinite(gt)) or np.any(np.linalg.norm(gt, axis=-1) < 1e-6):
             raise UserError(f"--gt {gp}: needs finite non-zero normals of shape (H, W, 3), got {gt.dtype} {gt.shape}")
-    stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear)
+    if args.mask and not Path(args.mask).is_file():
+        raise UserError(f"--mask {args.mask}: no such file")
+    stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear, allow_partial=args.allow_partial)
     if gt is not None and gt.shape != (*stack.size, 3):
         raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "
                         f"(need ({stack.size[0]}, {stack.size[1]}, 3))")
+    if gt is not None:
+        gt = gt.astype(np.float32)
+    if args.mask:
+        try:
+            stack.mask, stack.mask_source = read_mask(args.mask, stack.size, f"--mask {args.mask}"), str(args.mask)
+        except FitError as e:
+            raise UserError(str(e)) from None
     init_taichi(args.arch, codegen="quick")       # each fit kernel runs a few times (app/codegen.py)
     res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
     with atomic_dir(args.out) as d:           # DIR replaced as a whole when complete

@@ -1,4 +1,4 @@
-"""`load_stack(path)`: pick the reader (lights.json stack or Bonn layout) and validate the result."""
+"""`load_stack(path)`: pick the reader (DiLiGenT folder, lights.json stack or Bonn layout) and validate the result."""
 import time
 
 import numpy as np
@@ -6,19 +6,25 @@ from pathlib import Path
 
 from fit.errors import FitError
 from fit.btf_reader import list_entries, parse_angles, read_btf
+from fit.bonn_layout import check_full_view
+from fit.diligent_reader import is_diligent, read_diligent
 from fit.images import srgb_to_linear
 from fit.stack import check_stack
 from fit.kernel_types import MAX_RINGS
 from fit.stack_reader import RING_STEP_DEG, read_stack
 
 
-def load_stack(path, view=(0, 0), linear=False):
-    """-> (Stack, seconds). Raises FitError (one line, names the file) for every bad input."""
+def load_stack(path, view=(0, 0), linear=False, allow_partial=False):
+    """-> (Stack, seconds). Raises FitError (one line, names the file) for every bad input; a Bonn view that lacks
+    light directions of its layout too, unless allow_partial (fit.bonn_layout)."""
     t0 = time.perf_counter()
     path = Path(path)
     if not path.exists():
         raise FitError(f"{path}: no such file or folder; pass a Bonn zip/folder or a folder with lights.json")
-    if path.is_dir() and (path / "lights.json").is_file():
+    parsed = None
+    if is_diligent(path):
+        stack = read_diligent(path)
+    elif path.is_dir() and (path / "lights.json").is_file():
         stack = read_stack(path)
     else:
         entries = list_entries(path)
@@ -27,6 +33,8 @@ def load_stack(path, view=(0, 0), linear=False):
         parsed = [(*a, e) for e in entries if (a := parse_angles(e.basename)) is not None]
         stack = read_btf(path, view=view, parsed=parsed)
     check_stack(stack, str(path))
+    if parsed is not None and not allow_partial:
+        check_full_view(parsed, stack, str(path))
     if len(np.unique(stack.rings)) > MAX_RINGS:      # unusual sampling: group into 15-degree rings
         stack.rings = (np.round(stack.theta / RING_STEP_DEG) * RING_STEP_DEG).astype(int)
     if linear:

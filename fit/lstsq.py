@@ -71,7 +71,7 @@ class BTFFit:
         self.nclip = ti.ndarray(ti.i32, shape=(H, W))    # clipped samples of each texel (fit.kernel_types)
         self.unusable = ti.ndarray(ti.i32, shape=(H, W))  # 1: fewer than min_usable usable samples (or no geometry)
         self.min_usable = min(6, S)                      # a texel needs this many unclipped samples
-        self.inv_intensity = ti.ndarray(ti.f32, shape=S)  # 1 / per-light intensity (lights.json), applied on load
+        self.inv_intensity = ti.ndarray(vec3, shape=S)   # 1 / per-light RGB intensity, applied on load
         self.err_ring = ti.ndarray(vecR, shape=(H, W))   # squared errors per ring (no specular); numpy (H, W, 8):
         #                                                  exact and robust paths; the closed-form path sums blocks:
         self.err_blk = ti.ndarray(vecR, shape=(H, self.nb))  # per-ring errors summed over each block of 8 texels
@@ -91,10 +91,11 @@ class BTFFit:
     def set_samples(self, images, intensity=None):
         """images (S, H, W, 3) float32 -> P (the relayout runs in a kernel on the numpy array itself). Clipped
         samples (saturated, black, not finite: fit.kernel_types) are marked there; the others are divided by the
-        light's intensity (default 1)."""
+        light's intensity (default 1; (S,) one per light, or (S, 3) one RGB triple per light)."""
         assert images.shape == (self.S, self.H, self.W, 3)
-        inv = np.ones(self.S) if intensity is None else 1.0 / np.asarray(intensity, np.float64)
-        self.inv_intensity.from_numpy(inv.astype(np.float32))
+        inv = np.ones((self.S, 3)) if intensity is None else 1.0 / np.asarray(intensity, np.float64)
+        inv = np.broadcast_to(inv.reshape(self.S, -1), (self.S, 3))
+        self.inv_intensity.from_numpy(np.ascontiguousarray(inv, dtype=np.float32))
         _relayout(np.ascontiguousarray(images, dtype=np.float32), self.inv_intensity, self.P)
 
     def set_lights(self, lights, rings, use=None, view_dir=(0.0, 0.0, 1.0)):
@@ -209,11 +210,14 @@ class BTFFit:
         _specular_map(self.P, self.light, self.T, self.n, self.amb, self.spec, frontal, restored)
         self.spec_ready = True
 
-    def black_texel_fraction(self):
-        """Fraction of texels with at least one black sample (the ambient check: with no ambient light, shadows
-        are black)."""
+    def black_texel_fraction(self, where=None):
+        """Fraction of texels (of those where `where` (H, W) is True; default all) with at least one black sample
+        (the ambient check: with no ambient light, shadows are black)."""
         _count_black(self.P, self.W, self.stream_sum)
-        return float(np.mean(self.stream_sum.to_numpy()[..., 0] > 0.0))
+        black = self.stream_sum.to_numpy()[..., 0] > 0.0
+        if where is not None:
+            black = black[np.asarray(where, bool)]
+        return float(np.mean(black)) if black.size else 0.0
 
     def stream_pass(self):
         """Only reads every sample once (the bench's lower bound for the fit)."""
@@ -228,7 +232,7 @@ def _finite(x):
 
 
 @ti.kernel
-def _relayout(src: A4, inv_intensity: A1, P: AP):
+def _relayout(src: A4, inv_intensity: A1v, P: AP):
     """src (S, H, W, 3), the numpy stack itself -> P[i, jb, c, k][lane] (zeros past W); clipped samples stored as
     -1 - v (fit.kernel_types), the others times 1 / intensity."""
     W = src.shape[2]

@@ -8,15 +8,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fit.confidence import MIN_KAPPA, confidence_score, texel_kappa
 from fit.errors import FitError
 from fit.lstsq import BTFFit
+from fit.mask import object_texels
 from fit.methods import ALIASES, AMBIENT_MODES, METHODS
 from fit.probe import angular_error_deg, ring_summary, rmse_psnr, unit_normals
 from fit.specular import SpecularSweep
 from fit.stack import rank_condition
 
 BLACK_TEXELS_NO_AMBIENT = 0.05   # auto: this fraction of texels with black samples -> no ambient light, a = 0
-MAX_UNUSABLE = 0.5            # refuse a stack where more than this fraction of texels cannot be fitted
+MAX_UNUSABLE = 0.5            # refuse a stack where more than this fraction of the object texels cannot be fitted
 
 
 @dataclass
@@ -49,7 +51,10 @@ class FitResult:
     report: dict
     stack: object = None
     sweep: dict = field(default_factory=dict)
-    unusable: np.ndarray = None       # (H, W) bool: too few usable samples, or singular
+    unusable: np.ndarray = None       # (H, W) bool object texels: too few usable samples, singular or undetermined
+    background: np.ndarray = None     # (H, W) bool: not the object (mask, or dark in every image): no data
+    kappa: np.ndarray = None          # (H, W) conditioning of the usable light directions (fit.confidence)
+    residual: np.ndarray = None       # (H, W) RMS residual of the fit over the texel's samples (image units)
 
 
 def resolve_method(name):
@@ -89,7 +94,7 @@ def run_method(fit, stack, params, method, ambient=True):
     return fit.n.to_numpy()
 
 
-def ambient_check(fit, stack, params, method, separable):
+def ambient_check(fit, stack, params, method, separable, obj=None):
     """-> (fit ambient?, report entry). auto: hold it at 0 where shadows are black (no ambient light), else fit it
     (a fitted ambient is a poor test: on flat glossy texels the lobe pulls it below 0)."""
     entry = {"mode": params.ambient}
@@ -105,7 +110,7 @@ def ambient_check(fit, stack, params, method, separable):
     if params.ambient != "auto":
         entry["held_at_zero"] = params.ambient == "zero"
         return params.ambient == "fit", entry
-    frac = fit.black_texel_fraction()
+    frac = fit.black_texel_fraction(obj)             # over the object texels: the background is black anyway
     zero = frac >= BLACK_TEXELS_NO_AMBIENT
     entry.update(held_at_zero=bool(zero), check={"texels_with_black_samples": frac,
                                                  "threshold": BLACK_TEXELS_NO_AMBIENT,
@@ -113,8 +118,24 @@ def ambient_check(fit, stack, params, method, separable):
     return not zero, entry
 
 
+def object_or_refuse(stack):
+    """-> ((H, W) bool object texels, source): the capture's mask, or the texels not dark in every image."""
+    obj, source = object_texels(stack.images, getattr(stack, "mask", None))
+    if getattr(stack, "mask", None) is not None:
+        source = f"mask {stack.mask_source}" if getattr(stack, "mask_source", "") else "mask"
+    if not obj.any():
+        H, W = stack.size
+        raise FitError(f"{stack.source}: 100% of the {H}x{W} texels cannot be fitted (every texel is dark in every "
+                        "image: no usable samples, background only); check the exposure and the lights")
+    return obj, source
+
+
 def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> FitResult:
+    """Fit one stack. Texels outside the object (stack.mask, else those dark in every image) are background: not
+    counted as unusable, no data in the output. `gt` (default stack.gt) gives the angular errors."""
     params = params or FitParams()
+    if gt is None and getattr(stack, "gt", None) is not None:
+        gt = stack.gt
     method = resolve_method(params.method)
     if params.ambient not in AMBIENT_MODES:
         raise FitError(f"--ambient must be one of {', '.join(AMBIENT_MODES)}, got {params.ambient!r}")
@@ -122,6 +143,7 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     if gt is not None and gt.shape != (H, W, 3):
         raise FitError(f"--gt: ground truth has shape {gt.shape}, the stack is {H}x{W} (need ({H}, {W}, 3))")
     use = use_mask(stack, params.exclude_rings)
+    obj, obj_source = object_or_refuse(stack)
     separable = separable_lights(stack.lights[use])
     if method in ("thesis", "ls-irls") and not separable:
         raise FitError(f"{stack.source}: the {int(use.sum())} light directions lie in one plane or at one "
@@ -131,19 +153,26 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     fit = BTFFit(H, W, stack.samples)
     fit.min_usable = min(int(params.min_usable), int(use.sum()))
     fit.load(stack, use)
-    fit_ambient, amb_entry = ambient_check(fit, stack, params, method, separable)
+    fit_ambient, amb_entry = ambient_check(fit, stack, params, method, separable, obj)
     n = run_method(fit, stack, params, method, fit_ambient)
+    # the unknowns each texel's usable lights pin: n, and a where it is fitted (thesis and ls-irls always)
+    kappa, n_usable = texel_kappa(fit, fit_ambient or method in ("thesis", "ls-irls"))
     t_fit = time.perf_counter() - t0
 
-    sing_map = fit.singular.to_numpy().astype(bool)
-    unusable_map = fit.unusable.to_numpy().astype(bool)
+    sing_map = fit.singular.to_numpy().astype(bool) & obj
+    unusable_map = fit.unusable.to_numpy().astype(bool) & obj
+    undet_map = obj & ~unusable_map & ~sing_map & (kappa < MIN_KAPPA)
     nclip = fit.nclip.to_numpy()
-    bad = sing_map | unusable_map
-    if bad.mean() > MAX_UNUSABLE:
-        raise FitError(f"{stack.source}: {100.0 * bad.mean():.0f}% of the {H}x{W} texels cannot be fitted "
-                        f"({int(unusable_map.sum())} with fewer than {fit.min_usable} usable samples, the others "
-                        f"clipped: saturated or black; {int((sing_map & ~unusable_map).sum())} singular: constant "
-                        "or black); check the exposure and that the images differ between lights")
+    bad = sing_map | unusable_map | undet_map
+    n_obj = int(obj.sum())
+    if bad.sum() > MAX_UNUSABLE * n_obj:
+        bg = f"; {H * W - n_obj} background texels ({obj_source}) not counted" if n_obj < H * W else ""
+        raise FitError(f"{stack.source}: {100.0 * bad.sum() / n_obj:.0f}% of the {n_obj} object texels of {H}x{W} "
+                        f"cannot be fitted ({int(unusable_map.sum())} with fewer than {fit.min_usable} usable "
+                        f"samples, the others clipped: saturated or black; {int((sing_map & ~unusable_map).sum())} "
+                        f"singular: constant or black; {int(undet_map.sum())} whose usable lights do not determine "
+                        f"the normal{bg}); check the exposure and that the images differ between lights")
+    n = np.where(undet_map[..., None], 0.0, n).astype(np.float32)    # flagged, not fitted: normal (0, 0, 1)
 
     labels = fit.ring_labels
     counts = [int((stack.rings == lab).sum()) for lab in labels]
@@ -168,6 +197,7 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     im_pct, im_ring, im_mse = ring_summary(er[1], labels, counts, used_rings, H, W)
     t_spec = time.perf_counter() - t1
 
+    n = np.where(undet_map[..., None], 0.0, n).astype(np.float32)
     normal = unit_normals(n)
     amb = fit.amb.to_numpy()
     T = fit.T.to_numpy()
@@ -202,6 +232,18 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
                                                              ("improved", im_mse))},
         "singular_texels": int(sing_map.sum()),
         "unusable_texels": int(bad.sum()),
+        "object_texels": n_obj,
+        "background_texels": int(H * W - n_obj),
+        "background": {"source": obj_source, "texels": int(H * W - n_obj),
+                       "rule": "background texels are not fitted and not counted as unusable: alpha 0 in "
+                               "normal.png/normal16.png, NaN in normal.npy, white in background.png"},
+        "undetermined_texels": int(undet_map.sum()),
+        "conditioning": {"min_kappa": MIN_KAPPA, "unknowns": "n and a" if (fit_ambient or method in
+                                                                           ("thesis", "ls-irls")) else "n (a held at 0)",
+                         "rule": "kappa = lambda_min / lambda_max of the usable lights' moment matrix (centred where "
+                                 "the ambient is fitted); below min_kappa the texel is undetermined: flagged in "
+                                 "unusable.png, normal (0, 0, 1)",
+                         "kappa_median": float(np.median(kappa[obj])) if n_obj else None},
         "clipped": {"samples": int(nclip.sum()), "texels_with_clipped_samples": int((nclip > 0).sum()),
                     "min_usable_samples": int(fit.min_usable),
                     "rule": "a sample with a channel >= 1 - 0.5/255 (saturated), every channel <= 0.5/255 (black) "
@@ -215,9 +257,11 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
                    "diffuse.png = T, ambient.npy = a; n_s = (0,0,1))",
     }
     if getattr(stack, "intensity", None) is not None:
-        report["light_intensities"] = [float(x) for x in stack.intensity]
+        report["light_intensities"] = np.asarray(stack.intensity, float).tolist()     # per light, or RGB triples
     if gt is not None:
-        report["angular_error_deg"] = angular_error_deg(normal, gt, ~bad)
+        report["angular_error_deg"] = angular_error_deg(normal, gt, obj & ~bad)
+        if getattr(stack, "gt_source", ""):
+            report["angular_error_deg"]["gt"] = stack.gt_source
     if params.compare:
         # side by side: the other method on the same fields (not timed); the chosen one's maps stay in `normal` etc.
         other = "thesis" if method != "thesis" else ALIASES["robust"]
@@ -228,9 +272,10 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
             cmp[other] = {"total_deviation_pct_none": 100.0 * o_mse}
             if gt is not None:
                 cmp[method]["angular_error_deg"] = report["angular_error_deg"]
-                cmp[other]["angular_error_deg"] = angular_error_deg(unit_normals(n_other), gt, ~bad)
+                cmp[other]["angular_error_deg"] = angular_error_deg(unit_normals(n_other), gt, obj & ~bad)
         report["methods"] = cmp
     report["seconds"]["total"] = round(load_seconds + time.perf_counter() - t0, 4)
     return FitResult(normal=normal, n_raw=n.astype(np.float32), ambient=amb, diffuse=T, specular=L, mse=mse_maps,
                      report=report, stack=stack, sweep={"n": ns, "thesis": dev_t, "improved": dev_i},
-                     unusable=bad)
+                     unusable=bad, background=~obj, kappa=kappa,
+                     residual=np.sqrt(np.maximum(mse_maps["none"], 0.0)).astype(np.float32))

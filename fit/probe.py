@@ -51,7 +51,9 @@ def angular_error_deg(normals, gt, mask=None):
         ang = ang[np.asarray(mask, bool)]
     ang = ang.ravel()
     return {"mean": float(ang.mean()), "median": float(np.median(ang)), "p95": float(np.percentile(ang, 95)),
-            "over_30_pct": float(100.0 * np.mean(ang > 30.0)), "texels": int(ang.size)}
+            "p99": float(np.percentile(ang, 99)), "max": float(ang.max()),
+            "over_30_pct": float(100.0 * np.mean(ang > 30.0)), "over_90_pct": float(100.0 * np.mean(ang > 90.0)),
+            "texels": int(ang.size)}
 
 
 def unit_normals(n):

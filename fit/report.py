@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fit.confidence import confidence_score
 from fit.errors import FitError
 from fit.probe import reconstruct
 
@@ -24,7 +25,7 @@ def _png(path, arr01, bits=8):
     else:
         img = np.rint(a * 255.0).astype(np.uint8)
     if img.ndim == 3:
-        img = img[:, :, ::-1]  # RGB -> BGR for OpenCV
+        img = np.concatenate([img[:, :, 2::-1], img[:, :, 3:]], axis=2)  # RGB(A) -> BGR(A) for OpenCV
     if not cv2.imwrite(str(path), img):
         raise FitError(f"{path}: cannot be written")
 
@@ -56,9 +57,23 @@ def _clean(o):
 
 
 def write_maps(res, d: Path, convention):
-    _png(d / "normal.png", encode_normals(res.normal, convention))
-    _png(d / "normal16.png", encode_normals(res.normal, convention), bits=16)
-    np.save(d / "normal.npy", res.normal.astype(np.float32))
+    enc = encode_normals(res.normal, convention)
+    bg = getattr(res, "background", None)
+    if bg is not None and bg.any():             # no data: alpha 0 in the PNGs, NaN in the array
+        enc = np.concatenate([enc, (~bg)[..., None].astype(np.float64)], axis=2)
+    _png(d / "normal.png", enc)
+    _png(d / "normal16.png", enc, bits=16)
+    normal = res.normal.astype(np.float32)
+    if bg is not None:
+        normal[bg] = np.nan
+        _png(d / "background.png", bg.astype(np.float64))      # white = background (not the object)
+    np.save(d / "normal.npy", normal)
+    if getattr(res, "kappa", None) is not None:    # conditioning and residual (fit.confidence)
+        conf = confidence_score(res.kappa, res.residual)
+        if bg is not None:
+            conf[bg] = 0.0
+        _png(d / "confidence.png", conf)
+        np.save(d / "confidence.npy", np.stack([conf, res.kappa.astype(np.float32), res.residual], axis=-1))
     _png(d / "ambient.png", res.ambient[..., None] * res.diffuse)                   # I_A (x) T of eq. 4.14
     _png(d / "diffuse.png", res.diffuse)
     albedo = np.linalg.norm(res.n_raw, axis=-1, keepdims=True) * res.diffuse      # |n| T
@@ -75,7 +90,9 @@ def report_md(rep):
              f"{rep['samples']} samples ({rep['samples_fitted']} fitted), {rep['size'][0]}x{rep['size'][1]} texels, "
              f"method **{rep['method']}**, view {rep['view'][0]},{rep['view'][1]}, "
              f"singular texels: {rep['singular_texels']}, unusable texels: {rep.get('unusable_texels', 0)}, "
-             f"clipped samples: {rep.get('clipped', {}).get('samples', 0)}.", "",
+             f"clipped samples: {rep.get('clipped', {}).get('samples', 0)}, undetermined texels: "
+             f"{rep.get('undetermined_texels', 0)}, background texels: {rep.get('background_texels', 0)} "
+             f"(not fitted: no data).", "",
              f"Seconds: load {rep['seconds']['load']:.3f}, fit {rep['seconds']['fit']:.3f}, "
              f"specular {rep['seconds']['specular']:.3f}, total {rep['seconds']['total']:.3f}.", ""]
     sw = rep["exponent_sweep"]
@@ -96,11 +113,12 @@ def report_md(rep):
                      + " | ".join(f"{rep['per_ring_pct'][v][r]:.4f}" for r in rings) + " |")
     lines += ["", f"RMSE {rep['rmse']:.5f}, PSNR {rep['psnr_db']:.2f} dB (improved specular)."]
     if "methods" in rep:
-        lines += ["", "## Methods side by side", "", "| method | deviation % (no specular) | angular error mean / median / p95 (deg) |",
+        lines += ["", "## Methods side by side", "", "| method | deviation % (no specular) | angular error mean / median / p95 / p99 (deg) |",
                   "|---|---|---|"]
         for m, d in rep["methods"].items():
             ae = d.get("angular_error_deg")
-            ae_s = f"{ae['mean']:.2f} / {ae['median']:.2f} / {ae['p95']:.2f}" if ae else "(no --gt)"
+            ae_s = (f"{ae['mean']:.2f} / {ae['median']:.2f} / {ae['p95']:.2f} / {ae.get('p99', float('nan')):.2f}"
+                    if ae else "(no --gt)")
             lines.append(f"| {m} | {d['total_deviation_pct_none']:.4f} | {ae_s} |")
     lines += ["", "Figures: fig_reconstruction.png (4.9/4.13/4.17), fig_difference.png (4.10), "
               "fig_mse_hist.png (4.14/4.15), fig_light_disc.png (4.16), fig_sweep.png (table 4.1).", ""]

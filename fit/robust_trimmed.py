@@ -4,7 +4,8 @@ least-squares start.
 Per texel, with q_k = T . p_k / |T|^2 over the used, unclipped samples (T their mean; q has mean 1 and the model
 is q_k = a + max(n . l_k, 0), fit.robust):
   1. rank trimming: drop the darkest `trim_lo` and the brightest `trim_hi` fraction of the q_k (cast and attached
-     shadows are the darkest, highlights the brightest, whatever the normal): the two thresholds are found by
+     shadows are the darkest, highlights the brightest, whatever the normal), fewer where that would keep fewer
+     than KEEP_SPARE samples beyond the unknowns (texels with few usable samples): the two thresholds are found by
      searching the value, counting the samples below / above seven cuts per pass (ROUNDS passes, each narrowing
      the interval 8x, no sort);
   2. least squares of q on (1, l) over the rest (ambient held at 0: on l alone);
@@ -37,6 +38,7 @@ MAD_STEPS = 2              # IRLS steps that re-estimate the scale (later ones o
 FLAT_Q = 1e-4              # max q - min q below this (q has mean 1): a constant texel, singular
 DET_MIN = 1e-10            # |det M| of the 4x4 normal equations below this: no solution (the step is skipped)
 LQ_ROWS = 10               # light_table rows: l0 l1 l2, l0l0 l0l1 l0l2 l1l1 l1l2 l2l2, use
+KEEP_SPARE = 2.0           # the trimming keeps at least this many samples more than unknowns (3, 4 with a)
 MASK = 0x7FFFFFFF
 AQ = ti.types.ndarray(dtype=vecP, ndim=3)     # Q[i, jb, k]: q_k of the block's eight texels (scratch)
 
@@ -167,7 +169,13 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
             qmax = ti.max(qmax, v)
             k = (k + 1) & mask
         # 1. thresholds: at most m_lo samples below t_lo, at most m_hi above t_hi
+        # ... but keep at least KEEP_SPARE more samples than unknowns: with few usable samples (a texel lit by 6 of
+        # 50 lights) a fixed fraction would leave too few to determine n (and a), or none to spare
         m_lo, m_hi = ti.floor(trim_lo * nu), ti.floor(trim_hi * nu)
+        spare = ti.max(nu - (3.0 + ti.cast(ambient != 0, ti.f32) + KEEP_SPARE), 0.0)
+        excess = ti.max(m_lo + m_hi - spare, 0.0)
+        m_lo = ti.max(m_lo - ti.ceil(0.5 * excess), 0.0)
+        m_hi = ti.min(m_hi, spare - m_lo)
         lo0, hi0 = qmin, qmax + 1e-6
         lo1, hi1 = qmin - 1e-6, qmax
         for _ in range(ROUNDS):

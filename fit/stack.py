@@ -30,7 +30,11 @@ class Stack:
     source: str = ""
     kind: str = "btf"             # "btf" | "stack"
     view: tuple = (0, 0)
-    intensity: np.ndarray = None  # float (S,) per-light intensity (lights.json), None = all 1
+    intensity: np.ndarray = None  # float (S,) or (S, 3) per-light (RGB) intensity, None = all 1: samples divided by it
+    mask: np.ndarray = None       # (H, W) bool object texels given with the capture (DiLiGenT mask.png), None = none
+    mask_source: str = ""         # the file the mask came from
+    gt: np.ndarray = None         # (H, W, 3) ground-truth normals found with the capture (DiLiGenT Normal_gt), or None
+    gt_source: str = ""
 
     @property
     def samples(self):
