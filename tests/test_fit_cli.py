@@ -59,7 +59,8 @@ def test_fit_cli_outputs_and_report_contract(synth_dir, tmp_path, run_cli):
     for v in ("none", "thesis", "improved"):
         assert set(rep["per_ring_pct"][v]) == {"0", "15", "30", "45", "60", "75"}
     assert rep["exponent_sweep"]["n"] == list(range(1, 1025))
-    assert set(rep["angular_error_deg"]) == {"mean", "median", "p95", "over_30_pct", "texels"}
+    assert set(rep["angular_error_deg"]) == {"mean", "median", "p95", "p99", "max", "over_30_pct", "over_90_pct",
+                                             "texels"}
     assert set(rep["methods"]) == {"thesis", "trimmed-irls"}
     assert rep["unusable_texels"] == 0 and set(rep["clipped"]) >= {"samples", "texels_with_clipped_samples"}
     n = np.load(out / "normal.npy")
@@ -135,7 +136,7 @@ def _case(name, src, tmp):
         for f in sorted(src.iterdir()):
             if " tl045 " in f.name:
                 shutil.copy(f, d / f.name)
-        return d, [], "one plane"
+        return d, ["--allow-partial"], "one plane"      # (18 of 81 lights: refused as partial without it)
     if name == "different_sizes":
         _copy(src, d)
         f = d / "00010 tl030 pl090 tv000 pv000.jpg"
