@@ -1,13 +1,16 @@
 """Fit benchmarks on the synthetic materials (ground truth known): seconds vs angular error and
 total deviation for the thesis least squares (Taichi), the vectorised numpy baseline, the robust variants
 (trimmed, trimmed-irls = robust, ls-irls) and ring exclusion; the memory bound (one pass that only reads every
-sample); the exponent sweep; where each method fails (app/bench/fit_failure.py)."""
+sample); the exponent sweep; the per-texel conditioning pass (fit/confidence.py); the DiLiGenT reader
+(96 16-bit RGB images of 612x512, fit/diligent_reader.py); where each method fails (app/bench/fit_failure.py)."""
 import numpy as np
 
 from app.bench import common as B
 
 EXCLUDE = (60, 75)
 RATIO_RUNS = 21            # fit vs stream pass, interleaved
+DILIGENT = (96, 512, 612)  # the benchmark's objects: 96 lights, 612x512 16-bit RGB
+READER_RUNS = 3
 
 
 def _stack(material, N, seed=0):
@@ -90,6 +93,13 @@ def bench_material(material, N, runs):
         sec[m] = t[m].median_s
         ratio_robust[m] = float(np.median(np.array(t[m].runs_s) / np.array(t["stream"].runs_s)))
         ang[m], dev[m] = _errors(fit, stack, gt, all_use)
+    # the conditioning pass every fit adds (fit.confidence: the usable lights' moment matrix per texel)
+    from fit.confidence import texel_kappa
+
+    t = B.time_interleaved({"stream": fit.stream_pass, "conditioning": lambda: texel_kappa(fit, True)}, runs,
+                           sync=B.ti_sync)
+    sec["conditioning"] = t["conditioning"].median_s
+    ratio_robust["conditioning"] = float(np.median(np.array(t["conditioning"].runs_s) / np.array(t["stream"].runs_s)))
 
     use = ~np.isin(stack.rings, EXCLUDE)
     fit.set_lights(stack.lights, stack.rings, use)
@@ -142,7 +152,9 @@ def run(mode, out_dir):
     fit["ratio_rule"] = "median over materials of median over rounds of (thesis / stream), timed interleaved"
     fit["speedup_numpy_over_thesis"] = s["numpy"] / s["thesis"]
     fit["ratio_robust_over_stream"] = {m: float(np.median([per[k]["ratio_robust_over_stream"][m] for k in mats]))
-                                       for m in ROBUST}
+                                       for m in ROBUST + ("conditioning",)}
+    robust_total = fit["ratio_robust_over_stream"]["trimmed-irls"] + fit["ratio_robust_over_stream"]["conditioning"]
+    fit["diligent_reader"] = bench_diligent_reader(mode)
     fit["robust_method"] = "trimmed-irls"
     from app.bench import fit_failure
 
@@ -157,6 +169,10 @@ def run(mode, out_dir):
          "exponent_sweep_le_1s": {"value": s["exponent_sweep"], "met": s["exponent_sweep"] <= 1.0},
          "robust_le_30x_stream": {"value": fit["ratio_robust_over_stream"]["trimmed-irls"],
                                   "met": fit["ratio_robust_over_stream"]["trimmed-irls"] <= 30.0},
+         "robust_with_conditioning_le_30x_stream": {"value": robust_total, "met": robust_total <= 30.0},
+         "diligent_reader_le_5s": {"value": fit["diligent_reader"]["seconds"],
+                                   "met": fit["diligent_reader"]["seconds"] <= 5.0,
+                                   "images": fit["diligent_reader"]["images"]},
          "robust_glossy_mean_le_3deg": {"value": max(r["mean"] for r in strong),
                                         "met": all(r["mean"] <= 3.0 for r in strong)},
          "robust_glossy_over30_le_0_5pct": {"value": max(r["over_30_pct"] for r in strong),
@@ -172,6 +188,25 @@ def run(mode, out_dir):
     out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "fit.json", out)
     return out
+
+
+def bench_diligent_reader(mode):
+    """load_stack on a DiLiGenT-layout folder (fit.synth_diligent, cached): 96 16-bit RGB 612x512 images (tiny mode:
+    a quarter of each side), the median of READER_RUNS reads."""
+    from app.bundled import cache_root
+    from fit.loader import load_stack
+    from fit.synth_diligent import write_diligent
+
+    S, H, W = DILIGENT if mode.name != "tiny" else (DILIGENT[0], DILIGENT[1] // 4, DILIGENT[2] // 4)
+    d = cache_root() / "bench" / f"diligent_{S}x{H}x{W}"
+    if not (d / "Normal_gt.mat").is_file():
+        B.log(f"fit: writing a DiLiGenT-layout folder {S}x{W}x{H} into {d}")
+        write_diligent(d, H=H, W=W, count=S)
+    t = B.time_runs(lambda: load_stack(d), READER_RUNS, warmup=1)
+    B.log(f"fit: DiLiGenT reader {S} images {W}x{H} 16-bit RGB: {t.median_s:.2f} s")
+    return {"seconds": t.median_s, "images": [S, W, H], "bits": 16,
+            "label": "fit.loader.load_stack on a DiLiGenT folder: OpenCV IMREAD_UNCHANGED on a few threads into one "
+                     "float32 array, mask.png, light files, Normal_gt.mat"}
 
 
 def chart(fit, path):
