@@ -60,7 +60,8 @@ def _errors(stack, gt, with_exponent=False):
         sec = time.perf_counter() - t0
         bad = fit.singular.to_numpy().astype(bool) | fit.unusable.to_numpy().astype(bool)
         ae = angular_error_deg(unit_normals(fit.n.to_numpy()), gt, ~bad)
-        r = {"mean": ae["mean"], "over_30_pct": ae["over_30_pct"], "seconds": sec,
+        r = {"mean": ae["mean"], "median": ae["median"], "p95": ae["p95"], "p99": ae["p99"],
+             "over_30_pct": ae["over_30_pct"], "over_90_pct": ae["over_90_pct"], "seconds": sec,
              "fails": ae["mean"] > FAIL_MEAN_DEG or ae["over_30_pct"] > FAIL_OVER30_PCT}
         if with_exponent:              # the specular stage as fit.pipeline runs it (robust: lobe refit first)
             if method != "thesis":
@@ -122,10 +123,14 @@ def charts(fm, exponent, out_dir):
             fx = [xi for xi, p in zip(x, pts) if p["by_method"][m]["fails"]]
             fy = [p["by_method"][m]["mean"] for p in pts if p["by_method"][m]["fails"]]
             a.plot(fx, fy, "x", color="red", ms=10, mew=2, label="fails" if i == 0 else None)
+        for m in ("thesis", "trimmed-irls"):        # the tails beside the mean: 95th and 99th percentile
+            c = f"C{METHODS.index(m)}"
+            a.plot(x, [p["by_method"][m]["p95"] for p in pts], ls="--", lw=0.8, color=c, label=f"{m} p95")
+            a.plot(x, [p["by_method"][m]["p99"] for p in pts], ls=":", lw=0.8, color=c, label=f"{m} p99")
         a.axhline(FAIL_MEAN_DEG, color="grey", ls=":", lw=0.8)
         a.set_yscale("log")
         a.set_xlabel(xlabel)
-        a.set_ylabel("mean angular error (deg)")
+        a.set_ylabel("angular error (deg): mean (markers), p95 / p99 (lines)")
         a.set_title(f"{fm[key]['object']}, {fm['size']}² x 50 lights", fontsize=8)
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7, title="method (median fit time)", title_fontsize=7)

@@ -1,0 +1,50 @@
+"""Robust where least squares fails, tails included: glossy objects with cast shadows (16-bit, 50 lights, highlights
+up to 4x the diffuse) within 3 degrees mean and no texel more than 90 degrees off; woven BTFs (self-shadowing,
+JPEG) without a heavy tail (mean within 1.5x the median); the percentiles in the report."""
+import numpy as np
+import pytest
+
+from fit.loader import load_stack
+from fit.pipeline import FitParams, fit_stack
+from fit.synth_diligent import write_diligent
+from fit.synth_objects import ObjectParams, write_object_stack
+from fit_data import bonn
+
+
+def _ae(stack, gt, method):
+    return fit_stack(stack, FitParams(method=method, compare=False, kmax=8), gt=gt).report["angular_error_deg"]
+
+
+@pytest.mark.parametrize("name, kw", [("sphere", dict(peak=4.0, exponent=50)), ("bumps", dict(peak=4.0, exponent=50)),
+                                      ("bumps", dict(peak=2.0, exponent=100, ambient=0.1))])
+def test_glossy_with_cast_shadows_16bit_50_lights(tmp_path, name, kw):
+    f = write_object_stack(tmp_path / name, name, N=48, p=ObjectParams(bits=16, **kw))
+    stack, _ = load_stack(f.parent)
+    gt = np.load(f.parent / "normal_gt.npy")
+    assert stack.samples == 50
+    thesis, robust = _ae(stack, gt, "thesis"), _ae(stack, gt, "robust")
+    assert thesis["mean"] > 3.0, thesis                                   # least squares fails here
+    assert robust["mean"] <= 3.0 and robust["over_90_pct"] == 0.0 and robust["max"] < 90.0, robust
+    assert robust["median"] <= robust["p95"] <= robust["p99"] <= robust["max"]
+
+
+def test_glossy_sphere_on_black_in_the_diligent_layout(tmp_path):
+    """The capture of the report: a glossy object (highlight 4x the diffuse) on a black background, 16-bit, with a
+    mask and per-light RGB intensities: fitted out of the box, the background not counted."""
+    d = write_diligent(tmp_path / "g", H=48, W=48, count=50, max_theta=75.0, peak=4.0, exponent=50.0)
+    stack, _ = load_stack(d)
+    res = fit_stack(stack, FitParams(method="robust", compare=False, kmax=8))
+    ae = res.report["angular_error_deg"]
+    assert ae["mean"] <= 3.0 and ae["max"] < 90.0, ae
+    assert res.report["background_texels"] == int((~stack.mask).sum()) > 0
+
+
+@pytest.mark.parametrize("material", ["corduroy", "upholstery", "polyacryl"])
+def test_woven_btf_has_no_heavy_tail(tmp_path, material):
+    """Synthetic fabrics (cast shadows of the weave, cavity occlusion, a lobe, 8-bit JPEG, 81 lights): the robust
+    mean stays within 1.5x its median."""
+    z, gt, _ = bonn(tmp_path, material, N=48)
+    stack, _ = load_stack(z)
+    ae = _ae(stack, gt, "robust")
+    assert ae["mean"] <= 1.5 * ae["median"], ae
+    assert ae["over_90_pct"] == 0.0, ae
