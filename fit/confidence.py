@@ -9,23 +9,18 @@ equations of x_k = (1, l_k); eliminating a leaves the centred 3x3 block
 
 and the normal is determined exactly when that matrix has full rank. Its conditioning is measured as
 kappa = lambda_min / lambda_max (the inverse condition number, in [0, 1]): the error of n from noise sigma in q
-grows like sigma / sqrt(lambda_min). A texel is **undetermined** when kappa < MIN_KAPPA (condition number above
-1 / MIN_KAPPA = 10^4): its lights lie (almost) in one plane, or, with the ambient fitted, on one cone around the
-texel (all at one elevation), where a tilt of n and a change of a explain the samples equally. Such texels are
-flagged, not fitted (fit.pipeline).
+grows like sigma / sqrt(lambda_min). A texel is **undetermined** when kappa < MIN_KAPPA (fit.confidence_map;
+condition number above 1 / MIN_KAPPA = 10^4): its lights lie (almost) in one plane, or, with the ambient fitted,
+on one cone around the texel (all at one elevation), where a tilt of n and a change of a explain the samples
+equally. Such texels are flagged, not fitted (fit.pipeline).
 
 Layout: fit.lstsq's texel blocks; one thread sums the ten 8-wide moments of a block's eight texels in one read,
 then solves each lane's 3x3 eigenvalue problem in closed form (trigonometric form of the characteristic cubic;
 lambda_min from the determinant, which keeps its relative accuracy in 32-bit). 32-bit throughout.
 """
-import numpy as np
 import taichi as ti
 
 from fit.kernel_types import A2, A2i, AP, LANES, vecP
-
-MIN_KAPPA = 1e-4          # lambda_min / lambda_max below this: the texel's unknowns are not pinned
-RESIDUAL_SCALE = 0.02     # confidence.png: the residual score halves at an RMS residual of this (image units)
-KAPPA_DECADES = 4.0       # confidence.png: the conditioning score goes from 1 at kappa = 1 to 0 at MIN_KAPPA
 
 
 @ti.func
@@ -94,12 +89,3 @@ def texel_kappa(fit, ambient: bool):
     count = ti.ndarray(ti.i32, shape=(fit.H, fit.W))
     kappa_blocks(fit.P, fit.lightq, int(bool(ambient)), kappa, count)
     return kappa.to_numpy(), count.to_numpy()
-
-
-def confidence_score(kappa, rms):
-    """Per-texel confidence in [0, 1] for confidence.png: a conditioning score (1 at kappa = 1, falling by a quarter
-    per decade, 0 at MIN_KAPPA) times a residual score 1 / (1 + rms / RESIDUAL_SCALE)."""
-    kap = np.clip(np.asarray(kappa, np.float64), 1e-30, 1.0)
-    cond = np.clip(1.0 + np.log10(kap) / KAPPA_DECADES, 0.0, 1.0)
-    res = 1.0 / (1.0 + np.asarray(rms, np.float64) / RESIDUAL_SCALE)
-    return (cond * res).astype(np.float32)

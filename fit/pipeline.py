@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fit.confidence import MIN_KAPPA, confidence_score, texel_kappa
+from fit.confidence import texel_kappa
+from fit.confidence_map import MIN_KAPPA
 from fit.errors import FitError
 from fit.lstsq import BTFFit
 from fit.mask import object_texels

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.confidence import confidence_score
+from fit.confidence_map import confidence_score
 from fit.errors import FitError
 from fit.probe import reconstruct
 

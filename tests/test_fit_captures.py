@@ -221,3 +221,33 @@ def test_a_bonn_view_that_lacks_lights_is_refused_unless_allowed(tmp_path, run_c
     assert not out.exists()
     r = run_cli("fit", part, "--out", out, "--no-figures", "--allow-partial", "--method", "robust")
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("ambient", [True, False])
+def test_kappa_is_the_eigenvalue_ratio_of_the_usable_lights(ambient):
+    """fit.confidence's closed-form 3x3 eigenvalues against numpy, texel by texel, over each texel's own usable
+    lights (random subsets clipped), for the centred (ambient fitted) and the plain moment matrix."""
+    from fit.confidence import texel_kappa
+    from fit.lstsq import BTFFit
+    from fit.synth_objects import hemisphere
+
+    rng = np.random.default_rng(3)
+    S, H, W = 24, 5, 19
+    L = hemisphere(S, 70.0)
+    imgs = rng.uniform(0.1, 0.9, (S, H, W, 3)).astype(np.float32)
+    drop = rng.random((S, H, W)) < rng.uniform(0.0, 0.8, (1, H, W))
+    imgs[drop] = 1.0                                      # saturated: not usable
+    th = np.degrees(np.arccos(L[:, 2]))
+    fit = BTFFit(H, W, S)
+    fit.set_samples(imgs)
+    fit.set_lights(L, (np.round(th / 15) * 15).astype(int) * 0)
+    kappa, count = texel_kappa(fit, ambient)
+    for i in range(H):
+        for j in range(W):
+            u = ~drop[:, i, j]
+            assert count[i, j] == u.sum()
+            Lu = L[u]
+            M = Lu.T @ Lu - (np.outer(Lu.sum(0), Lu.sum(0)) / max(u.sum(), 1) if ambient else 0.0)
+            ev = np.linalg.eigvalsh(M)
+            ref = max(ev[0], 0.0) / ev[-1] if ev[-1] > 0 else 0.0
+            assert abs(kappa[i, j] - ref) <= 2e-4 + 1e-3 * ref, (i, j, u.sum(), kappa[i, j], ref)

@@ -92,7 +92,8 @@ def test_black_texels_are_counted_and_outputs_stay_finite(lambert):
     imgs[:, 5:7, 9:11] = 0.0
     st = Stack(imgs, stack.lights, stack.theta, stack.phi, stack.rings, stack.names, "black", "btf")
     res = fit_stack(st, FitParams(compare=False, kmax=64))
-    assert res.report["singular_texels"] == 4
+    # black in every image: background (no data, counted apart), not a singular object texel
+    assert res.report["background_texels"] == 4 and res.report["singular_texels"] == 0
     for arr in (res.normal, res.ambient, res.specular, res.diffuse, res.mse["improved"]):
         assert np.isfinite(arr).all()
     np.testing.assert_array_equal(res.normal[5:7, 9:11], np.broadcast_to([0, 0, 1], (2, 2, 3)))
