@@ -198,7 +198,7 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     im_pct, im_ring, im_mse = ring_summary(er[1], labels, counts, used_rings, H, W)
     t_spec = time.perf_counter() - t1
 
-    n = np.where(undet_map[..., None], 0.0, n).astype(np.float32)
+    n = np.where((undet_map | ~obj)[..., None], 0.0, n).astype(np.float32)   # no normal: undetermined, background
     normal = unit_normals(n)
     amb = fit.amb.to_numpy()
     T = fit.T.to_numpy()
@@ -236,8 +236,9 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
         "object_texels": n_obj,
         "background_texels": int(H * W - n_obj),
         "background": {"source": obj_source, "texels": int(H * W - n_obj),
-                       "rule": "background texels are not fitted and not counted as unusable: alpha 0 in "
-                               "normal.png/normal16.png, NaN in normal.npy, white in background.png"},
+                       "rule": "background texels are not fitted and not counted as unusable: no data, flagged "
+                               "white in background.png and alpha 0 in normal.png/normal16.png; normal.npy holds "
+                               "(0, 0, 1) there"},
         "undetermined_texels": int(undet_map.sum()),
         "conditioning": {"min_kappa": MIN_KAPPA, "unknowns": "n and a" if (fit_ambient or method in
                                                                            ("thesis", "ls-irls")) else "n (a held at 0)",

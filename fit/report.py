@@ -63,11 +63,9 @@ def write_maps(res, d: Path, convention):
         enc = np.concatenate([enc, (~bg)[..., None].astype(np.float64)], axis=2)
     _png(d / "normal.png", enc)
     _png(d / "normal16.png", enc, bits=16)
-    normal = res.normal.astype(np.float32)
-    if bg is not None:
-        normal[bg] = np.nan
-        _png(d / "background.png", bg.astype(np.float64))      # white = background (not the object)
-    np.save(d / "normal.npy", normal)
+    if bg is not None:                          # the no-data flag: white = background (not the object)
+        _png(d / "background.png", bg.astype(np.float64))
+    np.save(d / "normal.npy", res.normal.astype(np.float32))   # finite everywhere: (0, 0, 1) on the background
     if getattr(res, "kappa", None) is not None:    # conditioning and residual (fit.confidence)
         conf = confidence_score(res.kappa, res.residual)
         if bg is not None:

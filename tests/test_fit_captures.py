@@ -64,7 +64,7 @@ def test_diligent_folder_fits_out_of_the_box(diligent, tmp_path, run_cli, method
     assert png.shape == (40, 48, 4)
     np.testing.assert_array_equal(png[..., 3] == 255, mask)               # alpha 0 = no data
     nrm = np.load(out / "normal.npy")
-    assert np.isnan(nrm[~mask]).all() and np.isfinite(nrm[mask]).all()
+    assert np.isfinite(nrm).all() and np.all(nrm[~mask] == [0, 0, 1])        # no data: flagged, not NaN
     np.testing.assert_array_equal(cv2.imread(str(out / "background.png"), cv2.IMREAD_UNCHANGED) == 255, ~mask)
     assert not cv2.imread(str(out / "unusable.png"), cv2.IMREAD_UNCHANGED).any()
     conf = np.load(out / "confidence.npy")
@@ -251,3 +251,15 @@ def test_kappa_is_the_eigenvalue_ratio_of_the_usable_lights(ambient):
             ev = np.linalg.eigvalsh(M)
             ref = max(ev[0], 0.0) / ev[-1] if ev[-1] > 0 else 0.0
             assert abs(kappa[i, j] - ref) <= 2e-4 + 1e-3 * ref, (i, j, u.sum(), kappa[i, j], ref)
+
+
+def test_masked_out_texels_carry_no_normal(diligent):
+    """A mask that leaves out lit object texels: they are background, (0, 0, 1) in the maps, not fitted results."""
+    stack, _ = load_stack(diligent)
+    m = stack.mask.copy()
+    m[:, :24] = False
+    stack.mask = m
+    res = fit_stack(stack, FitParams(compare=False, kmax=8))
+    np.testing.assert_array_equal(res.background, ~m)
+    assert np.all(res.normal[~m] == [0, 0, 1])
+    assert res.report["angular_error_deg"]["texels"] == m.sum() and res.report["object_texels"] == m.sum()
