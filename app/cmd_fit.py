@@ -31,15 +31,19 @@ def register(sub):
 
     from fit.methods import ALIASES, AMBIENT_MODES, METHODS
 
-    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder) or lights.json stack",
+    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder), a DiLiGenT folder or a "
+                                   "lights.json stack",
                        description="Refused with one line on stderr and exit code 2, nothing written: unreadable, "
-                                   "corrupt or inconsistent input, an --out that cannot be written, and a stack where "
-                                   "most texels have too few usable samples (saturated or black samples never enter "
-                                   "the fit). Written atomically into --out: normal/ambient/diffuse/albedo/specular "
+                                   "corrupt or inconsistent input, an --out that cannot be written, a Bonn view that lacks "
+                                   "light directions (unless --allow-partial), and a stack where most object texels "
+                                   "have too few usable samples (saturated or black samples never enter the fit). "
+                                   "Background (--mask, a DiLiGenT mask.png, else texels dark in every image) is no "
+                                   "data: background.png, alpha 0 in normal.png. Written atomically into --out: normal/ambient/diffuse/albedo/specular "
                                    "maps, unusable.png, report.json, report.md, figures. DIR is replaced as a whole when "
                                    "complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
                                    "the next run; permissions follow the umask.")
-    p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, or a folder with lights.json")
+    p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, a DiLiGenT folder (filenames.txt, "
+                                 "light_directions.txt, ...) or a folder with lights.json")
     p.add_argument("--out", required=True, help="output folder (written atomically)")
     p.add_argument("--method", choices=list(METHODS) + list(ALIASES), default="thesis",
                    help="thesis: least squares (eq. 4.21-4.27); trimmed: drop each texel's darkest and brightest 30%% "
@@ -117,5 +121,8 @@ def run(args):
            f"{rep['total_deviation_pct']['none']:.4f}% / {rep['total_deviation_pct']['thesis']:.4f}% (n={rep['exponent']['thesis']}) / "
            f"{rep['total_deviation_pct']['improved']:.4f}% (n={rep['exponent']['improved']})")
     if "angular_error_deg" in rep:
-        msg += f", angular error mean {rep['angular_error_deg']['mean']:.2f} deg"
+        ae = rep["angular_error_deg"]
+        msg += f", angular error mean {ae['mean']:.2f} / median {ae['median']:.2f} / p99 {ae['p99']:.2f} deg"
+    if rep.get("background_texels") or rep.get("undetermined_texels"):
+        msg += f", {rep['background_texels']} background and {rep['undetermined_texels']} undetermined texels"
     print(msg + f" -> {args.out}")

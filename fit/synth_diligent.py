@@ -28,9 +28,9 @@ def sphere_normals(H, W, radius=0.42):
     return n, mask
 
 
-def render_sphere(H, W, lights, intensities, ambient=0.0, peak=0.0, exponent=50.0):
+def render_sphere(H, W, lights, intensities, ambient=0.0, peak=0.0, exponent=50.0, radius=0.42):
     """-> float (S, H, W, 3) in [0, 1] (clipped), normals, mask."""
-    n, mask = sphere_normals(H, W)
+    n, mask = sphere_normals(H, W, radius)
     out = np.empty((len(lights), H, W, 3))
     h = lights + np.array([0.0, 0.0, 1.0])
     h /= np.linalg.norm(h, axis=1, keepdims=True)

@@ -263,3 +263,31 @@ def test_masked_out_texels_carry_no_normal(diligent):
     np.testing.assert_array_equal(res.background, ~m)
     assert np.all(res.normal[~m] == [0, 0, 1])
     assert res.report["angular_error_deg"]["texels"] == m.sum() and res.report["object_texels"] == m.sum()
+
+
+def test_a_glossy_object_covering_a_third_of_the_image_fits_from_the_cli(tmp_path, run_cli):
+    """The capture that was refused: 50 lights, 16-bit, a glossy sphere (highlight 4x the diffuse) on black covering
+    ~28 % of the image, lights.json, no mask. Now the background is detected, not counted, and the fit runs."""
+    import cv2
+
+    from fit.synth_diligent import render_sphere
+    from fit.synth_objects import hemisphere
+
+    L = hemisphere(50, 75.0)
+    imgs, n, mask = render_sphere(64, 64, L, np.ones((50, 3)), peak=4.0, exponent=50.0, radius=0.3)
+    d = tmp_path / "cap"
+    d.mkdir()
+    entries = []
+    for k, img in enumerate(imgs):
+        cv2.imwrite(str(d / f"{k:02d}.png"), np.rint(img * 65535).astype(np.uint16)[:, :, ::-1])
+        entries.append({"file": f"{k:02d}.png", "direction": L[k].tolist()})
+    (d / "lights.json").write_text(json.dumps({"images": entries}))
+    np.save(tmp_path / "gt.npy", np.where(mask[..., None], n, [0.0, 0.0, 1.0]).astype(np.float32))
+    assert 0.2 < mask.mean() < 0.35
+    out = tmp_path / "out"
+    r = run_cli("fit", d, "--out", out, "--method", "robust", "--gt", tmp_path / "gt.npy", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["background_texels"] == (~mask).sum() and rep["unusable_texels"] == 0
+    assert rep["angular_error_deg"]["mean"] <= 3.0 and rep["angular_error_deg"]["max"] < 90.0, rep["angular_error_deg"]
+    assert "background" in r.stdout
