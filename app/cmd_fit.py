@@ -31,17 +31,18 @@ def register(sub):
 
     from fit.methods import ALIASES, AMBIENT_MODES, METHODS
 
-    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder), a DiLiGenT folder or a "
-                                   "lights.json stack",
+    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder), a DiLiGenT folder "
+                                   "or a lights.json stack",
                        description="Refused with one line on stderr and exit code 2, nothing written: unreadable, "
-                                   "corrupt or inconsistent input, an --out that cannot be written, a Bonn view that lacks "
-                                   "light directions (unless --allow-partial), and a stack where most object texels "
-                                   "have too few usable samples (saturated or black samples never enter the fit). "
-                                   "Background (--mask, a DiLiGenT mask.png, else texels dark in every image) is no "
-                                   "data: background.png, alpha 0 in normal.png. Written atomically into --out: normal/ambient/diffuse/albedo/specular "
-                                   "maps, unusable.png, report.json, report.md, figures. DIR is replaced as a whole when "
-                                   "complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
-                                   "the next run; permissions follow the umask.")
+                                   "corrupt or inconsistent input, an --out that cannot be written, a Bonn view that "
+                                   "lacks light directions (unless --allow-partial), and a stack where most object "
+                                   "texels have too few usable samples (saturated or black samples never enter the "
+                                   "fit). Background (--mask, a DiLiGenT mask.png, else texels dark in every image) "
+                                   "is no data: background.png, alpha 0 in normal.png. Written atomically into --out: "
+                                   "normal/ambient/diffuse/albedo/specular maps, unusable.png, confidence.png, "
+                                   "report.json, report.md, figures. DIR is replaced as a whole when complete; a "
+                                   "killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by the next "
+                                   "run; permissions follow the umask.")
     p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, a DiLiGenT folder (filenames.txt, "
                                  "light_directions.txt, ...) or a folder with lights.json")
     p.add_argument("--out", required=True, help="output folder (written atomically)")

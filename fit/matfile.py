@@ -105,5 +105,6 @@ def write_mat(path, name: str, array):
     body = (element(6, np.array([6, 0], "<u4").tobytes())                   # array flags: mxDOUBLE_CLASS
             + element(5, dims.tobytes()) + element(1, nm)
             + element(9, a.reshape(-1, order="F").astype("<f8").tobytes()))
-    header = b"MATLAB 5.0 MAT-file, written by clothlab".ljust(116, b" ") + b"\0" * 8 + struct.pack("<H", 0x0100) + b"IM"
+    text = b"MATLAB 5.0 MAT-file, written by clothlab".ljust(116, b" ")
+    header = text + b"\0" * 8 + struct.pack("<H", 0x0100) + b"IM"     # subsystem offset, version, byte order
     Path(path).write_bytes(header + struct.pack("<II", MI_MATRIX, len(body)) + body)

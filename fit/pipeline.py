@@ -157,7 +157,8 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     fit_ambient, amb_entry = ambient_check(fit, stack, params, method, separable, obj)
     n = run_method(fit, stack, params, method, fit_ambient)
     # the unknowns each texel's usable lights pin: n, and a where it is fitted (thesis and ls-irls always)
-    kappa, n_usable = texel_kappa(fit, fit_ambient or method in ("thesis", "ls-irls"))
+    pins_ambient = fit_ambient or method in ("thesis", "ls-irls")
+    kappa, _ = texel_kappa(fit, pins_ambient)
     t_fit = time.perf_counter() - t0
 
     sing_map = fit.singular.to_numpy().astype(bool) & obj
@@ -240,8 +241,7 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
                                "white in background.png and alpha 0 in normal.png/normal16.png; normal.npy holds "
                                "(0, 0, 1) there"},
         "undetermined_texels": int(undet_map.sum()),
-        "conditioning": {"min_kappa": MIN_KAPPA, "unknowns": "n and a" if (fit_ambient or method in
-                                                                           ("thesis", "ls-irls")) else "n (a held at 0)",
+        "conditioning": {"min_kappa": MIN_KAPPA, "unknowns": "n and a" if pins_ambient else "n (a held at 0)",
                          "rule": "kappa = lambda_min / lambda_max of the usable lights' moment matrix (centred where "
                                  "the ambient is fitted); below min_kappa the texel is undetermined: flagged in "
                                  "unusable.png, normal (0, 0, 1)",

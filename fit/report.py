@@ -111,7 +111,8 @@ def report_md(rep):
                      + " | ".join(f"{rep['per_ring_pct'][v][r]:.4f}" for r in rings) + " |")
     lines += ["", f"RMSE {rep['rmse']:.5f}, PSNR {rep['psnr_db']:.2f} dB (improved specular)."]
     if "methods" in rep:
-        lines += ["", "## Methods side by side", "", "| method | deviation % (no specular) | angular error mean / median / p95 / p99 (deg) |",
+        lines += ["", "## Methods side by side", "",
+                  "| method | deviation % (no specular) | angular error mean / median / p95 / p99 (deg) |",
                   "|---|---|---|"]
         for m, d in rep["methods"].items():
             ae = d.get("angular_error_deg")
