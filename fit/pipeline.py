@@ -19,6 +19,7 @@ from fit.specular import SpecularSweep
 from fit.stack import rank_condition
 
 BLACK_TEXELS_NO_AMBIENT = 0.05   # auto: this fraction of texels with black samples -> no ambient light, a = 0
+LIT_OFFSET_MAX = 0.05         # auto: black shadows, but a median LS ambient above this on the lit samples -> fit a
 MAX_UNUSABLE = 0.5            # refuse a stack where more than this fraction of the object texels cannot be fitted
 
 
@@ -95,9 +96,19 @@ def run_method(fit, stack, params, method, ambient=True):
     return fit.n.to_numpy()
 
 
+def lit_offset(fit, stack, obj):
+    """Median over the fitted object texels of the thesis LS ambient over the unclipped samples (in units of the
+    texel's mean brightness): what the lit samples carry beyond n . l when the black ones are left out."""
+    fit.fit_thesis(stack.frontal_index())
+    ok = obj & ~fit.unusable.to_numpy().astype(bool) & ~fit.singular.to_numpy().astype(bool)
+    return float(np.median(fit.amb.to_numpy()[ok])) if ok.any() else 0.0
+
+
 def ambient_check(fit, stack, params, method, separable, obj=None):
-    """-> (fit ambient?, report entry). auto: hold it at 0 where shadows are black (no ambient light), else fit it
-    (a fitted ambient is a poor test: on flat glossy texels the lobe pulls it below 0)."""
+    """-> (fit ambient?, report entry). auto: hold it at 0 where shadows are black (no ambient light) and the lit
+    samples carry no offset, else fit it. A fitted robust ambient is a poor test (on flat glossy texels the lobe
+    pulls it below 0); the offset is the thesis LS's over the unclipped samples: an ambient or a black level on
+    the lit samples, which black (clipped) shadows do not show, would bias a fit that holds a at 0."""
     entry = {"mode": params.ambient}
     if method in ("thesis", "ls-irls"):
         entry.update(held_at_zero=False, note=f"{method} always fits the ambient term")
@@ -113,9 +124,15 @@ def ambient_check(fit, stack, params, method, separable, obj=None):
         return params.ambient == "fit", entry
     frac = fit.black_texel_fraction(obj)             # over the object texels: the background is black anyway
     zero = frac >= BLACK_TEXELS_NO_AMBIENT
-    entry.update(held_at_zero=bool(zero), check={"texels_with_black_samples": frac,
-                                                 "threshold": BLACK_TEXELS_NO_AMBIENT,
-                                                 "rule": "shadows are black where the stack has no ambient light"})
+    check = {"texels_with_black_samples": frac, "threshold": BLACK_TEXELS_NO_AMBIENT,
+             "rule": "shadows are black where the stack has no ambient light; held at 0 unless the lit samples "
+                     "carry an offset (the thesis LS ambient over the unclipped samples, median over the object "
+                     f"texels, above {LIT_OFFSET_MAX})"}
+    if zero:
+        off = lit_offset(fit, stack, obj)
+        check["lit_offset"] = off
+        zero = off <= LIT_OFFSET_MAX
+    entry.update(held_at_zero=bool(zero), check=check)
     return not zero, entry
 
 

@@ -74,3 +74,29 @@ def test_robust_within_0_2_degrees_of_least_squares_at_every_lit_count(case, amb
             tm, tmed, tp95 = thesis[b]
             assert m <= tm + SLACK_DEG and med <= tmed + SLACK_DEG and p95 <= tp95 + SLACK_DEG, (method, b, other[b],
                                                                                                thesis[b])
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.1])
+def test_black_shadows_with_an_offset_on_the_lit_samples(offset):
+    """The capture of the report: a sphere on black, the lit samples albedo (offset + n . l) (an ambient or a black
+    level), the shadows exactly 0. Black samples everywhere once held the ambient at 0 and biased the trimmed fits
+    by degrees where the thesis LS (which fits it over the unclipped samples) is exact; the check now measures the
+    offset the lit samples carry and fits the ambient when there is one."""
+    from fit.synth_diligent import sphere_normals
+
+    n, mask = sphere_normals(64, 64, 0.3)
+    L = hemisphere(50, 75.0)
+    nl = np.einsum("hwc,sc->shw", n, L)
+    images = np.where(mask[None] & (nl > 0), 0.6 * (offset + nl), 0.0)[..., None] * np.array([1.0, 0.9, 0.8])
+    stack = _stack(images, L, "offset")
+    gt = np.where(mask[..., None], n, [0.0, 0.0, 1.0]).astype(np.float32)
+    lit = (stack.images.max(-1) > 0.5 / 255).sum(0)
+    thesis = _binned(stack, gt, lit, "thesis", "auto")
+    for method in ("robust", "trimmed"):
+        rep = fit_stack(stack, FitParams(method=method, compare=False, kmax=8), gt=gt).report
+        assert rep["ambient"]["held_at_zero"] == (offset == 0.0), rep["ambient"]
+        other = _binned(stack, gt, lit, method, "auto")
+        for b, (m, med, p95) in other.items():
+            tm, tmed, tp95 = thesis[b]
+            assert m <= tm + SLACK_DEG and med <= tmed + SLACK_DEG and p95 <= tp95 + SLACK_DEG, (method, b, other[b],
+                                                                                               thesis[b])
