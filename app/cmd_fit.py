@@ -82,7 +82,7 @@ def run(args):
     from fit.pipeline import FitParams, fit_stack
     from app.atomic import atomic_dir, check_out_place
     from fit.report import write_output
-    from fit.diligent_reader import load_normals
+    from fit.diligent_reader import check_normals, load_normals
     from fit.errors import FitError
     from fit.mask import read_mask
 
@@ -97,9 +97,10 @@ def run(args):
             gt = load_normals(gp)
         except FitError as e:
             raise UserError(f"--gt {e}") from None
-        if gt.ndim != 3 or gt.shape[-1] != 3 or \
-                not np.all(np.isfinite(gt)) or np.any(np.linalg.norm(gt, axis=-1) < 1e-6):
-            raise UserError(f"--gt {gp}: needs finite non-zero normals of shape (H, W, 3), got {gt.dtype} {gt.shape}")
+        if gt.ndim != 3 or gt.shape[-1] != 3 or not np.all(np.isfinite(gt)) or \
+                not np.any(np.linalg.norm(gt, axis=-1) > 1e-6):
+            raise UserError(f"--gt {gp}: needs finite normals of shape (H, W, 3), not all zero (zero-length ones, "
+                            f"e.g. outside the object, are left out), got {gt.dtype} {gt.shape}")
     if args.mask and not Path(args.mask).is_file():
         raise UserError(f"--mask {args.mask}: no such file")
     stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear, allow_partial=args.allow_partial)
@@ -107,7 +108,7 @@ def run(args):
         raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "
                         f"(need ({stack.size[0]}, {stack.size[1]}, 3))")
     if gt is not None:
-        gt = gt.astype(np.float32)
+        gt = check_normals(gt, stack.size, f"--gt {args.gt}")
     if args.mask:
         try:
             stack.mask, stack.mask_source = read_mask(args.mask, stack.size, f"--mask {args.mask}"), str(args.mask)

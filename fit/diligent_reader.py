@@ -149,12 +149,13 @@ def load_normals(p: Path) -> np.ndarray:
 
 
 def check_normals(gt, size, where) -> np.ndarray:
-    """Finite normals of shape (H, W, 3) -> unit float32; zero-length ones (outside the object) -> (0, 0, 1)."""
+    """Finite normals of shape (H, W, 3) -> unit float32; zero-length ones (no truth there, e.g. outside the object)
+    stay 0 and are left out of the angular errors."""
     if gt.shape != (*size, 3) or not np.all(np.isfinite(gt)):
         raise FitError(f"{where}: ground truth must be finite normals of shape ({size[0]}, {size[1]}, 3), "
                         f"got {gt.shape}")
     nn = np.linalg.norm(gt, axis=-1, keepdims=True)
-    return np.where(nn > 1e-6, gt / np.maximum(nn, 1e-12), [0.0, 0.0, 1.0]).astype(np.float32)
+    return np.where(nn > 1e-6, gt / np.maximum(nn, 1e-12), 0.0).astype(np.float32)
 
 
 def read_ground_truth(folder: Path, size):

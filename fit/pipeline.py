@@ -278,7 +278,8 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     if getattr(stack, "intensity", None) is not None:
         report["light_intensities"] = np.asarray(stack.intensity, float).tolist()     # per light, or RGB triples
     if gt is not None:
-        report["angular_error_deg"] = angular_error_deg(normal, gt, obj & ~bad)
+        has_truth = np.linalg.norm(gt, axis=-1) > 1e-6      # zero-length ground truth: no truth there
+        report["angular_error_deg"] = angular_error_deg(normal, gt, obj & ~bad & has_truth)
         if getattr(stack, "gt_source", ""):
             report["angular_error_deg"]["gt"] = stack.gt_source
     if params.compare:
@@ -291,7 +292,8 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
             cmp[other] = {"total_deviation_pct_none": 100.0 * o_mse}
             if gt is not None:
                 cmp[method]["angular_error_deg"] = report["angular_error_deg"]
-                cmp[other]["angular_error_deg"] = angular_error_deg(unit_normals(n_other), gt, obj & ~bad)
+                cmp[other]["angular_error_deg"] = angular_error_deg(unit_normals(n_other), gt,
+                                                                    obj & ~bad & has_truth)
         report["methods"] = cmp
     report["seconds"]["total"] = round(load_seconds + time.perf_counter() - t0, 4)
     return FitResult(normal=normal, n_raw=n.astype(np.float32), ambient=amb, diffuse=T, specular=L, mse=mse_maps,

@@ -291,3 +291,20 @@ def test_a_glossy_object_covering_a_third_of_the_image_fits_from_the_cli(tmp_pat
     assert rep["background_texels"] == (~mask).sum() and rep["unusable_texels"] == 0
     assert rep["angular_error_deg"]["mean"] <= 3.0 and rep["angular_error_deg"]["max"] < 90.0, rep["angular_error_deg"]
     assert "background" in r.stdout
+
+
+def test_gt_mat_with_zero_normals_outside_the_object_via_the_cli(tmp_path, run_cli, diligent):
+    """--gt accepts DiLiGenT's Normal_gt.mat as it is: zero normals (outside the object) carry no truth and are
+    left out of the errors; an all-zero map is refused."""
+    d = tmp_path / "d"
+    shutil.copytree(diligent, d)
+    (d / "Normal_gt.mat").unlink()
+    out = tmp_path / "o"
+    r = run_cli("fit", d, "--out", out, "--gt", diligent / "Normal_gt.mat", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    ae = json.loads((out / "report.json").read_text())["angular_error_deg"]
+    _, mask = _gt(40, 48)
+    assert ae["texels"] == mask.sum() and ae["mean"] < 0.05 and "gt" not in ae
+    write_mat(tmp_path / "zero.mat", "Normal_gt", np.zeros((40, 48, 3)))
+    r = run_cli("fit", d, "--out", tmp_path / "o2", "--gt", tmp_path / "zero.mat", "--no-figures")
+    assert r.returncode == 2 and "zero.mat" in r.stderr and "not all zero" in r.stderr, r.stderr
