@@ -20,7 +20,8 @@ def load_stack(path, view=(0, 0), linear=False, allow_partial=False):
     t0 = time.perf_counter()
     path = Path(path)
     if not path.exists():
-        raise FitError(f"{path}: no such file or folder; pass a Bonn zip/folder or a folder with lights.json")
+        raise FitError(f"{path}: no such file or folder; pass a Bonn zip/folder, a DiLiGenT folder or a folder "
+                        "with lights.json")
     parsed = None
     if is_diligent(path):
         stack = read_diligent(path)

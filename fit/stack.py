@@ -28,7 +28,7 @@ class Stack:
     rings: np.ndarray             # int (S,) ring label (theta group, degrees)
     names: list = field(default_factory=list)
     source: str = ""
-    kind: str = "btf"             # "btf" | "stack"
+    kind: str = "btf"             # "btf" | "stack" | "diligent"
     view: tuple = (0, 0)
     intensity: np.ndarray = None  # float (S,) or (S, 3) per-light (RGB) intensity, None = all 1: samples divided by it
     mask: np.ndarray = None       # (H, W) bool object texels given with the capture (DiLiGenT mask.png), None = none
