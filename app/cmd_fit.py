@@ -30,8 +30,29 @@ GT_MAX_TEXELS = 8192 * 8192       # as an image of the stack (fit/safe_io.py)
 
 
 def _ground_truth(name):
-    """--gt: one .npy array of finite non-zero real normals (H, W, 3); its header is read before its data."""
+    """--gt: a ground-truth normal map (H, W, 3): a .npy array (its header read before its data), a DiLiGenT
+    Normal_gt.mat or an RGB .png; zero-length normals (outside the object) are left out of the error."""
+    from fit.diligent_reader import load_normals
+    from fit.errors import FitError
+
     gp = Path(name)
+    if gp.suffix.lower() in (".mat", ".png"):
+        try:
+            gt = load_normals(gp)
+        except FitError as e:
+            raise UserError(f"--gt {e}") from None
+    else:
+        gt = _npy_ground_truth(gp)
+    with np.errstate(all="ignore"):
+        bad = gt.ndim != 3 or gt.shape[-1] != 3 or not np.all(np.isfinite(gt)) or \
+            not np.any(np.linalg.norm(gt.astype(np.float64), axis=-1) > 1e-6)
+    if bad:
+        raise UserError(f"--gt {gp}: needs finite normals of shape (H, W, 3), not all zero (zero-length ones, "
+                        f"e.g. outside the object, are left out), got {gt.dtype} {gt.shape}")
+    return gt
+
+
+def _npy_ground_truth(gp):
     try:
         with open(gp, "rb") as f:
             fmt = np.lib.format
@@ -42,20 +63,15 @@ def _ground_truth(name):
             shape, _, dtype = read_header(f)
     except (OSError, ValueError, EOFError, SyntaxError, TypeError) as e:
         raise UserError(f"--gt {gp}: not a .npy array file ({' '.join(str(e).split()) or type(e).__name__}); "
-                        "give the normal_gt.npy of `clothlab synth`") from None
+                        "give the normal_gt.npy of `clothlab synth`, a Normal_gt.mat or a normal .png") from None
     if len(shape) != 3 or shape[-1] != 3 or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer)) \
             or shape[0] * shape[1] > GT_MAX_TEXELS or 0 in shape:
         raise UserError(f"--gt {gp}: needs real normals of shape (H, W, 3) with H x W <= {GT_MAX_TEXELS}, got "
                         f"{dtype} {shape}")
     try:
-        gt = np.load(gp, allow_pickle=False)
+        return np.load(gp, allow_pickle=False)
     except (OSError, ValueError, EOFError) as e:
         raise UserError(f"--gt {gp}: cannot be read as a .npy array ({' '.join(str(e).split())})") from None
-    with np.errstate(all="ignore"):
-        bad = not np.all(np.isfinite(gt)) or np.any(np.linalg.norm(gt.astype(np.float64), axis=-1) < 1e-6)
-    if bad:
-        raise UserError(f"--gt {gp}: needs finite non-zero normals of shape (H, W, 3), got {gt.dtype} {gt.shape}")
-    return gt
 
 
 def register(sub):
@@ -63,17 +79,23 @@ def register(sub):
 
     from fit.methods import ALIASES, AMBIENT_MODES, METHODS
 
-    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder) or lights.json stack",
+    p = sub.add_parser("fit", help="fit normal/ambient/specular maps to a BTF (Bonn zip/folder), a DiLiGenT folder "
+                                   "or a lights.json stack",
                        description="Refused with one line on stderr and exit code 2, nothing written: unreadable, "
-                                   "corrupt or inconsistent input, an --out that cannot be written, and a stack where "
-                                   "most texels have too few usable samples (saturated or black samples never enter "
-                                   "the fit). Refused too: an --out that is a symbolic link, is, holds or lies inside "
-                                   "STACK or --gt, or is a folder holding anything clothlab did not write there (the "
-                                   "folder rule). Written atomically into --out: normal/ambient/diffuse/albedo/specular "
-                                   "maps, unusable.png, report.json, report.md, figures and .clothlab-manifest.json "
-                                   "(what clothlab wrote). DIR is replaced as a whole when complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed by "
-                                   "the next run; permissions follow the umask.")
-    p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, or a folder with lights.json")
+                                   "corrupt or inconsistent input, an --out that cannot be written, a Bonn view that "
+                                   "lacks light directions (unless --allow-partial), and a stack where most object "
+                                   "texels have too few usable samples (saturated or black samples never enter the "
+                                   "fit). Refused too: an --out that is a symbolic link, is, holds or lies inside "
+                                   "STACK, --gt or --mask, or is a folder holding anything clothlab did not write "
+                                   "there (the folder rule). Background (--mask, a DiLiGenT mask.png, else texels "
+                                   "dark in every image) is no data: background.png, alpha 0 in normal.png. Written "
+                                   "atomically into --out: normal/ambient/diffuse/albedo/specular maps, "
+                                   "unusable.png, confidence.png, report.json, report.md, figures and "
+                                   ".clothlab-manifest.json (what clothlab wrote). DIR is replaced as a whole when "
+                                   "complete; a killed run's hidden .DIR.clothlab-tmp-PID-* beside DIR is removed "
+                                   "by the next run; permissions follow the umask.")
+    p.add_argument("stack", help="UBO_<MAT>256.zip, an unpacked Bonn folder, a DiLiGenT folder (filenames.txt, "
+                                 "light_directions.txt, ...) or a folder with lights.json")
     p.add_argument("--out", required=True,
                    help="output folder (written atomically; replaced as a whole if it is empty or holds only what "
                         "clothlab wrote there)")
@@ -91,7 +113,13 @@ def register(sub):
     p.add_argument("--normal-convention", choices=["opengl", "directx"], default="opengl",
                    help="green channel of normal.png: +y up (opengl, default) or down (directx)")
     p.add_argument("--linear", action="store_true", help="convert sRGB input to linear before fitting")
-    p.add_argument("--gt", help="ground-truth normals (H, W, 3) .npy -> angular_error_deg in the report")
+    p.add_argument("--gt", help="ground-truth normals (H, W, 3): .npy, .mat (MATLAB level 5) or an RGB .png "
+                                "(n = 2v - 1) -> angular_error_deg in the report (a DiLiGenT folder's Normal_gt is "
+                                "used without it)")
+    p.add_argument("--mask", help="object mask PNG (non-zero = object, the stack's size); default: a DiLiGenT "
+                                  "folder's mask.png, else the texels dark in every image are background")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="fit a Bonn view that lacks light directions of its layout (refused without it)")
     p.add_argument("--compare", action="store_true",
                    help="also fit the other method (thesis, or robust for --method thesis) on the same stack: a "
                         "side-by-side table in report.json (\"methods\") and report.md; without it only the chosen "
@@ -107,16 +135,29 @@ def run(args):
     from fit.pipeline import FitParams, fit_stack
     from app.atomic import atomic_dir, check_out_place
     from fit.report import write_output
+    from fit.diligent_reader import check_normals
+    from fit.errors import FitError
+    from fit.mask import read_mask
 
-    check_out_place(args.out, "--out", "dir", inputs=[("STACK", args.stack), ("--gt", args.gt)])
+    check_out_place(args.out, "--out", "dir", inputs=[("STACK", args.stack), ("--gt", args.gt),
+                                                          ("--mask", args.mask)])
     params = FitParams(method=args.method, view=_view(args.view), exclude_rings=_rings(args.exclude_rings),
                        normal_convention=args.normal_convention, linear=args.linear, ambient=args.ambient,
                        compare=args.compare)
     gt = _ground_truth(args.gt) if args.gt else None
-    stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear)
+    if args.mask and not Path(args.mask).is_file():
+        raise UserError(f"--mask {args.mask}: no such file")
+    stack, t_load = load_stack(args.stack, view=params.view, linear=params.linear, allow_partial=args.allow_partial)
     if gt is not None and gt.shape != (*stack.size, 3):
         raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "
                         f"(need ({stack.size[0]}, {stack.size[1]}, 3))")
+    if gt is not None:
+        gt = check_normals(gt, stack.size, f"--gt {args.gt}")
+    if args.mask:
+        try:
+            stack.mask, stack.mask_source = read_mask(args.mask, stack.size, f"--mask {args.mask}"), str(args.mask)
+        except FitError as e:
+            raise UserError(str(e)) from None
     init_taichi(args.arch, codegen="quick")       # each fit kernel runs a few times (app/codegen.py)
     res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
     with atomic_dir(args.out) as d:           # DIR replaced as a whole when complete
@@ -126,5 +167,8 @@ def run(args):
            f"{rep['total_deviation_pct']['none']:.4f}% / {rep['total_deviation_pct']['thesis']:.4f}% (n={rep['exponent']['thesis']}) / "
            f"{rep['total_deviation_pct']['improved']:.4f}% (n={rep['exponent']['improved']})")
     if "angular_error_deg" in rep:
-        msg += f", angular error mean {rep['angular_error_deg']['mean']:.2f} deg"
+        ae = rep["angular_error_deg"]
+        msg += f", angular error mean {ae['mean']:.2f} / median {ae['median']:.2f} / p99 {ae['p99']:.2f} deg"
+    if rep.get("background_texels") or rep.get("undetermined_texels"):
+        msg += f", {rep['background_texels']} background and {rep['undetermined_texels']} undetermined texels"
     print(msg + f" -> {args.out}")

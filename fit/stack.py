@@ -29,9 +29,13 @@ class Stack:
     rings: np.ndarray             # int (S,) ring label (theta group, degrees)
     names: list = field(default_factory=list)
     source: str = ""
-    kind: str = "btf"             # "btf" | "stack"
+    kind: str = "btf"             # "btf" | "stack" | "diligent"
     view: tuple = (0, 0)
-    intensity: np.ndarray = None  # float (S,) per-light intensity (lights.json), None = all 1
+    intensity: np.ndarray = None  # float (S,) or (S, 3) per-light (RGB) intensity, None = all 1: samples divided by it
+    mask: np.ndarray = None       # (H, W) bool object texels given with the capture (DiLiGenT mask.png), None = none
+    mask_source: str = ""         # the file the mask came from
+    gt: np.ndarray = None         # (H, W, 3) ground-truth normals found with the capture (DiLiGenT Normal_gt), or None
+    gt_source: str = ""
 
     @property
     def samples(self):
