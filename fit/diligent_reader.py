@@ -23,6 +23,7 @@ import numpy as np
 
 from fit.errors import FitError
 from fit.mask import read_mask
+from fit.safe_io import read_image_raw
 from fit.stack import Stack
 
 FILES = ("filenames.txt", "light_directions.txt")
@@ -84,9 +85,10 @@ def read_lights(folder: Path, count: int):
 
 def _decode_into(out, k, path: Path, shape):
     """Decode image k into out[k] (float32 RGB in [0, 1]); -> an error message or None."""
-    import cv2
-
-    arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    try:
+        arr = read_image_raw(path)
+    except FitError as e:
+        return str(e)
     if arr is None:
         return f"{path}: missing or not a decodable image"
     if arr.shape[:2] != shape:
@@ -104,9 +106,7 @@ def _decode_into(out, k, path: Path, shape):
 
 def read_images(paths, threads=THREADS) -> np.ndarray:
     """Image files -> float32 (S, H, W, 3) in [0, 1], decoded in parallel into one preallocated array."""
-    import cv2
-
-    first = cv2.imread(str(paths[0]), cv2.IMREAD_UNCHANGED)
+    first = read_image_raw(paths[0])
     if first is None:
         raise FitError(f"{paths[0]}: missing or not a decodable image")
     shape = first.shape[:2]
@@ -133,9 +133,7 @@ def load_normals(p: Path) -> np.ndarray:
             raise FitError(f"{p}: no (H, W, 3) numeric array (found {found})")
         return arrays.get("Normal_gt", cand[0])
     if p.suffix.lower() == ".png":
-        import cv2
-
-        v = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        v = read_image_raw(p)
         if v is None or v.ndim != 3 or v.shape[2] < 3:
             raise FitError(f"{p}: not an RGB image")
         return 2.0 * v[:, :, 2::-1].astype(np.float64) / (65535.0 if v.dtype == np.uint16 else 255.0) - 1.0

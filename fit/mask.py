@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from fit.errors import FitError
+from fit.safe_io import read_image_raw
 
 BACKGROUND_LEVEL = 2.0 / 255.0    # a texel whose every sample and channel is at or below this is background
 CHUNK = 8                         # samples reduced at once (bounds the temporary of the dark test)
@@ -33,13 +34,11 @@ def dark_everywhere(images: np.ndarray) -> np.ndarray:
 def read_mask(path, size, where=None) -> np.ndarray:
     """A mask PNG (or any image cv2 reads) -> (H, W) bool, True = object. Refused (FitError naming the file) when
     it cannot be read, has another size than the stack, or marks no texel as object."""
-    import cv2
-
     path = Path(path)
     label = where or str(path)
     if not path.is_file():
         raise FitError(f"{label}: mask {path} does not exist")
-    arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    arr = read_image_raw(path, f"{label}: mask {path}")
     if arr is None:
         raise FitError(f"{label}: mask {path} cannot be decoded as an image")
     if arr.ndim == 3:

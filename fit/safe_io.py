@@ -174,3 +174,18 @@ def read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, label: str) -> bytes
         raise
     except ZIP_ERRORS as e:
         raise FitError(f"{label}: cannot be read from the zip ({one_line(e)})") from None
+
+
+# ------------------------------------------------------------------------------------------------ images
+def read_image_raw(path: Path, where: str = None):
+    """An image file as OpenCV decodes it (uint8/uint16, BGR(A) or grey), its declared size checked before
+    decoding and the file read by Python (any bytes in the path); None if it cannot be decoded. FitError
+    names the file when it is unreadable, too large or declares too many pixels."""
+    import cv2
+    import numpy as np
+
+    where = where or str(path)
+    data = read_file(Path(path), where)
+    declared_size(data, where)
+    with folded_stderr():
+        return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)

@@ -45,8 +45,6 @@ def render_sphere(H, W, lights, intensities, ambient=0.0, peak=0.0, exponent=50.
 def write_diligent(out_dir, H=64, W=64, count=96, max_theta=60.0, seed=0, ambient=0.0, peak=0.0, exponent=50.0,
                    bits=16):
     """Write the DiLiGenT-layout folder; -> out_dir."""
-    import cv2
-
     from fit.synth_objects import hemisphere
 
     out_dir = Path(out_dir)
@@ -60,12 +58,22 @@ def write_diligent(out_dir, H=64, W=64, count=96, max_theta=60.0, seed=0, ambien
     for k, img in enumerate(images):
         name = f"{k + 1:03d}.png"
         arr = np.rint(img * scale).astype(np.uint16 if bits == 16 else np.uint8)[:, :, ::-1]   # BGR for OpenCV
-        if not cv2.imwrite(str(out_dir / name), arr):
-            raise OSError(f"{out_dir / name}: cannot be written")
+        write_png(out_dir / name, arr)
         names.append(name)
     (out_dir / "filenames.txt").write_text("\n".join(names) + "\n")
     np.savetxt(out_dir / "light_directions.txt", lights, fmt="%.8f")
     np.savetxt(out_dir / "light_intensities.txt", inten, fmt="%.8f")
-    cv2.imwrite(str(out_dir / "mask.png"), mask.astype(np.uint8) * 255)
+    write_png(out_dir / "mask.png", mask.astype(np.uint8) * 255)
     write_mat(out_dir / "Normal_gt.mat", "Normal_gt", normals)
     return out_dir
+
+
+def write_png(path, arr):
+    """A PNG encoded in memory and written by Python (any bytes in the path)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", arr)
+    if not ok:
+        raise OSError(f"{path}: cannot be encoded as PNG")
+    with open(path, "wb") as f:
+        f.write(buf.tobytes())

@@ -6,6 +6,7 @@ import math
 import pytest
 
 from app.errors import INPUT_ERRORS
+from app.out_rule import MANIFEST
 from app.scene_file import load_scene
 from app.scene_render import camera_for, lights_for, settings_for_scene
 from app.script import parse_script
@@ -338,4 +339,4 @@ def test_names_an_ascii_terminal_cannot_show_are_escaped_not_a_crash(tmp_path):
     out = tmp_path / "\u00fcber"
     r = clothlab("simulate", "--scene", "drape", "--res", "4", "--seconds", "0.02", "--out", out, env=env)
     assert r.returncode == 0 and "\\xfcber" in r.stdout, r.stdout + r.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "positions.npy"]
+    assert sorted(p.name for p in out.iterdir()) == sorted([MANIFEST, "metrics.json", "positions.npy"])
