@@ -75,6 +75,16 @@ def _printable_streams():
 
 
 def main(argv=None):
+    """The `clothlab` command: 0 done, 2 refused input (one line on stderr), 130 interrupted (Ctrl-C at any
+    moment, start-up and argument parsing included)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        return 130
+
+
+def _main(argv):
     import gc
 
     _printable_streams()
@@ -87,9 +97,6 @@ def main(argv=None):
     from app.ti_frontend import install
 
     install()        # a cheaper Taichi front end, before the commands' kernels are even decorated
-    for stream in (sys.stdout, sys.stderr):      # a name the terminal cannot show is escaped, never a traceback
-        if hasattr(stream, "reconfigure") and stream.errors == "strict":
-            stream.reconfigure(errors="backslashreplace")
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)

@@ -197,3 +197,34 @@ def replace_checked(obj, where, **changes):
         if k not in names:
             raise UserError(f"{where}: unknown field {k!r}")
     return dataclasses.replace(obj, **changes)
+
+
+MAX_IMAGE_PIXELS = 8192 * 8192
+"""Pixels an image a scene names (a hole mask, a height map, a gobo) may declare: checked before decoding."""
+
+
+def open_image(path, where):
+    """An image a scene names, decoded with its declared size checked first (PIL reads the header lazily);
+    -> a loaded PIL image. UserError naming the file when it is not an image, is cut or declares too many pixels."""
+    import warnings
+
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # PIL's DecompressionBombWarning, EXIF warnings
+            im = Image.open(path)
+            w, h = im.size
+            if w * h > MAX_IMAGE_PIXELS:
+                im.close()
+                raise UserError(f"{where}: {path} declares {w} x {h} pixels, more than the {MAX_IMAGE_PIXELS} "
+                                "(8192 x 8192) an image may have")
+            im.load()
+            return im
+    except UserError:
+        raise
+    except Image.DecompressionBombError:     # (PIL refuses far larger ones before it tells the size)
+        raise UserError(f"{where}: {path} declares more than the {MAX_IMAGE_PIXELS} (8192 x 8192) pixels an image "
+                        "may have") from None
+    except (OSError, ValueError, SyntaxError) as e:
+        raise UserError(f"{where}: {path} is not a readable image ({' '.join(str(e).split())})") from None

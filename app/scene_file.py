@@ -34,14 +34,8 @@ def _asset(path_str, folder, where, base):
 
 def _mask(path_str, where, base):
     """[cloth] mask: an image file, decoded now (the cloth reads it again once Taichi runs)."""
-    from PIL import Image
-
     p = _asset(path_str, "masks", where, base)
-    try:
-        with Image.open(p) as im:
-            im.convert("L").load()
-    except (OSError, ValueError, Image.DecompressionBombError) as e:
-        raise UserError(f"{where}: field 'mask': {p} is not a readable image ({e})") from None
+    C.open_image(p, f"{where}: field 'mask'").close()
     return p
 
 
@@ -125,6 +119,7 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
         if "heightmap" not in t:
             raise UserError(f"{w}: field 'heightmap' is required (a PNG in assets/heightmaps/)")
         hp = _asset(t["heightmap"], "heightmaps", w, base)
+        C.open_image(hp, f"{w}: field 'heightmap'").close()      # its declared size, before the library decodes it
         size = C.get_vec(t, "size", w, default=(4.0, 0.5, 4.0))
         if min(size) <= 0:
             raise UserError(f"{w}: field 'size' must be three positive lengths, got {list(size)}")

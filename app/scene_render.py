@@ -118,17 +118,14 @@ def _num(t, k, where, default=None, lo=None, hi=None):
 
 
 def _read_gobo(value, where, base: Path):
-    from PIL import Image  # only scenes with a gobo pay for the import
+    from app.config import open_image
 
     p = Path(value)
     cands = [p] if p.is_absolute() else [base.parent / p, asset_path(p)]
     for c in cands:
         if c.is_file():
-            try:
-                with Image.open(c) as im:
-                    return np.asarray(im.convert("RGB"), np.float32) / 255.0
-            except OSError as e:
-                raise UserError(f"{where}: gobo image {c} cannot be read ({e})") from None
+            with open_image(c, f"{where}: gobo image") as im:
+                return np.asarray(im.convert("RGB"), np.float32) / 255.0
     raise UserError(f"{where}: gobo image {value!r} not found (looked in {', '.join(str(c) for c in cands)})")
 
 

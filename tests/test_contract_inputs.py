@@ -340,3 +340,34 @@ def test_names_an_ascii_terminal_cannot_show_are_escaped_not_a_crash(tmp_path):
     r = clothlab("simulate", "--scene", "drape", "--res", "4", "--seconds", "0.02", "--out", out, env=env)
     assert r.returncode == 0 and "\\xfcber" in r.stdout, r.stdout + r.stderr
     assert sorted(p.name for p in out.iterdir()) == sorted([MANIFEST, "metrics.json", "positions.npy"])
+
+
+def huge_png(path, w=100_000, h=100_000):
+    """A PNG whose header declares w x h pixels (no pixel data follows): decoding it would take gigabytes."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0))
+                     + chunk(b"IEND", b""))
+    return path
+
+
+@pytest.mark.parametrize("table", ["mask", "heightmap", "gobo"])
+@pytest.mark.parametrize("side", [100_000, 9000])
+def test_an_image_a_scene_names_is_checked_by_its_declared_size_before_decoding(tmp_path, run_cli, table, side):
+    img = huge_png(tmp_path / "bomb.png", side, side)
+    text = {"mask": f'[cloth]\nmask = "{img}"\n',
+            "heightmap": f'[terrain]\nheightmap = "{img}"\n',
+            "gobo": f'[[light]]\ntype = "spot"\nposition = [0, 3, 0]\ndirection = [0, -1, 0]\ngobo = "{img}"\n'}[table]
+    scene = tmp_path / "s.toml"
+    scene.write_text(text)
+    out = tmp_path / ("o.png" if table == "gobo" else "o")
+    cmd = ("render", "--scene", scene, "--frames", "1", "--width", "32", "--height", "32", "--material", "plain",
+           "--out", out) if table == "gobo" else ("simulate", "--scene", scene, "--seconds", "0.05", "--out", out)
+    r = run_cli(*cmd)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "declares" in r.stderr and "(8192 x 8192)" in r.stderr and "bomb.png" in r.stderr, r.stderr
+    assert not out.exists()
