@@ -86,6 +86,7 @@ class Cloth:
         self.tether_id = sp(ti.field(ti.i32, shape=(MAX_TETHERS,) + shape))    # anchor of each tether (sim/tethers.py)
         self.tether_len = sp(ti.field(ti.f32, shape=(MAX_TETHERS,) + shape))   # its rest distance L
         self.tether_ax = sp(ti.Vector.field(3, ti.f32, shape=(MAX_TETHERS,) + shape, layout=ti.Layout.SOA))  # its anchor's position
+        self.tether_ok = sp(ti.field(ti.i32, shape=(MAX_TETHERS,) + shape))    # 1: it holds with the others (eq. T.2)
         self.rest_spacing_f = ti.field(ti.f32, shape=())
         self.accel = ti.Vector.field(3, ti.f32, shape=2)        # [gravity, unit wind direction r] (eq. 3.5)
         self.step_args = ti.field(ti.f32, shape=16)             # per-step scalars of the solver kernels

@@ -9,6 +9,17 @@ and then moves the particle (the anchor is kinematic, r = 0) onto the sphere of 
 L is the Euclidean distance of the two in the rest shape (a flat start: it never exceeds the distance along
 the cloth, so a tether never holds a particle closer than the cloth would).
 
+Tethers never pull a particle apart: two tethers of one particle, to anchors a and b (rest positions a0, b0),
+act only while the anchors are no farther apart than in the rest shape (SLACK: what float rounding and a
+start jitter may add),
+
+    |a - b| <= (1 + SLACK) |a0 - b0|                                                          (eq. T.2)
+
+Anchors pulled farther apart (a grab dragged beyond the cloth's reach from a pin) must stretch the cloth
+between them whatever the tethers do; tethers to both sides would each project the particle in turn and put
+all of that stretch into the links beside the grab. So neither acts, and the links alone carry the particle,
+as without tethers.
+
 Anchors are grouped into pieces (4-connected anchor particles: a clip, an edge, a grab); each free particle
 is tied to the nearest anchor of each group, at most MAX_TETHERS groups (further groups share slots by
 group number, so a particle is still tied to one of them). Only particles of the same connected piece of
@@ -20,56 +31,78 @@ import numpy as np
 import taichi as ti
 
 MAX_TETHERS = 4
+SLACK = 0.01        # eq. T.2: anchors up to 1 % farther apart than at rest still tie a particle to both
 _DI, _DJ = (1, 0, -1, 0), (0, 1, 0, -1)     # the 4 grid neighbours
 
 
 @ti.func
+def _holds_with_all(q: ti.template(), r: ti.template(), tied: ti.template(), s: ti.template(), slots: ti.template()):
+    """Whether tether s of a particle holds together with its others (eq. T.2): its anchor is no farther from
+    each other tether's anchor than in the rest shape (with SLACK). q, r: the anchors' positions now and in the
+    rest shape; tied: whether each slot is in use."""
+    ok = tied[s]
+    for t in ti.static(range(slots)):
+        if ti.static(t != s):
+            reach = (r[s] - r[t]).norm_sqr() * ((1.0 + SLACK) * (1.0 + SLACK))
+            ok = ok & ((~tied[t]) | ((q[s] - q[t]).norm_sqr() <= reach))
+    return ok
+
+
+@ti.func
+def _anchors_of(c: ti.template(), i, j, slots: ti.template()):
+    """The positions now and in the rest shape of the anchors of particle (i, j), and which slots are tied."""
+    a = [ti.max(c.tether_id[s, i, j], 0) for s in ti.static(range(slots))]
+    q = [c.x[a[s] // c.ny, a[s] % c.ny] for s in ti.static(range(slots))]
+    r = [c.x_rest[a[s] // c.ny, a[s] % c.ny] for s in ti.static(range(slots))]
+    tied = [c.tether_id[s, i, j] >= 0 for s in ti.static(range(slots))]
+    return q, r, tied
+
+
+@ti.func
+def _pull(p, q, ll, ok):
+    """eq. T.1 for one tether: p moved onto the sphere of radius ll around q if it is outside and ok."""
+    d = p - q
+    d2 = d.norm_sqr()
+    pull = ok & (d2 > ll * ll)
+    return ti.select(pull, q + d * (ll / ti.sqrt(ti.max(d2, 1e-30))), p)
+
+
+@ti.func
 def tether_particle(c: ti.template(), i, j, slots: ti.template()):
-    """eq. T.1 for the `slots` tethers of particle (i, j); reads only kinematic anchors, writes only (i, j)."""
+    """eq. T.1 for the `slots` tethers of particle (i, j) that can hold together (eq. T.2); reads only kinematic
+    anchors, writes only (i, j)."""
     if ti.static(slots > 0):
         if c.active[i, j] == 1 and c.inv_mass[i, j] > 0.0:
+            q, r, tied = _anchors_of(c, i, j, slots)
             p = c.x[i, j]
-            moved = 0
             for s in ti.static(range(slots)):
-                a = c.tether_id[s, i, j]
-                if a >= 0:
-                    q = c.x[a // c.ny, a % c.ny]
-                    d = p - q
-                    ll = c.tether_len[s, i, j]
-                    d2 = d.norm_sqr()
-                    if d2 > ll * ll:
-                        p = q + d * (ll / ti.sqrt(d2))
-                        moved = 1
-            if moved == 1:
-                c.x[i, j] = p
+                p = _pull(p, q[s], c.tether_len[s, i, j], _holds_with_all(q, r, tied, s, slots))
+            c.x[i, j] = p
 
 
 @ti.func
 def gather_anchors(c: ti.template(), i, slots: ti.template()):
-    """Row i: the position of each tether's anchor into c.tether_ax (the serial step, once a step after its
-    first Verlet predict: anchors are kinematic, so they hold through the step's substeps). Scalar on purpose:
-    loads by index would be gathers as vector code, slower on this host than scalar loads."""
+    """Row i: the position of each tether's anchor into c.tether_ax, and whether the tether can hold together
+    with the particle's others (eq. T.2) into c.tether_ok (the serial step, once a step after its first Verlet
+    predict: anchors are kinematic, so both hold through the step's substeps). Scalar on purpose: loads by index
+    would be gathers as vector code, slower on this host than scalar loads."""
     for j in range(c.ny):
+        q, r, tied = _anchors_of(c, i, j, slots)
         for s in ti.static(range(slots)):
-            a = ti.max(c.tether_id[s, i, j], 0)
-            c.tether_ax[s, i, j] = c.x[a // c.ny, a % c.ny]
+            c.tether_ax[s, i, j] = q[s]
+            c.tether_ok[s, i, j] = ti.select(_holds_with_all(q, r, tied, s, slots), 1, 0)
         if j > c.ny:        # never: an exit keeps LLVM from vectorizing this loop
             break
 
 
 @ti.func
 def tether_particle_flat(c: ti.template(), i, j, slots: ti.template()):
-    """tether_particle with the anchors from c.tether_ax (gather_anchors) and without branches: a loop over a
-    row is vector code. The same arithmetic in the same order."""
+    """tether_particle with the anchors and their eq. T.2 flags from c.tether_ax / c.tether_ok (gather_anchors)
+    and without branches: a loop over a row is vector code. The same arithmetic in the same order."""
     p0 = c.x[i, j]
     p = p0
     for s in ti.static(range(slots)):
-        q = c.tether_ax[s, i, j]
-        d = p - q
-        ll = c.tether_len[s, i, j]
-        d2 = d.norm_sqr()
-        pull = (c.tether_id[s, i, j] >= 0) & (d2 > ll * ll)
-        p = ti.select(pull, q + d * (ll / ti.sqrt(ti.max(d2, 1e-30))), p)
+        p = _pull(p, c.tether_ax[s, i, j], c.tether_len[s, i, j], c.tether_ok[s, i, j] == 1)
     free = (c.active[i, j] == 1) & (c.inv_mass[i, j] > 0.0)
     c.x[i, j] = ti.select(free, p, p0)
 

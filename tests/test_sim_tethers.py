@@ -115,3 +115,38 @@ def test_tethers_follow_the_pins():
     assert np.all(tid[0][free] == 0) and np.all(tid[1:] == -1)
     rest = w.cloth.x_rest_np
     np.testing.assert_allclose(tl[0][free], np.linalg.norm(rest - rest[0, 0], axis=-1)[free], rtol=1e-5)
+
+
+def _pull_bottom_middle(tethers):
+    """hang 16²: the middle of the bottom edge grabbed and pulled 1.08 m down and out over 30 steps, beyond
+    the cloth's reach from the pins. -> (max stretch % of the links at the grab, metrics, eq. T.2 flags of the
+    tied slots after the first step and after the pull)."""
+    w = world_for(load_scene("hang", res=16, tethers=tethers))
+    gid, (i, j) = 8 * 16 + 15, (8, 15)
+    start = w.cloth.x.to_numpy().reshape(-1, 3)[gid].astype(np.float64)
+    w.grab([gid], start[None])
+    flags = []
+    for k in range(30):
+        w.move_grab((start + np.array([0.0, -0.03, 0.02]) * (k + 1))[None])
+        w.step()
+        if k in (0, 29):
+            tied = w.cloth.tether_id.to_numpy() >= 0
+            flags.append(w.cloth.tether_ok.to_numpy()[tied])
+    x = w.cloth.x.to_numpy()
+    h = w.cloth.rest_spacing
+    at_grab = max(np.linalg.norm(x[a, b] - x[i, j]) / h - 1.0 for a, b in ((i - 1, j), (i + 1, j), (i, j - 1)))
+    return 100.0 * at_grab, w.metrics(), flags
+
+
+def test_tethers_that_cannot_hold_together_do_not_fight():
+    """eq. T.2: a grab pulled farther from the pins than the cloth reaches must stretch the cloth; tethers to
+    both the pins and the grab would put that stretch into the links beside the grab (579 % against 223 %
+    without tethers before eq. T.2). With eq. T.2 those links stretch no more than without tethers."""
+    on, m_on, flags = _pull_bottom_middle(True)
+    off, m_off, _ = _pull_bottom_middle(False)
+    assert m_on["finite"] and m_off["finite"]
+    assert off > 100.0, off                                   # the pull is far: the links alone stretch a lot
+    assert on <= off, (on, off)
+    assert m_on["stretch_mean_pct"] <= m_off["stretch_mean_pct"] * 1.05, (m_on, m_off)
+    assert flags[0].size > 0 and flags[0].all()               # grab still near its start: every tether holds
+    assert not flags[1].any()                                 # pulled apart: every particle is tied to both sides
