@@ -246,9 +246,9 @@ def test_self_collision_keeps_two_layers_apart():
     assert results[False] < 0.5 * h                          # without it the top layer sinks into the bottom one
 
 
-_DRAPE_BUZZ = ("known limit (docs/simulation.md): at 64² and above the drape does not settle in 5 s; a few free "
-               "edge regions keep a slow self-excited swing (0.12 m/s at 64², ~1 m/s at 128²) that needs the direct "
-               "chain solve and a contact patch together (without direct chains it rests, at 1.4 % mean stretch)")
+_DRAPE_BUZZ = ("known limit (docs/simulation.md, 'Why a cloth lying on a collider keeps moving'): the link passes "
+               "fight on the contact patch by more than friction holds in a substep; at 64² that drives the free skirt "
+               "(0.1 m/s), at 128² the patch's rim rings at period two substeps (~1 m/s)")
 
 
 @pytest.mark.parametrize("res", [32, pytest.param(64, marks=pytest.mark.xfail(strict=True, reason=_DRAPE_BUZZ)),
