@@ -39,22 +39,22 @@ _DI, _DJ = (1, 0, -1, 0), (0, 1, 0, -1)     # the 4 grid neighbours
 def _holds_with_all(q: ti.template(), r: ti.template(), tied: ti.template(), s: ti.template(), slots: ti.template()):
     """Whether tether s of a particle holds together with its others (eq. T.2): its anchor is no farther from
     each other tether's anchor than in the rest shape (with SLACK). q, r: the anchors' positions now and in the
-    rest shape; tied: whether each slot is in use."""
-    ok = tied[s]
+    rest shape; tied: 1 where the slot is in use."""
+    ok = tied[s] == 1
     for t in ti.static(range(slots)):
         if ti.static(t != s):
             reach = (r[s] - r[t]).norm_sqr() * ((1.0 + SLACK) * (1.0 + SLACK))
-            ok = ok & ((~tied[t]) | ((q[s] - q[t]).norm_sqr() <= reach))
+            ok = ok & ((tied[t] == 0) | ((q[s] - q[t]).norm_sqr() <= reach))
     return ok
 
 
 @ti.func
 def _anchors_of(c: ti.template(), i, j, slots: ti.template()):
-    """The positions now and in the rest shape of the anchors of particle (i, j), and which slots are tied."""
+    """The positions now and in the rest shape of the anchors of particle (i, j), and 1 for each slot in use."""
     a = [ti.max(c.tether_id[s, i, j], 0) for s in ti.static(range(slots))]
     q = [c.x[a[s] // c.ny, a[s] % c.ny] for s in ti.static(range(slots))]
     r = [c.x_rest[a[s] // c.ny, a[s] % c.ny] for s in ti.static(range(slots))]
-    tied = [c.tether_id[s, i, j] >= 0 for s in ti.static(range(slots))]
+    tied = [ti.select(c.tether_id[s, i, j] >= 0, 1, 0) for s in ti.static(range(slots))]
     return q, r, tied
 
 
