@@ -15,8 +15,13 @@ from fit.stack_reader import RING_STEP_DEG, read_stack
 
 
 def load_stack(path, view=(0, 0), linear=False, allow_partial=False):
-    """-> (Stack, seconds). Raises FitError (one line, names the file) for every bad input; a Bonn view that lacks
-    light directions of its layout too, unless allow_partial (fit.bonn_layout)."""
+    """Read a capture -> (Stack, seconds it took).
+
+    path: a Bonn BTF zip or its unpacked folder (view picks the (tv, pv) view), a DiLiGenT folder
+    (filenames.txt, light_directions.txt, light_intensities.txt, mask.png), or a folder with lights.json.
+    linear: sRGB images converted to linear. Raises FitError (one line, names the file) for every bad input,
+    also a Bonn view that lacks light directions of its layout, unless allow_partial (fit.bonn_layout).
+    docs/fitting.md lists what is read and what is refused."""
     t0 = time.perf_counter()
     path = Path(path)
     if not path.exists():

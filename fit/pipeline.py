@@ -25,6 +25,19 @@ MAX_UNUSABLE = 0.5            # refuse a stack where more than this fraction of 
 
 @dataclass
 class FitParams:
+    """How `fit_stack` fits a stack (docs/fitting.md has the methods and their equations).
+
+    method: "thesis" (per-texel least squares, eq. 4.21-4.27), "trimmed", "trimmed-irls" (alias "robust"),
+      "ls-irls" (fit.methods lists them and their aliases). view: the Bonn view (tv, pv) to read.
+    exclude_rings: theta rings (degrees) left out. normal_convention: "opengl" (green +y up) or "directx".
+    linear: sRGB images converted to linear first. kmax: the specular exponent sweep 1..kmax (table 4.1).
+    ambient: the robust methods' ambient term, "fit", "zero" (held at 0) or "auto" (held at 0 only where black
+      shadows show no offset on the lit samples). trim, trimmed_irls_iters, robust_iters, robust_scale,
+      shadow_cos: the robust methods' knobs (each commented below). min_usable: unclipped samples a texel needs.
+    compare: also run the other methods for the report's side-by-side table. lobe_refit: the robust methods
+      refit a and |n| with the specular lobe modelled before the sweep.
+    Refused by fit_stack (FitError): an unknown method or ambient mode.
+    """
     method: str = "thesis"            # METHODS or an ALIASES key
     view: tuple = (0, 0)
     exclude_rings: tuple = ()         # theta rings left out of the fit (e.g. 60, 75)
@@ -44,6 +57,15 @@ class FitParams:
 
 @dataclass
 class FitResult:
+    """What `fit_stack` returns: numpy maps of the stack's size (H, W), rows top to bottom, and the report.
+
+    normal (unit normals, light frame: x right, y up, z out of the surface), n_raw (the fitted n, |n| the albedo
+    scale), ambient (a), diffuse (T), specular (the signed specular map L), mse (per-texel mean squared error
+    maps for "none", "thesis" and "improved"), report (the dict written to report.json: sizes, deviations,
+    exponents, angular errors against a ground truth, counts of background, unusable and undetermined texels),
+    unusable / background (bool maps), kappa and residual (per-texel conditioning and RMS residual: the
+    confidence map). `clothlab.fit.report.write_output(result, folder)` writes it as a material folder.
+    """
     normal: np.ndarray                # (H, W, 3) unit normals, light frame
     n_raw: np.ndarray                 # (H, W, 3) fitted n (|n| carries the albedo scale)
     ambient: np.ndarray               # (H, W) a
@@ -149,8 +171,14 @@ def object_or_refuse(stack):
 
 
 def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> FitResult:
-    """Fit one stack. Texels outside the object (stack.mask, else those dark in every image) are background: not
-    counted as unusable, no data in the output. `gt` (default stack.gt) gives the angular errors."""
+    """Fit normal, ambient, diffuse and specular maps to one stack (`clothlab.fit.loader.load_stack`).
+
+    params: a FitParams (default: the thesis's least squares). gt: a ground-truth normal map (H, W, 3) for the
+    report's angular errors (default: the stack's own, if it has one; zero-length normals are left out).
+    Texels outside the object (stack.mask, else those dark in every image) are background: no data, counted apart.
+    Texels with too few usable samples, or whose usable light directions cannot determine the normal, are flagged
+    unusable, not fitted. Returns a FitResult. Refuses (FitError, one line): a ground truth of another size, an
+    unknown method or ambient mode, and a stack where more than half of the object texels cannot be fitted."""
     params = params or FitParams()
     if gt is None and getattr(stack, "gt", None) is not None:
         gt = stack.gt

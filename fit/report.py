@@ -223,8 +223,11 @@ def write_figures(res, d: Path):
 
 
 def write_output(res, out, convention="opengl", figures=True):
-    """Maps, report.json (valid JSON: NaN -> null, inf -> "inf"), report.md and figures as plain files in
-    the folder `out` (created if missing). Atomicity is the caller's (the app writes into a temporary)."""
+    """A FitResult as a material folder (what `clothlab.render.material.load_material` reads): the maps
+    (normal.png with alpha 0 on background, ambient, albedo, diffuse, specular, unusable.png, confidence.png and
+    float .npy copies), report.json (valid JSON: NaN -> null, inf -> "inf"), report.md and, with figures, the
+    figures, as plain files in the folder `out` (created if missing). convention: "opengl" or "directx" green.
+    Atomicity is the caller's (the app writes into a temporary). Returns the folder."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     write_maps(res, d, convention)

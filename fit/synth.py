@@ -236,7 +236,9 @@ def synthesize(material, N=256, seed=0, params: SynthParams = None):
 
 
 def write_bonn(out_dir, material, N=256, seed=0, params=None, sep=" ", flat=False):
-    """Write UBO_<MAT><N>.zip (one folder per view) + normal_gt.npy + albedo_gt.npy into out_dir."""
+    """A synthetic BTF of `material` (one of MATERIALS: wool, corduroy, ...) with N x N texels, in the Bonn layout:
+    UBO_<MAT><N>.zip (81 photographs per view) + normal_gt.npy + albedo_gt.npy (the ground truth) in out_dir
+    (created). seed: the material's random relief. Returns the zip's path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     res = synthesize(material, N, seed, params)
