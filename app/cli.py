@@ -91,7 +91,8 @@ def _main(argv):
 
     # Start-up makes a few million short-lived objects (Taichi's front end walks every kernel's AST): with the
     # default thresholds the collector runs thousands of times over the whole heap of taichi, numpy and
-    # matplotlib (~60 ms of a one-frame render). What is loaded now is never garbage: frozen out of its scans.
+    # matplotlib (a measurable part of a one-frame render: docs/performance.md). What is loaded now is never
+    # garbage: frozen out of its scans.
     gc.freeze()
     gc.set_threshold(50_000, 20, 20)
     from app.ti_frontend import install

@@ -1,4 +1,4 @@
-"""`clothlab fit STACK --out DIR`: normal, ambient and specular maps from a BTF / photometric stack (issue 3)."""
+"""`clothlab fit STACK --out DIR`: normal, ambient and specular maps from a BTF / photometric stack."""
 from pathlib import Path
 
 import numpy as np

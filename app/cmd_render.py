@@ -80,7 +80,7 @@ def register(sub):
                    help="also write the cloth mesh of each rendered frame (DIR/cloth_00000.FMT ..., or FILE.FMT "
                         "beside FILE.png) and the colliders once (DIR/colliders.FMT or FILE_colliders.FMT)")
     from app.scripted_render import add_arguments
-    add_arguments(p)     # --script input.json, --video out.mp4|out.gif, --seed (app issue 5)
+    add_arguments(p)     # --script input.json, --video out.mp4|out.gif, --seed
     add_arch(p)
     p.set_defaults(func=run)
     return p

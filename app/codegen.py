@@ -1,8 +1,8 @@
-"""How much machine-code generation a process pays for (start-up: issue 14).
+"""How much machine-code generation a process pays for (start-up).
 
 Taichi's offline cache keeps each kernel as optimized LLVM IR, not machine code, so every process turns every
 kernel it launches into machine code again at its first launch. That code generation is most of a warm
-start: about 1.9 s of a 3 s one-frame render here, against 0.43 s for the whole minimal Taichi program. Three
+start: most of a warm one-frame render, several times the whole minimal Taichi program (docs/performance.md). Three
 of its passes cost much and, on the kernels of this project, buy nothing measurable (docs/performance.md):
 
   - loop strength reduction (about a fifth of a warm start: its formula search grows with the number of

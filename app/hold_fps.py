@@ -17,9 +17,9 @@ next motion starts at the scale that held the rate before.
 from dataclasses import dataclass, field
 
 LEVELS = tuple(k / 8 for k in range(2, 9))       # 0.25, 0.375, ..., 1
-# The window's default (clothlab run, the demo): a display's refresh rate. Holding 60 fps keeps the orbiting frame at
-# 1280x720 within 1.5x the presentation floor on a host whose floor is 14-18 ms, where holding 30 fps stops at
-# 1.6-2x; on a slower host both run at the smallest scale (docs/performance.md, "The window's frame"). 0: off.
+# The window's default (clothlab run, the demo): a display's refresh rate. Holding 60 fps keeps the orbiting frame
+# close to the presentation floor, where holding 30 fps, about twice the floor, stops at a larger scale; on a slower
+# host both run at the smallest scale (docs/performance.md, "The window's frame" has the figures). 0: off.
 DEFAULT_FPS = 60
 
 

@@ -1,4 +1,4 @@
-"""A cheaper Python front end for Taichi (start-up: issue 14).
+"""A cheaper Python front end for Taichi (start-up).
 
 Taichi's front end turns every kernel's Python AST into its IR once per process (the offline cache keeps
 only the compiled code), and every `ti.func` is re-read and re-parsed at each call site it is inlined into.
@@ -159,7 +159,7 @@ def _patch_source_lookup(K, U):
 
 def source_lines(fn, getsourcelines):
     """(lines, first line) of a function's source, as `inspect.getsourcelines`, which tokenizes the file from the
-    function on to find where its block ends (~1 ms a function). Here the block ends at the last line any of its
+    function on to find where its block ends (costly for a few hundred functions). Here the block ends at the last line any of its
     instructions (or its nested functions' instructions) stem from; the slice must parse as a function
     definition, else `getsourcelines` (passed in) answers. Trailing comments are left out; nothing else differs."""
     import linecache

@@ -26,9 +26,9 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     kwargs.setdefault("random_seed", 0)
     kwargs.setdefault("log_level", ti.WARN)
     # Taichi's own control-flow-graph optimization (store forwarding, dead-store elimination on its IR) grows
-    # faster than linearly with a kernel's size. On the staged shading kernel it was two thirds of a cold
-    # compile: the first one-frame render took 69 s with it and 23 s without, and the images are identical.
-    # LLVM does the same work on the generated code, so warm kernels run as fast (docs/performance.md).
+    # faster than linearly with a kernel's size: on the staged shading kernel it was most of a cold compile, and
+    # the images are identical without it. LLVM does the same work on the generated code, so warm kernels run
+    # as fast (docs/performance.md has the figures).
     kwargs.setdefault("cfg_optimization", False)
     # Offline cache is left on deliberately: it turns the ~0.5 s cold JIT of the
     # large kernels into a disk load on every later run. CLOTHLAB_TI_CACHE moves it.

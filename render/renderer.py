@@ -1,4 +1,4 @@
-"""Renderer: ties the passes together (issue 4). One renderer for the window (GGUI shows `.image` with
+"""Renderer: ties the passes together. One renderer for the window (GGUI shows `.image` with
 `canvas.set_image`) and for offscreen PNGs.
 
 Per frame (`render`), at most these kernel launches:

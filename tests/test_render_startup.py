@@ -1,4 +1,4 @@
-"""Start-up machinery (issue 14): the cheaper front-end notes still name the error's place, the start-up
+"""Start-up machinery: the cheaper front-end notes still name the error's place, the start-up
 profile accounts for a real command's time, and the window's per-frame log (HUD, --profile CSV) adds up."""
 import json
 

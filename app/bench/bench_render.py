@@ -1,6 +1,6 @@
 """Renderer benchmarks: ms per frame over shadow-map size x PCF taps x normal mapping, against the
 shadow error (vs a 4096², 16-tap reference), and GGUI's own Lambert-only `scene.mesh` frame on the
-same meshes, measured in the same run (issue 6, render)."""
+same meshes, measured in the same run (render)."""
 from app.tiinit import current_arch
 import dataclasses
 

@@ -1,4 +1,4 @@
-"""Start-up benchmark (issue 14): how long each command takes against a minimal Taichi program, measured
+"""Start-up benchmark: how long each command takes against a minimal Taichi program, measured
 in the same run, with a warm kernel cache and a cold one, and where the time goes.
 
 Each command runs as its own process (what a user meets), round-robin with the minimal program

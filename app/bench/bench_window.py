@@ -1,4 +1,4 @@
-"""Window frame benchmark (issue 14): the sandbox window's frame against the presentation floor, in the same run.
+"""Window frame benchmark: the sandbox window's frame against the presentation floor, in the same run.
 
     python -m app.bench.bench_window WIDTH HEIGHT FRAMES  ->  one JSON line (run in its own process, with a display)
 
