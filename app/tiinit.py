@@ -30,7 +30,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     # the images are identical without it. LLVM does the same work on the generated code, so warm kernels run
     # as fast (docs/performance.md has the figures).
     kwargs.setdefault("cfg_optimization", False)
-    # Offline cache is left on deliberately: it turns the ~0.5 s cold JIT of the
+    # Offline cache is left on deliberately: it turns the cold JIT of the
     # large kernels into a disk load on every later run. CLOTHLAB_TI_CACHE moves it.
     # A place that cannot be written (under a file, read-only) made Taichi die by a signal: a temporary one instead.
     kwargs.setdefault("offline_cache_file_path", str(kernel_cache()))
