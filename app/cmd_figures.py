@@ -5,14 +5,16 @@ from app.cli import add_arch
 def register(sub):
     p = sub.add_parser("figures", help="regenerate the thesis's figures (DIR/index.md with captions)",
                        description="Regenerate the thesis's figures 2.3, 2.7, 2.9, 2.12, 2.14, 3.6, 3.7, 3.8, 4.7, "
-                                   "4.9-4.17, 4.11 and tables 4.1-4.3 from the running simulator, renderer and fit; "
-                                   "each has a caption naming what it shows and which equation. DIR/index.md shows "
-                                   "them side by side. The synthetic materials are fitted on first use and cached "
+                                   "4.9-4.17, 4.11 and tables 4.1-4.3 from the running simulator, renderer and fit, "
+                                   "and 3.A-3.C (solvers against passes, 1/4/16 iterations, explicit Euler against "
+                                   "Verlet stability); each has a caption naming what it shows and which equation. "
+                                   "DIR/index.md shows them side by side, DIR/figures.json holds the numbers behind "
+                                   "the charts and tables. The synthetic materials are fitted on first use and cached "
                                    "($CLOTHLAB_CACHE, default ~/.cache/clothlab). Refused (one line, exit 2, before "
                                    "any work): an --out that is a file, lies under a file, cannot be created, is a "
                                    "symbolic link, is, holds or lies inside the material cache, or holds anything "
                                    "clothlab did not write there (the folder rule). Written: every figure, "
-                                   "DIR/index.md and DIR/.clothlab-manifest.json; DIR is replaced as a whole when "
+                                   "DIR/index.md, DIR/figures.json and DIR/.clothlab-manifest.json; DIR is replaced as a whole when "
                                    "every figure is done; a killed run's hidden "
                                    "temporary beside DIR is removed by the next run.")
     p.add_argument("--out", required=True, metavar="DIR",

@@ -138,16 +138,17 @@ def write_figures(res, d: Path):
     fig.tight_layout()
     fig.savefig(d / "fig_reconstruction.png", dpi=90)
     plt.close(fig)
-    # fig. 4.10: difference images on neutral grey
-    fig, ax = plt.subplots(1, len(first), figsize=(2.0 * len(first), 2.4), squeeze=False)
-    for c, k in enumerate(first):
-        diff = st.images[k] - np.clip(recs_none[c], 0, 1)
-        ax[0, c].imshow(np.clip(0.5 + diff, 0, 1))
+    # fig. 4.10: difference images, mean of the channels, on one diverging scale stated by the colour bar
+    diffs = [(st.images[k] - np.clip(recs_none[c], 0, 1)).mean(axis=-1) for c, k in enumerate(first)]
+    lim = float(np.percentile(np.abs(np.stack(diffs)), 99)) or 1e-3
+    fig, ax = plt.subplots(1, len(first), figsize=(2.0 * len(first) + 0.8, 2.6), squeeze=False)
+    for c, diff in enumerate(diffs):
+        im = ax[0, c].imshow(diff, cmap="RdBu_r", vmin=-lim, vmax=lim)
         ax[0, c].set_title(f"theta={labels[c]}: {rep['per_ring_pct']['none'][str(labels[c])]:.3f}%", fontsize=8)
         ax[0, c].set_xticks([]), ax[0, c].set_yticks([])
-    fig.suptitle(f"difference original - reconstruction on grey, total {rep['total_deviation_pct']['none']:.4f}%",
-                 fontsize=9)
-    fig.tight_layout()
+    fig.colorbar(im, ax=list(ax[0]), shrink=0.8, label="original − reconstruction")
+    fig.suptitle(f"difference original - reconstruction (scale ±{lim:.3f}), total "
+                 f"{rep['total_deviation_pct']['none']:.4f}%", fontsize=9)
     fig.savefig(d / "fig_difference.png", dpi=90)
     plt.close(fig)
     # fig. 4.14 / 4.15: histograms of per-texel MSE without / with specular

@@ -4,8 +4,8 @@ import re
 import numpy as np
 from PIL import Image
 
-REQUIRED = ["2.7", "2.9", "2.12", "2.14", "2.3", "3.6", "3.7", "3.8", "4.7", "4.9/4.13/4.17", "4.10",
-            "4.14/4.15", "4.16", "4.11"]
+REQUIRED = ["2.7", "2.9", "2.12", "2.14", "2.3", "3.6", "3.7", "3.8", "3.A", "3.B", "3.C", "4.7", "4.9/4.13/4.17",
+            "4.10", "4.14/4.15", "4.16", "4.11"]
 
 
 def test_figures_quick_writes_every_listed_figure(run_cli, tmp_path):
@@ -38,3 +38,120 @@ def test_figures_quick_writes_every_listed_figure(run_cli, tmp_path):
     assert np.abs(img("fig2_14_no_holes.png") - img("fig2_14_holes.png")).mean() > 0.5
     assert np.abs(img("fig2_7_ambient.png") - img("fig2_7_diffuse.png")).mean() > 2.0
     assert not list(tmp_path.glob(".figs.*"))      # no temporaries left beside the output
+    # the sweep chart and table 4.1 name the same best exponents (one fit, one definition of best)
+    import json
+
+    data = json.loads((out / "figures.json").read_text())["tables 4.1-4.3"]
+    assert data["chart"]["best_n"] == data["table"]["best_n"]
+    for v, n in data["chart"]["best_n"].items():
+        assert re.search(rf"^\| {v} \(eq\. 4\.\d+\) \|.*\| {n} \|$", index, flags=re.M), (v, n)
+
+
+# ---- recipes run in-process at the smallest sizes: the numbers each figure was drawn from (Figure.data)
+import pytest  # noqa: E402
+
+TINY = dict(width=96, height=64, res=12, shadow=256, fit_size=16)
+
+
+@pytest.fixture(scope="module")
+def tiny_maker(tmp_path_factory):
+    from app.figures import FigureMaker
+    from app.figures.common import Sizes
+
+    fm = FigureMaker(tmp_path_factory.mktemp("figs"), quick=True, log=lambda m: None)
+    fm.sz = Sizes(**TINY)
+    return fm
+
+
+def table_rows(md, title):
+    """Rows (lists of cells) of the markdown table that follows the bold `title` in `md`."""
+    block = md.split(f"**{title}**", 1)[1].split("\n\n", 2)[1]
+    return [[c.strip() for c in ln.strip("|").split("|")] for ln in block.splitlines()[2:]]
+
+
+def test_sweep_chart_and_tables_name_the_same_best_exponent(tiny_maker):
+    from app.figures import ch4, write_index
+
+    fm = tiny_maker
+    fig = ch4.tables_4_1_to_4_3(fm)
+    chart = fig.data["chart"]
+    # the chart's best n is where its own plotted curve is least
+    for v in ("thesis", "improved"):
+        assert chart["best_n"][v] == chart["n"][int(np.argmin(chart[v]))]
+    # index.md's table 4.1 names the same best n, and its table 4.2 totals are the chart's minima
+    write_index(fm.out, [fig], quick=True)
+    index = (fm.out / "index.md").read_text()
+    t41 = {r[0].split(" ")[0]: int(r[-1]) for r in table_rows(index, "Table 4.1")}
+    assert t41 == chart["best_n"]
+    t42 = {r[0]: float(r[1]) for r in table_rows(index, "Table 4.2")}
+    for v in ("thesis", "improved"):
+        assert t42[v] == pytest.approx(min(chart[v]), abs=6e-5)
+        # the curve dips below the no-specular line exactly where table 4.2 says specular helps
+        assert (min(chart[v]) < chart["none"]) == (t42[v] < t42["none"])
+    assert t42["none"] == pytest.approx(chart["none"], abs=6e-5)
+    # table 4.3's wool row is the same fit
+    wool = next(r for r in table_rows(index, "Table 4.3") if r[0] == "wool")
+    assert f"(n={chart['best_n']['thesis']})" in wool[2] and f"(n={chart['best_n']['improved']})" in wool[3]
+    # the data written beside index.md is what the chart was drawn from
+    import json
+
+    saved = json.loads((fm.out / "figures.json").read_text())[fig.key]["chart"]
+    assert saved["best_n"] == chart["best_n"]
+    assert (fm.out / fig.panels[0][1]).is_file()
+
+
+def test_more_passes_per_step_less_stretch_for_every_solver(tiny_maker):
+    from app.figures import ch3_solvers
+
+    fig = ch3_solvers.fig_3_solvers(tiny_maker, passes=(1, 8), seconds=0.6)
+    st = fig.data["stretch_mean_pct"]
+    assert set(st) >= {"gauss-seidel", "gauss-seidel-chains", "jacobi", "xpbd"}
+    for solver, (one, eight) in st.items():
+        assert eight < 0.7 * one, (solver, one, eight)
+    # Jacobi averages its corrections: at one pass it leaves more stretch than Gauss-Seidel
+    assert st["jacobi"][0] > st["gauss-seidel"][0]
+
+
+def test_explicit_euler_stable_step_falls_with_stiffness_verlet_stable_throughout(tiny_maker):
+    from app.figures import ch3_solvers
+
+    fig = ch3_solvers.fig_3_stability(tiny_maker, seconds=0.2, n_k=3, n_dt=5)
+    d = fig.data
+    found = [b for b in d["max_stable_dt"] if b is not None]
+    assert d["max_stable_dt"][0] is not None                  # soft springs: some step is stable
+    assert found == sorted(found, reverse=True)               # stiffer springs: a smaller largest stable step
+    for b, bound in zip(d["max_stable_dt"], d["bound_dt"]):
+        if b is not None:
+            assert b <= 2.0 * bound, (b, bound)               # never far past the linear bound 2 sqrt(m/k_eff)
+    assert all(d["verlet_stable"])                            # constraints: stable at every step tried
+    stiff = [b for k, b in zip(d["spring_k"], d["max_stable_dt"]) if k >= 1000.0]
+    assert stiff and all(b is None or max(d["verlet_dt"]) > 10 * b for b in stiff)   # stiff springs: tiny steps
+
+
+def test_iteration_pictures_are_labelled_and_stretch_falls(tiny_maker):
+    from PIL import Image
+
+    from app.figures import ch3_solvers
+
+    fm = tiny_maker
+    fig = ch3_solvers.fig_3_iterations(fm, counts=(1, 16), seconds=1.0)
+    one, sixteen = fig.data["stretch_mean_pct"]
+    assert sixteen < 0.7 * one
+    a, b = (np.asarray(Image.open(fm.out / p).convert("RGB"), float) for _, p in fig.panels)
+    assert np.abs(a - b).mean() > 0.5                         # the drapes differ
+    for img in (a, b):                                        # the label: white text on a dark box, top left
+        corner = img[: img.shape[0] // 4, : img.shape[1] // 2]
+        assert (corner.min(axis=-1) > 240).any() and (corner.max(axis=-1) < 30).mean() > 0.1
+
+
+def test_draw_label_writes_into_the_corner_only(tmp_path):
+    from PIL import Image
+
+    from app.figures.common import draw_label
+
+    p = tmp_path / "x.png"
+    Image.new("RGB", (200, 120), (120, 160, 200)).save(p)
+    draw_label(p, "16 iterations")
+    a = np.asarray(Image.open(p).convert("RGB"), int)
+    assert (a[:30, :100] != (120, 160, 200)).any()
+    assert (a[60:, :] == (120, 160, 200)).all() and (a[:, 150:] == (120, 160, 200)).all()

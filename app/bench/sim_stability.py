@@ -32,7 +32,7 @@ def _drag(world, ids, start, t_hold):
 MAX_SPEED = 1000.0  # m/s: the drag peaks at 6.3 m/s (grab-stretched links briefly reach ~50 m/s); blow-ups go far beyond
 
 
-def _stable_after(world, seconds, check_every=50):
+def stable_after(world, seconds, check_every=50):
     """Exploded = non-finite, a particle > 10 m from the handles, or faster than MAX_SPEED (checked every
     `check_every` steps, so a blow-up ends the cell early). Soft springs that merely sag are stable."""
     ids = np.asarray(world.pins, np.int64)
@@ -74,7 +74,7 @@ def bench_stability(mode):
         row = []
         for dt in dts:
             configure(w, solver="explicit", spring_k=float(k), rate=1.0 / dt)
-            row.append(_stable_after(w, seconds))
+            row.append(stable_after(w, seconds))
         expl.append(row)
         B.log(f"stability explicit k={k:.0f}: {''.join('.' if s else 'X' for s in row)}")
     iters = mode.pick([1, 2, 4, 8, 16, 32, 64], [1, 4, 16], [1, 4])
@@ -87,7 +87,7 @@ def bench_stability(mode):
         row = []
         for dt in vdts:
             configure(w, rate=1.0 / dt, **{vkey: it})
-            row.append(_stable_after(w, seconds))
+            row.append(stable_after(w, seconds))
         verlet.append(row)
         B.log(f"stability verlet {vkey}={it}: {''.join('.' if s else 'X' for s in row)}")
     return {"scene": "hang", "res": res, "seconds": seconds, "particle_mass": m,

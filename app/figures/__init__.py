@@ -3,15 +3,18 @@
 Every figure is made by the real simulator, renderer and fit — nothing is drawn by hand — and
 carries a caption naming what it shows and which equation it demonstrates. DIR/index.md collects
 them with the images side by side. The recipes are grouped by thesis chapter (ch2.py rendering,
-ch3.py simulation, ch4.py fitting); common.py holds the shared plumbing (`FigureMaker`).
+ch3.py simulation, ch3_solvers.py the solvers, iterations and explicit Euler against Verlet, ch4.py
+fitting); every recipe returns its Figure with the numbers its charts and tables were drawn from
+(Figure.data); common.py holds the shared plumbing (`FigureMaker`).
 """
+import json
 import shutil
 from pathlib import Path
 
-from app.figures import ch2, ch3, ch4
+from app.figures import ch2, ch3, ch3_solvers, ch4
 from app.figures.common import Figure, FigureMaker
 
-RECIPES = ch2.FIGURES + ch3.FIGURES + ch4.FIGURES     # the order of index.md
+RECIPES = ch2.FIGURES + ch3.FIGURES + ch3_solvers.FIGURES + ch4.FIGURES     # the order of index.md
 
 __all__ = ["Figure", "FigureMaker", "RECIPES", "build_all", "make_figures", "write_index"]
 
@@ -42,6 +45,8 @@ def write_index(out: Path, figs, quick):
             lines += [f.table, ""]
         lines += [f"*{f.caption}*", ""]
     (out / "index.md").write_text("\n".join(lines))
+    # the numbers behind the charts and tables, per figure key (what the tests compare)
+    (out / "figures.json").write_text(json.dumps({f.key: f.data for f in figs if f.data}, indent=1))
 
 
 def make_figures(out, quick=False, log=print):

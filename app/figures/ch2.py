@@ -22,7 +22,7 @@ def fig_2_7(fm):
                                                                  ks=m.surface.ks * ks)) for m in meshes]
         r.set_meshes(ms, cloth=cloth_fields(sb.world.cloth), cloth_surface=cloth_s)
         r.set_material(dataclasses.replace(mat, k_diffuse=mat.k_diffuse * kd, k_specular=mat.k_specular * ks))
-        panels.append((label, fm.shot(sb, name)))
+        panels.append((label, fm.shot(sb, name, label.split(" (")[0])))
     r.set_material(mat)
     bind_world(r, sb.world)
     return Figure("2.7", "Lighting terms", "The cloth draped over the sphere lit per pixel, adding the terms of "
@@ -32,14 +32,14 @@ def fig_2_7(fm):
 
 
 def fig_2_9(fm):
-    wool = fm.fitted("wool", fm.sz.fit_size)
+    wool = fm.wool_fit()
     sb = fm.settled_drape(wool, camera=fm.close_camera())
     panels = []
     for hour in (9.5, 15.5):
         for nm in (False, True):
             name = f"fig2_9_{'normal' if nm else 'texture'}_{int(hour)}h.png"
             label = f"{'normal mapping' if nm else 'texture only'}, sun at {hour:g} h"
-            panels.append((label, fm.shot(sb, name, normal_map=nm, time_of_day=hour, light="sun")))
+            panels.append((label, fm.shot(sb, name, label, normal_map=nm, time_of_day=hour, light="sun")))
     return Figure("2.9", "Texture mapping vs normal mapping",
                   "The fitted wool material on the draped cloth, texture only (left of each pair) and with "
                   "tangent-space normal mapping (eq. 2.11 n = 2T/255 − 1, frame t, b = n × t, n of eq. 2.12-2.13), "
@@ -49,9 +49,11 @@ def fig_2_9(fm):
 
 def fig_2_12(fm):
     sb = fm.settled_drape()
-    panels = [("no shadows", fm.shot(sb, "fig2_12_off.png", shadows=False, time_of_day=10.0, light="sun")),
-              ("shadow map, 1 tap", fm.shot(sb, "fig2_12_pcf1.png", shadows=True, pcf=1)),
-              ("shadow map, PCF 16-tap Poisson", fm.shot(sb, "fig2_12_pcf16.png", shadows=True, pcf=16))]
+    panels = [("no shadows", fm.shot(sb, "fig2_12_off.png", "no shadows", shadows=False, time_of_day=10.0,
+                                     light="sun")),
+              ("shadow map, 1 tap", fm.shot(sb, "fig2_12_pcf1.png", "shadow map, 1 tap", shadows=True, pcf=1)),
+              ("shadow map, PCF 16-tap Poisson", fm.shot(sb, "fig2_12_pcf16.png", "PCF, 16 taps", shadows=True,
+                                                         pcf=16))]
     return Figure("2.12", "Shadow mapping", "Without and with shadow mapping (fig. 2.11: two passes, depth from the sun's "
                   "orthographic camera, then each pixel's light-space depth compared with it, slope-scaled bias). "
                   "The cloth shadows the ground and the sphere and itself in its folds (self-shadowing); "
@@ -59,23 +61,31 @@ def fig_2_12(fm):
 
 
 def front_light(scene, settings):
-    """A sun from the camera's side: the hanging scenes face +z, the day-night sun always stands at -z."""
+    """A high sun from the camera's side: the hanging scenes face +z (the day-night sun always stands at -z).
+    It is steep enough that the cloth's shadow falls on the ground just behind the cloth."""
     from render.lights import DirectionalLight, LightRig
 
-    return LightRig([DirectionalLight((-0.35, -0.55, -1.0), (1.0, 0.97, 0.92), 1.0)], (0.22, 0.23, 0.26))
+    return LightRig([DirectionalLight((-0.6, -1.0, -0.3), (1.0, 0.97, 0.92), 1.0)], (0.22, 0.23, 0.26))
+
+
+def above_camera():
+    """Looking down on the hanging cloth and the ground behind it, where its shadow lies."""
+    from render.camera import Camera
+
+    return Camera((0.6, 3.2, 3.4), (0.0, 0.9, -0.4), fov_deg=45.0)
 
 
 def fig_2_14(fm):
-    sb = fm.sandbox("tear", "plain", lights_fn=front_light, tear_threshold=0.0)
+    sb = fm.sandbox("tear", "plain", lights_fn=front_light, camera=above_camera(), tear_threshold=0.0)
     sb.advance(int(0.8 * sb.rate))
     sb.set("holes", False)
     sb.world.reset()
     sb.advance(int(0.8 * sb.rate))
-    off = fm.shot(sb, "fig2_14_no_holes.png")
+    off = fm.shot(sb, "fig2_14_no_holes.png", "without holes")
     sb.set("holes", True)
     sb.world.reset()
     sb.advance(int(0.8 * sb.rate))
-    on = fm.shot(sb, "fig2_14_holes.png")
+    on = fm.shot(sb, "fig2_14_holes.png", "with the hole mask")
     panels = [("without holes", off), ("with the hole mask", on)]
     mask = getattr(sb.scene.cloth, "mask", None)
     if mask:
@@ -86,7 +96,8 @@ def fig_2_14(fm):
     return Figure("2.14", "Holes from a mask texture", "The hanging cloth without and with the hole mask (thesis fig. 2.14): particles "
                   "in black texels leave the simulation (their links and collisions are skipped), and the renderer "
                   "alpha-tests the mask per pixel in the camera pass and in the shadow pass, so the holes show "
-                  "what is behind them and cast correct shadows.", panels)
+                  "what is behind them, and the cloth's shadow on the ground behind it (a high sun from the "
+                  "camera's side, seen from above) has the holes' light spots in it.", panels)
 
 
 def fig_2_3(fm):
@@ -104,7 +115,8 @@ def fig_2_3(fm):
     panels = []
     for k, (label, rig) in enumerate(rigs.items()):
         sb.use_lights(lambda scene, settings, rig=rig: rig)
-        panels.append((label, fm.shot(sb, f"fig2_3_{['sun', 'point', 'spot'][k]}.png", shadows=True)))
+        panels.append((label, fm.shot(sb, f"fig2_3_{['sun', 'point', 'spot'][k]}.png", label.split(",")[0],
+                                      shadows=True)))
     return Figure("2.3", "The three kinds of light", "The same draped cloth lit by a directional light (parallel "
                   "rays, attenuation 1), a point light with the radius attenuation a = 1 − d/r of eq. 2.4 (the "
                   "thesis's lantern) and a spot light whose intensity falls off smoothly between the inner and "

@@ -22,6 +22,7 @@ class Figure:
     caption: str
     panels: list = field(default_factory=list)   # [(label, file name in DIR)]
     table: str = ""          # markdown (tables 4.1-4.3)
+    data: dict = field(default_factory=dict)     # the numbers the charts and tables were drawn from
 
 
 @dataclass
@@ -30,12 +31,29 @@ class Sizes:
     height: int
     res: int                 # cloth particles per side
     shadow: int
-    fit_size: int            # texels of the synthetic material used for the fit figures
-    table_size: int          # texels of the five materials behind tables 4.2/4.3
+    fit_size: int            # texels of the synthetic materials behind every chapter-4 figure and table
 
 
-QUICK = Sizes(256, 160, 24, 512, 48, 32)
-FULL = Sizes(640, 400, 40, 2048, 128, 64)
+QUICK = Sizes(256, 160, 24, 512, 32)
+FULL = Sizes(640, 400, 40, 2048, 128)
+
+
+def draw_label(path, text):
+    """Write `text` into the top-left corner of the PNG at `path` (white on a dark box), so the picture
+    says what it shows wherever it is viewed."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.open(path).convert("RGB")
+    d = ImageDraw.Draw(img)
+    size = max(10, img.height // 14)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:                      # Pillow < 10.1: the fixed bitmap font
+        font = ImageFont.load_default()
+    x0, y0, x1, y1 = d.textbbox((4, 3), text, font=font)
+    d.rectangle((x0 - 3, y0 - 2, x1 + 3, y1 + 2), fill=(20, 20, 24))
+    d.text((4, 3), text, fill=(255, 255, 255), font=font)
+    img.save(path)
 
 
 class FigureMaker:
@@ -81,7 +99,8 @@ class FigureMaker:
         base = dataclasses.asdict(scene.params)
         base.update(sim)
         world.set_params(**{k: base[k] for k in ("solver", "iterations", "substeps", "bend_distance", "extra_ring",
-                                                  "wind_strength", "wind_direction", "tear_threshold")})
+                                                  "wind_strength", "wind_direction", "tear_threshold", "tethers",
+                                                  "direct_chains")})
         world.release()
         world.reset()
         world.set_pins(scene.pin_ids())
@@ -104,12 +123,29 @@ class FigureMaker:
 
         return Camera((0.0, 1.55, 1.25), (0.0, 0.95, 0.1), fov_deg=40.0)
 
-    def shot(self, sb, name, **settings):
-        """Change the sandbox's panel values (shadows, pcf, normal_map, light, time_of_day), render, save DIR/name."""
+    def shot(self, sb, name, label=None, **settings):
+        """Change the sandbox's panel values (shadows, pcf, normal_map, light, time_of_day), render, save DIR/name
+        with `label` drawn into its corner."""
         for k, v in settings.items():
             sb.set(k, v, where="figures")
         sb.render()
         sb.renderer.save_png(self.out / name)
+        if label:
+            draw_label(self.out / name, label)
+        return name
+
+    def chart(self, name, draw, size=(5.2, 3.4)):
+        """A matplotlib chart drawn by draw(fig, ax), saved as DIR/name."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=size)
+        draw(fig, ax)
+        fig.tight_layout()
+        fig.savefig(self.out / name, dpi=100)
+        plt.close(fig)
         return name
 
     def copy(self, src, name):
@@ -130,6 +166,10 @@ class FigureMaker:
             d = self.fit_with_figures(d, material, size)
         self._fits[key] = d
         return d
+
+    def wool_fit(self):
+        """The one wool fit (with its figures) behind every chapter-4 figure and table and fig. 2.9."""
+        return self.fitted("wool", self.sz.fit_size, figures=True)
 
     def fit_with_figures(self, bundled_dir, material, size):
         from fit.loader import load_stack
