@@ -82,8 +82,8 @@ def fig_3_iterations(fm, counts=(1, 4, 16), seconds=2.0):
     return Figure("3.B", "Iterations per step: the stretch of the drape",
                   "The cloth dropped over the sphere and settled with 1, 4 and 16 Gauss-Seidel relaxation passes "
                   "(eq. 3.3-3.4, links projected one after the other as in the thesis) per step, tethers off (they "
-                  "would hide the effect): with one pass the links give under the cloth's weight and it hangs "
-                  "lower; each further pass brings every link closer to its rest length. The mean link stretch "
+                  "would hide the effect): with one pass the links give under the cloth's weight and the cloth "
+                  "drapes larger and rounder; each further pass brings every link closer to its rest length. The mean link stretch "
                   "l/l₀ − 1 is written into each picture.", panels,
                   data={"iterations": list(counts), "stretch_mean_pct": stretch})
 
