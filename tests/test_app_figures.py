@@ -25,7 +25,9 @@ def test_figures_quick_writes_every_listed_figure(run_cli, tmp_path):
     for sec in sections:
         assert re.search(r"^\*.+(eq\.|fig\.).+\*$", sec, flags=re.M), sec[:80]
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", index)
-    assert len(images) >= 30
+    assert len(images) >= 40
+    for name in ("fig4_7_sample.png", "fig3_solvers.png", "fig3_stability.png", "table4_1_sweep.png"):
+        assert name in images, name
     for name in images:
         p = out / name
         assert p.is_file(), name

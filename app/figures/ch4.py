@@ -12,7 +12,7 @@ from app.figures.common import Figure
 
 def fig_4_7(fm):
     wool = fm.wool_fit()
-    sample = fm.frontal_sample(wool, "fig4_7_sample.png")
+    sample = fm.frontal_sample("wool", "fig4_7_sample.png")
     panels = [("a single sample (light 0°, frontal)", sample),
               ("diffuse texture T = mean of all samples", fm.copy(wool / "diffuse.png", "fig4_7_diffuse.png"))]
     return Figure("4.7", "Diffuse texture vs a single sample", "The diffuse texture T is the per-pixel mean of "

@@ -189,11 +189,14 @@ class FigureMaker:
         write_output(res, out, figures=True)
         return out
 
-    def frontal_sample(self, fit_dir, name):
-        """The frontal sample (light and view at theta 0) of a fitted bundled material's stack, as DIR/name."""
+    def frontal_sample(self, material, name):
+        """The frontal sample (light and view at theta 0) of a bundled material's synthetic stack (the one its
+        fits read), as DIR/name."""
         from PIL import Image
 
-        zips = sorted((fit_dir.parent / "synth").glob("*.zip"))
+        from app.bundled import bundled_material
+
+        zips = sorted((bundled_material(material, size=self.sz.fit_size).parent / "synth").glob("*.zip"))
         if not zips:
             return None
         with zipfile.ZipFile(zips[0]) as z:
