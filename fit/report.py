@@ -192,9 +192,15 @@ def write_figures(res, d: Path):
     # table 4.1 as a curve
     fig, a = plt.subplots(figsize=(5, 3.2))
     sw = res.sweep
-    a.semilogx(sw["n"], sw["thesis"], label=f"thesis eq. 4.29 (best {rep['exponent']['thesis']})")
-    a.semilogx(sw["n"], sw["improved"], label=f"improved eq. 4.30 (best {k_i})")
-    a.axhline(rep["total_deviation_pct"]["none"], color="0.5", ls="--", label="no specular")
+    none = rep["total_deviation_pct"]["none"]
+    for v, eq in (("thesis", "4.29"), ("improved", "4.30")):
+        k = rep["exponent"][v]
+        line, = a.semilogx(sw["n"], sw[v], label=f"{v} eq. {eq} (best {k})")
+        a.plot([k], [sw[v][k - 1]], "o", color=line.get_color())
+    a.axhline(none, color="0.5", ls="--", label="no specular")
+    lo = min(min(sw["thesis"]), min(sw["improved"]), none)    # zoomed onto the minima: small n lies far above
+    hi = none + 2.0 * max(none - lo, 1e-3 * none)
+    a.set_ylim(lo - 0.15 * (hi - lo), hi)
     a.set_xlabel("specular exponent n")
     a.set_ylabel("total deviation %")
     a.legend(fontsize=8)
