@@ -133,7 +133,7 @@ def fig_3_stability(fm, seconds=None, n_k=None, n_dt=None):
         a.set_ylabel("time step Δt (s)")
         a.set_title(f"hanging cloth {world.cloth.nx}², corners dragged at up to 6.3 m/s, {seconds:g} s", fontsize=9)
         a.set_ylim(top=1.0)
-        a.legend(fontsize=7, loc="upper right")
+        a.legend(fontsize=7, loc="lower left")
 
     chart = fm.chart("fig3_stability.png", draw)
     return Figure("3.C", "Explicit Euler springs against Verlet with constraints",
