@@ -6,6 +6,7 @@ scripted `grab` does exactly what a left click does and a `set` exactly what a p
 Pixels here are continuous image coordinates with y UP (what `Camera.ray` and GGUI's cursor use);
 `app.script` converts script pixels (y from the top) before calling in.
 """
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from app.settings_table import check_setting
 TOPOLOGY = ("bend_distance", "extra_ring")
 SIM_PARAMS = ("solver", "iterations", "substeps", "self_collision", "tethers")
 RENDER = ("normal_map", "shadows", "pcf", "light")
+BLOWN_UP_M = 100.0       # a particle this far (m) from where the cloth started: the explicit foil has exploded
 
 
 @dataclass
@@ -52,8 +54,11 @@ class Sandbox:
         self.tear_threshold = p.tear_threshold if p.tear_threshold > 0 else tear_threshold
         self.tearing = p.tear_threshold > 0
         self.pins = "scene"
+        self.blown_up_at = None     # simulated time of the step that blew the cloth up (None: it has not)
+        self.caption = ""           # the text a script's caption event or a lesson step shows
         self.export_format = "obj"
-        self.export_dir = Path("clothlab-export")   # the window's export key / button writes here
+        # the window's export key / button writes here; absolute now, as the window changes directory later
+        self.export_dir = Path.cwd() / "clothlab-export"
         self._exporter = None
         self._lights = None
         self._refresh_lights()
@@ -64,16 +69,55 @@ class Sandbox:
         return self.world.params.rate
 
     def advance(self, n):
-        """n fixed steps of algorithm 3.1 (none while paused); the day-night clock moves with them."""
+        """n fixed steps of algorithm 3.1 (none while paused); the day-night clock moves with them.
+        The explicit foil runs step by step and stops at the first step that blows the cloth up."""
         if n <= 0 or self.paused:
             return 0
+        if self.get("solver") == "explicit":
+            done = 0
+            while done < n and not self.paused:
+                self._guarded_step()
+                done += 1
+            self._tick_day(done)
+            return done
         self.world.advance(n)
         self._tick_day(n)
         return n
 
     def single_step(self):
-        self.world.advance(1)
+        if self.get("solver") == "explicit":
+            self._guarded_step()
+        else:
+            self.world.advance(1)
         self._tick_day(1)
+
+    def _guarded_step(self):
+        """One step; if it leaves a position non-finite or BLOWN_UP_M away from the start, the cloth goes back to
+        the step before (the last picture of the blow-up that can be drawn), the simulation pauses and
+        `blown_up_at` records the time. Backspace (reset) starts again."""
+        c = self.world.cloth
+        before = (c.x.to_numpy(), c.x_prev.to_numpy(), c.v.to_numpy())
+        self.world.advance(1)
+        x = c.x.to_numpy()
+        if blown_up(x, c.x_init_np):
+            for f, a in zip((c.x, c.x_prev, c.v), before):
+                f.from_numpy(a)
+            c.update_normals()
+            self.blown_up_at = float(self.world.time)
+            self.paused = True
+
+    def status_line(self):
+        """What the HUD says about a blown-up cloth ('' while it is whole)."""
+        if self.blown_up_at is None:
+            return ""
+        p = self.world.params
+        return (f"blown up at t = {self.blown_up_at:.2f} s (explicit Euler, dt = {p.dt:.4f} s > stable "
+                f"{self.stable_dt():.5f} s): Backspace resets")
+
+    def stable_dt(self):
+        """Explicit Euler's stable step for this cloth's springs: 2 sqrt(m / k_eff) (docs/theory.md, eq. 3.9-3.10)."""
+        p, c = self.world.params, self.world.cloth
+        return explicit_stable_dt(p.spring_k, p.mass / (c.nx * c.ny))
 
     def _tick_day(self, n):
         if self.day_speed > 0:
@@ -85,6 +129,9 @@ class Sandbox:
         self.release()
         self.world.reset()
         self._apply_pins()
+        if self.blown_up_at is not None:      # the blow-up paused it: the reset cloth runs again
+            self.blown_up_at = None
+            self.paused = False
 
     # ---------------------------------------------------------------- mouse dragging
     def ray(self, px, py):
@@ -241,6 +288,20 @@ class Sandbox:
     def render(self):
         self.renderer.render(self.camera, self._lights)
         return self.renderer.image
+
+
+def blown_up(x, start):
+    """Positions x (nx, ny, 3) non-finite or a particle BLOWN_UP_M away from its start position?"""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return not (np.isfinite(x).all() and float(np.abs(x - start).max()) < BLOWN_UP_M)
+
+
+@functools.lru_cache(maxsize=16)
+def explicit_stable_dt(k, m):
+    """2 sqrt(m / k_eff), k_eff the largest eigenvalue of the 12-link stencil's stiffness (app/bench/sim_stability.py)."""
+    from app.bench.sim_stability import explicit_bound_dt
+
+    return float(explicit_bound_dt(float(k), float(m)))
 
 
 def pin_preset(name, cloth):

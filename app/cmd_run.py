@@ -88,6 +88,7 @@ def run(args):
 
     init_taichi(args.arch)
     fps_limit = max(1, args.max_fps) if args.max_fps else 1000
+    export_dir = Path.cwd() / "clothlab-export"       # where the help says O writes: the starting folder
     with ui_workdir():
         # open the window first: no Vulkan is reported at once, before the scene is built
         window = open_window(f"clothlab - {Path(args.scene).stem}", (args.width, args.height), fps_limit)
@@ -101,6 +102,7 @@ def run(args):
         except BaseException:
             window.destroy()
             raise
+        sb.export_dir = export_dir
         win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {Path(args.scene).stem}",
                             exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
                             dump_positions=args.dump_positions, profile=args.profile, fps_limit=fps_limit,

@@ -203,7 +203,7 @@ class SandboxWindow:
         with gui.sub_window("clothlab", x, y, w, h) as g:
             g.text(self.hud)
             if self.status:
-                g.text(self.status[:80])
+                g.text(_wrap(self.status, 44))
             g.text("wind (eq. 3.5)")
             s = g.slider_float("strength", float(sb.get("wind_strength")), 0.0, 50.0)
             az = g.slider_float("azimuth", self._wind_az, 0.0, 360.0)
@@ -269,10 +269,17 @@ class SandboxWindow:
 
     def _export(self):
         try:
-            self.status = f"exported {self.sb.export()}"
+            self.status = f"exported {Path(self.sb.export()).resolve()}"
         except OSError as e:
             self.status = f"export failed: {e}"
         print(self.status, flush=True)
+
+    def update_hud(self, particles):
+        """The HUD from the frames since the last update and the cloth's metrics; a blown-up cloth says so."""
+        self.hud = self.frame_log.hud(particles, self.sb.world.metrics().get("stretch_mean_pct"))
+        blown = self.sb.status_line()
+        if blown:
+            self.hud = f"{self.hud}\n{_wrap(blown, 44)}" if self.hud else _wrap(blown, 44)
 
     def _toggle(self, g, label, name):
         cur = bool(self.sb.get(name))
@@ -368,8 +375,7 @@ class SandboxWindow:
                         self.status = str(e)
                 frames += 1
                 if now - hud_t >= 0.5:
-                    stretch = sb.world.metrics().get("stretch_mean_pct", float("nan"))
-                    self.hud = log.hud(particles, stretch)
+                    self.update_hud(particles)
                     hud_t = now
                 # the last frame: --exit-after-frames reached, or Esc / closed (--screenshot saves it either way)
                 last_frame = (self.exit_after and frames >= self.exit_after) or not win.running
@@ -420,7 +426,8 @@ class FrameLog:
         return tuple(sum(r[k] for r in rs) / len(rs) for k in (4, 5, 6))
 
     def hud(self, particles, stretch):
-        """Two HUD lines from the frames since the last call: fps, ms per part, steps/s, particles, stretch."""
+        """Two HUD lines from the frames since the last call: fps, ms per part, steps/s, particles, stretch
+        (None or not finite: a blown-up cloth has no stretch to show)."""
         rs = self.rows[self._hud_from:]
         self._hud_from = len(self.rows)
         if len(rs) < 2:
@@ -430,8 +437,9 @@ class FrameLog:
         sim, ren, pre = self.means(rows=rs)
         steps = sum(r[2] for r in rs[1:]) / span
         scale = rs[-1][7]
+        st = f"{stretch:.2f} %" if stretch is not None and math.isfinite(stretch) else "- (not finite)"
         return (f"{fps:5.1f} fps | sim {sim:4.1f} ms | render {ren:4.1f} ms | present {pre:4.1f} ms\n"
-                f"{steps:4.0f} steps/s | {particles} particles | stretch {stretch:.2f} % | scale {scale:.3g}")
+                f"{steps:4.0f} steps/s | {particles} particles | stretch {st} | scale {scale:.3g}")
 
     def write_csv(self, path):
         from app.atomic import atomic_file
@@ -441,6 +449,13 @@ class FrameLog:
                 f.write(",".join(self.COLUMNS) + "\n")
                 for r in self.rows:
                     f.write(f"{r[0]},{r[1]:.4f},{r[2]},{r[3]:.3f},{r[4]:.3f},{r[5]:.3f},{r[6]:.3f},{r[7]:g}\n")
+
+
+def _wrap(text, width):
+    """Lines of at most `width` characters (GGUI's text does not wrap): a long path stays readable in the panel."""
+    import textwrap
+
+    return "\n".join(textwrap.fill(line, width, break_long_words=True) for line in text.splitlines())
 
 
 def show_status(win, text, image=None):

@@ -307,3 +307,65 @@ def test_right_drag_orbit_lowers_the_render_scale_and_a_still_view_returns_to_fu
     assert scales[-5:] == [1.0] * 5                 # ... and the still view at full scale again
     from PIL import Image
     assert np.asarray(Image.open(tmp_path / "orbit.png")).shape[:2] == (H, W)
+
+
+def test_explicit_euler_blows_up_stops_at_the_last_finite_step_and_the_hud_says_so():
+    """Springs + explicit Euler at 100 Hz exceed 2 sqrt(m / k_eff): the cloth explodes within a few steps. The
+    controller stops at the step that blew it up (the cloth stays at the step before, finite), pauses, and the
+    HUD shows 'blown up at t = ...' with the stable step instead of failing on the metrics' null stretch."""
+    from app.sandbox_setup import build_sandbox
+    from app.window import SandboxWindow
+
+    sb, rig = build_sandbox("hang", 96, 64, material="plain", res=12)
+    win = SandboxWindow(sb, rig, ["plain"])
+    assert sb.stable_dt() < sb.world.params.dt                  # the foil's step is beyond its bound
+    sb.set("solver", "explicit")
+    ran = sb.advance(100)
+    assert sb.blown_up_at is not None and sb.paused and 0 < ran < 100
+    assert sb.blown_up_at == pytest.approx(ran * sb.world.params.dt)
+    x = sb.world.cloth.x.to_numpy()
+    assert np.isfinite(x).all() and np.abs(x - sb.world.cloth.x_init_np).max() > 0.05    # the last drawable, torn apart
+    assert sb.advance(10) == 0                                   # stopped until reset
+    for k in range(3):                                           # frames for the HUD's fps
+        win.frame_log.add(0.1 * k, 1, 0.001, 0.002, 0.001)
+    win.update_hud(144)
+    assert "blown up at t = " in win.hud and "Backspace" in win.hud and f"{sb.stable_dt():.5f}" in win.hud
+    sb.reset()                                                   # Backspace
+    assert sb.blown_up_at is None and not sb.paused and sb.status_line() == ""
+    sb.set("solver", "xpbd")
+    assert sb.advance(20) == 20 and sb.blown_up_at is None
+
+
+def test_frame_log_hud_shows_a_missing_stretch_as_not_finite():
+    from app.window import FrameLog
+
+    for stretch in (None, float("nan"), float("inf")):
+        log = FrameLog()
+        for k in range(3):
+            log.add(0.1 * k, 1, 0.001, 0.002, 0.001)
+        assert "stretch - (not finite)" in log.hud(144, stretch)
+    log = FrameLog()
+    for k in range(3):
+        log.add(0.1 * k, 1, 0.001, 0.002, 0.001)
+    assert "stretch 1.25 %" in log.hud(144, 1.25)
+
+
+def test_window_export_lands_in_the_starting_folder_with_an_absolute_path(tmp_path, monkeypatch, capsys):
+    """The window changes directory (imgui.ini lives in the cache); O must still write ./clothlab-export of the
+    folder clothlab started in, and the status line names it absolutely."""
+    from app.sandbox_setup import build_sandbox
+    from app.window import SandboxWindow, ui_workdir
+
+    start = tmp_path / "start"
+    start.mkdir()
+    monkeypatch.chdir(start)
+    monkeypatch.setenv("CLOTHLAB_CACHE", str(tmp_path / "cache"))
+    sb, rig = build_sandbox("hang", 96, 64, material="plain", res=8)
+    win = SandboxWindow(sb, rig, ["plain"])
+    with ui_workdir():
+        assert Path.cwd() != start
+        win._export()
+    written = sorted((start / "clothlab-export").glob("cloth_*.obj"))
+    assert len(written) == 1
+    assert win.status == f"exported {written[0]}" and Path(win.status.split(" ", 1)[1]).is_absolute()
+    assert not (tmp_path / "cache" / "ui" / "clothlab-export").exists()
