@@ -20,7 +20,7 @@ from app.settings_table import check_setting
 TOPOLOGY = ("bend_distance", "extra_ring")
 SIM_PARAMS = ("solver", "iterations", "substeps", "self_collision", "tethers")
 RENDER = ("normal_map", "shadows", "pcf", "light")
-BLOWN_UP_M = 100.0       # a particle this far (m) from where the cloth started: the explicit foil has exploded
+BLOWN_UP_SPREAD = 2.0    # a particle this many times the start's largest distance from the cloth's centre: exploded
 
 
 @dataclass
@@ -92,7 +92,7 @@ class Sandbox:
         self._tick_day(1)
 
     def _guarded_step(self):
-        """One step; if it leaves a position non-finite or BLOWN_UP_M away from the start, the cloth goes back to
+        """One step; if it leaves a position non-finite or the cloth blown apart (`blown_up`), the cloth goes back to
         the step before (the last picture of the blow-up that can be drawn), the simulation pauses and
         `blown_up_at` records the time. Backspace (reset) starts again."""
         c = self.world.cloth
@@ -291,9 +291,14 @@ class Sandbox:
 
 
 def blown_up(x, start):
-    """Positions x (nx, ny, 3) non-finite or a particle BLOWN_UP_M away from its start position?"""
+    """Positions x (nx, ny, 3) non-finite, or a particle farther from the cloth's centre than BLOWN_UP_SPREAD
+    times the farthest one at the start (an inextensible cloth never gets there, wherever it is dragged)?"""
+    def spread(p):
+        p = p.reshape(-1, 3)
+        return float(np.linalg.norm(p - p.mean(0), axis=1).max())
+
     with np.errstate(invalid="ignore", over="ignore"):
-        return not (np.isfinite(x).all() and float(np.abs(x - start).max()) < BLOWN_UP_M)
+        return not (np.isfinite(x).all() and spread(x) < BLOWN_UP_SPREAD * spread(start))
 
 
 @functools.lru_cache(maxsize=16)

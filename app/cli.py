@@ -18,6 +18,7 @@ from app.errors import INPUT_ERRORS, UserError
 COMMANDS = {
     "demo": "app.cmd_demo",          # the main job: window if a display exists, else offscreen demo
     "run": "app.cmd_run",            # interactive GGUI window
+    "lesson": "app.cmd_lesson",      # guided lesson: the window step by step, or a video + handout
     "simulate": "app.cmd_simulate",  # offscreen simulation -> positions.npy + metrics.json
     "render": "app.cmd_render",      # offscreen rendering (+ input scripts, video)
     "synth": "app.cmd_synth",        # synthetic BTF materials with ground truth

@@ -17,6 +17,13 @@ def register(sub):
                     "--dump-positions, each renamed into place when complete (permissions follow the umask).",
         epilog=KEY_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", default="hang", help="scene name (assets/scenes/NAME.toml) or a .toml path (default: hang)")
+    add_window_options(p)
+    add_arch(p)
+    p.set_defaults(func=run)
+
+
+def add_window_options(p):
+    """The window's options, shared by `clothlab run` and `clothlab lesson`."""
     p.add_argument("--material", metavar="DIR", default=None,
                    help="fitted material folder (`clothlab fit --out DIR`); default: the bundled wool if already "
                         "fitted, else plain texture (the panel cycles through all found)")
@@ -37,14 +44,12 @@ def register(sub):
                         "--render-scale is given; 0: off)")
     p.add_argument("--profile", metavar="FILE.csv", default=None,
                    help="write per frame: ms of simulation, render, present (what the HUD shows) to a CSV on exit")
-    add_arch(p)
-    p.set_defaults(func=run)
 
 
-def run(args):
+def check_window_options(args):
+    """Refuse bad window options (one line, exit 2) before any work; fill in --hold-fps's default."""
+    from app.atomic import check_out_place
     from app.errors import UserError
-    from app.display import check_display
-    from app.window import SandboxWindow
 
     if args.width < 64 or args.height < 64:
         raise UserError(f"--width/--height must be at least 64, got {args.width}x{args.height}")
@@ -62,51 +67,79 @@ def run(args):
     if args.profile:
         if not args.profile.lower().endswith(".csv"):
             raise UserError(f"--profile must name a .csv file, got {args.profile}")
-        from app.atomic import check_out_place
         check_out_place(args.profile, "--profile", kind="file")
-    from app.atomic import check_out_place
-
     for flag, v in (("--screenshot", args.screenshot), ("--dump-positions", args.dump_positions)):
         if v:
             check_out_place(v, flag, "file")          # before any work
-    from app.scene_file import load_scene
-    load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
-    check_display()   # before any Taichi work: the no-display path is instant
+
+
+def resolve_window_paths(args):
+    """The window runs with another working directory: every path the user gave made absolute (and the
+    material checked)."""
     from pathlib import Path
+
+    from app.errors import UserError
+
     for k in ("screenshot", "dump_positions", "material", "profile"):
         v = getattr(args, k)
         if v and v != "plain":
-            setattr(args, k, str(Path(v).resolve()))   # the window runs with another working directory
+            setattr(args, k, str(Path(v).resolve()))
     if args.material and args.material != "plain" and not (Path(args.material) / "normal.png").is_file():
         raise UserError(f"--material {args.material}: not a fitted material folder (no normal.png); "
                         "give the --out folder of `clothlab fit`, or 'plain'")
 
-    from app.sandbox_setup import build_sandbox, material_choices
-    from app.tiinit import init_taichi
-    from app.display import open_window
-    from app.window import KEY_HELP, ui_workdir
 
-    init_taichi(args.arch)
+def open_sandbox_window(args, title, build):
+    """Open the window (a missing Vulkan is reported at once), then build(args) -> (Sandbox, CameraRig, materials)
+    with the window saying so; -> (SandboxWindow, the open window) to run inside `ui_workdir()`."""
+    from pathlib import Path
+
+    from app.display import open_window
+    from app.window import KEY_HELP, SandboxWindow, show_status
+
     fps_limit = max(1, args.max_fps) if args.max_fps else 1000
     export_dir = Path.cwd() / "clothlab-export"       # where the help says O writes: the starting folder
+    window = open_window(title, (args.width, args.height), fps_limit)
+    show_status(window, "building the scene ...")      # the window is up at once, saying what it does
+    print(KEY_HELP, flush=True)
+    try:
+        # the renderer's fields have the window's size; the render scale draws a corner of them
+        sb, rig, materials = build(args)
+    except BaseException:
+        window.destroy()
+        raise
+    sb.export_dir = export_dir
+    win = SandboxWindow(sb, rig, materials, title=title,
+                        exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
+                        dump_positions=args.dump_positions, profile=args.profile, fps_limit=fps_limit,
+                        window_res=(args.width, args.height), render_scale=args.render_scale,
+                        hold_fps=args.hold_fps,
+                        max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
+    return win, window
+
+
+def run(args):
+    from pathlib import Path
+
+    from app.display import check_display
+    from app.scene_file import load_scene
+    from app.tiinit import init_taichi
+    from app.window import ui_workdir
+
+    check_window_options(args)
+    load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
+    check_display()   # before any Taichi work: the no-display path is instant
+    resolve_window_paths(args)
+    init_taichi(args.arch)
+
+    def build(args):
+        from app.sandbox_setup import build_sandbox, material_choices
+
+        sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
+                                arch=args.arch, default_material=True)
+        return sb, rig, material_choices(sb.material)
+
+    title = f"clothlab - {Path(args.scene).stem}"
     with ui_workdir():
-        # open the window first: no Vulkan is reported at once, before the scene is built
-        window = open_window(f"clothlab - {Path(args.scene).stem}", (args.width, args.height), fps_limit)
-        from app.window import show_status
-        show_status(window, "building the scene ...")      # the window is up at once, saying what it does
-        print(KEY_HELP, flush=True)
-        try:
-            # the renderer's fields have the window's size; the render scale draws a corner of them
-            sb, rig = build_sandbox(args.scene, args.width, args.height, material=args.material, res=args.res,
-                                    arch=args.arch, default_material=True)
-        except BaseException:
-            window.destroy()
-            raise
-        sb.export_dir = export_dir
-        win = SandboxWindow(sb, rig, material_choices(sb.material), title=f"clothlab - {Path(args.scene).stem}",
-                            exit_after_frames=args.exit_after_frames, screenshot=args.screenshot,
-                            dump_positions=args.dump_positions, profile=args.profile, fps_limit=fps_limit,
-                            window_res=(args.width, args.height), render_scale=args.render_scale,
-                            hold_fps=args.hold_fps,
-                            max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
+        win, window = open_sandbox_window(args, title, build)
         return win.run(window)

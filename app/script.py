@@ -9,7 +9,8 @@ Format (JSON):
       {"t": 1.5, "release": {}},                         # button up
       {"t": 2.0, "wind": {"strength": 5, "direction": [1, 0, 0]}},
       {"t": 3.0, "set": {"shadows": false, "pcf": 16}},  # any panel value (app/settings_table.py)
-      {"t": 4.0, "step": {}}, {"t": 4.0, "reset": {}}
+      {"t": 4.0, "step": {}}, {"t": 4.0, "reset": {}},
+      {"t": 0.0, "caption": {"text": "Wind: w = s (n . r) n (eq. 3.5)"}}   # drawn into the video ("" clears)
     ]}
 
 `t` is simulated time in seconds. Pixels are image pixels as an image viewer shows them:
@@ -25,7 +26,8 @@ from pathlib import Path
 from app.errors import UserError
 from app.settings_table import check_setting, check_wind_direction
 
-KINDS = ("grab", "move", "release", "wind", "set", "step", "reset")
+KINDS = ("grab", "move", "release", "wind", "set", "step", "reset", "caption")
+CAPTION_MAX = 2000      # characters of one caption
 
 
 @dataclass
@@ -121,6 +123,13 @@ def parse_script(data, name="script", width=None, height=None) -> Script:
             if not isinstance(a, dict) or not a:
                 raise UserError(f"{w} must be a non-empty object of panel values, e.g. {{\"shadows\": false}}")
             args = {k: check_setting(k, v, w) for k, v in a.items()}
+        elif kind == "caption":
+            _only_keys(a, ("text",), w)
+            text = a.get("text")
+            if not isinstance(text, str) or len(text) > CAPTION_MAX:
+                raise UserError(f"{w}.text must be a string of at most {CAPTION_MAX} characters (\"\" clears), "
+                                f"got {text!r:.60}")
+            args = {"text": text}
         else:  # release, step, reset
             _only_keys(a, (), w)
             args = {}
@@ -200,6 +209,8 @@ class ScriptPlayer:
             sb.single_step()
         elif ev.kind == "reset":
             sb.reset()
+        elif ev.kind == "caption":
+            sb.caption = a["text"]
 
     def advance(self, n):
         """Advance the timeline by n fixed steps, firing each event just before its step."""

@@ -75,8 +75,10 @@ class ScriptHooks:
         def hook(k, renderer):
             if on_frame is not None:
                 on_frame(k, renderer)
-            if self.video is not None:
-                self.video.add(to_rgb8(renderer))
+            if self.video is not None:           # with the script's caption (its caption events) drawn in
+                from app.lesson_caption import draw_caption
+
+                self.video.add(draw_caption(to_rgb8(renderer), self.sb.caption))
             self.bar.update(1)
         return hook
 

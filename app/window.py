@@ -33,14 +33,15 @@ panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins,
   render scale (--profile FILE.csv writes the same per frame)."""
 
 PANEL = (0.0, 0.0, 0.30, 1.0)   # x, y (top-left), width, height as fractions of the window
+CAPTION = (0.31, 0.79, 0.68, 0.2)   # the lesson's caption: a strip below the cloth, right of the panel
 
 
-def in_panel(cursor, visible=True):
+def in_panel(cursor, visible=True, rect=PANEL):
     """GGUI cursor is [0,1]² with origin bottom-left; the panel rect has origin top-left."""
     if not visible:
         return False
     x, y = cursor[0], 1.0 - cursor[1]
-    px, py, pw, ph = PANEL
+    px, py, pw, ph = rect
     return px <= x <= px + pw and py <= y <= py + ph
 
 
@@ -91,6 +92,38 @@ class SandboxWindow:
         self.hud = ""
         self.status = ""
         self._wind_az, self._wind_el = self._wind_angles()
+        self.lesson = None                  # app.lesson.Lesson: Right/Left step through it, its caption is drawn
+        self.time_scale = 1.0               # simulated seconds per wall second (a lesson step's slow motion)
+        self._sim_t = 0.0                   # wall seconds times time_scale since the clock started
+
+    # ------------------------------------------------------------------ lesson
+    def set_lesson(self, lesson):
+        """Walk `lesson` (already at its first step, whose sandbox this window was made with)."""
+        self.lesson = lesson
+        self.time_scale = lesson.step.time_scale
+
+    def _go(self, k):
+        """Lesson step k: its sandbox and camera, the clock started again, what the step is printed."""
+        ls = self.lesson
+        sb, rig = ls.go(k)
+        if sb is not self.sb:
+            sb.export_dir = self.sb.export_dir
+        self.sb, self.rig = sb, rig
+        from sim.clock import FixedClock
+
+        self.clock = FixedClock(sb.rate, self.clock.max_catchup_steps)
+        self._sim_t = 0.0
+        self.time_scale = ls.step.time_scale
+        self.dragging, self.orbiting, self._view_key = False, None, None
+        self._wind_az, self._wind_el = self._wind_angles()
+        print(f"{ls.position()}: {ls.step.title}", flush=True)
+
+    def _caption(self, gui):
+        """The lesson's caption in a strip below the cloth (GGUI text wraps nowhere: wrapped to the strip here)."""
+        x, y, w, h = CAPTION
+        chars = max(30, int(w * self.window_res[0] / 7.5))
+        with gui.sub_window("lesson (Left / Right: step)", x, y, w, h) as g:
+            g.text(_wrap(self.sb.caption, chars))
 
     # ------------------------------------------------------------------ render scale
     def set_hold_fps(self, fps):
@@ -142,12 +175,13 @@ class SandboxWindow:
         # GGUI events carry only a key: drain presses, then releases (a click inside one frame still pairs up)
         while win.get_event(ti.ui.PRESS):
             key = win.event.key
-            if key == ti.ui.LMB and not in_panel(cur, self.panel_visible):
+            on_ui = in_panel(cur, self.panel_visible) or in_panel(cur, self.lesson is not None, CAPTION)
+            if key == ti.ui.LMB and not on_ui:
                 side = win.is_pressed(ti.ui.SHIFT)
                 self.dragging = sb.grab_at(px, py, side=side) is not None
                 if os.environ.get("CLOTHLAB_DEBUG_INPUT"):
                     print(f"press LMB at pixel ({px:.1f}, {py:.1f}) -> grab {self.dragging}", flush=True)
-            elif key == ti.ui.RMB and not in_panel(cur, self.panel_visible):
+            elif key == ti.ui.RMB and not on_ui:
                 self.orbiting = cur
             elif key == ti.ui.ESCAPE:
                 win.running = False
@@ -164,6 +198,9 @@ class SandboxWindow:
                 self.panel_visible = not self.panel_visible
             elif key in ("o", "O"):
                 self._export()
+            elif key in (ti.ui.RIGHT, ti.ui.LEFT) and self.lesson is not None:
+                self._go(self.lesson.k + (1 if key == ti.ui.RIGHT else -1))
+                sb = self.sb
         while win.get_event(ti.ui.RELEASE):
             key = win.event.key
             if key == ti.ui.LMB and self.dragging:
@@ -201,9 +238,10 @@ class SandboxWindow:
         sb = self.sb
         x, y, w, h = PANEL
         with gui.sub_window("clothlab", x, y, w, h) as g:
-            g.text(self.hud)
+            chars = self._panel_chars()
+            g.text(_wrap(self.hud, chars))
             if self.status:
-                g.text(_wrap(self.status, 44))
+                g.text(_wrap(self.status, chars))
             g.text("wind (eq. 3.5)")
             s = g.slider_float("strength", float(sb.get("wind_strength")), 0.0, 50.0)
             az = g.slider_float("azimuth", self._wind_az, 0.0, 360.0)
@@ -274,12 +312,17 @@ class SandboxWindow:
             self.status = f"export failed: {e}"
         print(self.status, flush=True)
 
-    def update_hud(self, particles):
+    def update_hud(self):
         """The HUD from the frames since the last update and the cloth's metrics; a blown-up cloth says so."""
-        self.hud = self.frame_log.hud(particles, self.sb.world.metrics().get("stretch_mean_pct"))
+        c = self.sb.world.cloth
+        self.hud = self.frame_log.hud(c.nx * c.ny, self.sb.world.metrics().get("stretch_mean_pct"))
         blown = self.sb.status_line()
         if blown:
-            self.hud = f"{self.hud}\n{_wrap(blown, 44)}" if self.hud else _wrap(blown, 44)
+            self.hud = f"{self.hud}\n{blown}" if self.hud else blown
+
+    def _panel_chars(self):
+        """Characters of ImGui's font (about 7 px) that fit across the panel."""
+        return max(24, int(PANEL[2] * self.window_res[0] / 7.5) - 3)
 
     def _toggle(self, g, label, name):
         cur = bool(self.sb.get(name))
@@ -349,7 +392,8 @@ class SandboxWindow:
         hud_t = t0
         frames = 0
         log = self.frame_log
-        particles = sb.world.cloth.nx * sb.world.cloth.ny
+        if self.lesson is not None:
+            self.lesson.on_build = lambda scene: show_status(win, f"building the {scene} scene ...")
         try:
             while win.running:
                 now = time.perf_counter()
@@ -360,9 +404,14 @@ class SandboxWindow:
                     self.status = str(e)
                 if self.drive is not None:
                     self.drive(frames)
-                n = self.clock.due(now - t0)
+                sb = self.sb                    # a lesson step may have changed the sandbox
+                self._sim_t += dt * self.time_scale
+                n = self.clock.due(self._sim_t)
                 ta = time.perf_counter()
+                whole = sb.blown_up_at is None
                 steps = sb.advance(n)
+                if whole and sb.blown_up_at is not None:     # said once on the terminal too
+                    print(f"clothlab: {sb.status_line()}", flush=True)
                 scale = self._pick_scale()
                 tb = time.perf_counter()
                 img = self._shown(sb.render())
@@ -373,9 +422,11 @@ class SandboxWindow:
                         self._panel(gui)
                     except INPUT_ERRORS as e:
                         self.status = str(e)
+                if self.lesson is not None:
+                    self._caption(gui)
                 frames += 1
                 if now - hud_t >= 0.5:
-                    self.update_hud(particles)
+                    self.update_hud()
                     hud_t = now
                 # the last frame: --exit-after-frames reached, or Esc / closed (--screenshot saves it either way)
                 last_frame = (self.exit_after and frames >= self.exit_after) or not win.running
@@ -402,6 +453,8 @@ class SandboxWindow:
         print(f"clothlab run: {frames} frames in {elapsed:.1f} s ({frames / max(elapsed, 1e-9):.1f} fps), "
               f"{sb.world.steps} simulation steps; per frame after the first: simulation {sim:.1f} ms, "
               f"render {ren:.1f} ms, present (set_image + panel + show) {pre:.1f} ms", flush=True)
+        if self.lesson is not None:
+            print(self.lesson.position(), flush=True)
         return 0
 
 

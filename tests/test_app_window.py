@@ -328,7 +328,7 @@ def test_explicit_euler_blows_up_stops_at_the_last_finite_step_and_the_hud_says_
     assert sb.advance(10) == 0                                   # stopped until reset
     for k in range(3):                                           # frames for the HUD's fps
         win.frame_log.add(0.1 * k, 1, 0.001, 0.002, 0.001)
-    win.update_hud(144)
+    win.update_hud()
     assert "blown up at t = " in win.hud and "Backspace" in win.hud and f"{sb.stable_dt():.5f}" in win.hud
     sb.reset()                                                   # Backspace
     assert sb.blown_up_at is None and not sb.paused and sb.status_line() == ""
@@ -369,3 +369,18 @@ def test_window_export_lands_in_the_starting_folder_with_an_absolute_path(tmp_pa
     assert len(written) == 1
     assert win.status == f"exported {written[0]}" and Path(win.status.split(" ", 1)[1]).is_absolute()
     assert not (tmp_path / "cache" / "ui" / "clothlab-export").exists()
+
+
+def test_blown_up_means_not_finite_or_torn_apart_never_a_cloth_dragged_far():
+    from app.actions import BLOWN_UP_SPREAD, blown_up
+
+    g = np.stack(np.meshgrid(np.linspace(0, 1.6, 8), np.linspace(0, 1.6, 8), indexing="ij"), -1)
+    start = np.concatenate([g, np.zeros((8, 8, 1))], -1)
+    assert not blown_up(start + np.array([25.0, -3.0, 40.0]), start)       # carried far away, whole
+    assert not blown_up(start * 0.2, start)                                 # crumpled
+    wild = start.copy()
+    wild[3, 4] += (BLOWN_UP_SPREAD + 0.5) * 1.2 * np.array([0.0, 0.0, 1.0])    # one particle flung off
+    assert blown_up(wild, start)
+    bad = start.copy()
+    bad[0, 0, 1] = np.nan
+    assert blown_up(bad, start)

@@ -1,0 +1,69 @@
+"""The lesson controller: walks app/lesson_steps.py's table on `Sandbox`es, for the window and offscreen alike.
+
+`Lesson.go(k)` makes step k current: the sandbox of the step's scene (built on first use, kept for going back),
+the panel reset to BASE plus the step's values, the cloth and camera back at their start, and the caption set
+on the sandbox (`sb.caption`, what the window and the video draw). The same call serves the window's arrow keys
+and the offscreen lesson, so both show the same thing.
+"""
+from app.lesson_steps import BASE, FITTED, STEPS
+
+
+class Lesson:
+    def __init__(self, build, material="plain", steps=STEPS, on_build=None):
+        """build(scene name) -> (Sandbox, CameraRig); material: the fitted folder the steps' FITTED means
+        ('plain' when none); on_build(scene) is called before a scene is built (the window says so)."""
+        if not steps:
+            raise ValueError("a lesson needs at least one step")
+        self.build = build
+        self.material = material
+        self.steps = list(steps)
+        self.on_build = on_build
+        self.k = None
+        self.sb = self.rig = None
+        self._built = {}
+
+    def __len__(self):
+        return len(self.steps)
+
+    @property
+    def step(self):
+        return self.steps[self.k]
+
+    def sandbox(self, scene):
+        if scene not in self._built:
+            if self.on_build is not None:
+                self.on_build(scene)
+            self._built[scene] = self.build(scene)
+        return self._built[scene]
+
+    def go(self, k):
+        """Make step k (0-based, clamped to the table) current; -> (Sandbox, CameraRig)."""
+        k = max(0, min(int(k), len(self.steps) - 1))
+        st = self.steps[k]
+        sb, rig = self.sandbox(st.scene)
+        sb.release()
+        for name, value in {**BASE, **st.settings}.items():
+            if name == "material" and value == FITTED:
+                value = self.material
+            if name == "wind_direction":
+                value = list(value)
+            if sb.get(name) != value or name in ("pins", "time_of_day"):
+                sb.set(name, value, where=f"lesson step {k + 1}")
+        sb.reset()                      # the start of the scene; pins found on the cloth as it starts
+        sb.paused = False
+        rig.reset()
+        self.k, self.sb, self.rig = k, sb, rig
+        sb.caption = self.caption()
+        return sb, rig
+
+    def caption(self, k=None):
+        """'K/N title (cites)' and the step's sentences, its numbers filled in from the sandbox."""
+        k = self.k if k is None else k
+        st = self.steps[k]
+        sb = self._built[st.scene][0] if st.scene in self._built else self.sb
+        text = st.caption.format(dt=sb.world.params.dt, stable_dt=sb.stable_dt()) if sb is not None else st.caption
+        return f"{k + 1}/{len(self.steps)} {st.title} ({st.cites})\n{text}"
+
+    def position(self):
+        """What `clothlab lesson` prints on exit."""
+        return f"lesson: step {self.k + 1} of {len(self.steps)}"

@@ -1,0 +1,208 @@
+"""`clothlab lesson`: the steps table, the controller, captions, the offscreen video + handout, the real window."""
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, clothlab
+from test_app_window import HAVE_X, WAIT_S, WindowLog, _env, _exe, needs_x, xdisplay  # noqa: F401 (fixture)
+
+THEORY = (ROOT / "docs" / "theory.md").read_text()
+
+
+def test_steps_are_at_least_twelve_each_citing_what_docs_theory_has_with_valid_settings():
+    from app.lesson_steps import BASE, FITTED, STEPS
+    from app.settings_table import check_setting
+
+    assert len(STEPS) >= 12
+    for k, st in enumerate(STEPS):
+        assert (ROOT / "assets" / "scenes" / f"{st.scene}.toml").is_file(), st.scene
+        assert st.caption.count(".") >= 2 and st.try_this and st.title
+        nums = re.findall(r"(eq\.|section|chapter) ([\dT.]*\d)", st.cites)
+        assert nums, st.cites
+        for kind, num in nums:
+            first = num.split("-")[0]
+            assert f"eq. {first}" in THEORY if kind == "eq." else \
+                (f"section {first}" in THEORY or f"Chapter {first}" in THEORY), (k, st.cites)
+        for name, v in {**BASE, **st.settings}.items():
+            if not (name == "material" and v == FITTED):
+                check_setting(name, list(v) if isinstance(v, tuple) else v, f"step {k + 1}")
+        assert st.time_scale > 0 and st.drag in ("", "particle", "side")
+    # one idea per step: a step changes few panel values from BASE
+    assert all(len(st.settings) <= 4 for st in STEPS)
+
+
+def _lesson(res=8, w=96, h=64):
+    from app.lesson import Lesson
+    from app.sandbox_setup import build_sandbox
+
+    return Lesson(lambda scene: build_sandbox(scene, w, h, material="plain", res=res), material="plain")
+
+
+def test_going_to_a_step_sets_its_values_over_the_base_and_going_back_restores_them():
+    from app.lesson_steps import BASE, STEPS
+
+    ls = _lesson()
+    hang = [k for k, st in enumerate(STEPS) if st.scene == "hang"]
+    a, b = hang[1], hang[2]            # one pass, then sixteen
+    sb, _ = ls.go(b)
+    assert sb.get("iterations") == STEPS[b].settings["iterations"] == 16
+    sb.set("iterations", 5)           # the teacher plays with the panel ...
+    sb.advance(30)
+    sb2, _ = ls.go(a)                 # ... and steps back: the step's values and the start of the scene
+    assert sb2 is sb and sb.get("iterations") == 1 and sb.world.steps == 0
+    assert np.allclose(sb.world.cloth.x.to_numpy(), sb.world.cloth.x_init_np)
+    for name in ("solver", "tethers", "wind_strength", "shadows"):
+        assert sb.get(name) == {**BASE, **STEPS[a].settings}[name]
+    assert ls.position() == f"lesson: step {a + 1} of {len(STEPS)}"
+    assert sb.caption.startswith(f"{a + 1}/{len(STEPS)} {STEPS[a].title} ({STEPS[a].cites})")
+    assert ls.go(10 ** 6)[0] is ls.sb and ls.k == len(STEPS) - 1 and ls.go(-3) and ls.k == 0   # clamped
+
+
+def test_the_explicit_euler_step_names_its_stable_step_and_blows_up_in_slow_motion():
+    from app.lesson_steps import STEPS
+
+    ls = _lesson(res=12)
+    k = next(i for i, st in enumerate(STEPS) if st.settings.get("solver") == "explicit")
+    sb, _ = ls.go(k)
+    assert STEPS[k].time_scale < 1
+    dt_s = sb.stable_dt()
+    assert f"{dt_s:.5f}" in sb.caption and f"{sb.world.params.dt:.3f}" in sb.caption and dt_s < sb.world.params.dt
+    sb.advance(200)
+    assert sb.blown_up_at is not None and "blown up at t = " in sb.status_line()
+    assert np.isfinite(sb.world.cloth.x.to_numpy()).all()
+    ls.go(k + 1)
+    ls.go(k)                          # back to it: whole again, running
+    assert sb.blown_up_at is None and not sb.paused
+
+
+def test_script_caption_event_is_validated_and_sets_the_caption():
+    from app.errors import UserError
+    from app.script import ScriptPlayer, parse_script
+
+    s = parse_script({"events": [{"t": 0.0, "caption": {"text": "Wind (eq. 3.5)"}},
+                                 {"t": 0.05, "caption": {"text": ""}}]}, "a.json")
+
+    class SB:
+        rate, caption = 100.0, None
+
+        def advance(self, n):
+            self.last = self.caption
+
+    sb = SB()
+    p = ScriptPlayer(s, sb)
+    p.advance(3)
+    assert sb.caption == "Wind (eq. 3.5)"
+    p.advance(5)
+    assert sb.caption == ""
+    for bad, msg in (({"text": 5}, "events[0].caption.text"), ({"txt": "a"}, "unknown field 'txt'"),
+                     ({"text": "x" * 3000}, "at most")):
+        with pytest.raises(UserError, match=re.escape(msg)):
+            parse_script({"events": [{"t": 0, "caption": bad}]}, "a.json")
+
+
+def test_draw_caption_writes_into_the_bottom_strip_only():
+    from app.lesson_caption import draw_caption
+
+    img = np.full((90, 160, 3), 200, np.uint8)
+    assert draw_caption(img, "") is img
+    out = draw_caption(img, "1/17 Title (eq. 3.5)\n" + "A long caption sentence that must wrap. " * 20)
+    assert out.shape == img.shape and out.dtype == np.uint8
+    rows = np.flatnonzero(np.abs(out.astype(int) - img).sum(axis=(1, 2)))
+    assert rows.size and rows.min() >= int(0.5 * 90) and rows.max() == 89     # at most 42 % of the height, cut
+    strip = out[rows.min():]
+    assert (strip < 100).mean() > 0.5 and (strip > 220).any()                # dark strip, light letters
+
+
+def _alike(a, b):
+    """Two pictures look alike: fewer than 0.2 % of the pixels differ by more than 8 levels."""
+    return (np.abs(a.astype(int) - b.astype(int)).max(axis=-1) > 8).mean() < 0.002
+
+
+def test_offscreen_lesson_writes_the_video_the_handout_and_one_distinct_picture_per_step(tmp_path):
+    import imageio_ffmpeg
+    from PIL import Image
+
+    from app.lesson_steps import STEPS
+
+    out = tmp_path / "lesson"
+    fps, secs = 8, 0.5
+    r = clothlab("lesson", "--offscreen", "--out", out, "--width", 96, "--height", 54, "--res", 10,
+                 "--seconds-per-step", secs, "--fps", fps, "--material", "plain", timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    n = len(STEPS)
+    assert [f"lesson: step {k} of {n}" in r.stdout for k in range(1, n + 1)] == [True] * n
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out / "lesson.mp4"))
+    assert frames == n * round(secs * fps)
+    md = (out / "index.md").read_text()
+    sections = re.findall(r"^## (\d+)\. (.+)$", md, re.M)
+    assert [int(k) for k, _ in sections] == list(range(1, n + 1)) and [t for _, t in sections] == [s.title for s in STEPS]
+    for k, st in enumerate(STEPS, 1):
+        body = md.split(f"## {k}. ")[1].split("\n## ")[0]
+        assert st.cites in body and f"clothlab lesson --step {k}" in body and f"](steps/step_{k:02d}.png)" in body
+    pics = sorted((out / "steps").glob("*.png"))
+    assert [p.name for p in pics] == [f"step_{k:02d}.png" for k in range(1, n + 1)]
+    ims = [np.asarray(Image.open(p).convert("RGB")) for p in pics]
+    assert all(im.shape == (54, 96, 3) for im in ims)
+    alike = [k + 1 for k in range(n - 1) if _alike(ims[k], ims[k + 1])]
+    assert not alike, f"steps {alike} look like the step after them"
+    assert "blown up at t = " in r.stdout                       # the explicit Euler step reached its blow-up
+
+
+def test_bad_step_is_refused_with_one_line_and_nothing_written(tmp_path):
+    out = tmp_path / "x"
+    r = clothlab("lesson", "--offscreen", "--out", out, "--step", 0)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--step must be in 1.." in r.stderr
+    assert not out.exists() and "Traceback" not in r.stderr
+
+
+@needs_x
+def test_lesson_window_steps_with_the_arrow_keys(xdisplay, tmp_path):
+    from app.lesson_steps import STEPS
+
+    n = len(STEPS)
+    env = _env(xdisplay)
+    args = ["lesson", "--step", 2, "--width", 320, "--height", 240, "--res", 10, "--max-fps", 30,
+            "--material", "plain", "--exit-after-frames", 20000, "--screenshot", tmp_path / "l.png"]
+    err_file = tmp_path / "lesson.stderr"
+    with open(err_file, "w") as err:
+        proc = subprocess.Popen(_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=err, text=True)
+    xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
+    try:
+        log = WindowLog(proc)
+        log.wait(lambda line: "window open" in line, "the window to open")
+        wid = subprocess.run(["xdotool", "search", "--sync", "--name", "clothlab - lesson"], env=env,
+                             capture_output=True, text=True, timeout=WAIT_S).stdout.split()[0]
+        xdo("mousemove", "--window", wid, 250, 60)        # over the cloth's side of the window: it has the keys
+        for key, want in (("Right", 3), ("Left", 2), ("Left", 1)):
+            xdo("key", key)
+            line = log.wait(lambda s: s if s.startswith("lesson: step") else None, f"{key} to step {want}")
+            assert line.startswith(f"lesson: step {want} of {n}: {STEPS[want - 1].title}"), line
+        xdo("key", "Escape")
+        log.wait(lambda s: "frames in" in s, "the window to close after Esc")
+        last = log.wait(lambda s: s if s.startswith("lesson: step") else None, "the exit line")
+        proc.wait(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err_file.read_text()[-3000:]
+    assert last == f"lesson: step 1 of {n}"
+    from PIL import Image
+    assert np.asarray(Image.open(tmp_path / "l.png")).shape[:2] == (240, 320)
+
+
+@needs_x
+def test_the_explicit_euler_step_in_a_real_window_blows_up_and_the_window_carries_on(xdisplay, tmp_path):
+    from app.lesson_steps import STEPS
+
+    k = 1 + next(i for i, st in enumerate(STEPS) if st.settings.get("solver") == "explicit")
+    r = clothlab("lesson", "--step", k, "--width", 160, "--height", 120, "--res", 10, "--material", "plain",
+                 "--exit-after-frames", 90, "--max-fps", 30, "--screenshot", tmp_path / "e.png",
+                 env=_env(xdisplay), timeout=WAIT_S, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "clothlab: blown up at t = " in r.stdout and "Backspace resets" in r.stdout
+    assert "90 frames in" in r.stdout and r.stdout.rstrip().endswith(f"lesson: step {k} of {len(STEPS)}")
+    assert "Traceback" not in r.stderr
