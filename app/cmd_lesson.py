@@ -55,20 +55,24 @@ def lesson_material(arg):
     return next((m for m in found if "wool" in m), found[0] if found else "plain")
 
 
-def make_lesson(args, width, height):
+def make_lesson(args, width, height, blow_up_after_s=1.5):
     from app.lesson import Lesson
     from app.sandbox_setup import build_sandbox
 
     def build(scene):
         return build_sandbox(scene, width, height, material="plain", res=args.res, arch=args.arch)
 
-    return Lesson(build, material=lesson_material(args.material))
+    return Lesson(build, material=lesson_material(args.material), blow_up_after_s=blow_up_after_s)
 
 
 def run(args):
     from app.errors import UserError
     from app.lesson_steps import STEPS
 
+    if args.offscreen:
+        from app.atomic import check_out_place
+
+        check_out_place(args.out, "--out", "dir")        # the output place first, before any other work
     if not 1 <= args.step <= len(STEPS):
         raise UserError(f"--step must be in 1..{len(STEPS)}, got {args.step}")
     if args.res is not None and not 4 <= args.res <= 512:
@@ -125,10 +129,10 @@ def offscreen(args):
         raise UserError(f"--seconds-per-step must be in 0.2..60, got {args.seconds_per_step}")
     if not 1 <= args.fps <= 60:
         raise UserError(f"--fps must be in 1..60, got {args.fps}")
-    out = check_out_place(args.out, "--out", "dir")         # before any work
+    out = check_out_place(args.out, "--out", "dir")
     t0 = time.time()
     init_taichi(args.arch)
-    lesson = make_lesson(args, w, h)
+    lesson = make_lesson(args, w, h, blow_up_after_s=0.6 * args.seconds_per_step)
     with atomic_dir(out) as d:
         write_lesson(lesson, d, args.seconds_per_step, args.fps, log=lambda m: print(m, flush=True))
     print(f"clothlab lesson: {len(lesson)} steps in {time.time() - t0:.0f} s\n  video:   {out}/lesson.mp4\n"

@@ -9,9 +9,10 @@ from app.lesson_steps import BASE, FITTED, STEPS
 
 
 class Lesson:
-    def __init__(self, build, material="plain", steps=STEPS, on_build=None):
+    def __init__(self, build, material="plain", steps=STEPS, on_build=None, blow_up_after_s=1.5):
         """build(scene name) -> (Sandbox, CameraRig); material: the fitted folder the steps' FITTED means
-        ('plain' when none); on_build(scene) is called before a scene is built (the window says so)."""
+        ('plain' when none); on_build(scene) is called before a scene is built (the window says so);
+        blow_up_after_s: wall (or video) seconds into a slow-motion step at which its cloth blows up."""
         if not steps:
             raise ValueError("a lesson needs at least one step")
         self.build = build
@@ -20,6 +21,9 @@ class Lesson:
         self.on_build = on_build
         self.k = None
         self.sb = self.rig = None
+        self.blow_up_after_s = float(blow_up_after_s)
+        self.time_scale = 1.0         # simulated seconds per wall second in the current step
+        self._scales = {}             # step -> its time scale, once it has been shown
         self._built = {}
 
     def __len__(self):
@@ -53,15 +57,29 @@ class Lesson:
         sb.paused = False
         rig.reset()
         self.k, self.sb, self.rig = k, sb, rig
+        self.time_scale = self._scales[k] = self._slow_motion(sb) if st.slow_motion else 1.0
         sb.caption = self.caption()
         return sb, rig
+
+    def _slow_motion(self, sb, limit=1000):
+        """The time scale at which the cloth blows up `blow_up_after_s` into the step: the steps to the blow-up
+        counted by running it once (then back to the start), so the scale fits any cloth size."""
+        n = 0
+        while sb.blown_up_at is None and n < limit:
+            sb.advance(1)
+            n += 1
+        sb.reset()
+        sb.paused = False
+        return min(1.0, n * sb.world.params.dt / self.blow_up_after_s)
 
     def caption(self, k=None):
         """'K/N title (cites)' and the step's sentences, its numbers filled in from the sandbox."""
         k = self.k if k is None else k
         st = self.steps[k]
         sb = self._built[st.scene][0] if st.scene in self._built else self.sb
-        text = st.caption.format(dt=sb.world.params.dt, stable_dt=sb.stable_dt()) if sb is not None else st.caption
+        slow = self._scales.get(k, 1.0)
+        text = (st.caption.format(dt=sb.world.params.dt, stable_dt=sb.stable_dt(), slow=slow) if sb is not None
+                else st.caption)
         return f"{k + 1}/{len(self.steps)} {st.title} ({st.cites})\n{text}"
 
     def position(self):

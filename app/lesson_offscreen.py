@@ -3,7 +3,7 @@ drawn into one video with its caption, and a handout.
 
 Written into the folder `atomic_dir` hands out (it replaces DIR when complete):
   lesson.mp4        each step `seconds` long, its caption drawn into the frames (app/lesson_caption.py)
-  steps/step_KK.png the step's last frame, without the caption (the handout's picture)
+  steps/step_KK.png the frame 0.7 into the step, without the caption (the handout's picture)
   index.md          the handout: one `## ` section per step (caption, equation, what to try, the picture)
 A step is played like the window plays it: `Lesson.go(k)`, then a script (its caption, the drag step's drag)
 through `app.script.ScriptPlayer` on the fixed clock, in the step's slow motion. Deterministic on the CPU.
@@ -43,8 +43,11 @@ def step_script(lesson, sb, seconds):
     return parse_script({"events": ev}, f"lesson step {lesson.k + 1}", sb.width, sb.height)
 
 
+PICTURE_AT = 0.7    # the handout's picture: this far into the step (a drag held, a blow-up shown, the sun still up)
+
+
 def play_step(lesson, k, seconds, fps, on_frame):
-    """Step k: `seconds * fps` frames; on_frame(i, rgb8, caption) for each. -> the last frame's rgb8."""
+    """Step k: `seconds * fps` frames; on_frame(i, rgb8, caption) for each. -> the picture's rgb8 (PICTURE_AT)."""
     from app.script import ScriptPlayer
     from app.scripted_render import to_rgb8
     from sim.clock import FixedClock
@@ -53,13 +56,16 @@ def play_step(lesson, k, seconds, fps, on_frame):
     player = ScriptPlayer(step_script(lesson, sb, seconds), sb)
     clock = FixedClock(sb.rate, 1 << 30)        # every step the simulated time asks for: a video never drops one
     frames = max(1, int(round(seconds * fps)))
-    rgb = None
+    pic_at = min(frames - 1, int(PICTURE_AT * frames))
+    picture = None
     for i in range(frames):
-        player.advance(clock.due((i + 1) / fps * lesson.step.time_scale))
+        player.advance(clock.due((i + 1) / fps * lesson.time_scale))
         sb.render()
         rgb = to_rgb8(sb.renderer)
         on_frame(i, rgb, sb.caption)
-    return rgb
+        if i == pic_at:
+            picture = rgb
+    return picture
 
 
 def write_lesson(lesson, folder, seconds=2.0, fps=15, log=print):
@@ -75,9 +81,9 @@ def write_lesson(lesson, folder, seconds=2.0, fps=15, log=print):
     pictures = []
     try:
         for k in range(len(lesson)):
-            last = play_step(lesson, k, seconds, fps, lambda i, rgb, cap: video.add(draw_caption(rgb, cap)))
+            picture = play_step(lesson, k, seconds, fps, lambda i, rgb, cap: video.add(draw_caption(rgb, cap)))
             pic = folder / "steps" / f"step_{k + 1:02d}.png"
-            Image.fromarray(last).save(pic)
+            Image.fromarray(picture).save(pic)
             pictures.append(pic.relative_to(folder).as_posix())
             blown = lesson.sb.status_line()
             log(f"lesson: step {k + 1} of {len(lesson)}: {lesson.step.title}" + (f" ({blown})" if blown else ""))

@@ -24,7 +24,7 @@ class Step:
     caption: str                # what to look at, in a few plain sentences ({dt}, {stable_dt} are filled in)
     try_this: str               # what to try in the window's panel
     settings: dict = field(default_factory=dict)    # panel values over BASE
-    time_scale: float = 1.0     # slow motion: simulated seconds per wall (or video) second
+    slow_motion: bool = False   # played so slowly that the blow-up comes `Lesson.blow_up_after_s` into the step
     drag: str = ""              # offscreen: a scripted drag, "particle" or "side" (in the window: the mouse)
 
 
@@ -54,9 +54,9 @@ STEPS = [
     Step("Springs and explicit Euler", "hang", "eq. 3.1, 3.9, 3.10",
          "The classic foil: links are springs (eq. 3.1) and explicit Euler integrates them. It is stable only "
          "for dt below 2 sqrt(m / k_eff) = {stable_dt:.5f} s; the step here is {dt:.3f} s. Shown in slow "
-         "motion, it stops at the last step before the cloth blows up.",
-         "Backspace restarts it; solver xpbd to see constraints hold the same cloth.",
-         {"solver": "explicit", "tethers": False}, time_scale=0.1),
+         "motion ({slow:.2g}x), it stops at the last step before the cloth blows up.",
+         "Backspace restarts it, Space pauses, N steps once; solver xpbd: constraints hold the same cloth.",
+         {"solver": "explicit", "tethers": False}, slow_motion=True),
     Step("Collisions: the sphere", "drape", "eq. 3.7",
          "A cloth dropped flat onto a sphere. Any particle inside the sphere is pushed out onto its surface, with "
          "a small tolerance and friction; the edges fall past it into folds.",

@@ -100,7 +100,7 @@ class SandboxWindow:
     def set_lesson(self, lesson):
         """Walk `lesson` (already at its first step, whose sandbox this window was made with)."""
         self.lesson = lesson
-        self.time_scale = lesson.step.time_scale
+        self.time_scale = lesson.time_scale
 
     def _go(self, k):
         """Lesson step k: its sandbox and camera, the clock started again, what the step is printed."""
@@ -113,7 +113,7 @@ class SandboxWindow:
 
         self.clock = FixedClock(sb.rate, self.clock.max_catchup_steps)
         self._sim_t = 0.0
-        self.time_scale = ls.step.time_scale
+        self.time_scale = ls.time_scale
         self.dragging, self.orbiting, self._view_key = False, None, None
         self._wind_az, self._wind_el = self._wind_angles()
         print(f"{ls.position()}: {ls.step.title}", flush=True)

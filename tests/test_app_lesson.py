@@ -29,7 +29,7 @@ def test_steps_are_at_least_twelve_each_citing_what_docs_theory_has_with_valid_s
         for name, v in {**BASE, **st.settings}.items():
             if not (name == "material" and v == FITTED):
                 check_setting(name, list(v) if isinstance(v, tuple) else v, f"step {k + 1}")
-        assert st.time_scale > 0 and st.drag in ("", "particle", "side")
+        assert st.drag in ("", "particle", "side")
     # one idea per step: a step changes few panel values from BASE
     assert all(len(st.settings) <= 4 for st in STEPS)
 
@@ -67,10 +67,14 @@ def test_the_explicit_euler_step_names_its_stable_step_and_blows_up_in_slow_moti
     ls = _lesson(res=12)
     k = next(i for i, st in enumerate(STEPS) if st.settings.get("solver") == "explicit")
     sb, _ = ls.go(k)
-    assert STEPS[k].time_scale < 1
+    assert STEPS[k].slow_motion and ls.time_scale < 1
+    # slowed so that the blow-up comes blow_up_after_s into the step
+    blow_steps = round(ls.time_scale * ls.blow_up_after_s / sb.world.params.dt)
+    assert f"({ls.time_scale:.2g}x)" in sb.caption
     dt_s = sb.stable_dt()
     assert f"{dt_s:.5f}" in sb.caption and f"{sb.world.params.dt:.3f}" in sb.caption and dt_s < sb.world.params.dt
-    sb.advance(200)
+    assert sb.advance(blow_steps - 1) == blow_steps - 1 and sb.blown_up_at is None
+    sb.advance(1)
     assert sb.blown_up_at is not None and "blown up at t = " in sb.status_line()
     assert np.isfinite(sb.world.cloth.x.to_numpy()).all()
     ls.go(k + 1)
@@ -206,3 +210,11 @@ def test_the_explicit_euler_step_in_a_real_window_blows_up_and_the_window_carrie
     assert "clothlab: blown up at t = " in r.stdout and "Backspace resets" in r.stdout
     assert "90 frames in" in r.stdout and r.stdout.rstrip().endswith(f"lesson: step {k} of {len(STEPS)}")
     assert "Traceback" not in r.stderr
+
+
+def test_unwritable_out_is_refused_first_with_one_line(tmp_path):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    r = clothlab("lesson", "--offscreen", "--out", f / "sub", "--step", 999)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--out" in r.stderr, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
