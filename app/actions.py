@@ -56,6 +56,8 @@ class Sandbox:
         self.pins = "scene"
         self.blown_up_at = None     # simulated time of the step that blew the cloth up (None: it has not)
         self.caption = ""           # the text a script's caption event or a lesson step shows
+        self.view = "off"           # a teaching view over the image (app/teaching_view.py VIEWS)
+        self._teaching = None
         self.export_format = "obj"
         # the window's export key / button writes here; absolute now, as the window changes directory later
         self.export_dir = Path.cwd() / "clothlab-export"
@@ -203,7 +205,14 @@ class Sandbox:
         return getattr(self, name)
 
     def set(self, name, value, where="set"):
-        """Change one panel value (validated as in app/settings_table.py)."""
+        """Change one panel value (validated as in app/settings_table.py; `view` as app/teaching_view.py)."""
+        if name == "view":
+            from app.teaching_view import VIEWS
+
+            if value not in VIEWS:
+                raise UserError(f"{where}.view must be one of {', '.join(VIEWS)}, got {value!r}")
+            self.view = value
+            return value
         value = check_setting(name, value, where)
         if name == "paused":
             self.paused = value
@@ -286,8 +295,24 @@ class Sandbox:
         return self._lights
 
     def render(self):
-        self.renderer.render(self.camera, self._lights)
-        return self.renderer.image
+        """The frame: the renderer's image, or with a teaching view on, that view drawn over it (same field shape)."""
+        img = self.renderer.render(self.camera, self._lights)
+        if self.view == "off":
+            return img
+        if self._teaching is None:
+            from app.teaching_view import TeachingView
+
+            self._teaching = TeachingView(*img.shape)
+        p = self.world.params
+        return self._teaching.draw(self.view, img, self.world.cloth, self.camera, self.renderer.size,
+                                   wind=(p.wind_strength, p.wind_direction))
+
+    def pixels_rgb8(self):
+        """The last frame (render()) as (h, w, 3) uint8, row 0 at the top, teaching view included."""
+        from app.teaching_view import image_rgb8
+
+        src = self._teaching.image if self.view != "off" and self._teaching is not None else self.renderer.image
+        return image_rgb8(src, self.renderer.size)
 
 
 def blown_up(x, start):

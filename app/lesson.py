@@ -53,6 +53,7 @@ class Lesson:
                 value = list(value)
             if sb.get(name) != value or name in ("pins", "time_of_day"):
                 sb.set(name, value, where=f"lesson step {k + 1}")
+        sb.set("view", st.view)
         sb.reset()                      # the start of the scene; pins found on the cloth as it starts
         sb.paused = False
         rig.reset()

@@ -49,7 +49,6 @@ PICTURE_AT = 0.7    # the handout's picture: this far into the step (a drag held
 def play_step(lesson, k, seconds, fps, on_frame):
     """Step k: `seconds * fps` frames; on_frame(i, rgb8, caption) for each. -> the picture's rgb8 (PICTURE_AT)."""
     from app.script import ScriptPlayer
-    from app.scripted_render import to_rgb8
     from sim.clock import FixedClock
 
     sb, _rig = lesson.go(k)
@@ -61,7 +60,7 @@ def play_step(lesson, k, seconds, fps, on_frame):
     for i in range(frames):
         player.advance(clock.due((i + 1) / fps * lesson.time_scale))
         sb.render()
-        rgb = to_rgb8(sb.renderer)
+        rgb = sb.pixels_rgb8()
         on_frame(i, rgb, sb.caption)
         if i == pic_at:
             picture = rgb

@@ -26,6 +26,7 @@ class Step:
     settings: dict = field(default_factory=dict)    # panel values over BASE
     slow_motion: bool = False   # played so slowly that the blow-up comes `Lesson.blow_up_after_s` into the step
     drag: str = ""              # offscreen: a scripted drag, "particle" or "side" (in the window: the mouse)
+    view: str = "off"           # the teaching view (app/teaching_view.py): particles, links, stretch
 
 
 STEPS = [
@@ -33,24 +34,24 @@ STEPS = [
          "The cloth is a grid of particles. Each keeps its position and its previous one; Verlet integration moves "
          "it by their difference (slightly damped) plus gravity times dt squared. Nothing holds the cloth: it "
          "falls as one sheet and lands on the ground.",
-         "Pins: top-corners, then Backspace to drop it again.",
-         {"pins": "none", "solver": "gauss-seidel", "tethers": False}),
+         "Pins: top-corners, then Backspace to drop it again; view: links.",
+         {"pins": "none", "solver": "gauss-seidel", "tethers": False}, view="particles"),
     Step("Rigid links, one relaxation pass", "hang", "eq. 3.2-3.4",
          "Two top corners are pinned (inverse mass 0). Every link is a rigid rod: a stretched link moves both ends "
          "back along it. With one pass over the links per step (the thesis's setting) a pull on the cloth "
-         "reaches only the nearby links, which stretch: see the stretch % in the HUD.",
+         "reaches only the nearby links, which stretch: red in the heat map (blue: at rest length, red: 5 %).",
          "Left-drag the cloth; solver gauss-seidel or jacobi; iterations 1 to 16.",
-         {"solver": "gauss-seidel", "iterations": 1, "tethers": False}, drag="particle"),
+         {"solver": "gauss-seidel", "iterations": 1, "tethers": False}, drag="particle", view="stretch"),
     Step("More relaxation passes", "hang", "eq. 3.4, repeated",
          "Sixteen passes per step instead of one: each pass pulls the links closer to their rest length, so the "
          "same pull moves more of the cloth and stretches it less. Iterations act on Gauss-Seidel and Jacobi only.",
          "Left-drag the cloth; iterations 1 to 16 and back; substeps change nothing here.",
-         {"solver": "gauss-seidel", "iterations": 16, "tethers": False}, drag="particle"),
+         {"solver": "gauss-seidel", "iterations": 16, "tethers": False}, drag="particle", view="stretch"),
     Step("Small steps and tethers", "hang", "eq. 3.14, eq. T.1",
          "XPBD cuts each step into substeps of one pass each (substeps act on XPBD only). Tethers keep every "
          "particle within its rest distance of the pins, so long chains no longer sag. This is the default.",
          "Left-drag the cloth; tethers off and on; substeps 1 to 16.",
-         {"solver": "xpbd", "substeps": 3, "tethers": True}, drag="particle"),
+         {"solver": "xpbd", "substeps": 3, "tethers": True}, drag="particle", view="stretch"),
     Step("Springs and explicit Euler", "hang", "eq. 3.1, 3.9, 3.10",
          "The classic foil: links are springs (eq. 3.1) and explicit Euler integrates them. It is stable only "
          "for dt below 2 sqrt(m / k_eff) = {stable_dt:.5f} s; the step here is {dt:.3f} s. Shown in slow "
@@ -63,15 +64,15 @@ STEPS = [
          "Bend distance 2/4/6; self-collision on.",
          {}),
     Step("Bend links: distance and the extra ring", "drape", "chapter 3, bend links",
-         "Bend links join particles k apart. With k = 6 and the extra ring of diagonal links the cloth resists "
-         "bending: it folds into fewer, wider folds than with k = 2.",
-         "Bend distance 2, 4, 6; extra ring off and on.",
-         {"bend_distance": 6, "extra_ring": True}),
+         "Bend links (orange) join particles k apart, beside the stretch (blue) and shear (green) links. With "
+         "k = 6 and the extra ring (magenta) the cloth resists bending: fewer, wider folds than with k = 2.",
+         "Bend distance 2, 4, 6; extra ring off and on; view: off.",
+         {"bend_distance": 6, "extra_ring": True}, view="links"),
     Step("Wind", "hang", "eq. 3.5",
          "Wind pushes each particle along its normal n with w = s (n . r) n: only the part of the wind across the "
-         "cloth acts, so a cloth edge-on to the wind feels nothing.",
+         "cloth acts, so a cloth edge-on to the wind feels nothing. The cyan arrow is the wind's direction r.",
          "Wind strength and azimuth in the panel.",
-         {"wind_strength": 12.0, "wind_direction": (0.6, 0.0, -1.0)}),
+         {"wind_strength": 12.0, "wind_direction": (0.6, 0.0, -1.0)}, view="particles"),
     Step("Grabbing a whole edge", "hang", "eq. 3.4 (r = 0)",
          "A dragged particle gets inverse mass 0 and sits on the cursor. Shift + drag holds the whole edge "
          "nearest the picked particle and moves it rigidly; the links pass the motion on to the rest of the cloth.",

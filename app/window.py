@@ -278,6 +278,9 @@ class SandboxWindow:
                 self.set_hold_fps(hf)
             if self.hold:
                 g.text(f"render scale {sb.renderer.size[0] / sb.width:.3f} (moving: {self.hold.moving_scale:.3f})")
+            if g.button(f"view: {sb.view}"):
+                from app.teaching_view import VIEWS
+                sb.set("view", _cycle(VIEWS, sb.view))
             if g.button(f"material: {material_label(sb.material)}"):
                 sb.set("material", _cycle(self.materials, sb.material))
             self._toggle(g, "normal mapping", "normal_map")

@@ -218,3 +218,71 @@ def test_unwritable_out_is_refused_first_with_one_line(tmp_path):
     r = clothlab("lesson", "--offscreen", "--out", f / "sub", "--step", 999)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--out" in r.stderr, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def _view(sb, view):
+    sb.set("view", view)
+    sb.render()
+    return sb.pixels_rgb8().astype(int)
+
+
+def _project_pixels(sb, x):
+    w, h = sb.renderer.size
+    q = np.c_[x.reshape(-1, 3), np.ones(x.size // 3)] @ sb.camera.view_proj(w / h).T
+    ndc = q[:, :2] / q[:, 3:4]
+    col = np.floor((ndc[:, 0] + 1) / 2 * w).astype(int)
+    row = h - 1 - np.floor((ndc[:, 1] + 1) / 2 * h).astype(int)          # image order: row 0 at the top
+    return col, row
+
+
+def test_particles_view_marks_every_particle_white_and_dims_the_rest():
+    from app.sandbox_setup import build_sandbox
+    from app.teaching_view import DIM
+
+    sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
+    plain = _view(sb, "off")
+    img = _view(sb, "particles")
+    col, row = _project_pixels(sb, sb.world.cloth.x.to_numpy())
+    assert (img[row, col] == 255).all()                                  # a white dot on every particle
+    white = (img == 255).all(-1)
+    assert white.sum() <= 9 * 64 and white.sum() >= 64                  # 3x3 dots at most, nothing else
+    far = np.ones_like(white)
+    for r, c in zip(row, col):
+        far[max(0, r - 3):r + 4, max(0, c - 3):c + 4] = False
+    assert np.abs(img[far] - np.round(plain[far] * DIM)).max() <= 1     # elsewhere the frame, dimmed
+    sb.set("view", "off")
+
+
+def test_stretch_view_colours_links_blue_at_rest_length_and_red_beyond_heat_full():
+    from app.sandbox_setup import build_sandbox
+    from app.teaching_view import HEAT_FULL
+
+    sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
+    c = sb.world.cloth
+    rest = c.x_rest_np
+    centre = rest.reshape(-1, 3).mean(0)
+    marked = lambda img: img[img.max(-1) >= 250]   # noqa: E731 (full-colour marks; the dimmed frame is darker)
+    for scale, want in ((1.0, (0, 0, 255)), (1.0 + 2 * HEAT_FULL, (255, 0, 0))):
+        c.x.from_numpy((centre + (rest - centre) * scale).astype(np.float32))
+        px = marked(_view(sb, "stretch"))
+        assert len(px) > 50
+        assert (px == want).all(-1).mean() > 0.99, (scale, np.unique(px, axis=0)[:5])
+
+
+def test_links_view_uses_one_colour_per_link_kind_and_the_ring_only_when_on():
+    from app.sandbox_setup import build_sandbox
+    from app.teaching_view import KIND_RGB
+
+    sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
+    q = lambda v: tuple(np.floor(v * 255 + 0.5).astype(int))      # noqa: E731 (as the PNGs quantise)
+    kinds = {q(v) for v in KIND_RGB}
+    ring = q(KIND_RGB[6])
+    for extra in (False, True):
+        sb.set("extra_ring", extra)
+        x = sb.world.cloth.x_rest_np.copy()           # rows waved in the image plane: bend links become chords
+        x[..., 0] += 0.15 * np.sin(6.0 * x[..., 1])
+        sb.world.cloth.x.from_numpy(x)
+        img = _view(sb, "links")
+        cols = {tuple(v) for v in img.reshape(-1, 3)}
+        drawn = cols & kinds
+        assert len(drawn) == (4 if extra else 3) and (ring in drawn) == extra
