@@ -24,6 +24,8 @@ class Lesson:
         self.blow_up_after_s = float(blow_up_after_s)
         self.time_scale = 1.0         # simulated seconds per wall second in the current step
         self._scales = {}             # step -> its time scale, once it has been shown
+        self.split = None             # app.split_view.SplitView while a split-screen step is current
+        self._splits = {}
         self._built = {}
 
     def __len__(self):
@@ -33,12 +35,23 @@ class Lesson:
     def step(self):
         return self.steps[self.k]
 
-    def sandbox(self, scene):
-        if scene not in self._built:
+    def sandbox(self, scene, key=None):
+        """The sandbox of `scene` (key: a second one of it, for the right half of a split screen)."""
+        k = scene if key is None else (scene, key)
+        if k not in self._built:
             if self.on_build is not None:
                 self.on_build(scene)
-            self._built[scene] = self.build(scene)
-        return self._built[scene]
+            self._built[k] = self.build(scene)
+        return self._built[k]
+
+    def _configure(self, sb, values, where):
+        for name, value in values.items():
+            if name == "material" and value == FITTED:
+                value = self.material
+            if name == "wind_direction":
+                value = list(value)
+            if sb.get(name) != value or name in ("pins", "time_of_day"):
+                sb.set(name, value, where=where)
 
     def go(self, k):
         """Make step k (0-based, clamped to the table) current; -> (Sandbox, CameraRig)."""
@@ -46,14 +59,21 @@ class Lesson:
         st = self.steps[k]
         sb, rig = self.sandbox(st.scene)
         sb.release()
-        for name, value in {**BASE, **st.settings}.items():
-            if name == "material" and value == FITTED:
-                value = self.material
-            if name == "wind_direction":
-                value = list(value)
-            if sb.get(name) != value or name in ("pins", "time_of_day"):
-                sb.set(name, value, where=f"lesson step {k + 1}")
+        self._configure(sb, {**BASE, **st.settings}, f"lesson step {k + 1}")
         sb.set("view", st.view)
+        self.split = None
+        if st.compare:
+            right, _ = self.sandbox(st.scene, "right")
+            self._configure(right, {**BASE, **st.settings, **st.compare}, f"lesson step {k + 1} (right half)")
+            right.set("view", st.view)
+            right.reset()
+            right.paused = False
+            if st.scene not in self._splits:
+                from app.split_view import SplitView
+
+                self._splits[st.scene] = SplitView(sb, right, st.labels)
+            self.split = self._splits[st.scene]
+            self.split.labels = tuple(st.labels)
         sb.reset()                      # the start of the scene; pins found on the cloth as it starts
         sb.paused = False
         rig.reset()

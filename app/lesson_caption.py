@@ -34,6 +34,25 @@ def wrap_to_width(text, font, width):
     return out
 
 
+def draw_labels(rgb8, labels):
+    """A split frame's labels, one at the top left of each half."""
+    if not labels:
+        return rgb8
+    from PIL import Image, ImageDraw
+
+    h, w = rgb8.shape[:2]
+    size = max(MIN_FONT, int(round(h * FONT_FRACTION)))
+    font = _font(size)
+    img = Image.fromarray(np.ascontiguousarray(rgb8))
+    d = ImageDraw.Draw(img)
+    pad = max(2, size // 3)
+    for k, text in enumerate(labels[:2]):
+        x = pad + k * (w // 2)
+        d.rectangle([x - pad // 2, pad // 2, x + font.getlength(text) + pad // 2, pad + size + pad // 2], fill=(12, 12, 16))
+        d.text((x, pad), text, font=font, fill=(255, 236, 170))
+    return np.asarray(img)
+
+
 def draw_caption(rgb8, text, max_height=0.42):
     """rgb8 (H, W, 3) uint8 -> a copy with `text` drawn at the bottom ('' leaves the frame as it is)."""
     if not text:

@@ -48,19 +48,27 @@ PICTURE_AT = 0.7    # the handout's picture: this far into the step (a drag held
 
 def play_step(lesson, k, seconds, fps, on_frame):
     """Step k: `seconds * fps` frames; on_frame(i, rgb8, caption) for each. -> the picture's rgb8 (PICTURE_AT)."""
+    from app.lesson_caption import draw_labels
     from app.script import ScriptPlayer
     from sim.clock import FixedClock
 
     sb, _rig = lesson.go(k)
+    split = lesson.split
     player = ScriptPlayer(step_script(lesson, sb, seconds), sb)
     clock = FixedClock(sb.rate, 1 << 30)        # every step the simulated time asks for: a video never drops one
     frames = max(1, int(round(seconds * fps)))
     pic_at = min(frames - 1, int(PICTURE_AT * frames))
     picture = None
     for i in range(frames):
-        player.advance(clock.due((i + 1) / fps * lesson.time_scale))
-        sb.render()
-        rgb = sb.pixels_rgb8()
+        n = clock.due((i + 1) / fps * lesson.time_scale)
+        player.advance(n)
+        if split is None:
+            sb.render()
+            rgb = sb.pixels_rgb8()
+        else:
+            split.advance(n)
+            split.render(sb.render())
+            rgb = draw_labels(split.rgb8(), split.labels)
         on_frame(i, rgb, sb.caption)
         if i == pic_at:
             picture = rgb

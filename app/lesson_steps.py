@@ -27,6 +27,8 @@ class Step:
     slow_motion: bool = False   # played so slowly that the blow-up comes `Lesson.blow_up_after_s` into the step
     drag: str = ""              # offscreen: a scripted drag, "particle" or "side" (in the window: the mouse)
     view: str = "off"           # the teaching view (app/teaching_view.py): particles, links, stretch
+    compare: dict = field(default_factory=dict)     # split screen: the right half's values over the step's
+    labels: tuple = ()          # split screen: what the left and the right half show
 
 
 STEPS = [
@@ -43,9 +45,16 @@ STEPS = [
          "Left-drag the cloth; solver gauss-seidel or jacobi; iterations 1 to 16.",
          {"solver": "gauss-seidel", "iterations": 1, "tethers": False}, drag="particle", view="stretch"),
     Step("More relaxation passes", "hang", "eq. 3.4, repeated",
-         "Sixteen passes per step instead of one: each pass pulls the links closer to their rest length, so the "
-         "same pull moves more of the cloth and stretches it less. Iterations act on Gauss-Seidel and Jacobi only.",
-         "Left-drag the cloth; iterations 1 to 16 and back; substeps change nothing here.",
+         "Split screen: one pass per step on the left, sixteen on the right. Each pass pulls the links closer to "
+         "their rest length, so the right cloth stretches less (bluer). Iterations act on Gauss-Seidel and Jacobi "
+         "only.",
+         "Iterations 1 to 16 on the left half; substeps change nothing here. Grabbing is off in a split step.",
+         {"solver": "gauss-seidel", "iterations": 1, "tethers": False}, view="stretch",
+         compare={"iterations": 16}, labels=("1 pass", "16 passes")),
+    Step("Sixteen passes, dragged", "hang", "eq. 3.4, repeated",
+         "The same sixteen passes, now with a pull on the cloth. The pull moves more of the cloth and stretches "
+         "it less than with one pass (step 2).",
+         "Left-drag the cloth; iterations 1 to 16 and back.",
          {"solver": "gauss-seidel", "iterations": 16, "tethers": False}, drag="particle", view="stretch"),
     Step("Small steps and tethers", "hang", "eq. 3.14, eq. T.1",
          "XPBD cuts each step into substeps of one pass each (substeps act on XPBD only). Tethers keep every "

@@ -118,11 +118,18 @@ class SandboxWindow:
         self._wind_az, self._wind_el = self._wind_angles()
         print(f"{ls.position()}: {ls.step.title}", flush=True)
 
+    def _split(self):
+        """The lesson's split screen while its step has one (the left half is this window's sandbox)."""
+        return self.lesson.split if self.lesson is not None else None
+
     def _caption(self, gui):
         """The lesson's caption in a strip below the cloth (GGUI text wraps nowhere: wrapped to the strip here)."""
         x, y, w, h = CAPTION
         chars = max(30, int(w * self.window_res[0] / 7.5))
         with gui.sub_window("lesson (Left / Right: step)", x, y, w, h) as g:
+            split = self._split()
+            if split is not None:
+                g.text(f"left: {split.labels[0]}   |   right: {split.labels[1]}")
             g.text(_wrap(self.sb.caption, chars))
 
     # ------------------------------------------------------------------ render scale
@@ -176,7 +183,7 @@ class SandboxWindow:
         while win.get_event(ti.ui.PRESS):
             key = win.event.key
             on_ui = in_panel(cur, self.panel_visible) or in_panel(cur, self.lesson is not None, CAPTION)
-            if key == ti.ui.LMB and not on_ui:
+            if key == ti.ui.LMB and not on_ui and self._split() is None:     # a split step: no grabbing
                 side = win.is_pressed(ti.ui.SHIFT)
                 self.dragging = sb.grab_at(px, py, side=side) is not None
                 if os.environ.get("CLOTHLAB_DEBUG_INPUT"):
@@ -193,6 +200,8 @@ class SandboxWindow:
                 self.rig.reset()
             elif key == ti.ui.BACKSPACE:
                 sb.reset()
+                if self._split() is not None:
+                    self._split().reset()
                 self.dragging = False
             elif key in ("h", "H"):
                 self.panel_visible = not self.panel_visible
@@ -300,6 +309,8 @@ class SandboxWindow:
                 sb.single_step()
             if g.button("reset cloth"):
                 sb.reset()
+                if self._split() is not None:
+                    self._split().reset()
                 self.dragging = False
             if g.button("reset camera"):
                 self.rig.reset()
@@ -413,11 +424,17 @@ class SandboxWindow:
                 ta = time.perf_counter()
                 whole = sb.blown_up_at is None
                 steps = sb.advance(n)
+                split = self._split()
+                if split is not None:
+                    split.advance(steps)
                 if whole and sb.blown_up_at is not None:     # said once on the terminal too
                     print(f"clothlab: {sb.status_line()}", flush=True)
                 scale = self._pick_scale()
                 tb = time.perf_counter()
-                img = self._shown(sb.render())
+                img = sb.render()
+                if split is not None:
+                    img = split.render(img)
+                img = self._shown(img)
                 tc = time.perf_counter()
                 canvas.set_image(img)
                 if self.panel_visible:          # the panel is drawn only while it is shown

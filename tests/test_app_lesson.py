@@ -45,8 +45,8 @@ def test_going_to_a_step_sets_its_values_over_the_base_and_going_back_restores_t
     from app.lesson_steps import BASE, STEPS
 
     ls = _lesson()
-    hang = [k for k, st in enumerate(STEPS) if st.scene == "hang"]
-    a, b = hang[1], hang[2]            # one pass, then sixteen
+    a = next(k for k, st in enumerate(STEPS) if st.settings.get("iterations") == 1)       # one pass
+    b = next(k for k, st in enumerate(STEPS) if st.settings.get("iterations") == 16)      # sixteen
     sb, _ = ls.go(b)
     assert sb.get("iterations") == STEPS[b].settings["iterations"] == 16
     sb.set("iterations", 5)           # the teacher plays with the panel ...
@@ -286,3 +286,32 @@ def test_links_view_uses_one_colour_per_link_kind_and_the_ring_only_when_on():
         cols = {tuple(v) for v in img.reshape(-1, 3)}
         drawn = cols & kinds
         assert len(drawn) == (4 if extra else 3) and (ring in drawn) == extra
+
+
+def test_split_step_shows_the_middle_halves_of_both_cloths_and_more_passes_stretch_less():
+    from app.lesson_steps import STEPS
+    from app.teaching_view import image_rgb8
+
+    ls = _lesson(res=12, w=96, h=64)
+    k = next(i for i, st in enumerate(STEPS) if st.compare)
+    sb, _ = ls.go(k)
+    split = ls.split
+    assert split is not None and split.left is sb and split.right is not sb
+    assert split.right.get("iterations") == STEPS[k].compare["iterations"] != sb.get("iterations")
+    assert split.right.camera is sb.camera
+    for _ in range(10):
+        split.advance(sb.advance(10))
+    assert sb.world.steps == split.right.world.steps == 100
+    ml, mr = sb.world.metrics(), split.right.world.metrics()
+    assert mr["stretch_mean_pct"] < 0.5 * ml["stretch_mean_pct"]          # 16 passes against 1 (eq. 3.4)
+    img = split.rgb8()
+    split.render(sb.render())
+    img = split.rgb8()
+    a = image_rgb8(sb._teaching.image, sb.renderer.size)                  # the left cloth's own (stretch) view
+    b = image_rgb8(split.right._teaching.image, sb.renderer.size)
+    w = 96
+    assert (img[:, : w // 2 - 1] == a[:, w // 4: w // 4 + w // 2 - 1]).all()
+    assert (img[:, w // 2 + 1:] == b[:, w // 4 + 1: w // 4 + w // 2]).all()
+    assert (img[:, w // 2 - 1: w // 2 + 1] == 255).all()                   # the line between them
+    ls.go(k + 1)
+    assert ls.split is None
