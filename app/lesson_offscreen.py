@@ -61,12 +61,13 @@ def play_step(lesson, k, seconds, fps, on_frame):
     picture = None
     for i in range(frames):
         n = clock.due((i + 1) / fps * lesson.time_scale)
+        before = sb.world.steps
         player.advance(n)
         if split is None:
             sb.render()
             rgb = sb.pixels_rgb8()
         else:
-            split.advance(n)
+            split.advance(sb.world.steps - before)       # the steps the left took (none once it blew up)
             split.render(sb.render())
             rgb = draw_labels(split.rgb8(), split.labels)
         on_frame(i, rgb, sb.caption)

@@ -64,9 +64,11 @@ STEPS = [
     Step("Springs and explicit Euler", "hang", "eq. 3.1, 3.9, 3.10",
          "The classic foil: links are springs (eq. 3.1) and explicit Euler integrates them. It is stable only "
          "for dt below 2 sqrt(m / k_eff) = {stable_dt:.5f} s; the step here is {dt:.3f} s. Shown in slow "
-         "motion ({slow:.2g}x), it stops at the last step before the cloth blows up.",
-         "Backspace restarts it, Space pauses, N steps once; solver xpbd: constraints hold the same cloth.",
-         {"solver": "explicit", "tethers": False}, slow_motion=True),
+         "motion ({slow:.2g}x), it stops at the last step before the cloth blows up. On the right, the same "
+         "cloth with constraints and Verlet.",
+         "Backspace restarts it, Space pauses, N steps once; the solver button on the left half.",
+         {"solver": "explicit", "tethers": False}, slow_motion=True,
+         compare={"solver": "xpbd"}, labels=("springs, explicit Euler", "constraints, Verlet")),
     Step("Collisions: the sphere", "drape", "eq. 3.7",
          "A cloth dropped flat onto a sphere. Any particle inside the sphere is pushed out onto its surface, with "
          "a small tolerance and friction; the edges fall past it into folds.",

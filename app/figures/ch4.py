@@ -35,6 +35,38 @@ def fig_4_fit(fm):
     ]
 
 
+def best_exponent(report, variant):
+    """The page's one definition of the best exponent: the n of the swept curve's lowest total deviation."""
+    sw = report["exponent_sweep"]
+    vals = sw[variant]
+    return int(sw["n"][min(range(len(vals)), key=vals.__getitem__)])
+
+
+def sweep_chart(report, path):
+    """Table 4.1 as a curve, from the same report as the table; the best n of each variant marked and named in
+    the legend as the table names it. -> the legend's labels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sw = report["exponent_sweep"]
+    fig, a = plt.subplots(figsize=(5, 3.2))
+    for v, eq in (("thesis", "4.29"), ("improved", "4.30")):
+        n = best_exponent(report, v)
+        line, = a.semilogx(sw["n"], sw[v], label=f"{v} eq. {eq} (best n={n})")
+        a.plot([n], [sw[v][sw["n"].index(n)]], "o", color=line.get_color())
+    a.axhline(report["total_deviation_pct"]["none"], color="0.5", ls="--", label="no specular")
+    a.set_xlabel("specular exponent n")
+    a.set_ylabel("total deviation %")
+    labels = [t for t in a.get_legend_handles_labels()[1]]
+    a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return labels
+
+
 def tables_4_1_to_4_3(fm):
     from fit.report import TABLE_41_N
     from fit.synth import MATERIALS
@@ -49,7 +81,7 @@ def tables_4_1_to_4_3(fm):
     t41 = ["| variant | " + " | ".join(f"n={n}" for n in ns) + " | best n |", "|---|" + "---|" * (len(ns) + 1)]
     for v in ("thesis", "improved"):
         t41.append(f"| {v} (eq. {'4.29' if v == 'thesis' else '4.30'}) | "
-                   + " | ".join(f"{sw[v][n - 1]:.4f}" for n in ns) + f" | {wool['exponent'][v]} |")
+                   + " | ".join(f"{sw[v][n - 1]:.4f}" for n in ns) + f" | {best_exponent(wool, v)} |")
     rings = list(wool["per_ring_pct"]["none"])
     t42 = ["| specular | total | " + " | ".join(f"θ={r}" for r in rings) + " |", "|---|---|" + "---|" * len(rings)]
     for v in ("none", "thesis", "improved"):
@@ -57,15 +89,15 @@ def tables_4_1_to_4_3(fm):
                    + " | ".join(f"{wool['per_ring_pct'][v][r]:.4f}" for r in rings) + " |")
     t43 = ["| material | no specular | specular (4.29), best n | improved (4.30), best n |", "|---|---|---|---|"]
     for m, r in reports.items():
-        td, ex = r["total_deviation_pct"], r["exponent"]
-        t43.append(f"| {m} | {td['none']:.4f} | {td['thesis']:.4f} (n={ex['thesis']}) | "
-                   f"{td['improved']:.4f} (n={ex['improved']}) |")
+        td = r["total_deviation_pct"]
+        t43.append(f"| {m} | {td['none']:.4f} | {td['thesis']:.4f} (n={best_exponent(r, 'thesis')}) | "
+                   f"{td['improved']:.4f} (n={best_exponent(r, 'improved')}) |")
     size = fm.sz.table_size
     table = (f"**Table 4.1** — wool ({size}×{size} texels), total deviation % vs exponent n:\n\n" + "\n".join(t41)
              + f"\n\n**Table 4.2** — wool ({size}×{size} texels), total and per-ring deviation %:\n\n" + "\n".join(t42)
              + f"\n\n**Table 4.3** — all five synthetic materials ({size}×{size} texels):\n\n" + "\n".join(t43))
-    sweep = fm.fitted("wool", fm.sz.fit_size, figures=True) / "fig_sweep.png"
-    panels = [("deviation vs exponent (table 4.1)", fm.copy(sweep, "table4_1_sweep.png"))] if sweep.is_file() else []
+    sweep_chart(wool, fm.out / "table4_1_sweep.png")          # the same fit as the tables: one best n per page
+    panels = [("deviation vs exponent (table 4.1)", "table4_1_sweep.png")]
     return Figure("tables 4.1-4.3", "Fit error tables", "From `clothlab fit` on the bundled synthetic materials: "
                   "total deviation % = 100 × mean (original − clip(reconstruction))² over texels, channels and "
                   "samples; specular map = residual of the frontal sample (eq. 4.29) with the exponent swept over "
