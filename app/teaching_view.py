@@ -67,7 +67,7 @@ class TeachingView:
         direction) draws the arrow. -> this view's image field (same shape as src)."""
         w, h = int(size[0]), int(size[1])
         self.vp[None] = camera.view_proj(w / h).astype(np.float32)
-        radius = 1 if h >= 240 else 0
+        radius = 1 if h >= 480 else 0           # 3-pixel lines and dots from 480 rows up, single pixels below
         self._clear(src, w, h)
         c = cloth
         ndir = 8 if c.extra_ring else 6
@@ -76,7 +76,7 @@ class TeachingView:
         elif view == "stretch":
             self._links(c.x, c.rest, c.link_on, c.dirs, 2, w, h, radius, 1)
         elif view == "particles":
-            self._particles(c.x, c.active, w, h, radius + 1)
+            self._particles(c.x, c.active, w, h, radius)
         strength = 0.0 if wind is None else float(wind[0])
         if strength > 0:
             self._arrow_points(c, wind)

@@ -243,9 +243,10 @@ def test_particles_view_marks_every_particle_white_and_dims_the_rest():
     plain = _view(sb, "off")
     img = _view(sb, "particles")
     col, row = _project_pixels(sb, sb.world.cloth.x.to_numpy())
-    assert (img[row, col] == 255).all()                                  # a white dot on every particle
     white = (img == 255).all(-1)
-    assert white.sum() <= 9 * 64 and white.sum() >= 64                  # 3x3 dots at most, nothing else
+    near = [white[max(0, r - 1):r + 2, max(0, c - 1):c + 2].any() for r, c in zip(row, col)]
+    assert all(near)                                                     # a white dot on every particle (float32 rounding: +-1)
+    assert white.sum() == len(set(zip(row, col))) == 64                  # one pixel each below 480 rows, nothing else
     far = np.ones_like(white)
     for r, c in zip(row, col):
         far[max(0, r - 3):r + 4, max(0, c - 3):c + 4] = False
