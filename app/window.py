@@ -432,8 +432,8 @@ class SandboxWindow:
                 scale = self._pick_scale()
                 tb = time.perf_counter()
                 img = sb.render()
-                if split is not None:
-                    img = split.render(img)
+                if split is not None:          # the pair beside the panel
+                    img = split.render(img, PANEL[2] if self.panel_visible else 0.0)
                 img = self._shown(img)
                 tc = time.perf_counter()
                 canvas.set_image(img)
