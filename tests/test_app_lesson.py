@@ -316,3 +316,47 @@ def test_split_step_shows_the_middle_halves_of_both_cloths_and_more_passes_stret
     assert (img[:, w // 2 - 1: w // 2 + 1] == 255).all()                   # the line between them
     ls.go(k + 1)
     assert ls.split is None
+
+
+def test_a_scripts_caption_event_is_drawn_into_the_render_video(tmp_path):
+    """A teacher's own lesson: `clothlab render --script` with caption events draws them into the video."""
+    import imageio_ffmpeg
+
+    frames = {}
+    for tag, events in (("plain", []), ("caption", [{"t": 0.0, "caption": {"text": "Wind (eq. 3.5)"}}])):
+        (tmp_path / f"{tag}.json").write_text(__import__("json").dumps({"events": events + [{"t": 0.01, "step": {}}]}))
+        r = clothlab("render", "--scene", "hang", "--res", 8, "--width", 96, "--height", 64, "--frames", 3,
+                     "--material", "plain", "--out", tmp_path / f"{tag}.png", "--script", tmp_path / f"{tag}.json",
+                     "--video", tmp_path / f"{tag}.mp4", timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        gen = imageio_ffmpeg.read_frames(str(tmp_path / f"{tag}.mp4"))
+        meta = next(gen)
+        frames[tag] = [np.frombuffer(f, np.uint8).reshape(meta["size"][1], meta["size"][0], 3).astype(int) for f in gen]
+    a, b = frames["plain"][-1], frames["caption"][-1]
+    diff = np.abs(a - b).max(-1) > 24
+    assert diff[-12:].mean() > 0.05 and diff[:20].mean() < 0.01         # the caption strip at the bottom only
+
+
+@pytest.mark.slow
+def test_the_offscreen_lesson_is_deterministic(tmp_path):
+    """Two fresh lessons (new sandboxes) over a drag step, the explicit Euler split step and the tearing step write
+    the same pictures bit for bit."""
+    from PIL import Image
+
+    from app.lesson import Lesson
+    from app.lesson_offscreen import write_lesson
+    from app.lesson_steps import STEPS
+    from app.sandbox_setup import build_sandbox
+
+    picks = [STEPS[k] for k, st in enumerate(STEPS) if st.drag == "particle"][:1] + \
+            [st for st in STEPS if st.slow_motion] + [st for st in STEPS if st.settings.get("tearing")]
+    assert len(picks) == 3
+    pics = []
+    for k in range(2):
+        ls = Lesson(lambda scene: build_sandbox(scene, 64, 36, material="plain", res=8), steps=picks,
+                    blow_up_after_s=0.3)
+        out = tmp_path / f"l{k}"
+        out.mkdir()
+        write_lesson(ls, out, seconds=0.5, fps=6, log=lambda m: None)
+        pics.append([np.asarray(Image.open(p)) for p in sorted((out / "steps").glob("*.png"))])
+    assert len(pics[0]) == len(pics[1]) == 3 and all((a == b).all() for a, b in zip(*pics))
