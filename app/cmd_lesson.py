@@ -95,9 +95,18 @@ def window(args):
     from app.tiinit import init_taichi
     from app.window import ui_workdir
 
+    from app.display import NoDisplay
+    from app.errors import UserError
+
     args.width, args.height = args.width or 1280, args.height or 720
     check_window_options(args)
-    check_display()
+    try:
+        check_display()
+    except NoDisplay as e:
+        reason = str(e).split(";")[0].replace("clothlab run", "the lesson window")
+        raise UserError(f"{reason}; use "
+                        "`xvfb-run -a clothlab lesson ...`, or write the video and handout with "
+                        "`clothlab lesson --offscreen --out DIR`") from None
     resolve_window_paths(args)
     init_taichi(args.arch)
     lesson = make_lesson(args, args.width, args.height)

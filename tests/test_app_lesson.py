@@ -291,7 +291,6 @@ def test_links_view_uses_one_colour_per_link_kind_and_the_ring_only_when_on():
 
 def test_split_step_shows_the_middle_halves_of_both_cloths_and_more_passes_stretch_less():
     from app.lesson_steps import STEPS
-    from app.teaching_view import image_rgb8
 
     ls = _lesson(res=12, w=96, h=64)
     k = next(i for i, st in enumerate(STEPS) if st.compare)
@@ -305,11 +304,10 @@ def test_split_step_shows_the_middle_halves_of_both_cloths_and_more_passes_stret
     assert sb.world.steps == split.right.world.steps == 100
     ml, mr = sb.world.metrics(), split.right.world.metrics()
     assert mr["stretch_mean_pct"] < 0.5 * ml["stretch_mean_pct"]          # 16 passes against 1 (eq. 3.4)
-    img = split.rgb8()
     split.render(sb.render())
     img = split.rgb8()
-    a = image_rgb8(sb._teaching.image, sb.renderer.size)                  # the left cloth's own (stretch) view
-    b = image_rgb8(split.right._teaching.image, sb.renderer.size)
+    a = sb.pixels_rgb8()                                                  # the left cloth's own (stretch) view
+    b = split.right.pixels_rgb8()
     w = 96
     assert (img[:, : w // 2 - 1] == a[:, w // 4: w // 4 + w // 2 - 1]).all()
     assert (img[:, w // 2 + 1:] == b[:, w // 4 + 1: w // 4 + w // 2]).all()
@@ -360,3 +358,9 @@ def test_the_offscreen_lesson_is_deterministic(tmp_path):
         write_lesson(ls, out, seconds=0.5, fps=6, log=lambda m: None)
         pics.append([np.asarray(Image.open(p)) for p in sorted((out / "steps").glob("*.png"))])
     assert len(pics[0]) == len(pics[1]) == 3 and all((a == b).all() for a, b in zip(*pics))
+
+
+def test_no_display_exits_2_with_one_line_naming_the_offscreen_lesson():
+    r = clothlab("lesson", env={"DISPLAY": "", "WAYLAND_DISPLAY": ""})
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "no display" in r.stderr and "clothlab lesson --offscreen" in r.stderr and "xvfb-run" in r.stderr
