@@ -265,10 +265,10 @@ class SandboxWindow:
             if g.button(f"solver: {sb.get('solver')}"):
                 from app.settings_table import SOLVERS
                 sb.set("solver", _cycle(SOLVERS, sb.get("solver")))
-            it = g.slider_int("iterations", int(sb.get("iterations")), 1, 16)
+            it = g.slider_int("iterations (GS, Jacobi)", int(sb.get("iterations")), 1, 16)   # no effect on XPBD
             if it != sb.get("iterations"):
                 sb.set("iterations", it)
-            su = g.slider_int("substeps", int(sb.get("substeps")), 1, 16)
+            su = g.slider_int("substeps (XPBD)", int(sb.get("substeps")), 1, 16)
             if su != sb.get("substeps"):
                 sb.set("substeps", su)
             if g.button(f"bend distance: {sb.get('bend_distance')}"):
