@@ -18,6 +18,7 @@ FITTED = "fitted"      # a step's material: the lesson's fitted folder (--materi
 
 @dataclass(frozen=True)
 class Step:
+    """One step of the lesson: a scene, the panel values that switch its idea on, and what the caption says."""
     title: str
     scene: str                  # hang | drape | tear (assets/scenes/NAME.toml)
     cites: str                  # the equation / figure / section of docs/theory.md the step shows
