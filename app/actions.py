@@ -207,11 +207,12 @@ class Sandbox:
     def set(self, name, value, where="set"):
         """Change one panel value (validated as in app/settings_table.py; `view` as app/teaching_view.py)."""
         if name == "view":
-            from app.teaching_view import VIEWS
+            from app.teaching_view import RENDERER_VIEWS, VIEWS
 
             if value not in VIEWS:
                 raise UserError(f"{where}.view must be one of {', '.join(VIEWS)}, got {value!r}")
             self.view = value
+            self.renderer.settings.output = value if value in RENDERER_VIEWS else "color"
             return value
         value = check_setting(name, value, where)
         if name == "paused":
@@ -296,8 +297,10 @@ class Sandbox:
 
     def render(self):
         """The frame: the renderer's image, or with a teaching view on, that view drawn over it (same field shape)."""
+        from app.teaching_view import OVERLAYS
+
         img = self.renderer.render(self.camera, self._lights)
-        if self.view == "off":
+        if self.view not in OVERLAYS:
             return img
         if self._teaching is None:
             from app.teaching_view import TeachingView
@@ -311,7 +314,9 @@ class Sandbox:
         """The last frame (render()) as (h, w, 3) uint8, row 0 at the top, teaching view included."""
         from app.teaching_view import image_rgb8
 
-        src = self._teaching.image if self.view != "off" and self._teaching is not None else self.renderer.image
+        from app.teaching_view import OVERLAYS
+
+        src = self._teaching.image if self.view in OVERLAYS and self._teaching is not None else self.renderer.image
         return image_rgb8(src, self.renderer.size)
 
 

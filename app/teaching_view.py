@@ -1,5 +1,6 @@
 """Teaching views drawn over the rendered image: the cloth's particles, its links coloured by kind, a heat map of
-each stretch link's stretch, and an arrow for the wind (eq. 3.5).
+each stretch link's stretch, and an arrow for the wind (eq. 3.5). (The renderer's own buffers, normal, uv and
+depth, are views too: `RENDERER_VIEWS`, which the renderer draws instead of the colour.)
 
 The rendered frame is copied, dimmed, into this view's own image (the renderer's image, which its incremental
 frames reuse, is never touched), then the marks are drawn in kernels: one thread per particle or per link, each
@@ -10,7 +11,9 @@ stretch, 2-3 shear, 4-5 bend, 6-7 the extra ring.
 import numpy as np
 import taichi as ti
 
-VIEWS = ("off", "particles", "links", "stretch")
+OVERLAYS = ("particles", "links", "stretch")
+RENDERER_VIEWS = ("normal", "uv", "depth")          # render.settings output modes
+VIEWS = ("off",) + OVERLAYS + RENDERER_VIEWS
 HEAT_FULL = 0.05            # stretch (l / l0 - 1) drawn fully red in the stretch view
 DIM = 0.55                  # the rendered frame under the marks
 MAX_SAMPLES = 4096          # pixels walked along one segment at most

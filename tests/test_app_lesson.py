@@ -364,3 +364,16 @@ def test_no_display_exits_2_with_one_line_naming_the_offscreen_lesson():
     r = clothlab("lesson", env={"DISPLAY": "", "WAYLAND_DISPLAY": ""})
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert "no display" in r.stderr and "clothlab lesson --offscreen" in r.stderr and "xvfb-run" in r.stderr
+
+
+def test_renderer_views_show_the_normal_buffer_and_off_gives_the_colour_frame_back():
+    from app.sandbox_setup import build_sandbox
+
+    sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
+    colour = _view(sb, "off")
+    col, row = _project_pixels(sb, sb.world.cloth.x.to_numpy()[3:5, 3:5])    # the middle of the hanging cloth
+    normal = _view(sb, "normal")
+    assert sb.renderer.settings.output == "normal"
+    n = normal[row, col] / 255.0 * 2 - 1                                       # n * 0.5 + 0.5 encoded
+    assert np.allclose(n, [0, 0, 1], atol=0.05)                                 # facing the camera (+z)
+    assert (_view(sb, "off") == colour).all() and sb.renderer.settings.output == "color"
