@@ -307,8 +307,11 @@ class Sandbox:
 
             self._teaching = TeachingView(*img.shape)
         p = self.world.params
+        depth = None
+        if self.view == "shadow map" and self.renderer.settings.shadows:
+            depth = self.renderer.shadow.depth.to_numpy()[0].view(np.float32)     # the first light's map
         return self._teaching.draw(self.view, img, self.world.cloth, self.camera, self.renderer.size,
-                                   wind=(p.wind_strength, p.wind_direction))
+                                   wind=(p.wind_strength, p.wind_direction), shadow_depth=depth)
 
     def pixels_rgb8(self):
         """The last frame (render()) as (h, w, 3) uint8, row 0 at the top, teaching view included."""

@@ -118,9 +118,10 @@ STEPS = [
          {"material": FITTED, "normal_map": True, "shadows": False, "time_of_day": 8.5}),
     Step("Shadow mapping, one tap", "drape", "section 2.7",
          "A shadow map renders the depth seen from the sun; a pixel farther from the sun than that depth is in "
-         "shadow. One tap per pixel gives hard, stair-stepped shadow edges.",
-         "Shadows off and on.",
-         {"material": FITTED, "shadows": True, "pcf": 1}),
+         "shadow. The inset (top right) is that map, near dark and far light. One tap per pixel gives hard, "
+         "stair-stepped shadow edges.",
+         "Shadows off and on; view: off.",
+         {"material": FITTED, "shadows": True, "pcf": 1}, view="shadow map"),
     Step("Soft shadows: PCF with 16 taps", "drape", "section 2.7 (PCF)",
          "Percentage-closer filtering tests 16 map texels in a disc around the pixel and lights it by the "
          "fraction that pass. The shadow's edge becomes a soft penumbra.",

@@ -1,6 +1,7 @@
 """Teaching views drawn over the rendered image: the cloth's particles, its links coloured by kind, a heat map of
-each stretch link's stretch, and an arrow for the wind (eq. 3.5). (The renderer's own buffers, normal, uv and
-depth, are views too: `RENDERER_VIEWS`, which the renderer draws instead of the colour.)
+each stretch link's stretch, an arrow for the wind (eq. 3.5), and the first light's shadow map as an inset (depth
+seen from the light, near dark, far light; section 2.7). (The renderer's own buffers, normal, uv and depth, are
+views too: `RENDERER_VIEWS`, which the renderer draws instead of the colour.)
 
 The rendered frame is copied, dimmed, into this view's own image (the renderer's image, which its incremental
 frames reuse, is never touched), then the marks are drawn in kernels: one thread per particle or per link, each
@@ -11,7 +12,8 @@ stretch, 2-3 shear, 4-5 bend, 6-7 the extra ring.
 import numpy as np
 import taichi as ti
 
-OVERLAYS = ("particles", "links", "stretch")
+OVERLAYS = ("particles", "links", "stretch", "shadow map")
+INSET = 0.45                # the shadow map inset's side as a fraction of the image height (top right)
 RENDERER_VIEWS = ("normal", "uv", "depth")          # render.settings output modes
 VIEWS = ("off",) + OVERLAYS + RENDERER_VIEWS
 HEAT_FULL = 0.05            # stretch (l / l0 - 1) drawn fully red in the stretch view
@@ -65,13 +67,18 @@ class TeachingView:
         self.kind_rank = ti.field(ti.i32, shape=8)
         self.kind_rank.from_numpy(np.array(KIND_RANK, np.int32))
 
-    def draw(self, view, src, cloth, camera, size, wind=None):
-        """The view `view` (VIEWS) of the rendered `src` field, in its corner `size` = (w, h); wind = (strength,
-        direction) draws the arrow. -> this view's image field (same shape as src)."""
+    def draw(self, view, src, cloth, camera, size, wind=None, shadow_depth=None):
+        """The view `view` (OVERLAYS) of the rendered `src` field, in its corner `size` = (w, h); wind = (strength,
+        direction) draws the arrow; shadow_depth: the first shadow map's depths (S, S) for the shadow map view.
+        -> this view's image field (same shape as src)."""
         w, h = int(size[0]), int(size[1])
         self.vp[None] = camera.view_proj(w / h).astype(np.float32)
         radius = 1 if h >= 480 else 0           # 3-pixel lines and dots from 480 rows up, single pixels below
-        self._clear(src, w, h)
+        self._clear(src, w, h, 1.0 if view == "shadow map" else DIM)
+        if view == "shadow map":
+            if shadow_depth is not None:
+                self._inset(shadow_inset(shadow_depth, max(8, int(INSET * h))), w, h)
+            return self.image
         c = cloth
         ndir = 8 if c.extra_ring else 6
         if view == "links":
@@ -102,10 +109,21 @@ class TeachingView:
         self.arrow.from_numpy(np.array(pts, np.float32))
 
     @ti.kernel
-    def _clear(self, src: ti.template(), w: ti.i32, h: ti.i32):
+    def _clear(self, src: ti.template(), w: ti.i32, h: ti.i32, dim: ti.f32):
         for x, y in ti.ndrange(w, h):
-            self.image[x, y] = src[x, y] * DIM
+            self.image[x, y] = src[x, y] * dim
             self.key[x, y] = -1
+
+    @ti.kernel
+    def _inset(self, grey: ti.types.ndarray(dtype=ti.f32, ndim=2), w: ti.i32, h: ti.i32):
+        s = grey.shape[0]
+        for a, b in ti.ndrange(s, s):
+            x, y = w - s + a, h - s + b
+            if 0 <= x < w and 0 <= y < h:
+                g = grey[a, b]
+                self.image[x, y] = ti.Vector([g, g, g])
+                if a == 0 or b == 0:
+                    self.image[x, y] = ti.Vector([1.0, 1.0, 1.0])      # its frame
 
     @ti.kernel
     def _links(self, xs: ti.template(), rest: ti.template(), on: ti.template(), dirs: ti.template(), ndir: ti.i32,
@@ -150,6 +168,20 @@ class TeachingView:
                     else:
                         rgb = self.kind_rgb[k & 7]
                 self.image[x, y] = rgb
+
+
+def shadow_inset(depth, s):
+    """An (S, S) shadow map's light-space depths -> an (s, s) grey image [u, v] (nearest texel): the covered depths
+    stretched to 0.1 (near) .. 0.9 (far), texels nothing covers white."""
+    d = np.asarray(depth, np.float32)
+    idx = np.minimum((np.arange(s) + 0.5) * d.shape[0] / s, d.shape[0] - 1).astype(int)
+    d = d[np.ix_(idx, idx)]
+    hit = np.isfinite(d) & (np.abs(d) < 1e20)
+    out = np.ones((s, s), np.float32)
+    if hit.any():
+        lo, hi = float(d[hit].min()), float(d[hit].max())
+        out[hit] = 0.1 + 0.8 * (d[hit] - lo) / max(hi - lo, 1e-9)
+    return np.ascontiguousarray(out)
 
 
 def image_rgb8(field, size):

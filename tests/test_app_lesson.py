@@ -377,3 +377,29 @@ def test_renderer_views_show_the_normal_buffer_and_off_gives_the_colour_frame_ba
     n = normal[row, col] / 255.0 * 2 - 1                                       # n * 0.5 + 0.5 encoded
     assert np.allclose(n, [0, 0, 1], atol=0.05)                                 # facing the camera (+z)
     assert (_view(sb, "off") == colour).all() and sb.renderer.settings.output == "color"
+
+
+def test_shadow_inset_maps_near_to_dark_far_to_light_and_empty_to_white():
+    from app.teaching_view import shadow_inset
+
+    d = np.tile(np.linspace(2.0, 18.0, 64, dtype=np.float32)[:, None], (1, 64))
+    d[:, :8] = np.inf                                                   # nothing seen there
+    g = shadow_inset(d, 16)
+    assert g.shape == (16, 16) and (g[:, :2] == 1.0).all()
+    assert g[0, 5] == pytest.approx(0.1, abs=0.02) and g[-1, 5] == pytest.approx(0.9, abs=0.02)
+    assert (np.diff(g[:, 5]) > 0).all()                                 # farther -> lighter
+
+
+def test_shadow_map_view_keeps_the_frame_and_insets_the_light_s_depth_top_right():
+    from app.sandbox_setup import build_sandbox
+    from app.teaching_view import INSET
+
+    sb, _ = build_sandbox("drape", 160, 90, material="plain", res=8)
+    colour = _view(sb, "off")
+    img = _view(sb, "shadow map")
+    s = int(INSET * 90)
+    assert (img[s:, :] == colour[s:, :]).all() and (img[:, :160 - s] == colour[:, :160 - s]).all()
+    inset = img[:s, 160 - s:]
+    assert (inset[..., 0] == inset[..., 1]).all() and inset.std() > 5      # grey, and not flat
+    sb.set("shadows", False)
+    assert (_view(sb, "shadow map")[:s, 160 - s:] == _view(sb, "off")[:s, 160 - s:]).all()   # no map: no inset
