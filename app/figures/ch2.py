@@ -86,7 +86,8 @@ def fig_2_14(fm):
     return Figure("2.14", "Holes from a mask texture", "The hanging cloth without and with the hole mask (thesis fig. 2.14): particles "
                   "in black texels leave the simulation (their links and collisions are skipped), and the renderer "
                   "alpha-tests the mask per pixel in the camera pass and in the shadow pass, so the holes show "
-                  "what is behind them and cast correct shadows.", panels)
+                  "what is behind them and let the light through (seen from this camera the cloth's shadow is a "
+                  "thin strip on the ground).", panels)
 
 
 def fig_2_3(fm):

@@ -36,8 +36,8 @@ def fig_3_8(fm):
             panels.append((f"bend distance {k}{' + extra ring' if ring else ''}",
                            fm.shot(sb, f"fig3_8_k{k}{'_ring' if ring else ''}.png")))
     return Figure("3.8", "Stiffness from the neighbour pattern", "The same drape with the 4 bend links at grid "
-                  "distance 2, 4 and 6 (top row) and with the extra ring of 4 further links (bottom row, "
-                  "fig. 3.4/3.8): longer and more links make the cloth stiffer, so it folds less.", panels)
+                  "distance 2, 4 and 6 (the first three pictures) and with the extra ring of 4 further links (the "
+                  "last three, fig. 3.4/3.8): longer and more links make the cloth stiffer, so it folds less.", panels)
 
 
 FIGURES = (fig_3_6, fig_3_7, fig_3_8)
