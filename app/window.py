@@ -33,14 +33,15 @@ panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins,
   render scale (--profile FILE.csv writes the same per frame)."""
 
 PANEL = (0.0, 0.0, 0.30, 1.0)   # x, y (top-left), width, height as fractions of the window
+CAPTION = (0.31, 0.79, 0.68, 0.2)   # the lesson's caption: a strip below the cloth, right of the panel
 
 
-def in_panel(cursor, visible=True):
+def in_panel(cursor, visible=True, rect=PANEL):
     """GGUI cursor is [0,1]² with origin bottom-left; the panel rect has origin top-left."""
     if not visible:
         return False
     x, y = cursor[0], 1.0 - cursor[1]
-    px, py, pw, ph = PANEL
+    px, py, pw, ph = rect
     return px <= x <= px + pw and py <= y <= py + ph
 
 
@@ -91,6 +92,45 @@ class SandboxWindow:
         self.hud = ""
         self.status = ""
         self._wind_az, self._wind_el = self._wind_angles()
+        self.lesson = None                  # app.lesson.Lesson: Right/Left step through it, its caption is drawn
+        self.time_scale = 1.0               # simulated seconds per wall second (a lesson step's slow motion)
+        self._sim_t = 0.0                   # wall seconds times time_scale since the clock started
+
+    # ------------------------------------------------------------------ lesson
+    def set_lesson(self, lesson):
+        """Walk `lesson` (already at its first step, whose sandbox this window was made with)."""
+        self.lesson = lesson
+        self.time_scale = lesson.time_scale
+
+    def _go(self, k):
+        """Lesson step k: its sandbox and camera, the clock started again, what the step is printed."""
+        ls = self.lesson
+        sb, rig = ls.go(k)
+        if sb is not self.sb:
+            sb.export_dir = self.sb.export_dir
+        self.sb, self.rig = sb, rig
+        from sim.clock import FixedClock
+
+        self.clock = FixedClock(sb.rate, self.clock.max_catchup_steps)
+        self._sim_t = 0.0
+        self.time_scale = ls.time_scale
+        self.dragging, self.orbiting, self._view_key = False, None, None
+        self._wind_az, self._wind_el = self._wind_angles()
+        print(f"{ls.position()}: {ls.step.title}", flush=True)
+
+    def _split(self):
+        """The lesson's split screen while its step has one (the left half is this window's sandbox)."""
+        return self.lesson.split if self.lesson is not None else None
+
+    def _caption(self, gui):
+        """The lesson's caption in a strip below the cloth (GGUI text wraps nowhere: wrapped to the strip here)."""
+        x, y, w, h = CAPTION
+        chars = max(30, int(w * self.window_res[0] / 7.5))
+        with gui.sub_window("lesson (Left / Right: step)", x, y, w, h) as g:
+            split = self._split()
+            if split is not None:
+                g.text(f"left: {split.labels[0]}   |   right: {split.labels[1]}")
+            g.text(_wrap(self.sb.caption, chars))
 
     # ------------------------------------------------------------------ render scale
     def set_hold_fps(self, fps):
@@ -142,12 +182,13 @@ class SandboxWindow:
         # GGUI events carry only a key: drain presses, then releases (a click inside one frame still pairs up)
         while win.get_event(ti.ui.PRESS):
             key = win.event.key
-            if key == ti.ui.LMB and not in_panel(cur, self.panel_visible):
+            on_ui = in_panel(cur, self.panel_visible) or in_panel(cur, self.lesson is not None, CAPTION)
+            if key == ti.ui.LMB and not on_ui and self._split() is None:     # a split step: no grabbing
                 side = win.is_pressed(ti.ui.SHIFT)
                 self.dragging = sb.grab_at(px, py, side=side) is not None
                 if os.environ.get("CLOTHLAB_DEBUG_INPUT"):
                     print(f"press LMB at pixel ({px:.1f}, {py:.1f}) -> grab {self.dragging}", flush=True)
-            elif key == ti.ui.RMB and not in_panel(cur, self.panel_visible):
+            elif key == ti.ui.RMB and not on_ui:
                 self.orbiting = cur
             elif key == ti.ui.ESCAPE:
                 win.running = False
@@ -159,11 +200,16 @@ class SandboxWindow:
                 self.rig.reset()
             elif key == ti.ui.BACKSPACE:
                 sb.reset()
+                if self._split() is not None:
+                    self._split().reset()
                 self.dragging = False
             elif key in ("h", "H"):
                 self.panel_visible = not self.panel_visible
             elif key in ("o", "O"):
                 self._export()
+            elif key in (ti.ui.RIGHT, ti.ui.LEFT) and self.lesson is not None:
+                self._go(self.lesson.k + (1 if key == ti.ui.RIGHT else -1))
+                sb = self.sb
         while win.get_event(ti.ui.RELEASE):
             key = win.event.key
             if key == ti.ui.LMB and self.dragging:
@@ -201,9 +247,10 @@ class SandboxWindow:
         sb = self.sb
         x, y, w, h = PANEL
         with gui.sub_window("clothlab", x, y, w, h) as g:
-            g.text(self.hud)
+            chars = self._panel_chars()
+            g.text(_wrap(self.hud, chars))
             if self.status:
-                g.text(self.status[:80])
+                g.text(_wrap(self.status, chars))
             g.text("wind (eq. 3.5)")
             s = g.slider_float("strength", float(sb.get("wind_strength")), 0.0, 50.0)
             az = g.slider_float("azimuth", self._wind_az, 0.0, 360.0)
@@ -218,10 +265,10 @@ class SandboxWindow:
             if g.button(f"solver: {sb.get('solver')}"):
                 from app.settings_table import SOLVERS
                 sb.set("solver", _cycle(SOLVERS, sb.get("solver")))
-            it = g.slider_int("iterations", int(sb.get("iterations")), 1, 16)
+            it = g.slider_int("iterations (GS, Jacobi)", int(sb.get("iterations")), 1, 16)   # no effect on XPBD
             if it != sb.get("iterations"):
                 sb.set("iterations", it)
-            su = g.slider_int("substeps", int(sb.get("substeps")), 1, 16)
+            su = g.slider_int("substeps (XPBD)", int(sb.get("substeps")), 1, 16)
             if su != sb.get("substeps"):
                 sb.set("substeps", su)
             if g.button(f"bend distance: {sb.get('bend_distance')}"):
@@ -240,6 +287,9 @@ class SandboxWindow:
                 self.set_hold_fps(hf)
             if self.hold:
                 g.text(f"render scale {sb.renderer.size[0] / sb.width:.3f} (moving: {self.hold.moving_scale:.3f})")
+            if g.button(f"view: {sb.view}"):
+                from app.teaching_view import VIEWS
+                sb.set("view", _cycle(VIEWS, sb.view))
             if g.button(f"material: {material_label(sb.material)}"):
                 sb.set("material", _cycle(self.materials, sb.material))
             self._toggle(g, "normal mapping", "normal_map")
@@ -259,6 +309,8 @@ class SandboxWindow:
                 sb.single_step()
             if g.button("reset cloth"):
                 sb.reset()
+                if self._split() is not None:
+                    self._split().reset()
                 self.dragging = False
             if g.button("reset camera"):
                 self.rig.reset()
@@ -269,10 +321,22 @@ class SandboxWindow:
 
     def _export(self):
         try:
-            self.status = f"exported {self.sb.export()}"
+            self.status = f"exported {Path(self.sb.export()).resolve()}"
         except OSError as e:
             self.status = f"export failed: {e}"
         print(self.status, flush=True)
+
+    def update_hud(self):
+        """The HUD from the frames since the last update and the cloth's metrics; a blown-up cloth says so."""
+        c = self.sb.world.cloth
+        self.hud = self.frame_log.hud(c.nx * c.ny, self.sb.world.metrics().get("stretch_mean_pct"))
+        blown = self.sb.status_line()
+        if blown:
+            self.hud = f"{self.hud}\n{blown}" if self.hud else blown
+
+    def _panel_chars(self):
+        """Characters of ImGui's font (about 7 px) that fit across the panel."""
+        return max(24, int(PANEL[2] * self.window_res[0] / 7.5) - 3)
 
     def _toggle(self, g, label, name):
         cur = bool(self.sb.get(name))
@@ -342,7 +406,8 @@ class SandboxWindow:
         hud_t = t0
         frames = 0
         log = self.frame_log
-        particles = sb.world.cloth.nx * sb.world.cloth.ny
+        if self.lesson is not None:
+            self.lesson.on_build = lambda scene: show_status(win, f"building the {scene} scene ...")
         try:
             while win.running:
                 now = time.perf_counter()
@@ -353,12 +418,23 @@ class SandboxWindow:
                     self.status = str(e)
                 if self.drive is not None:
                     self.drive(frames)
-                n = self.clock.due(now - t0)
+                sb = self.sb                    # a lesson step may have changed the sandbox
+                self._sim_t += dt * self.time_scale
+                n = self.clock.due(self._sim_t)
                 ta = time.perf_counter()
+                whole = sb.blown_up_at is None
                 steps = sb.advance(n)
+                split = self._split()
+                if split is not None:
+                    split.advance(steps)
+                if whole and sb.blown_up_at is not None:     # said once on the terminal too
+                    print(f"clothlab: {sb.status_line()}", flush=True)
                 scale = self._pick_scale()
                 tb = time.perf_counter()
-                img = self._shown(sb.render())
+                img = sb.render()
+                if split is not None:          # the pair beside the panel
+                    img = split.render(img, PANEL[2] if self.panel_visible else 0.0)
+                img = self._shown(img)
                 tc = time.perf_counter()
                 canvas.set_image(img)
                 if self.panel_visible:          # the panel is drawn only while it is shown
@@ -366,10 +442,11 @@ class SandboxWindow:
                         self._panel(gui)
                     except INPUT_ERRORS as e:
                         self.status = str(e)
+                if self.lesson is not None:
+                    self._caption(gui)
                 frames += 1
                 if now - hud_t >= 0.5:
-                    stretch = sb.world.metrics().get("stretch_mean_pct", float("nan"))
-                    self.hud = log.hud(particles, stretch)
+                    self.update_hud()
                     hud_t = now
                 # the last frame: --exit-after-frames reached, or Esc / closed (--screenshot saves it either way)
                 last_frame = (self.exit_after and frames >= self.exit_after) or not win.running
@@ -396,6 +473,8 @@ class SandboxWindow:
         print(f"clothlab run: {frames} frames in {elapsed:.1f} s ({frames / max(elapsed, 1e-9):.1f} fps), "
               f"{sb.world.steps} simulation steps; per frame after the first: simulation {sim:.1f} ms, "
               f"render {ren:.1f} ms, present (set_image + panel + show) {pre:.1f} ms", flush=True)
+        if self.lesson is not None:
+            print(self.lesson.position(), flush=True)
         return 0
 
 
@@ -420,7 +499,8 @@ class FrameLog:
         return tuple(sum(r[k] for r in rs) / len(rs) for k in (4, 5, 6))
 
     def hud(self, particles, stretch):
-        """Two HUD lines from the frames since the last call: fps, ms per part, steps/s, particles, stretch."""
+        """Two HUD lines from the frames since the last call: fps, ms per part, steps/s, particles, stretch
+        (None or not finite: a blown-up cloth has no stretch to show)."""
         rs = self.rows[self._hud_from:]
         self._hud_from = len(self.rows)
         if len(rs) < 2:
@@ -430,8 +510,9 @@ class FrameLog:
         sim, ren, pre = self.means(rows=rs)
         steps = sum(r[2] for r in rs[1:]) / span
         scale = rs[-1][7]
+        st = f"{stretch:.2f} %" if stretch is not None and math.isfinite(stretch) else "- (not finite)"
         return (f"{fps:5.1f} fps | sim {sim:4.1f} ms | render {ren:4.1f} ms | present {pre:4.1f} ms\n"
-                f"{steps:4.0f} steps/s | {particles} particles | stretch {stretch:.2f} % | scale {scale:.3g}")
+                f"{steps:4.0f} steps/s | {particles} particles | stretch {st} | scale {scale:.3g}")
 
     def write_csv(self, path):
         from app.atomic import atomic_file
@@ -441,6 +522,13 @@ class FrameLog:
                 f.write(",".join(self.COLUMNS) + "\n")
                 for r in self.rows:
                     f.write(f"{r[0]},{r[1]:.4f},{r[2]},{r[3]:.3f},{r[4]:.3f},{r[5]:.3f},{r[6]:.3f},{r[7]:g}\n")
+
+
+def _wrap(text, width):
+    """Lines of at most `width` characters (GGUI's text does not wrap): a long path stays readable in the panel."""
+    import textwrap
+
+    return "\n".join(textwrap.fill(line, width, break_long_words=True) for line in text.splitlines())
 
 
 def show_status(win, text, image=None):
