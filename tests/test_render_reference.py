@@ -1,10 +1,12 @@
 """The renderer's shading held to the plain Blinn-Phong reference (render/reference.py, eq. 2.3-2.10): a 64 x 48
-frame of a plain-material plane (shadows, normal map and sky reflection off), every pixel whose ray meets the
-plane compared with the reference at the analytic hit point, within 1/255; sun, point lights (eq. 2.3 and 2.4),
-a spot, and all together."""
+frame of a plain-material plane, and of a finely tessellated sphere (shadows, normal map and sky reflection off),
+every pixel whose ray meets the surface compared with the reference at the analytic hit point and normal, within
+1/255; sun, point lights (eq. 2.3 and 2.4), a spot, and all together."""
 import numpy as np
 import pytest
 
+from render import mesh as M
+from render.camera import Camera
 from render.lights import DirectionalLight, LightRig, PointLight, SpotLight
 from render.material import plain_material
 from render.reference import blinn_phong
@@ -27,13 +29,17 @@ LIGHTS = {
 }
 
 
-def render_frame(lights):
-    """The renderer's linear float image [px, py] (py up) of the plain quad, and the rig it was lit with."""
+SPHERE_C, SPHERE_R = np.array([0.0, 0.5, 0.0]), 0.6
+SPHERE_CAM = Camera((0.4, 1.2, 2.4), tuple(SPHERE_C), fov_deg=40.0)
+
+
+def render_frame(lights, mesh=None, cam=CAM):
+    """The renderer's linear float image [px, py] (py up) of the plain quad (or `mesh`), and the rig it was lit with."""
     r = get_renderer(W, H, shadows=False, normal_map=False, sky_reflection=0.0)
-    r.set_meshes([quad()])
+    r.set_meshes([quad() if mesh is None else mesh])
     r.set_material(plain_material())
     rig = LightRig(lights, tuple(AMBIENT))
-    r.render(CAM, rig)
+    r.render(cam, rig)
     return r.image.to_numpy(), rig
 
 
@@ -58,9 +64,23 @@ def plane_hits():
     return covered, p[covered]
 
 
-def reference_image(rig, points, **material):
+def sphere_hits():
+    """Pixels whose ray meets the sphere with cos > 0.15 to the normal (mask [px, py]; the grazing silhouette
+    pixels, partly covered, are left out), the analytic hit points (M, 3) and normals (M, 3)."""
+    o, d = pixel_rays(SPHERE_CAM, W, H)
+    oc = o - SPHERE_C
+    b = d @ oc
+    disc = b * b - (oc @ oc - SPHERE_R ** 2)
+    p = o + (-b - np.sqrt(np.maximum(disc, 0.0)))[..., None] * d
+    n = (p - SPHERE_C) / SPHERE_R
+    covered = (disc > 0) & (-(d * n).sum(-1) > 0.15)
+    return covered, p[covered], n[covered]
+
+
+def reference_image(rig, points, normals=None, eye=CAM.eye, **material):
     m = dict(dict(ka=KA, kd=KD, ks=KS, exponent=EXP), **material)
-    return blinn_phong(points, np.tile([0.0, 1.0, 0.0], (len(points), 1)), CAM.eye, rig, COLOR, t_spec=1.0, **m)
+    n = np.tile([0.0, 1.0, 0.0], (len(points), 1)) if normals is None else normals
+    return blinn_phong(points, n, eye, rig, COLOR, t_spec=1.0, **m)
 
 
 def test_pixel_rays_are_the_cameras():
@@ -79,6 +99,20 @@ def test_every_covered_pixel_equals_the_reference(name):
     err = np.abs(img[covered] - ref).max()
     assert err <= TOL, f"{name}: max deviation {err * 255:.2f}/255"
     # it is lit (so the comparison is not of two ambient images): some pixel is well above ambient
+    assert ref.max() > (AMBIENT * KA * COLOR).max() + 0.1
+
+
+@pytest.mark.parametrize("name", ["sun", "point-radius", "spot", "all"])
+def test_every_covered_sphere_pixel_equals_the_reference(name):
+    """A UV sphere of 128 x 256 quads: its flat triangles and interpolated normals are within 1/255 of the round
+    sphere (the error falls with the square of the quad size: about 7/255 at the default 32 x 64 for the spot)."""
+    sphere = M.uv_sphere(tuple(SPHERE_C), SPHERE_R, 128, 256, M.Surface(tuple(COLOR), KA, KD, KS, EXP))
+    img, rig = render_frame(LIGHTS[name], sphere, SPHERE_CAM)
+    covered, points, normals = sphere_hits()
+    assert covered.sum() > 0.2 * W * H
+    ref = reference_image(rig, points, normals, SPHERE_CAM.eye)
+    err = np.abs(img[covered] - ref).max()
+    assert err <= TOL, f"{name}: max deviation {err * 255:.2f}/255"
     assert ref.max() > (AMBIENT * KA * COLOR).max() + 0.1
 
 
