@@ -10,9 +10,11 @@ keys: Right / Left: next / previous step (the panel and every key of `clothlab r
 contract:
   refused (one line on stderr, exit 2, nothing written, before any work): --step outside 1..N, a bad window
     option (as `clothlab run`), --seconds-per-step outside 0.2..60, --fps outside 1..60, an offscreen
-    --width/--height outside 16..8192, an --out that is a file, lies under a file or cannot be created.
-  written (--offscreen): DIR/lesson.mp4, DIR/index.md (the handout) and DIR/steps/step_KK.png, the folder
-    moved into place when complete.
+    --width/--height outside 16..8192, an --out that is a file, lies under a file or cannot be created, is a
+    symbolic link, is, holds or lies inside the material cache, or holds anything clothlab did not write there
+    (the folder rule).
+  written (--offscreen): DIR/lesson.mp4, DIR/index.md (the handout), DIR/steps/step_KK.png and
+    DIR/.clothlab-manifest.json, the folder moved into place when complete.
   printed on exit (window): `lesson: step K of N`.
   exit codes: 0 done, 2 refused input, 130 interrupted."""
 
@@ -72,7 +74,9 @@ def run(args):
     if args.offscreen:
         from app.atomic import check_out_place
 
-        check_out_place(args.out, "--out", "dir")        # the output place first, before any other work
+        from app.out_rule import cache_input
+
+        check_out_place(args.out, "--out", "dir", inputs=cache_input())   # first, before any other work
     if not 1 <= args.step <= len(STEPS):
         raise UserError(f"--step must be in 1..{len(STEPS)}, got {args.step}")
     if args.res is not None and not 4 <= args.res <= 512:
@@ -138,7 +142,9 @@ def offscreen(args):
         raise UserError(f"--seconds-per-step must be in 0.2..60, got {args.seconds_per_step}")
     if not 1 <= args.fps <= 60:
         raise UserError(f"--fps must be in 1..60, got {args.fps}")
-    out = check_out_place(args.out, "--out", "dir")
+    from app.out_rule import cache_input
+
+    out = check_out_place(args.out, "--out", "dir", inputs=cache_input())
     t0 = time.time()
     init_taichi(args.arch)
     lesson = make_lesson(args, w, h, blow_up_after_s=0.6 * args.seconds_per_step)

@@ -51,6 +51,7 @@ COMMANDS = {
     "figures": lambda out: ["figures", "--quick", "--out", out],
     "bench": lambda out: ["bench", "sim", "--tiny", "--out", out],
     "demo": lambda out: ["demo", "--offscreen", "--out", out],
+    "lesson": lambda out: ["lesson", "--offscreen", "--out", out],
 }
 
 

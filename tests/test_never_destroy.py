@@ -70,6 +70,7 @@ USER_CASES = {
     "fit": lambda u: ["fit", "no_such_stack.zip", "--out", u],
     "synth": lambda u: ["synth", "wool", "--size", "8", "--out", u],
     "figures": lambda u: ["figures", "--quick", "--out", u],
+    "lesson": lambda u: ["lesson", "--offscreen", "--width", "32", "--height", "24", "--out", u],
     "demo": lambda u: ["demo", "--offscreen", "--seconds", "2", "--width", "32", "--height", "24",
                        "--material-size", "8", "--out", u],
 }
@@ -119,6 +120,7 @@ INPUT_CASES = {
     "fit, gt": lambda d: ["fit", "no_such_stack.zip", "--gt", d / "gt.npy", "--out", d],
     "figures, cache": lambda d: ["figures", "--quick", "--out", d],
     "demo, cache": lambda d: ["demo", "--offscreen", "--out", d],
+    "lesson, cache": lambda d: ["lesson", "--offscreen", "--out", d],
     "figures, inside the cache": lambda d: ["figures", "--quick", "--out", d / "cache" / "figs"],
 }
 
