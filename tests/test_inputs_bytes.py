@@ -122,7 +122,7 @@ def test_an_image_just_over_the_cap_is_refused_and_one_at_it_is_read():
 
 
 def test_a_stack_over_the_pixel_total_is_refused(tmp_path, capsys, monkeypatch):
-    import fit.safe_io as sio
+    from fit import safe_io as sio
 
     monkeypatch.setattr(sio, "MAX_STACK_PIXELS", 8 * 8 * 4)       # 4 of the 8 x 8 images
     stack = lights_stack(tmp_path / "s", [png_bytes()] * 5)
@@ -348,11 +348,10 @@ def test_the_llvm_whitelist_takes_its_options_and_values(monkeypatch):
 # ------------------------------------------------------------------------------------------------ caches
 @pytest.fixture
 def fresh_cache_choice(monkeypatch):
-    import app.bundled
-    import app.cache_dirs
+    from app import bundled, cache_dirs
 
-    monkeypatch.setattr(app.cache_dirs, "_chosen", {})
-    monkeypatch.setattr(app.bundled, "_checked", set())
+    monkeypatch.setattr(cache_dirs, "_chosen", {})
+    monkeypatch.setattr(bundled, "_checked", set())
 
 
 def test_an_unwritable_kernel_cache_falls_back_with_one_line(tmp_path, monkeypatch, capsys, fresh_cache_choice):
@@ -384,7 +383,7 @@ def test_a_kernel_cache_under_a_file_runs_with_one_line(tmp_path):
 
 
 def test_a_cache_note_is_one_line_on_success_and_dropped_on_refusal(tmp_path, capsys, monkeypatch):
-    import app.cmd_fit
+    from app import cmd_fit
     from app.cache_dirs import note
     from app.errors import UserError
 
@@ -396,14 +395,14 @@ def test_a_cache_note_is_one_line_on_success_and_dropped_on_refusal(tmp_path, ca
         note("the cache moved\nfor this run")
 
     for run, rc, err in ((refused, 2, "clothlab fit: error: x: refused\n"), (done, 0, "clothlab: the cache moved for this run\n")):
-        monkeypatch.setattr(app.cmd_fit, "run", run)
+        monkeypatch.setattr(cmd_fit, "run", run)
         assert main(["fit", str(tmp_path / "x"), "--out", str(tmp_path / "o")]) == rc
         assert capsys.readouterr().err == err
 
 
 def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_path, monkeypatch, capsys,
                                                                             fresh_cache_choice):
-    import app.bundled as bundled
+    from app import bundled
     from render.material import load_material
 
     from app.cache_dirs import CacheNote
@@ -439,7 +438,7 @@ def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_
 
 # ------------------------------------------------------------------------------------------------ warnings
 def test_warnings_before_a_refusal_are_folded(tmp_path, capsys, monkeypatch):
-    import app.cmd_fit
+    from app import cmd_fit
     from app.errors import UserError
 
     def noisy(args):
@@ -447,7 +446,7 @@ def test_warnings_before_a_refusal_are_folded(tmp_path, capsys, monkeypatch):
         warnings.warn("a library's note", UserWarning)
         raise UserError("fit x: refused\nover two lines")
 
-    monkeypatch.setattr(app.cmd_fit, "run", noisy)
+    monkeypatch.setattr(cmd_fit, "run", noisy)
     assert main(["fit", str(tmp_path / "x"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err == "clothlab fit: error: fit x: refused over two lines\n", err
@@ -455,7 +454,7 @@ def test_warnings_before_a_refusal_are_folded(tmp_path, capsys, monkeypatch):
     def fine(args):
         warnings.warn("a library's note", UserWarning)
 
-    monkeypatch.setattr(app.cmd_fit, "run", fine)
+    monkeypatch.setattr(cmd_fit, "run", fine)
     with pytest.warns(UserWarning, match="a library's note"):     # shown when the command succeeds
         assert main(["fit", str(tmp_path / "x"), "--out", str(tmp_path / "o")]) == 0
 
