@@ -2,18 +2,18 @@
 
 Each library has its own error type (`sim.errors.SimError`, `render.errors.RenderError`,
 `fit.errors.FitError`, all `ValueError` subclasses); the app raises `UserError` for its own input
-(command line, scripts, output places). `INPUT_ERRORS` is what `app.cli.main` turns into one line.
+(command line, scripts, output places). `INPUT_ERRORS` is what `app.commands.cli.main` turns into one line.
 """
-from fit.errors import FitError
-from render.errors import RenderError
-from sim.errors import SimError
+from clothlab.fit.errors import FitError
+from clothlab.render.errors import RenderError
+from clothlab.sim.errors import SimError
 
 
 class UserError(ValueError):
     """Bad input from the user (arguments, files, configs).
 
     The message must say what was wrong and what to do, naming the file or field.
-    `app.cli.main` prints it as one line and exits with code 2.
+    `app.commands.cli.main` prints it as one line and exits with code 2.
     """
 
     exit_code = 2

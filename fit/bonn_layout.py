@@ -5,12 +5,12 @@ them, else every (tl, pl) that occurs in any view of the file. A view holding fe
 export that lost files: fitting it anyway fits a different, thinner light set without a word (5 lights pass every
 per-texel check on a flat texel and report a tiny deviation). `--allow-partial` fits it anyway.
 """
-from fit.errors import FitError
+from .errors import FitError
 
 
 def layout_lights(parsed):
     """-> (set of (tl, pl) of the layout, its name) for [(tl, pl, tv, pv, entry)]."""
-    from fit.synth import bonn_angles
+    from .synth import bonn_angles
 
     bonn = {(int(t), int(p)) for t, p in bonn_angles()}
     seen = {(int(p[0]), int(p[1])) for p in parsed}

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.errors import FitError
-from fit.images import decode_image, is_image_name
-from fit.safe_io import PixelBudget, ZipBudget, check_member, open_zip, read_file, read_member
-from fit.stack import Stack, light_dir
+from .errors import FitError
+from .images import decode_image, is_image_name
+from .safe_io import PixelBudget, ZipBudget, check_member, open_zip, read_file, read_member
+from .stack import Stack, light_dir
 
 _ANGLE = {k: re.compile(rf"(?<![a-z]){k}(\d+)", re.IGNORECASE) for k in ("tl", "pl", "tv", "pv")}
 

@@ -20,7 +20,7 @@ lambda_min from the determinant, which keeps its relative accuracy in 32-bit). 3
 """
 import taichi as ti
 
-from fit.kernel_types import A2, A2i, AP, LANES, vecP
+from .kernel_types import A2, A2i, AP, LANES, vecP
 
 
 @ti.func

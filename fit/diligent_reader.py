@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.errors import FitError
-from fit.mask import read_mask
-from fit.safe_io import read_image_raw
-from fit.stack import Stack
+from .errors import FitError
+from .mask import read_mask
+from .safe_io import read_image_raw
+from .stack import Stack
 
 FILES = ("filenames.txt", "light_directions.txt")
 RING_STEP_DEG = 15          # lights grouped into 15-degree theta rings for the per-ring report
@@ -124,7 +124,7 @@ def load_normals(p: Path) -> np.ndarray:
     or an RGB PNG (n = 2 v - 1, green +y up)."""
     p = Path(p)
     if p.suffix.lower() == ".mat":
-        from fit.matfile import read_mat_arrays
+        from .matfile import read_mat_arrays
 
         arrays = read_mat_arrays(p)
         cand = [a for a in arrays.values() if a.ndim == 3 and a.shape[2] == 3]

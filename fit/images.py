@@ -9,8 +9,8 @@ import warnings
 
 import numpy as np
 
-from fit.errors import FitError
-from fit.safe_io import declared_size, folded_stderr, one_line
+from .errors import FitError
+from .safe_io import declared_size, folded_stderr, one_line
 
 PNG_SIG = b"\x89PNG\r\n\x1a\n"
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")

@@ -4,14 +4,14 @@ import time
 import numpy as np
 from pathlib import Path
 
-from fit.errors import FitError
-from fit.btf_reader import list_entries, parse_angles, read_btf
-from fit.bonn_layout import check_full_view
-from fit.diligent_reader import is_diligent, read_diligent
-from fit.images import srgb_to_linear
-from fit.stack import check_stack
-from fit.kernel_types import MAX_RINGS
-from fit.stack_reader import RING_STEP_DEG, read_stack
+from .errors import FitError
+from .btf_reader import list_entries, parse_angles, read_btf
+from .bonn_layout import check_full_view
+from .diligent_reader import is_diligent, read_diligent
+from .images import srgb_to_linear
+from .stack import check_stack
+from .kernel_types import MAX_RINGS
+from .stack_reader import RING_STEP_DEG, read_stack
 
 
 def load_stack(path, view=(0, 0), linear=False, allow_partial=False):

@@ -23,7 +23,7 @@ Sums in float64: E(e) = sum q^2 - x . rhs is a difference of terms ~1e5 times la
 import numpy as np
 import taichi as ti
 
-from fit.kernel_types import A1, A1v, A2, A2v, AP, EPS_W, sample, usable
+from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, sample, usable
 
 CAST_CUT = 0.3        # q_k - a - |n| c_k below -CAST_CUT (q has mean 1): a cast shadow, left out
 GRID = 24             # candidates per search round

@@ -33,8 +33,12 @@ Kernels take ndarrays (not fields of an instance), so they compile once per proc
 import numpy as np
 import taichi as ti
 
-from fit import lobe, lstsq_clipped, lstsq_rings, robust, robust_trimmed
-from fit.kernel_types import (A1, A1d, A1i, A2, A2R, A2i, A2v, A4, AP, CLIP_HI, CLIP_LO, EPS_W, LANES, MAX_RINGS,
+from . import lobe
+from . import lstsq_clipped
+from . import lstsq_rings
+from . import robust
+from . import robust_trimmed
+from .kernel_types import (A1, A1d, A1i, A2, A2R, A2i, A2v, A4, AP, CLIP_HI, CLIP_LO, EPS_W, LANES, MAX_RINGS,
                               A1v, clamp01, sample, store_clipped, store_lanes, vec3, vecP, vecR)
 
 

@@ -15,7 +15,7 @@ the ring totals. Texels without clipped samples are only marked usable: one read
 """
 import taichi as ti
 
-from fit.kernel_types import A1, A1d, A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, vec3, vecP, vecR
+from .kernel_types import A1, A1d, A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, vec3, vecP, vecR
 
 MIN_SPREAD = 1e-6       # det(C_u) / (tr(C_u) / 3)^3 below this: the usable lights lie on one cone (or plane)
 

@@ -32,7 +32,7 @@ Three code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves
 import numpy as np
 import taichi as ti
 
-from fit.kernel_types import (A1d, A1i, A1v4, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, store_clipped,
+from .kernel_types import (A1d, A1i, A1v4, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, store_clipped,
                               store_lanes, vec3, vecP, vecR)
 
 RS = 20        # per ring: N_r, sigma (3), L_r (6: xx yy zz xy xz yz), centre c (3), ellipsoid B (6), used (0/1)

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.errors import FitError
-from fit.safe_io import read_image_raw
+from .errors import FitError
+from .safe_io import read_image_raw
 
 BACKGROUND_LEVEL = 2.0 / 255.0    # a texel whose every sample and channel is at or below this is background
 CHUNK = 8                         # samples reduced at once (bounds the temporary of the dark test)

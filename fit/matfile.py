@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.errors import FitError
+from .errors import FitError
 
 MI_MATRIX, MI_COMPRESSED = 14, 15
 MI_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 9: "f8", 12: "i8", 13: "u8"}

@@ -6,7 +6,7 @@ solved with their own 3x3 blocks, all at once. `stream_pass_numpy` only reads th
 """
 import numpy as np
 
-from fit.kernel_types import CLIP_HI, CLIP_LO
+from .kernel_types import CLIP_HI, CLIP_LO
 
 
 def stream_pass_numpy(images):

@@ -8,15 +8,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fit.confidence import texel_kappa
-from fit.confidence_map import MIN_KAPPA
-from fit.errors import FitError
-from fit.lstsq import BTFFit
-from fit.mask import object_texels
-from fit.methods import ALIASES, AMBIENT_MODES, METHODS
-from fit.probe import angular_error_deg, ring_summary, rmse_psnr, unit_normals
-from fit.specular import SpecularSweep
-from fit.stack import rank_condition
+from .confidence import texel_kappa
+from .confidence_map import MIN_KAPPA
+from .errors import FitError
+from .lstsq import BTFFit
+from .mask import object_texels
+from .methods import ALIASES, AMBIENT_MODES, METHODS
+from .probe import angular_error_deg, ring_summary, rmse_psnr, unit_normals
+from .specular import SpecularSweep
+from .stack import rank_condition
 
 BLACK_TEXELS_NO_AMBIENT = 0.05   # auto: this fraction of texels with black samples -> no ambient light, a = 0
 LIT_OFFSET_MAX = 0.05         # auto: black shadows, but a median LS ambient above this on the lit samples -> fit a

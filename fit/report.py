@@ -1,7 +1,7 @@
 """Output folder of `clothlab fit`: maps (PNG/NPY), report.json, report.md (tables 4.1-4.3) and figures.
 
 `write_output` writes plain files into the folder it is handed; the app hands it a temporary folder
-that replaces DIR as a whole when complete (app/atomic.py), so a failure never leaves a half-written DIR.
+that replaces DIR as a whole when complete (app/offscreen/atomic.py), so a failure never leaves a half-written DIR.
 """
 import json
 import math
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.confidence_map import confidence_score
-from fit.errors import FitError
-from fit.probe import reconstruct
+from .confidence_map import confidence_score
+from .errors import FitError
+from .probe import reconstruct
 
 TABLE_41_N = (1, 8, 16, 32, 64, 128, 256, 512, 1024)
 

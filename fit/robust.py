@@ -7,7 +7,7 @@ far off (glossy, curved), it does not recover (docs/fitting.md, failure map). fi
 """
 import taichi as ti
 
-from fit.kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, guard_singular, ls_texel, sample, store_texel,
+from .kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, guard_singular, ls_texel, sample, store_texel,
                               solve_rows, usable, vec3)
 
 

@@ -28,7 +28,7 @@ The per-sample light products come from one table (`light_table`): l, the six en
 import numpy as np
 import taichi as ti
 
-from fit.kernel_types import A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, decode, vec3, vecP, vecR
+from .kernel_types import A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, decode, vec3, vecP, vecR
 
 ARITY = 8                  # each search round cuts its interval into 8 (7 counts per pass over the samples)
 ROUNDS = 4                 # trimming thresholds: resolution (max q - min q) / 8^4 = / 4096

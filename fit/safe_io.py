@@ -21,7 +21,7 @@ import warnings
 import zipfile
 from pathlib import Path
 
-from fit.errors import FitError
+from .errors import FitError
 
 MAX_IMAGE_PIXELS = 8192 * 8192
 MAX_STACK_PIXELS = 2 ** 27

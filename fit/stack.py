@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fit.errors import FitError
+from .errors import FitError
 
 MIN_LIGHTS = 3       # the normal (3 unknowns) with the ambient held at 0; the thesis fit needs 4 (see above)
 DUPLICATE_DEG = 0.5  # two lights closer than this are one light given twice (a copied file, a repeated entry)

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.errors import FitError
-from fit.images import decode_image
-from fit.safe_io import PixelBudget, one_line, read_file
-from fit.stack import Stack, light_dir
+from .errors import FitError
+from .images import decode_image
+from .safe_io import PixelBudget, one_line, read_file
+from .stack import Stack, light_dir
 
 RING_STEP_DEG = 15  # generic stacks are grouped into 15-degree theta rings for the per-ring report
 

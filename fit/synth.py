@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from fit.stack import light_dir
+from .stack import light_dir
 
 MATERIALS = ("wool", "polyacryl", "corduroy", "upholstery", "granite")
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.matfile import write_mat
+from .matfile import write_mat
 
 ALBEDO = np.array([0.55, 0.45, 0.35])
 
@@ -45,7 +45,7 @@ def render_sphere(H, W, lights, intensities, ambient=0.0, peak=0.0, exponent=50.
 def write_diligent(out_dir, H=64, W=64, count=96, max_theta=60.0, seed=0, ambient=0.0, peak=0.0, exponent=50.0,
                    bits=16):
     """Write the DiLiGenT-layout folder; -> out_dir."""
-    from fit.synth_objects import hemisphere
+    from .synth_objects import hemisphere
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.stack import light_dir
-from fit.synth import HeightFieldRenderer, SynthParams, smooth_noise, bonn_angles
+from .stack import light_dir
+from .synth import HeightFieldRenderer, SynthParams, smooth_noise, bonn_angles
 
 OBJECTS = ("sphere", "bumps")
 LIGHT_SETS = ("hemi50", "bonn81")

@@ -15,9 +15,9 @@ taps (and a point light's cube face, a spot's gobo).
 """
 import taichi as ti
 
-from render.fastpow import pow01
-from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
-from render.shadows import cube_face, shadow_visibility
+from .fastpow import pow01
+from .lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
+from .shadows import cube_face, shadow_visibility
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from render.errors import RenderError
+from .errors import RenderError
 
 TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT = 0, 1, 2
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from render.errors import RenderError
+from .errors import RenderError
 
 
 @dataclass

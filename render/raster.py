@@ -71,7 +71,7 @@ class GeometryBuffers:
         return nv <= self.cap_verts and nt <= self.cap_tris and len(meshes) + 1 <= self.MAX_OBJ
 
     def upload(self, meshes, cloth_shape=None, cloth_surface=None):
-        from render.mesh import cloth_uv, grid_tris
+        from .mesh import cloth_uv, grid_tris
 
         pos, nrm, tan, uv, tris, obj, surfaces = [], [], [], [], [], [], []
         nv = 0

@@ -16,7 +16,7 @@ a spot's gobo, the sky reflection (Fresnel) and the sky behind the surface; `bli
 """
 import numpy as np
 
-from render.lights import DirectionalLight, PointLight, SpotLight
+from .lights import DirectionalLight, PointLight, SpotLight
 
 
 def _unit(v):

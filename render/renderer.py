@@ -30,20 +30,20 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from render import mesh as M
-from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
-from render.cloth_fields import ClothFields
-from render.material import Material, plain_material
-from render.normalmap import PackedTextures
-from render.raster import (EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, project_vertices,
+from . import mesh as M
+from .lights import TYPE_POINT, TYPE_SPOT, LightRig
+from .cloth_fields import ClothFields
+from .material import Material, plain_material
+from .normalmap import PackedTextures
+from .raster import (EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, project_vertices,
                            raster_triangle)
-from render.settings import RenderSettings
-from render.classify import classify
-from render.frame_constants import N_CONSTANTS, pack_constants
-from render.lighting import OUTPUT_MODES, light_kinds_code
-from render.shading import SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
-from render.shadows import ShadowMaps, light_cameras, mark_changed
-from render.tiles import ScreenTiles, build_light_boxes, select_tiles
+from .settings import RenderSettings
+from .classify import classify
+from .frame_constants import N_CONSTANTS, pack_constants
+from .lighting import OUTPUT_MODES, light_kinds_code
+from .shading import SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
+from .shadows import ShadowMaps, light_cameras, mark_changed
+from .tiles import ScreenTiles, build_light_boxes, select_tiles
 
 MAX_SLOTS = 16
 BIG = 1 << 30
@@ -171,7 +171,7 @@ class Renderer:
     def set_render_scale(self, scale):
         """Draw the next frames at scale × the settings' size (0 < scale <= 1; render.upscale.scaled_size) into
         the corner of the same fields; the camera keeps the settings' aspect ratio. Returns the size."""
-        from render.upscale import scaled_size
+        from .upscale import scaled_size
 
         st = self.settings
         w, h = scaled_size(st.width, st.height, min(float(scale), 1.0))
@@ -488,7 +488,7 @@ class Renderer:
 
     def save_png(self, path):
         """8-bit PNG (linear values clipped to [0, 1]), written plainly to `path` (its folder must exist).
-        A library write kept minimal: the app hands it a temporary and renames it (app/atomic.py)."""
+        A library write kept minimal: the app hands it a temporary and renames it (app/offscreen/atomic.py)."""
         from PIL import Image
 
         path = Path(path)

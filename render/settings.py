@@ -24,7 +24,7 @@ class RenderSettings:
     output: str = "color"          # debug views: color | uv | normal | depth
 
     def validate(self, where="render settings"):
-        from render.errors import RenderError
+        from .errors import RenderError
 
         if not (isinstance(self.width, int) and isinstance(self.height, int)) or not (
                 16 <= self.width <= 8192 and 16 <= self.height <= 8192):

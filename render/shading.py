@@ -5,10 +5,10 @@ scalar code) and its light (render/lighting.py: eq. 2.10 with every light and sh
 import numpy as np
 import taichi as ti
 
-from render.frame_constants import OFFSET
-from render.lighting import light_pixel, sky_color
-from render.raster import EMPTY_KEY
-from render.surface import fetch, material, pixel_ray, surface
+from .frame_constants import OFFSET
+from .lighting import light_pixel, sky_color
+from .raster import EMPTY_KEY
+from .surface import fetch, material, pixel_ray, surface
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 
@@ -40,10 +40,10 @@ class LightBuffer:
     def upload(self, lights, slots, spot_vps):
         from PIL import Image
 
-        from render.normalmap import to_field_layout
+        from .normalmap import to_field_layout
 
         if len(lights) > MAX_LIGHTS:
-            from render.errors import RenderError
+            from .errors import RenderError
             raise RenderError(f"at most {MAX_LIGHTS} lights, got {len(lights)}")
         a = np.zeros((MAX_LIGHTS, 5, 4), np.float32)
         vp = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS, 1, 1))
@@ -54,7 +54,7 @@ class LightBuffer:
                 gid = id(g)
                 if gid not in self._gobo_ids:
                     if len(self._gobo_ids) >= MAX_GOBOS:
-                        from render.errors import RenderError
+                        from .errors import RenderError
                         raise RenderError(f"at most {MAX_GOBOS} gobo textures")
                     im = Image.fromarray(np.clip(np.asarray(g) * 255 + 0.5, 0, 255).astype(np.uint8)[..., :3])
                     im = np.asarray(im.resize((GOBO_SIZE, GOBO_SIZE), Image.BILINEAR), np.float32) / 255.0

@@ -15,8 +15,8 @@
 import numpy as np
 import taichi as ti
 
-from render.camera import OrthoCamera, cube_face_cameras, spot_camera
-from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
+from .camera import OrthoCamera, cube_face_cameras, spot_camera
+from .lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT
 
 POISSON16 = np.array([
     (-0.94201624, -0.39906216), (0.94558609, -0.76890725), (-0.09418410, -0.92938870), (0.34495938, 0.29387760),

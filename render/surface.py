@@ -14,7 +14,7 @@ gather-data-sampling fix, where an 8-wide gather costs more than 8 loads, a vect
 """
 import taichi as ti
 
-from render.normalmap import perturb_normal, sample_packed, sample_packed4
+from .normalmap import perturb_normal, sample_packed, sample_packed4
 
 vec3 = ti.math.vec3
 

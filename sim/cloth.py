@@ -15,7 +15,7 @@ Rest lengths are measured once from the rest shape (the initial grid) and kept p
 import numpy as np
 import taichi as ti
 
-from sim.tethers import MAX_TETHERS
+from .tethers import MAX_TETHERS
 
 NDIR = 8
 STRETCH_DIRS = (0, 1)

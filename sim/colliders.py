@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
-from sim.errors import SimError
+from .errors import SimError
 
 MAX_SPHERES, MAX_BOXES, MAX_CYLINDERS = 4, 16, 16
 HEIGHT_TEXEL_MAX = 65535.0
@@ -159,7 +159,7 @@ class ColliderSet:
         sig = self._signature(colliders)
         if sig == self._sig and not force:
             return
-        from sim.errors import SimError
+        from .errors import SimError
         sph = [c for c in colliders if isinstance(c, Sphere)]
         boxes = [c for c in colliders if isinstance(c, Box)]
         cyls = [c for c in colliders if isinstance(c, Cylinder)]

@@ -29,7 +29,7 @@ algorithm — in the same wavefront order, with the per-link state in ch_n / ch_
 """
 import taichi as ti
 
-from sim.constraints import clamped
+from .constraints import clamped
 
 
 @ti.func

@@ -58,7 +58,7 @@ class SimParams:
 
 def check_params(p: SimParams, where: str = "sim"):
     """Raise SimError for values the kernels cannot use (used by the scene loader and the CLI)."""
-    from sim.errors import SimError
+    from .errors import SimError
 
     if p.solver not in SOLVERS:
         raise SimError(f"{where}: field 'solver' must be one of {', '.join(SOLVERS)}, got {p.solver!r}")

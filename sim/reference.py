@@ -33,7 +33,7 @@ import dataclasses
 import numpy as np
 import taichi as ti
 
-from sim.colliders import Plane, Sphere
+from .colliders import Plane, Sphere
 
 LINK_ORDER = (4, 5, 6, 7, 2, 3, 1, 0)
 """Directions of sim/cloth.py (0, 1 stretch; 2, 3 shear; 4, 5 bend; 6, 7 extra ring) in the order they are

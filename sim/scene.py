@@ -1,6 +1,6 @@
 """A scene as the simulator takes it: the cloth's grid and placement, parameters, colliders and pins.
 
-Plain dataclasses: build one in code, or let `app.scene_file.load_scene` read it from a TOML file.
+Plain dataclasses: build one in code, or let `app.scene.scene_file.load_scene` read it from a TOML file.
 `Scene.raw` keeps the file's tables for the parts that are not the simulator's (camera, lights, render).
 """
 from dataclasses import dataclass, field
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.errors import SimError
-from sim.params import SimParams
+from .errors import SimError
+from .params import SimParams
 
 MIN_SPACING = 1e-4
 """m: the shortest rest spacing of the grid (size / (particles - 1) along each side), 0.1 mm. Below it the

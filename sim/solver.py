@@ -12,13 +12,13 @@ Scalars come from c.step_args (slots A_* of sim/constraints.py) so a launch pass
 """
 import taichi as ti
 
-from sim.colliders import ColliderSet
-from sim.constraints import (A_ALPHA, A_DAMP, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
+from .colliders import ColliderSet
+from .constraints import (A_ALPHA, A_DAMP, A_DT, A_MU, A_OMEGA, A_TEAR, A_TOL, A_VMAX, A_WIND,
                              jacobi_gather, collide_particle, collide_particle_flat)
-from sim.gauss_seidel import column_link_data, order, sweep, sweep_all
-from sim.integrators import verlet_particle
-from sim.tearing import serial_check
-from sim.tethers import gather_anchors, tether_particle, tether_particle_flat
+from .gauss_seidel import column_link_data, order, sweep, sweep_all
+from .integrators import verlet_particle
+from .tearing import serial_check
+from .tethers import gather_anchors, tether_particle, tether_particle_flat
 
 
 @ti.func

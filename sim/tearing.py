@@ -14,7 +14,7 @@ two parallel kernels after the step kernel (`Tearing.apply`).
 """
 import taichi as ti
 
-from sim.cloth import NDIR
+from .cloth import NDIR
 
 
 @ti.func

@@ -17,7 +17,7 @@ nearer side. Pinned cloths are left as they are (their pins fix where they hang)
 import numpy as np
 import taichi as ti
 
-from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain
+from .colliders import Box, Cylinder, Plane, Sphere, Terrain
 
 MAX_ROUNDS = 64
 CLEAR_MARGIN = 1e-4      # metres beyond the tolerance: what float32 rounding in the kernel cannot cross

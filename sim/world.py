@@ -12,15 +12,15 @@ import time
 import numpy as np
 import taichi as ti
 
-from sim import constraints as K
-from sim import gauss_seidel as GS
-from sim import solver as S
-from sim import integrators as I
-from sim.cloth import Cloth
-from sim.colliders import ColliderSet, Sphere, Terrain
-from sim.params import SimParams, check_params
-from sim.tethers import Tethers
-from sim.unpenetrate import clear_of, push_out_start, pushes_kernel
+from . import constraints as K
+from . import gauss_seidel as GS
+from . import solver as S
+from . import integrators as I
+from .cloth import Cloth
+from .colliders import ColliderSet, Sphere, Terrain
+from .params import SimParams, check_params
+from .tethers import Tethers
+from .unpenetrate import clear_of, push_out_start, pushes_kernel
 
 
 @ti.kernel
@@ -331,13 +331,13 @@ class World:
 
     def _self_collision(self):
         if self._selfcol is None:
-            from sim.selfcollision import SelfCollision
+            from .selfcollision import SelfCollision
             self._selfcol = SelfCollision(self.cloth)
         return self._selfcol
 
     def _tear(self):
         if self._tearing is None:
-            from sim.tearing import Tearing
+            from .tearing import Tearing
             self._tearing = Tearing(self.cloth)
         return self._tearing
 

@@ -8,14 +8,14 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 VENV_BIN = Path(sys.executable).parent
-# Taichi's daily online version check races process exit without a network (app/tiinit.py); the test
+# Taichi's daily online version check races process exit without a network (app/taichi_tuning/tiinit.py); the test
 # processes and every subprocess they start (plain Taichi programs too) run without it.
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 
 @pytest.fixture(scope="session", autouse=True)
 def ti_cpu():
-    from app.tiinit import init_taichi
+    from clothlab.app.taichi_tuning.tiinit import init_taichi
 
     init_taichi("cpu")
     yield
@@ -24,7 +24,7 @@ def ti_cpu():
 def clothlab(*args, env=None, timeout=600, cwd=None):
     """Run the real `clothlab` console script; returns CompletedProcess (text)."""
     exe = VENV_BIN / "clothlab"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "clothlab.app.commands.cli"]
     e = dict(os.environ)
     e.setdefault("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
     if env:

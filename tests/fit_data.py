@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fit.synth import HeightFieldRenderer, SynthParams, height_and_albedo, normals_from_height, params_for, write_bonn
-from fit.stack import light_dir
+from clothlab.fit.synth import HeightFieldRenderer, SynthParams, height_and_albedo, normals_from_height, params_for, write_bonn
+from clothlab.fit.stack import light_dir
 
 AMBIENT = 0.15
 

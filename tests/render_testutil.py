@@ -6,8 +6,8 @@ _renderers = {}
 
 
 def get_renderer(width, height, **settings):
-    from render.renderer import Renderer
-    from render.settings import RenderSettings
+    from clothlab.render.renderer import Renderer
+    from clothlab.render.settings import RenderSettings
 
     st = RenderSettings(width=width, height=height, **settings).validate()
     r = _renderers.get((width, height))
@@ -22,10 +22,10 @@ def get_renderer(width, height, **settings):
 def drape(width, height, light, pcf, settle_steps, shadow_size=512):
     """The drape scene (16² cloth) after settle_steps, and the shared renderer of that size bound to it, with the
     scene's camera and lights: (world, renderer, camera, light rig)."""
-    from app.scene_file import load_scene
-    from app.scene_render import camera_for, lights_for, settings_for_scene
-    from app.world_view import bind_world
-    from sim.world import World
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.app.scene.scene_render import camera_for, lights_for, settings_for_scene
+    from clothlab.app.scene.world_view import bind_world
+    from clothlab.sim.world import World
 
     scene = load_scene("drape", res=16)
     world = World(scene)

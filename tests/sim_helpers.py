@@ -1,8 +1,8 @@
 """Small builders shared by the tests/test_sim_*.py files (scenes made in code, not TOML)."""
 import numpy as np
 
-from sim.params import SimParams
-from sim.scene import ClothSpec, Scene
+from clothlab.sim.params import SimParams
+from clothlab.sim.scene import ClothSpec, Scene
 
 
 def make_scene(nx=8, ny=8, size=(0.7, 0.7), center=(0.0, 1.0, 0.0), plane="xz", colliders=(), pins=None, **params):
@@ -32,7 +32,7 @@ _POOL = {}
 
 def world_for(scene):
     """A World for `scene`, reusing one per grid size in this process (World.load keeps the compiled kernels)."""
-    from sim.world import World
+    from clothlab.sim.world import World
     key = (scene.cloth.nx, scene.cloth.ny)
     w = _POOL.get(key)
     if w is None:

@@ -4,18 +4,18 @@ import math
 import numpy as np
 import pytest
 
-from app.camera_rig import CLEARANCE, CameraRig, ground_height_fn
+from clothlab.app.sandbox.camera_rig import CLEARANCE, CameraRig, ground_height_fn
 
 
 @pytest.fixture(scope="module")
 def terrain_scene():
-    from app.scene_file import load_scene
+    from clothlab.app.scene.scene_file import load_scene
 
     return load_scene("terrain")
 
 
 def test_walking_keeps_the_height_above_the_terrain(terrain_scene):
-    from render.camera import Camera
+    from clothlab.render.camera import Camera
 
     ground = ground_height_fn(terrain_scene.colliders)
     cam = Camera((-1.5, 1.0, -1.5), (0.0, 0.5, 0.0))
@@ -32,7 +32,7 @@ def test_walking_keeps_the_height_above_the_terrain(terrain_scene):
 
 
 def test_no_move_goes_under_the_ground(terrain_scene):
-    from render.camera import Camera
+    from clothlab.render.camera import Camera
 
     ground = ground_height_fn(terrain_scene.colliders)
     cam = Camera((0.5, 0.9, 1.5), (0.0, 0.6, 0.0))
@@ -47,7 +47,7 @@ def test_no_move_goes_under_the_ground(terrain_scene):
 
 
 def test_orbit_keeps_distance_to_target():
-    from render.camera import Camera
+    from clothlab.render.camera import Camera
 
     cam = Camera((0.0, 1.0, 3.0), (0.0, 1.0, 0.0))
     rig = CameraRig(cam)                          # no ground at all

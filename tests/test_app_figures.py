@@ -57,8 +57,8 @@ TINY = dict(width=96, height=64, res=12, shadow=256, fit_size=16)
 
 @pytest.fixture(scope="module")
 def tiny_maker(tmp_path_factory):
-    from app.figures import FigureMaker
-    from app.figures.common import Sizes
+    from clothlab.app.figures import FigureMaker
+    from clothlab.app.figures.common import Sizes
 
     fm = FigureMaker(tmp_path_factory.mktemp("figs"), quick=True, log=lambda m: None)
     fm.sz = Sizes(**TINY)
@@ -72,7 +72,8 @@ def table_rows(md, title):
 
 
 def test_sweep_chart_and_tables_name_the_same_best_exponent(tiny_maker):
-    from app.figures import ch4, write_index
+    from clothlab.app.figures import ch4
+    from clothlab.app.figures import write_index
 
     fm = tiny_maker
     fig = ch4.tables_4_1_to_4_3(fm)
@@ -103,7 +104,7 @@ def test_sweep_chart_and_tables_name_the_same_best_exponent(tiny_maker):
 
 
 def test_more_passes_per_step_less_stretch_for_every_solver(tiny_maker):
-    from app.figures import ch3_solvers
+    from clothlab.app.figures import ch3_solvers
 
     fig = ch3_solvers.fig_3_solvers(tiny_maker, passes=(1, 8), seconds=0.6)
     st = fig.data["stretch_mean_pct"]
@@ -115,7 +116,7 @@ def test_more_passes_per_step_less_stretch_for_every_solver(tiny_maker):
 
 
 def test_explicit_euler_stable_step_falls_with_stiffness_verlet_stable_throughout(tiny_maker):
-    from app.figures import ch3_solvers
+    from clothlab.app.figures import ch3_solvers
 
     fig = ch3_solvers.fig_3_stability(tiny_maker, seconds=0.2, n_k=3, n_dt=5)
     d = fig.data
@@ -133,7 +134,7 @@ def test_explicit_euler_stable_step_falls_with_stiffness_verlet_stable_throughou
 def test_iteration_pictures_are_labelled_and_stretch_falls(tiny_maker):
     from PIL import Image
 
-    from app.figures import ch3_solvers
+    from clothlab.app.figures import ch3_solvers
 
     fm = tiny_maker
     fig = ch3_solvers.fig_3_iterations(fm, counts=(1, 16), seconds=1.0)
@@ -149,7 +150,7 @@ def test_iteration_pictures_are_labelled_and_stretch_falls(tiny_maker):
 def test_draw_label_writes_into_the_corner_only(tmp_path):
     from PIL import Image
 
-    from app.figures.common import draw_label
+    from clothlab.app.figures.common import draw_label
 
     p = tmp_path / "x.png"
     Image.new("RGB", (200, 120), (120, 160, 200)).save(p)

@@ -1,4 +1,4 @@
-"""Hold N fps (app/hold_fps.py): the render-scale controller on synthetic frame-time sequences.
+"""Hold N fps (app/window/hold_fps.py): the render-scale controller on synthetic frame-time sequences.
 
 A frame is modelled as other + r0 + c·s² ms (simulation and present fixed, the render growing with the
 pixels drawn), with seeded noise; the controller sees only the measured frame and render times."""
@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from app.hold_fps import LEVELS, HoldFps
+from clothlab.app.window.hold_fps import LEVELS, HoldFps
 
 
 def frames(ctl, n, other, r0, c, moving=True, noise=0.0, rng=None):

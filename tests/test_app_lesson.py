@@ -13,8 +13,8 @@ THEORY = (ROOT / "docs" / "theory.md").read_text()
 
 
 def test_steps_are_at_least_twelve_each_citing_what_docs_theory_has_with_valid_settings():
-    from app.lesson_steps import BASE, FITTED, STEPS
-    from app.settings_table import check_setting
+    from clothlab.app.lesson.steps import BASE, FITTED, STEPS
+    from clothlab.app.scene.settings_table import check_setting
 
     assert len(STEPS) >= 12
     for k, st in enumerate(STEPS):
@@ -35,14 +35,14 @@ def test_steps_are_at_least_twelve_each_citing_what_docs_theory_has_with_valid_s
 
 
 def _lesson(res=8, w=96, h=64):
-    from app.lesson import Lesson
-    from app.sandbox_setup import build_sandbox
+    from clothlab.app.lesson.lesson import Lesson
+    from clothlab.app.sandbox.setup import build_sandbox
 
     return Lesson(lambda scene: build_sandbox(scene, w, h, material="plain", res=res), material="plain")
 
 
 def test_going_to_a_step_sets_its_values_over_the_base_and_going_back_restores_them():
-    from app.lesson_steps import BASE, STEPS
+    from clothlab.app.lesson.steps import BASE, STEPS
 
     ls = _lesson()
     a = next(k for k, st in enumerate(STEPS) if st.settings.get("iterations") == 1)       # one pass
@@ -62,7 +62,7 @@ def test_going_to_a_step_sets_its_values_over_the_base_and_going_back_restores_t
 
 
 def test_the_explicit_euler_step_names_its_stable_step_and_blows_up_in_slow_motion():
-    from app.lesson_steps import STEPS
+    from clothlab.app.lesson.steps import STEPS
 
     ls = _lesson(res=12)
     k = next(i for i, st in enumerate(STEPS) if st.settings.get("solver") == "explicit")
@@ -83,8 +83,8 @@ def test_the_explicit_euler_step_names_its_stable_step_and_blows_up_in_slow_moti
 
 
 def test_script_caption_event_is_validated_and_sets_the_caption():
-    from app.errors import UserError
-    from app.script import ScriptPlayer, parse_script
+    from clothlab.app.errors import UserError
+    from clothlab.app.sandbox.script import ScriptPlayer, parse_script
 
     s = parse_script({"events": [{"t": 0.0, "caption": {"text": "Wind (eq. 3.5)"}},
                                  {"t": 0.05, "caption": {"text": ""}}]}, "a.json")
@@ -108,7 +108,7 @@ def test_script_caption_event_is_validated_and_sets_the_caption():
 
 
 def test_draw_caption_writes_into_the_bottom_strip_only():
-    from app.lesson_caption import draw_caption
+    from clothlab.app.lesson.caption import draw_caption
 
     img = np.full((90, 160, 3), 200, np.uint8)
     assert draw_caption(img, "") is img
@@ -129,7 +129,7 @@ def test_offscreen_lesson_writes_the_video_the_handout_and_one_distinct_picture_
     import imageio_ffmpeg
     from PIL import Image
 
-    from app.lesson_steps import STEPS
+    from clothlab.app.lesson.steps import STEPS
 
     out = tmp_path / "lesson"
     fps, secs = 8, 0.5
@@ -164,7 +164,7 @@ def test_bad_step_is_refused_with_one_line_and_nothing_written(tmp_path):
 
 @needs_x
 def test_lesson_window_steps_with_the_arrow_keys(xdisplay, tmp_path):
-    from app.lesson_steps import STEPS
+    from clothlab.app.lesson.steps import STEPS
 
     n = len(STEPS)
     env = _env(xdisplay)
@@ -200,7 +200,7 @@ def test_lesson_window_steps_with_the_arrow_keys(xdisplay, tmp_path):
 
 @needs_x
 def test_the_explicit_euler_step_in_a_real_window_blows_up_and_the_window_carries_on(xdisplay, tmp_path):
-    from app.lesson_steps import STEPS
+    from clothlab.app.lesson.steps import STEPS
 
     k = 1 + next(i for i, st in enumerate(STEPS) if st.settings.get("solver") == "explicit")
     r = clothlab("lesson", "--step", k, "--width", 160, "--height", 120, "--res", 10, "--material", "plain",
@@ -236,8 +236,8 @@ def _project_pixels(sb, x):
 
 
 def test_particles_view_marks_every_particle_white_and_dims_the_rest():
-    from app.sandbox_setup import build_sandbox
-    from app.teaching_view import DIM
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.teaching_view import DIM
 
     sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
     plain = _view(sb, "off")
@@ -255,8 +255,8 @@ def test_particles_view_marks_every_particle_white_and_dims_the_rest():
 
 
 def test_stretch_view_colours_links_blue_at_rest_length_and_red_beyond_heat_full():
-    from app.sandbox_setup import build_sandbox
-    from app.teaching_view import HEAT_FULL
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.teaching_view import HEAT_FULL
 
     sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
     c = sb.world.cloth
@@ -271,8 +271,8 @@ def test_stretch_view_colours_links_blue_at_rest_length_and_red_beyond_heat_full
 
 
 def test_links_view_uses_one_colour_per_link_kind_and_the_ring_only_when_on():
-    from app.sandbox_setup import build_sandbox
-    from app.teaching_view import KIND_RGB
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.teaching_view import KIND_RGB
 
     sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
     q = lambda v: tuple(np.floor(v * 255 + 0.5).astype(int))      # noqa: E731 (as the PNGs quantise)
@@ -290,7 +290,7 @@ def test_links_view_uses_one_colour_per_link_kind_and_the_ring_only_when_on():
 
 
 def test_split_step_shows_the_middle_halves_of_both_cloths_and_more_passes_stretch_less():
-    from app.lesson_steps import STEPS
+    from clothlab.app.lesson.steps import STEPS
 
     ls = _lesson(res=12, w=96, h=64)
     k = next(i for i, st in enumerate(STEPS) if st.compare)
@@ -341,10 +341,10 @@ def test_the_offscreen_lesson_is_deterministic(tmp_path):
     the same pictures bit for bit."""
     from PIL import Image
 
-    from app.lesson import Lesson
-    from app.lesson_offscreen import write_lesson
-    from app.lesson_steps import STEPS
-    from app.sandbox_setup import build_sandbox
+    from clothlab.app.lesson.lesson import Lesson
+    from clothlab.app.lesson.offscreen import write_lesson
+    from clothlab.app.lesson.steps import STEPS
+    from clothlab.app.sandbox.setup import build_sandbox
 
     picks = [STEPS[k] for k, st in enumerate(STEPS) if st.drag == "particle"][:1] + \
             [st for st in STEPS if st.slow_motion] + [st for st in STEPS if st.settings.get("tearing")]
@@ -367,7 +367,7 @@ def test_no_display_exits_2_with_one_line_naming_the_offscreen_lesson():
 
 
 def test_renderer_views_show_the_normal_buffer_and_off_gives_the_colour_frame_back():
-    from app.sandbox_setup import build_sandbox
+    from clothlab.app.sandbox.setup import build_sandbox
 
     sb, _ = build_sandbox("hang", 160, 120, material="plain", res=8)
     colour = _view(sb, "off")
@@ -380,7 +380,7 @@ def test_renderer_views_show_the_normal_buffer_and_off_gives_the_colour_frame_ba
 
 
 def test_shadow_inset_maps_near_to_dark_far_to_light_and_empty_to_white():
-    from app.teaching_view import shadow_inset
+    from clothlab.app.window.teaching_view import shadow_inset
 
     d = np.tile(np.linspace(2.0, 18.0, 64, dtype=np.float32)[:, None], (1, 64))
     d[:, :8] = np.inf                                                   # nothing seen there
@@ -391,8 +391,8 @@ def test_shadow_inset_maps_near_to_dark_far_to_light_and_empty_to_white():
 
 
 def test_shadow_map_view_keeps_the_frame_and_insets_the_light_s_depth_top_right():
-    from app.sandbox_setup import build_sandbox
-    from app.teaching_view import INSET
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.teaching_view import INSET
 
     sb, _ = build_sandbox("drape", 160, 90, material="plain", res=8)
     colour = _view(sb, "off")

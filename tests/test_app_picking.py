@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from app.picking import Picker, ray_plane, side_ids
+from clothlab.app.sandbox.picking import Picker, ray_plane, side_ids
 
 
 def _cloth(pos):
-    from sim.cloth import Cloth
+    from clothlab.sim.cloth import Cloth
 
     nx, ny = pos.shape[:2]
     return Cloth(nx, ny, pos.astype(np.float32))

@@ -11,7 +11,7 @@ W, H = 96, 72
 
 @pytest.fixture(scope="module")
 def hang():
-    from app.sandbox_setup import build_sandbox
+    from clothlab.app.sandbox.setup import build_sandbox
 
     sb, _rig = build_sandbox("hang", W, H, material="plain", res=12)
     return sb
@@ -31,7 +31,7 @@ def _ray_dist(sb, script_pixel, q):
 
 
 def test_scripted_grab_puts_the_picked_particle_on_the_cursor_ray(hang):
-    from app.script import ScriptPlayer, parse_script
+    from clothlab.app.sandbox.script import ScriptPlayer, parse_script
 
     sb = hang
     sb.reset()
@@ -78,7 +78,7 @@ def test_side_grab_moves_the_whole_handle_edge_rigidly(hang):
 
 
 def test_set_and_wind_events_reach_the_world_and_renderer(hang):
-    from app.script import ScriptPlayer, parse_script
+    from clothlab.app.sandbox.script import ScriptPlayer, parse_script
 
     sb = hang
     sb.reset()
@@ -153,12 +153,12 @@ def test_bad_scene_and_video_exit_2_naming_them(run_cli, tmp_path):
 
 def test_demo_drag_script_grabs_the_settled_cloth():
     """The offscreen demo's script starts its drag on the cloth (it is computed from a dry run)."""
-    from app.cmd_demo import drag_script
-    from app.sandbox_setup import camera_for, render_settings_for
-    from app.picking import Picker
-    from app.script import parse_script, to_upward_pixel
-    from app.scene_file import load_scene
-    from sim.world import World
+    from clothlab.app.commands.demo import drag_script
+    from clothlab.app.sandbox.setup import camera_for, render_settings_for
+    from clothlab.app.sandbox.picking import Picker
+    from clothlab.app.sandbox.script import parse_script, to_upward_pixel
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.sim.world import World
 
     w, h = 160, 90
     data = drag_script("drape", w, h, 6.0, res=16)

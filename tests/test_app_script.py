@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from app.errors import UserError
-from app.script import load_script, parse_script, to_upward_pixel
+from clothlab.app.errors import UserError
+from clothlab.app.sandbox.script import load_script, parse_script, to_upward_pixel
 
 
 def test_valid_script_parses_sorted_with_pixels_and_settings():

@@ -28,7 +28,7 @@ needs_x = pytest.mark.skipif(not HAVE_X, reason="needs xvfb-run, xdotool and lav
 
 def _exe():
     exe = VENV_BIN / "clothlab"
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "clothlab.app.commands.cli"]
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +56,8 @@ def _run_args(tmp, tag):
 
 def _project(points):
     """Window pixels (x right, y from the top) of world points, with the camera `clothlab run` uses."""
-    from app.sandbox_setup import camera_for, render_settings_for
-    from app.scene_file import load_scene
+    from clothlab.app.sandbox.setup import camera_for, render_settings_for
+    from clothlab.app.scene.scene_file import load_scene
 
     scene = load_scene("hang")
     cam = camera_for(scene, render_settings_for(scene, W, H))
@@ -142,7 +142,7 @@ class WindowLog:
 
 @needs_x
 def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
-    from app.scene_file import load_scene
+    from clothlab.app.scene.scene_file import load_scene
 
     scene = load_scene("hang")
     rest = scene.cloth.rest_positions()
@@ -209,7 +209,7 @@ def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
 
 
 def test_panel_hit_test_uses_top_left_panel_rect_and_bottom_left_cursor():
-    from app.window import PANEL, in_panel
+    from clothlab.app.window.window import PANEL, in_panel
 
     x, y, w, h = PANEL
     assert in_panel((x + w / 2, 1.0 - (y + h / 2)))          # cursor origin bottom-left, panel origin top-left
@@ -244,8 +244,8 @@ class _ScriptedWindow:
 
 
 def test_a_press_on_the_panel_never_grabs_the_cloth_behind_it():
-    from app.sandbox_setup import build_sandbox
-    from app.window import PANEL, SandboxWindow
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.window import PANEL, SandboxWindow
 
     w, h = 200, 240
     sb, rig = build_sandbox("hang", w, h, material="plain", res=16)
@@ -269,7 +269,7 @@ def test_a_press_on_the_panel_never_grabs_the_cloth_behind_it():
 @pytest.mark.slow
 def test_right_drag_orbit_lowers_the_render_scale_and_a_still_view_returns_to_full_scale(xdisplay, tmp_path):
     """--hold-fps 240 cannot be held under lavapipe, so while a real right-drag orbits the camera the render
-    scale drops below 1 (app/hold_fps.py); once the view is still it is 1 again (the still image is exact)."""
+    scale drops below 1 (app/window/hold_fps.py); once the view is still it is 1 again (the still image is exact)."""
     env = {**_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
     args = _run_args(tmp_path, "orbit") + ["--hold-fps", 240, "--profile", tmp_path / "orbit.csv"]
     args[args.index("--exit-after-frames") + 1] = FRAME_CAP
@@ -313,8 +313,8 @@ def test_explicit_euler_blows_up_stops_at_the_last_finite_step_and_the_hud_says_
     """Springs + explicit Euler at 100 Hz exceed 2 sqrt(m / k_eff): the cloth explodes within a few steps. The
     controller stops at the step that blew it up (the cloth stays at the step before, finite), pauses, and the
     HUD shows 'blown up at t = ...' with the stable step instead of failing on the metrics' null stretch."""
-    from app.sandbox_setup import build_sandbox
-    from app.window import SandboxWindow
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.window import SandboxWindow
 
     sb, rig = build_sandbox("hang", 96, 64, material="plain", res=12)
     win = SandboxWindow(sb, rig, ["plain"])
@@ -337,7 +337,7 @@ def test_explicit_euler_blows_up_stops_at_the_last_finite_step_and_the_hud_says_
 
 
 def test_frame_log_hud_shows_a_missing_stretch_as_not_finite():
-    from app.window import FrameLog
+    from clothlab.app.window.window import FrameLog
 
     for stretch in (None, float("nan"), float("inf")):
         log = FrameLog()
@@ -353,8 +353,8 @@ def test_frame_log_hud_shows_a_missing_stretch_as_not_finite():
 def test_window_export_lands_in_the_starting_folder_with_an_absolute_path(tmp_path, monkeypatch, capsys):
     """The window changes directory (imgui.ini lives in the cache); O must still write ./clothlab-export of the
     folder clothlab started in, and the status line names it absolutely."""
-    from app.sandbox_setup import build_sandbox
-    from app.window import SandboxWindow, ui_workdir
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.window import SandboxWindow, ui_workdir
 
     start = tmp_path / "start"
     start.mkdir()
@@ -372,7 +372,7 @@ def test_window_export_lands_in_the_starting_folder_with_an_absolute_path(tmp_pa
 
 
 def test_blown_up_means_not_finite_or_torn_apart_never_a_cloth_dragged_far():
-    from app.actions import BLOWN_UP_SPREAD, blown_up
+    from clothlab.app.sandbox.actions import BLOWN_UP_SPREAD, blown_up
 
     g = np.stack(np.meshgrid(np.linspace(0, 1.6, 8), np.linspace(0, 1.6, 8), indexing="ij"), -1)
     start = np.concatenate([g, np.zeros((8, 8, 1))], -1)

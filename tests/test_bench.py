@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from app.bench import bench_render as R
-from app.bench import bench_sim as S
-from app.bench import peer_cloth as P
+from clothlab.app.bench.render import part as R
+from clothlab.app.bench.sim import part as S
+from clothlab.app.bench.peers import warp_cloth_setup as P
 
 
 def _run(cloth, frames):
@@ -50,7 +50,7 @@ def test_peer_free_fall_is_semi_implicit_euler():
 
 def test_peer_warp_matches_when_installed():
     pytest.importorskip("warp")
-    from app.bench.peer_warp import WarpCloth
+    from clothlab.app.bench.peers.warp_cpu import WarpCloth
 
     xt = _run(P.TaichiCloth(8), 3)
     xw = _run(WarpCloth(8), 3)
@@ -183,7 +183,7 @@ def test_bench_out_that_is_a_file_is_one_line_error(run_cli, tmp_path):
 
 
 def test_time_interleaved_runs_round_robin_and_takes_medians():
-    from app.bench import common as B
+    from clothlab.app.bench import common as B
 
     calls = []
     t = B.time_interleaved({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, runs=B.MIN_RUNS,
@@ -196,7 +196,7 @@ def test_time_interleaved_runs_round_robin_and_takes_medians():
 def test_summary_shows_the_defaults_as_tables_without_run_notes(tmp_path):
     """summary.md: the defaults record as tables (settings, candidates, the scene sizes and the picks behind them);
     no JSON dumps, and the record's free-text notes and run labels stay out of it."""
-    from app.bench.summary import summary
+    from clothlab.app.bench.summary import summary
 
     rec = {"sim": {"rule": "cheapest passing setting", "solver": "xpbd", "substeps": 3,
                    "candidates": [{"solver": "gauss-seidel", "iterations": 4, "passes": 4, "ms_per_sim_s": 402.7},
@@ -222,8 +222,8 @@ def test_summary_shows_the_defaults_as_tables_without_run_notes(tmp_path):
 
 
 def test_summary_without_a_run_record_shows_the_bundled_defaults(tmp_path):
-    from app.assets import asset_path
-    from app.bench.summary import summary
+    from clothlab.app.scene.assets import asset_path
+    from clothlab.app.bench.summary import summary
 
     text = summary(tmp_path)
     rec = json.loads(asset_path("defaults.json").read_text())
@@ -236,8 +236,8 @@ def test_full_redraw_against_ggui_is_interleaved_and_takes_the_median_ratio(monk
     """GGUI's scene.mesh frame (its own process, kept open) and our full redraw alternate in rounds; the ratio
     is the median of the rounds' ratios. Without a working Vulkan driver the GGUI side reports its error and
     no ratio, and the benchmark goes on."""
-    from app.bench import common as B
-    from app.bench.ggui_compare import full_redraw_vs_ggui
+    from clothlab.app.bench import common as B
+    from clothlab.app.bench.peers.ggui_compare import full_redraw_vs_ggui
 
     b = R.Bench(B.Mode("tiny"))
     out = full_redraw_vs_ggui(b, 3, 5)

@@ -26,7 +26,7 @@ def test_record_states_its_rules(record):
 
 
 def test_sim_defaults_equal_recorded(record):
-    from sim.params import SimParams
+    from clothlab.sim.params import SimParams
 
     p = SimParams()
     rec = record["sim"]
@@ -37,8 +37,8 @@ def test_sim_defaults_equal_recorded(record):
 
 def test_scene_resolutions_equal_recorded(record):
     """Each scene file's [cloth] res == the recorded pick == what the rule gives from the recorded measurements."""
-    from app.bench.sim_resolution import FACET_LIMIT_DEG, SIZES, pick_from_record, scene_res_rule
-    from app.scene_file import load_scene
+    from clothlab.app.bench.sim.resolution import FACET_LIMIT_DEG, SIZES, pick_from_record, scene_res_rule
+    from clothlab.app.scene.scene_file import load_scene
 
     rec = record["sim"]
     assert set(rec["scene_res"]) == {"drape", "hang", "wind", "terrain", "tear"}
@@ -67,7 +67,7 @@ def _by(**by):
 
 
 def test_rule_takes_the_smallest_smooth_size_not_the_largest_affordable():
-    from app.bench.sim_resolution import pick_size
+    from clothlab.app.bench.sim.resolution import pick_size
 
     cheap = _by(s32=1.0, s64=1.5, s128=2.0)                          # every size far under the cap
     r = pick_size(_by(s32=7.0, s64=4.0, s128=2.0), cheap, held=32, limit_deg=5.0, cap=8.0, noise=0.25)
@@ -79,7 +79,7 @@ def test_rule_takes_the_smallest_smooth_size_not_the_largest_affordable():
 
 
 def test_rule_falls_back_to_the_largest_affordable_size_under_the_primary():
-    from app.bench.sim_resolution import pick_size
+    from clothlab.app.bench.sim.resolution import pick_size
 
     facet = _by(s32=7.0, s64=6.0, s128=3.0)                          # only 128² is smooth enough
     r = pick_size(facet, _by(s32=0.5, s64=2.0, s128=8.0), held=32, cap=8.0, noise=0.25)
@@ -90,7 +90,7 @@ def test_rule_falls_back_to_the_largest_affordable_size_under_the_primary():
 
 
 def test_rule_within_the_timing_noise_keeps_the_size_the_scene_has():
-    from app.bench.sim_resolution import pick_size
+    from clothlab.app.bench.sim.resolution import pick_size
 
     facet = _by(s32=7.0, s64=4.0, s128=3.0)                          # primary 64²
     cost = _by(s32=1.0, s64=8.0, s128=30.0)                          # 64²: 8x, inside the band 6.4x .. 10x
@@ -112,7 +112,7 @@ def _grid(n, h):
 
 
 def test_facet_measure_of_a_flat_sheet_is_zero():
-    from app.bench.sim_resolution import dihedral_angles, facet_measure_deg
+    from clothlab.app.bench.sim.resolution import dihedral_angles, facet_measure_deg
 
     U, V = _grid(17, 0.05)
     x = np.stack([U, V, np.zeros_like(U)], -1)
@@ -127,7 +127,7 @@ def test_facet_measure_of_a_flat_sheet_is_zero():
 def test_dihedral_of_a_cylinder_is_h_over_r(R, h):
     """A cylinder of radius R sampled at arc spacing h around it: neighbouring quads across the curved direction
     turn by exactly h/R, along the axis by 0."""
-    from app.bench.sim_resolution import dihedral_angles
+    from clothlab.app.bench.sim.resolution import dihedral_angles
 
     U, V = _grid(21, h)
     th = U / R
@@ -141,7 +141,7 @@ def test_dihedral_of_a_cylinder_is_h_over_r(R, h):
 def test_facet_measure_of_a_sphere_is_h_over_r(R, h):
     """A sphere cap of radius R sampled at arc spacing h along both grid directions (equiangular: the grid lines
     are great circles h/R apart): the median angle is h/R."""
-    from app.bench.sim_resolution import facet_measure_deg
+    from clothlab.app.bench.sim.resolution import facet_measure_deg
 
     U, V = _grid(21, h)
     p = np.stack([np.tan(U / R), np.tan(V / R), np.ones_like(U)], -1)
@@ -151,7 +151,7 @@ def test_facet_measure_of_a_sphere_is_h_over_r(R, h):
 
 def test_facet_measure_skips_pairs_with_a_dead_quad():
     """A sharp crease inside a hole or across a tear is not drawn, so it does not count."""
-    from app.bench.sim_resolution import dihedral_angles, facet_measure_deg
+    from clothlab.app.bench.sim.resolution import dihedral_angles, facet_measure_deg
 
     U, V = _grid(11, 0.1)
     x = np.stack([U, V, np.where(U > 0, 5 * U, 0.0)], -1)          # flat, creased by 79° along u = 0
@@ -165,9 +165,9 @@ def test_facet_measure_skips_pairs_with_a_dead_quad():
 
 
 def test_render_defaults_equal_recorded(record):
-    from app.scene_render import settings_for_scene
-    from render.settings import RenderSettings
-    from app.scene_file import load_scene
+    from clothlab.app.scene.scene_render import settings_for_scene
+    from clothlab.render.settings import RenderSettings
+    from clothlab.app.scene.scene_file import load_scene
 
     rec = record["render"]
     for s in (RenderSettings(), settings_for_scene(load_scene("terrain"))):   # the benchmarked scene too
@@ -177,8 +177,8 @@ def test_render_defaults_equal_recorded(record):
 def test_only_resolution_measures_and_a_quick_run_makes_no_pick(tmp_path):
     """`clothlab bench sim --only resolution` in a reduced mode: measurements in DIR/sim_resolution.json, no pick
     and no defaults.json (only a full run may change the recorded scene sizes)."""
-    from app.bench.bench_sim import run
-    from app.bench.common import Mode
+    from clothlab.app.bench.sim.part import run
+    from clothlab.app.bench.common import Mode
 
     out = run(Mode("tiny"), tmp_path, only="resolution")
     saved = json.loads((tmp_path / "sim_resolution.json").read_text())
@@ -196,7 +196,7 @@ def test_only_is_refused_outside_bench_sim(run_cli, tmp_path):
 
 
 def test_size_rule_rest_clause_keeps_a_size_the_solver_cannot_bring_to_rest_out():
-    from app.bench.sim_resolution import pick_size
+    from clothlab.app.bench.sim.resolution import pick_size
     facet = _by(s32=7.0, s64=4.0, s128=2.0)                  # 64² is the smooth-enough size
     cheap = _by(s32=1.0, s64=3.5, s128=14.0)
     assert pick_size(facet, cheap, held=32, max_speed=_by(s32=0.001, s64=0.01, s128=0.02))["pick"] == 64

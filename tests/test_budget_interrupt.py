@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from app.cli import main
+from clothlab.app.commands.cli import main
 from conftest import ROOT, VENV_BIN
 
 # (arguments, words of the one line) of runs beyond the budget; each is refused before ti.init or any output
@@ -55,9 +55,9 @@ def test_the_budget_is_stated_in_every_commands_help(capsys):
 
 def test_slicing_does_not_change_the_result():
     """Sliced(world.advance)(n) is n steps in the same order as one world.advance(n): bit for bit."""
-    from app.budget import Sliced
-    from app.scene_file import load_scene
-    from sim.world import World
+    from clothlab.app.offscreen.budget import Sliced
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.sim.world import World
 
     a, b = World(load_scene("drape", res=8)), World(load_scene("drape", res=8))
     a.advance(300)
@@ -80,7 +80,7 @@ def test_slicing_does_not_change_the_result():
 def test_slices_grow_while_quick_and_shrink_when_slow(monkeypatch):
     import types
 
-    from app import budget
+    from clothlab.app.offscreen import budget
 
     clock = {"t": 0.0, "launches": 0}
     calls = []
@@ -105,7 +105,7 @@ def test_slices_grow_while_quick_and_shrink_when_slow(monkeypatch):
 def popen_on_tty(args, cwd):
     """The command with stderr on a pseudo-terminal, so that its progress bar of steps is drawn."""
     exe = VENV_BIN / "clothlab"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "clothlab.app.commands.cli"]
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))     # 100 columns, 24 rows
     env = dict(os.environ, PYTHONPATH=str(ROOT))

@@ -1,4 +1,4 @@
-"""The code-generation levels (app/codegen.py): the options reach Taichi's own LLVM, they change which passes
+"""The code-generation levels (app/taichi_tuning/codegen.py): the options reach Taichi's own LLVM, they change which passes
 run and nothing of what the kernels compute."""
 import ctypes
 import os
@@ -13,7 +13,7 @@ from conftest import ROOT, clothlab
 LINUX_X64 = sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
 PROBE = """
 import taichi as ti
-from app.tiinit import init_taichi
+from clothlab.app.taichi_tuning.tiinit import init_taichi
 init_taichi("cpu")
 x = ti.field(ti.f32, shape=64)
 @ti.kernel
@@ -56,7 +56,7 @@ def test_each_level_runs_its_passes(tmp_path):
 
 @pytest.mark.skipif(not LINUX_X64, reason="the LLVM entry point is looked up in Linux x86-64 builds of Taichi")
 def test_the_test_process_runs_lean_and_the_entry_point_is_where_the_library_is():
-    from app import codegen
+    from clothlab.app.taichi_tuning import codegen
 
     assert codegen.applied() == "lean"      # init_taichi (conftest) applied the default
     path = codegen.core_library()
@@ -75,7 +75,7 @@ def test_the_test_process_runs_lean_and_the_entry_point_is_where_the_library_is(
 
 
 def test_elf_symbols_of_a_file_that_is_not_elf_or_lacks_them(tmp_path):
-    from app import codegen
+    from clothlab.app.taichi_tuning import codegen
 
     f = tmp_path / "not_elf.so"
     f.write_bytes(b"#!/bin/sh\n" * 100)
@@ -84,7 +84,7 @@ def test_elf_symbols_of_a_file_that_is_not_elf_or_lacks_them(tmp_path):
 
 
 def test_levels_rule_and_override(monkeypatch):
-    from app import codegen
+    from clothlab.app.taichi_tuning import codegen
 
     assert codegen.for_run(frames=1) == "quick" and codegen.for_run(steps=codegen.QUICK_MAX_STEPS) == "quick"
     assert codegen.for_run(frames=codegen.QUICK_MAX_FRAMES + 1) == "lean"

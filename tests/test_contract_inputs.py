@@ -5,12 +5,12 @@ import math
 
 import pytest
 
-from app.errors import INPUT_ERRORS
-from app.out_rule import MANIFEST
-from app.scene_file import load_scene
-from app.scene_render import camera_for, lights_for, settings_for_scene
-from app.script import parse_script
-from app.settings_table import check_setting
+from clothlab.app.errors import INPUT_ERRORS
+from clothlab.app.offscreen.out_rule import MANIFEST
+from clothlab.app.scene.scene_file import load_scene
+from clothlab.app.scene.scene_render import camera_for, lights_for, settings_for_scene
+from clothlab.app.sandbox.script import parse_script
+from clothlab.app.scene.settings_table import check_setting
 
 BAD_SCENES = {
     # the cases a hostile user found accepted (each exited 0), and the other vectors a scene can hold
@@ -62,7 +62,7 @@ def test_sim_errors_name_the_file_not_the_scene_name(tmp_path):
 
 
 def test_rate_has_one_rule_in_toml_and_on_the_command_line(tmp_path):
-    from app.config import RATES
+    from clothlab.app.scene.config import RATES
 
     for r in RATES:
         assert load_scene(write(tmp_path, f"[sim]\nrate = {int(r)}\n")).params.rate == r
@@ -133,7 +133,7 @@ def test_bad_camera_and_light_vectors_are_refused(tmp_path, case):
 
 
 def test_the_bundled_scenes_still_load_with_their_cameras_and_lights():
-    from app.config import list_scenes
+    from clothlab.app.scene.config import list_scenes
 
     for name in list_scenes():
         scene = load_scene(name)
@@ -146,7 +146,7 @@ def test_the_bundled_scenes_still_load_with_their_cameras_and_lights():
 def test_json_writer_never_writes_a_bare_nan(tmp_path):
     import numpy as np
 
-    from app.atomic import write_json
+    from clothlab.app.offscreen.atomic import write_json
 
     p = write_json(tmp_path / "m.json", {"a": float("nan"), "b": [np.float32("inf"), -np.inf, 1.5],
                                          "c": {"d": np.float64("nan")}, "e": (np.int64(3), np.bool_(True))})
@@ -161,8 +161,8 @@ def test_json_writer_never_writes_a_bare_nan(tmp_path):
 # ---- each input checked where it enters: file bytes, images, grids, seeds, scripts, output names ----------
 
 def refused_in_one_line(capsys, argv, *words):
-    """app.cli.main on argv exits 2 (returned, or argparse's SystemExit) with one stderr line holding words."""
-    from app.cli import main
+    """app.commands.cli.main on argv exits 2 (returned, or argparse's SystemExit) with one stderr line holding words."""
+    from clothlab.app.commands.cli import main
 
     try:
         rc = main([str(a) for a in argv])
@@ -283,7 +283,7 @@ def test_tables_of_the_wrong_type_or_shape_get_one_line(tmp_path, text, field):
 
 
 def test_script_times_are_bounded_by_the_budget_and_nesting_before_json(tmp_path):
-    from app.script import load_script
+    from clothlab.app.sandbox.script import load_script
 
     with pytest.raises(INPUT_ERRORS, match=r"events\[0\]\.t must be a number >= 0 and <= 100000 s"):
         parse_script({"events": [{"t": 1e308, "release": {}}]})

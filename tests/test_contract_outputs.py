@@ -1,5 +1,5 @@
 """Nothing left behind: output places checked before any work, folders clothlab wrote replaced as a whole,
-stale temporaries of killed runs swept, permissions from the umask (app/atomic.py and every command using it).
+stale temporaries of killed runs swept, permissions from the umask (app/offscreen/atomic.py and every command using it).
 What an output may replace (the folder rule, inputs, links) is tested in tests/test_never_destroy.py."""
 import json
 import os
@@ -10,13 +10,13 @@ import sys
 import numpy as np
 import pytest
 
-from app.atomic import TAG, atomic_dir, atomic_file, check_out_place, sweep, temp_name
-from app.errors import UserError
-from app.out_rule import MANIFEST
+from clothlab.app.offscreen.atomic import TAG, atomic_dir, atomic_file, check_out_place, sweep, temp_name
+from clothlab.app.errors import UserError
+from clothlab.app.offscreen.out_rule import MANIFEST
 
 
 def main(argv, capsys):
-    from app.cli import main as cli_main
+    from clothlab.app.commands.cli import main as cli_main
 
     try:
         rc = cli_main([str(a) for a in argv])
@@ -217,7 +217,7 @@ def test_simulate_replaces_its_folder_sweeps_and_writes_valid_json_with_umask(tm
 
 @pytest.mark.parametrize("cmd", ["simulate", "render", "fit", "synth", "demo", "figures", "bench", "run"])
 def test_every_subcommand_help_states_its_contract(capsys, cmd):
-    from app.cli import main as cli_main
+    from clothlab.app.commands.cli import main as cli_main
 
     with pytest.raises(SystemExit) as e:
         cli_main([cmd, "--help"])

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.out_rule import MANIFEST
+from clothlab.app.offscreen.out_rule import MANIFEST
 from conftest import ROOT, VENV_BIN
 
 FRAMES = 12
@@ -24,7 +24,7 @@ FRAMES = 12
 
 def popen(args):
     exe = VENV_BIN / "clothlab"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "clothlab.app.commands.cli"]
     return subprocess.Popen(cmd + [str(a) for a in args], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 

@@ -1,7 +1,7 @@
 """bundled_material(): synthesise + fit on demand into $CLOTHLAB_CACHE, then reuse the cached folder."""
 import json
 
-from app.bundled import bundled_material
+from clothlab.app.scene.bundled import bundled_material
 
 
 def test_bundled_material_is_fitted_once_and_cached(tmp_path, monkeypatch):

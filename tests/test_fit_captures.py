@@ -8,13 +8,13 @@ import zlib
 import numpy as np
 import pytest
 
-from fit.errors import FitError
-from fit.loader import load_stack
-from fit.matfile import read_mat_arrays, write_mat
-from fit.pipeline import FitParams, fit_stack
-from fit.probe import angle_map_deg
-from fit.stack import Stack
-from fit.synth_diligent import sphere_normals, write_diligent
+from clothlab.fit.errors import FitError
+from clothlab.fit.loader import load_stack
+from clothlab.fit.matfile import read_mat_arrays, write_mat
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.probe import angle_map_deg
+from clothlab.fit.stack import Stack
+from clothlab.fit.synth_diligent import sphere_normals, write_diligent
 from fit_data import bonn, lambert_params
 
 
@@ -82,8 +82,8 @@ def test_without_intensities_the_fit_would_be_off(diligent, tmp_path):
 
 def _sphere_stack(N=48, ambient=0.1, count=50, max_theta=75.0):
     """Sphere on a black background (no mask), Lambert + ambient: shadows are not black on the object."""
-    from fit.synth_diligent import render_sphere
-    from fit.synth_objects import hemisphere
+    from clothlab.fit.synth_diligent import render_sphere
+    from clothlab.fit.synth_objects import hemisphere
 
     L = hemisphere(count, max_theta)
     imgs, n, mask = render_sphere(N, N, L, np.ones((count, 3)), ambient=ambient)
@@ -227,9 +227,9 @@ def test_a_bonn_view_that_lacks_lights_is_refused_unless_allowed(tmp_path, run_c
 def test_kappa_is_the_eigenvalue_ratio_of_the_usable_lights(ambient):
     """fit.confidence's closed-form 3x3 eigenvalues against numpy, texel by texel, over each texel's own usable
     lights (random subsets clipped), for the centred (ambient fitted) and the plain moment matrix."""
-    from fit.confidence import texel_kappa
-    from fit.lstsq import BTFFit
-    from fit.synth_objects import hemisphere
+    from clothlab.fit.confidence import texel_kappa
+    from clothlab.fit.lstsq import BTFFit
+    from clothlab.fit.synth_objects import hemisphere
 
     rng = np.random.default_rng(3)
     S, H, W = 24, 5, 19
@@ -270,8 +270,8 @@ def test_a_glossy_object_covering_a_third_of_the_image_fits_from_the_cli(tmp_pat
     ~28 % of the image, lights.json, no mask. Now the background is detected, not counted, and the fit runs."""
     import cv2
 
-    from fit.synth_diligent import render_sphere
-    from fit.synth_objects import hemisphere
+    from clothlab.fit.synth_diligent import render_sphere
+    from clothlab.fit.synth_objects import hemisphere
 
     L = hemisphere(50, 75.0)
     imgs, n, mask = render_sphere(64, 64, L, np.ones((50, 3)), peak=4.0, exponent=50.0, radius=0.3)

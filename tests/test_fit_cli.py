@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from fit.synth import write_bonn
+from clothlab.fit.synth import write_bonn
 from fit_data import extract
 
 REPORT_KEYS = {"samples", "size", "method", "seconds", "total_deviation_pct", "per_ring_pct", "exponent",

@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from fit.errors import FitError
-from fit.loader import load_stack
-from fit.numpy_ref import clipped_numpy, fit_numpy
-from fit.pipeline import FitParams, fit_stack
-from fit.probe import angle_map_deg, unit_normals
-from fit.report import write_output
-from fit.stack import Stack, light_dir
+from clothlab.fit.errors import FitError
+from clothlab.fit.loader import load_stack
+from clothlab.fit.numpy_ref import clipped_numpy, fit_numpy
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.probe import angle_map_deg, unit_normals
+from clothlab.fit.report import write_output
+from clothlab.fit.stack import Stack, light_dir
 from fit_data import bonn, lambert_params
 
 

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from fit.errors import FitError
-from fit.loader import load_stack
-from fit.pipeline import FitParams, fit_stack
-from fit.synth_objects import ObjectParams, hemisphere, write_object_stack
+from clothlab.fit.errors import FitError
+from clothlab.fit.loader import load_stack
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.synth_objects import ObjectParams, hemisphere, write_object_stack
 from fit_data import bonn, lambert_params
 
 N = 48

@@ -2,14 +2,14 @@
 import numpy as np
 import pytest
 
-from fit.loader import load_stack
-from fit.lstsq import BTFFit
-from fit.numpy_ref import fit_probe_numpy
-from fit.pipeline import FitParams, fit_stack
-from fit.probe import angular_error_deg, ring_summary, total_deviation_pct
-from fit.specular import SpecularSweep
-from fit.stack import Stack, light_dir
-from fit.synth import bonn_angles
+from clothlab.fit.loader import load_stack
+from clothlab.fit.lstsq import BTFFit
+from clothlab.fit.numpy_ref import fit_probe_numpy
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.probe import angular_error_deg, ring_summary, total_deviation_pct
+from clothlab.fit.specular import SpecularSweep
+from clothlab.fit.stack import Stack, light_dir
+from clothlab.fit.synth import bonn_angles
 from fit_data import AMBIENT, bonn, lambert_params
 
 
@@ -204,7 +204,7 @@ def test_specular_map_and_sweep_need_a_fit_first():
 
 
 def test_ring_bound_holds_every_light_and_is_tight_on_a_circle():
-    from fit.lstsq_rings import ring_stats
+    from clothlab.fit.lstsq_rings import ring_stats
 
     rng = np.random.default_rng(2)
     st = _ring_stack(rng)

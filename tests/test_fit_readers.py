@@ -4,10 +4,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from fit.loader import load_stack
-from fit.pipeline import FitParams, fit_stack
-from fit.probe import angular_error_deg
-from fit.synth import bonn_angles, params_for, write_bonn
+from clothlab.fit.loader import load_stack
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.probe import angular_error_deg
+from clothlab.fit.synth import bonn_angles, params_for, write_bonn
 from fit_data import bonn, extract, generic_stack
 
 

@@ -1,9 +1,9 @@
 """--method robust against ground truth on materials with cast shadows and highlights."""
 import pytest
 
-from fit.loader import load_stack
-from fit.pipeline import FitParams, fit_stack
-from fit.synth import params_for
+from clothlab.fit.loader import load_stack
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.synth import params_for
 from fit_data import bonn
 
 CASES = {

@@ -3,10 +3,10 @@ are exactly 0 (dropped as clipped), texel by texel, binned by the number of lit 
 import numpy as np
 import pytest
 
-from fit.pipeline import FitParams, fit_stack
-from fit.probe import angle_map_deg
-from fit.stack import Stack
-from fit.synth_objects import ObjectParams, hemisphere, render_object
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.probe import angle_map_deg
+from clothlab.fit.stack import Stack
+from clothlab.fit.synth_objects import ObjectParams, hemisphere, render_object
 
 BINS = ((6, 10), (10, 15), (15, 25), (25, 40), (40, 51))
 SLACK_DEG = 0.2
@@ -82,7 +82,7 @@ def test_black_shadows_with_an_offset_on_the_lit_samples(offset):
     level), the shadows exactly 0. Black samples everywhere once held the ambient at 0 and biased the trimmed fits
     by degrees where the thesis LS (which fits it over the unclipped samples) is exact; the check now measures the
     offset the lit samples carry and fits the ambient when there is one."""
-    from fit.synth_diligent import sphere_normals
+    from clothlab.fit.synth_diligent import sphere_normals
 
     n, mask = sphere_normals(64, 64, 0.3)
     L = hemisphere(50, 75.0)

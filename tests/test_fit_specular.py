@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from fit.loader import load_stack
-from fit.lstsq import BTFFit
-from fit.pipeline import FitParams, fit_stack
-from fit.specular import SpecularSweep
+from clothlab.fit.loader import load_stack
+from clothlab.fit.lstsq import BTFFit
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.specular import SpecularSweep
 from fit_data import bonn
 
 

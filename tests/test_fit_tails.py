@@ -4,10 +4,10 @@ JPEG) without a heavy tail (mean within 1.5x the median); the percentiles in the
 import numpy as np
 import pytest
 
-from fit.loader import load_stack
-from fit.pipeline import FitParams, fit_stack
-from fit.synth_diligent import write_diligent
-from fit.synth_objects import ObjectParams, write_object_stack
+from clothlab.fit.loader import load_stack
+from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.synth_diligent import write_diligent
+from clothlab.fit.synth_objects import ObjectParams, write_object_stack
 from fit_data import bonn
 
 

@@ -3,7 +3,7 @@ headers truncated or declaring huge sizes, hostile zips (other compression metho
 declared sizes, cut or damaged central directories).
 
 The property: exit 2 with exactly one line on stderr and nothing written, or exit 0 with a valid result; never a
-traceback or a signal. The readers run on many examples directly; the commands run in-process (`app.cli.main`)
+traceback or a signal. The readers run on many examples directly; the commands run in-process (`app.commands.cli.main`)
 on a few, since nearly all of them are refused before any Taichi work. The `slow` tests run longer budgets.
 """
 import io
@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from app.errors import INPUT_ERRORS
+from clothlab.app.errors import INPUT_ERRORS
 
 HEALTH = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.data_too_large]
 READERS = settings(max_examples=120, deadline=None, derandomize=True, database=None, suppress_health_check=HEALTH)
@@ -42,7 +42,7 @@ def jpeg(value, n=N):
 
 
 def run_main(argv, capsys):
-    from app.cli import main
+    from clothlab.app.commands.cli import main
 
     capsys.readouterr()
     try:
@@ -93,8 +93,8 @@ def image_bytes(draw):
 @READERS
 @given(image_bytes())
 def test_fuzz_image_decoding(data):
-    from fit.errors import FitError
-    from fit.images import decode_image
+    from clothlab.fit.errors import FitError
+    from clothlab.fit.images import decode_image
 
     try:
         img = decode_image(data, "x.png")
@@ -193,8 +193,8 @@ def hostile_zip(draw):
 @READERS
 @given(hostile_zip())
 def test_fuzz_zip_reading(data):
-    from fit.errors import FitError
-    from fit.loader import load_stack
+    from clothlab.fit.errors import FitError
+    from clothlab.fit.loader import load_stack
 
     with tempfile.TemporaryDirectory() as td:
         z = Path(td) / "h.zip"
@@ -236,7 +236,7 @@ def scene_bytes(draw):
 @READERS
 @given(scene_bytes())
 def test_fuzz_scene_reading(data):
-    from app.scene_file import load_scene
+    from clothlab.app.scene.scene_file import load_scene
 
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "s.toml"

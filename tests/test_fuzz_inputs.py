@@ -5,7 +5,7 @@ The property, for every generated input: either exit 0 with outputs that satisfy
 JSON, finite positions, no particle inside a collider beyond the tolerance, finite maps), or exit 2 with
 exactly one line on stderr and nothing written. Never a traceback (any other exception fails the test).
 
-Most examples go through the in-process entry point `app.cli.main`; a few real subprocess runs check
+Most examples go through the in-process entry point `app.commands.cli.main`; a few real subprocess runs check
 the console script. The default suite runs a short budget; the `slow` tests run the long one.
 """
 import json
@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.out_rule import MANIFEST
+from clothlab.app.offscreen.out_rule import MANIFEST
 from conftest import clothlab
 
 HEALTH = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.data_too_large]
@@ -36,7 +36,7 @@ def strict_json(text):
 
 
 def run_main(argv, capsys):
-    from app.cli import main
+    from clothlab.app.commands.cli import main
 
     capsys.readouterr()
     try:
@@ -183,8 +183,8 @@ def scene_property(doc, capsys):
     """A scene the readers refuse runs in-process (cheap); one they accept runs as a real subprocess: a fresh
     process loads the simulator's kernels from Taichi's offline cache, where a second World in this process
     would compile them again."""
-    from app.errors import INPUT_ERRORS
-    from app.scene_file import load_scene
+    from clothlab.app.errors import INPUT_ERRORS
+    from clothlab.app.scene.scene_file import load_scene
 
     with tempfile.TemporaryDirectory() as td:
         td = Path(td)
@@ -231,10 +231,10 @@ def all_vectors_finite(obj):
 def test_fuzz_scene_readers(doc):
     """The readers alone (no simulation): a scene is refused with one line naming the file, or every number
     it holds (parameters, cloth, colliders, camera, lights) is finite and in range."""
-    from app.errors import INPUT_ERRORS
-    from app.scene_file import load_scene
-    from app.scene_render import camera_for, lights_for, settings_for_scene
-    from sim.params import check_params
+    from clothlab.app.errors import INPUT_ERRORS
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.app.scene.scene_render import camera_for, lights_for, settings_for_scene
+    from clothlab.sim.params import check_params
 
     with tempfile.TemporaryDirectory() as td:
         path = Path(td) / "fuzz.toml"
@@ -306,8 +306,8 @@ def script_property(script, capsys):
         before = sorted(p.name for p in td.iterdir())
         argv = ["render", "--scene", "hang", "--res", "4", "--frames", "3", "--width", W, "--height", H,
                 "--no-shadows", "--script", path, "--out", out]
-        from app.errors import INPUT_ERRORS
-        from app.script import load_script
+        from clothlab.app.errors import INPUT_ERRORS
+        from clothlab.app.sandbox.script import load_script
 
         try:
             load_script(path, W, H)
@@ -336,8 +336,8 @@ def script_property(script, capsys):
 def test_fuzz_input_script_reader(script):
     """The reader alone: a script is refused with one line naming the event and field, or every event holds
     finite times, pixels inside the image and valid actions."""
-    from app.errors import INPUT_ERRORS
-    from app.script import KINDS, parse_script
+    from clothlab.app.errors import INPUT_ERRORS
+    from clothlab.app.sandbox.script import KINDS, parse_script
 
     try:
         sc = parse_script(script, "s.json", W, H)

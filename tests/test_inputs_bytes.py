@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.cli import main
+from clothlab.app.commands.cli import main
 from conftest import clothlab
 
 # ------------------------------------------------------------------------------------------------ helpers
@@ -112,8 +112,8 @@ def test_an_image_declaring_too_many_pixels_is_refused_before_decoding(kind, tmp
 
 
 def test_an_image_just_over_the_cap_is_refused_and_one_at_it_is_read():
-    from fit.safe_io import MAX_IMAGE_PIXELS, declared_size
-    from fit.errors import FitError
+    from clothlab.fit.safe_io import MAX_IMAGE_PIXELS, declared_size
+    from clothlab.fit.errors import FitError
 
     assert declared_size(png_declaring(8192, 8192), "x.png") == (8192, 8192)
     assert 8192 * 8192 == MAX_IMAGE_PIXELS
@@ -122,7 +122,7 @@ def test_an_image_just_over_the_cap_is_refused_and_one_at_it_is_read():
 
 
 def test_a_stack_over_the_pixel_total_is_refused(tmp_path, capsys, monkeypatch):
-    from fit import safe_io as sio
+    from clothlab.fit import safe_io as sio
 
     monkeypatch.setattr(sio, "MAX_STACK_PIXELS", 8 * 8 * 4)       # 4 of the 8 x 8 images
     stack = lights_stack(tmp_path / "s", [png_bytes()] * 5)
@@ -148,8 +148,8 @@ def test_libpng_complaints_are_folded_into_the_one_line(tmp_path, capfd):
 
 
 def test_material_maps_are_checked_by_declared_size(tmp_path):
-    from render.errors import RenderError
-    from render.material import load_material
+    from clothlab.render.errors import RenderError
+    from clothlab.render.material import load_material
 
     d = tmp_path / "mat"
     d.mkdir()
@@ -185,8 +185,8 @@ def test_a_zip_member_declaring_a_gibibyte_is_refused_before_memory_grows(tmp_pa
 
 
 def test_a_member_that_inflates_past_its_declared_size_stops_there(tmp_path):
-    from fit.errors import FitError
-    from fit.loader import load_stack
+    from clothlab.fit.errors import FitError
+    from clothlab.fit.loader import load_stack
 
     members = bonn_members()
     name = list(members)[2]
@@ -234,8 +234,8 @@ def test_duplicate_light_directions_are_refused(tmp_path, capsys):
 
 
 def test_the_duplicate_tolerance_is_the_stated_angle():
-    from fit.errors import FitError
-    from fit.stack import DUPLICATE_DEG, Stack, check_distinct_lights, light_dir
+    from clothlab.fit.errors import FitError
+    from clothlab.fit.stack import DUPLICATE_DEG, Stack, check_distinct_lights, light_dir
 
     def stack(second_theta):
         th = np.array([30.0, second_theta, 0.0, 50.0])
@@ -330,8 +330,8 @@ def test_llvm_options_outside_the_whitelist_are_one_line(value, tmp_path):
 
 
 def test_the_llvm_whitelist_takes_its_options_and_values(monkeypatch):
-    from app import codegen
-    from app.errors import UserError
+    from clothlab.app.taichi_tuning import codegen
+    from clothlab.app.errors import UserError
 
     ok = "-disable-lsr --fast-isel -enable-misched=false -regalloc=greedy -debug-pass=Structure -time-passes=1"
     monkeypatch.setenv("CLOTHLAB_LLVM_OPTIONS", ok)
@@ -348,15 +348,16 @@ def test_the_llvm_whitelist_takes_its_options_and_values(monkeypatch):
 # ------------------------------------------------------------------------------------------------ caches
 @pytest.fixture
 def fresh_cache_choice(monkeypatch):
-    from app import bundled, cache_dirs
+    from clothlab.app.scene import bundled
+    from clothlab.app.scene import cache_dirs
 
     monkeypatch.setattr(cache_dirs, "_chosen", {})
     monkeypatch.setattr(bundled, "_checked", set())
 
 
 def test_an_unwritable_kernel_cache_falls_back_with_one_line(tmp_path, monkeypatch, capsys, fresh_cache_choice):
-    from app.cache_dirs import CacheNote
-    from app.tiinit import kernel_cache
+    from clothlab.app.scene.cache_dirs import CacheNote
+    from clothlab.app.taichi_tuning.tiinit import kernel_cache
 
     (tmp_path / "file").write_text("x")
     monkeypatch.setenv("CLOTHLAB_TI_CACHE", str(tmp_path / "file" / "ticache"))
@@ -383,9 +384,9 @@ def test_a_kernel_cache_under_a_file_runs_with_one_line(tmp_path):
 
 
 def test_a_cache_note_is_one_line_on_success_and_dropped_on_refusal(tmp_path, capsys, monkeypatch):
-    from app import cmd_fit
-    from app.cache_dirs import note
-    from app.errors import UserError
+    from clothlab.app.commands import fit as cmd_fit
+    from clothlab.app.scene.cache_dirs import note
+    from clothlab.app.errors import UserError
 
     def refused(args):
         note("the cache moved\nfor this run")
@@ -402,10 +403,10 @@ def test_a_cache_note_is_one_line_on_success_and_dropped_on_refusal(tmp_path, ca
 
 def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_path, monkeypatch, capsys,
                                                                             fresh_cache_choice):
-    from app import bundled
-    from render.material import load_material
+    from clothlab.app.scene import bundled
+    from clothlab.render.material import load_material
 
-    from app.cache_dirs import CacheNote
+    from clothlab.app.scene.cache_dirs import CacheNote
 
     monkeypatch.setenv("CLOTHLAB_CACHE", str(tmp_path / "cache"))
     d = bundled.bundled_material("granite", size=16, seed=1)
@@ -438,8 +439,8 @@ def test_a_damaged_cache_entry_is_reported_rebuilt_and_the_cache_falls_back(tmp_
 
 # ------------------------------------------------------------------------------------------------ warnings
 def test_warnings_before_a_refusal_are_folded(tmp_path, capsys, monkeypatch):
-    from app import cmd_fit
-    from app.errors import UserError
+    from clothlab.app.commands import fit as cmd_fit
+    from clothlab.app.errors import UserError
 
     def noisy(args):
         np.log(np.zeros(2))                                    # numpy RuntimeWarning

@@ -1,4 +1,4 @@
-"""Outputs that never destroy (app/out_rule.py, the folder rule of docs/contracts.md): every command that
+"""Outputs that never destroy (app/offscreen/out_rule.py, the folder rule of docs/contracts.md): every command that
 writes, run as a real subprocess against a folder of the user's files and against a folder holding its
 own inputs, is refused with one line and exit 2, and every byte that was there before is still there;
 a folder clothlab wrote is replaced, an empty folder is accepted, a symbolic link is refused."""
@@ -10,9 +10,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from app.atomic import atomic_dir, atomic_file, check_out_place
-from app.errors import UserError
-from app.out_rule import MANIFEST, check_apart, check_names, foreign_entry, start_manifest
+from clothlab.app.offscreen.atomic import atomic_dir, atomic_file, check_out_place
+from clothlab.app.errors import UserError
+from clothlab.app.offscreen.out_rule import MANIFEST, check_apart, check_names, foreign_entry, start_manifest
 
 SIM = ["--seconds", "0.05", "--res", "6"]
 RENDER = ["--res", "6", "--frames", "2", "--width", "32", "--height", "24", "--no-shadows"]

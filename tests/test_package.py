@@ -54,7 +54,7 @@ def test_discovery_finds_every_package_and_package_data_covers_every_asset():
     find = cfg["tool"]["setuptools"]["packages"]["find"]
     pkgs = set(find_packages(where=str(ROOT), include=find["include"], exclude=find.get("exclude", ())))
     assert pkgs == package_dirs(), f"discovered {sorted(pkgs)} vs folders {sorted(package_dirs())}"
-    assert {"app.bench", "app.figures"} <= pkgs and not any(p.startswith("tests") for p in pkgs)
+    assert {"clothlab.app.bench", "clothlab.app.figures"} <= pkgs and not any(p.startswith("tests") for p in pkgs)
     patterns = cfg["tool"]["setuptools"]["package-data"]["assets"]
     files = asset_files()
     assert {"defaults.json", "scenes/drape.toml", "heightmaps/hills.png", "masks/holes.png"} <= set(files)
@@ -62,7 +62,7 @@ def test_discovery_finds_every_package_and_package_data_covers_every_asset():
         assert any(fnmatch.fnmatch(f, pat) for pat in patterns), f"assets/{f} matches no package-data pattern"
     # tomllib is imported by the scene reader: Python 3.11 at least, and the project says so
     assert cfg["project"]["requires-python"] == ">=3.11"
-    assert cfg["project"]["scripts"]["clothlab"] == "app.cli:main"
+    assert cfg["project"]["scripts"]["clothlab"] == "clothlab.app.commands.cli:main"
 
 
 def build_wheel(dest: Path) -> Path:
@@ -92,7 +92,7 @@ def test_wheel_holds_every_subpackage_every_asset_and_the_console_script(wheel):
         assert f"assets/{f}" in names, f"assets/{f} is not in the wheel"
     assert not any(n.startswith(("tests/", "docs/")) for n in names)
     (ep,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
-    assert "clothlab = app.cli:main" in zipfile.ZipFile(wheel).read(ep).decode()
+    assert "clothlab = app.commands.cli:main" in zipfile.ZipFile(wheel).read(ep).decode()
 
 
 @pytest.mark.slow

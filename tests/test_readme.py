@@ -153,7 +153,7 @@ def test_command_table_lists_every_command(run_cli):
     """The README's table has one row per `clothlab` subcommand, and each row's example uses real flags."""
     import argparse
 
-    from app.cli import build_parser
+    from clothlab.app.commands.cli import build_parser
 
     r = run_cli("--help")                       # the real console script
     assert r.returncode == 0, r.stderr

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.out_rule import MANIFEST
+from clothlab.app.offscreen.out_rule import MANIFEST
 
 
 def write_material(mat):
@@ -57,8 +57,8 @@ def test_render_every_frame_into_a_folder(tmp_path, run_cli):
     (["--scene", "drape"], "--out"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, args, words):
-    """In-process through app.cli.main (the console script's entry point; one real subprocess run below)."""
-    from app.cli import main
+    """In-process through app.commands.cli.main (the console script's entry point; one real subprocess run below)."""
+    from clothlab.app.commands.cli import main
 
     args = [str(tmp_path / a) if a in ("x.png", "x.jpg") else a for a in args]
     try:
@@ -78,7 +78,7 @@ def test_bad_argument_through_the_console_script(run_cli, tmp_path):
 
 
 def test_bad_material_folder_and_scene_tables(tmp_path, capsys):
-    from app.cli import main
+    from clothlab.app.commands.cli import main
 
     mat = tmp_path / "mat"
     mat.mkdir()

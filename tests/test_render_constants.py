@@ -3,7 +3,7 @@ offset, integers exact, a wrong size refused."""
 import numpy as np
 import pytest
 
-from render.frame_constants import CONSTANTS, N_CONSTANTS, pack_constants
+from clothlab.render.frame_constants import CONSTANTS, N_CONSTANTS, pack_constants
 
 
 def _values():

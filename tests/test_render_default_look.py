@@ -16,10 +16,10 @@ EVENTS = [{"t": 0.0, "set": {"paused": True}},                            # fram
 
 
 def test_default_render_is_the_fitted_wool_and_normal_mapping_shows(tmp_path):
-    from app.bundled import default_material
-    from app.cli import main
-    from app.cmd_render import material_for
-    from app.scene_file import load_scene
+    from clothlab.app.scene.bundled import default_material
+    from clothlab.app.commands.cli import main
+    from clothlab.app.commands.render import material_for
+    from clothlab.app.scene.scene_file import load_scene
 
     m = material_for(load_scene("drape"), None)                 # what `render` loads without --material
     assert m.source and str(default_material()) in str(m.source), m.source

@@ -3,11 +3,11 @@ against float64 `x**e`, and the lights that are off: left out of the shading ker
 import numpy as np
 import taichi as ti
 
-from render.fastpow import pow01
-from render.lights import DirectionalLight, LightRig
-from render.material import plain_material
-from render import mesh as M
-from render.camera import Camera
+from clothlab.render.fastpow import pow01
+from clothlab.render.lights import DirectionalLight, LightRig
+from clothlab.render.material import plain_material
+from clothlab.render import mesh as M
+from clothlab.render.camera import Camera
 from render_testutil import get_renderer
 
 N = 4096

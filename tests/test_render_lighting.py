@@ -3,10 +3,10 @@ the renderer's float image must equal eq. 2.10 evaluated in numpy at sampled pix
 import numpy as np
 import pytest
 
-from render import mesh as M
-from render.camera import Camera
-from render.lights import DirectionalLight, LightRig, PointLight, SpotLight, attenuation
-from render.material import decode_normal_map, flat_normal_map, plain_material
+from clothlab.render import mesh as M
+from clothlab.render.camera import Camera
+from clothlab.render.lights import DirectionalLight, LightRig, PointLight, SpotLight, attenuation
+from clothlab.render.material import decode_normal_map, flat_normal_map, plain_material
 from render_testutil import get_renderer
 
 W, H = 128, 96

@@ -1,10 +1,10 @@
 """Rasterizer contracts: the depth test, perspective-correct interpolation, cameras, cloth tangent frames."""
 import numpy as np
 
-from render import mesh as M
-from render.camera import Camera, OrthoCamera
-from render.lights import LightRig
-from render.material import plain_material
+from clothlab.render import mesh as M
+from clothlab.render.camera import Camera, OrthoCamera
+from clothlab.render.lights import LightRig
+from clothlab.render.material import plain_material
 from render_testutil import get_renderer
 
 W, H = 128, 96
@@ -162,13 +162,13 @@ def test_near_plane_clipping_keeps_the_visible_part():
 
 
 def test_tangent_frames_orthonormal_on_deformed_cloth():
-    from app.scene_file import load_scene
-    from sim.world import World
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.sim.world import World
 
     world = World(load_scene("drape", res=16))
     world.advance(120)                              # draped over the sphere: curved
     r = get_renderer(W, H, shadows=False)
-    from app.world_view import bind_world
+    from clothlab.app.scene.world_view import bind_world
     bind_world(r, world)
     r.render(Camera((0, 2, 3), (0, 0.5, 0)), LightRig([], (1.0, 1.0, 1.0)))
     nx, ny = world.cloth.x.shape

@@ -5,11 +5,11 @@ every pixel whose ray meets the surface compared with the reference at the analy
 import numpy as np
 import pytest
 
-from render import mesh as M
-from render.camera import Camera
-from render.lights import DirectionalLight, LightRig, PointLight, SpotLight
-from render.material import plain_material
-from render.reference import blinn_phong
+from clothlab.render import mesh as M
+from clothlab.render.camera import Camera
+from clothlab.render.lights import DirectionalLight, LightRig, PointLight, SpotLight
+from clothlab.render.material import plain_material
+from clothlab.render.reference import blinn_phong
 from render_testutil import get_renderer
 from test_render_lighting import AMBIENT, CAM, COLOR, EXP, KA, KD, KS, quad
 

@@ -4,10 +4,10 @@ redraws, and going back to scale 1 gives back exactly the scale-1 image. Also th
 scene and cloth rasterized in one pass, no cache kept) equals a full redraw, and so do the frames after it."""
 import numpy as np
 
-from render import mesh as M
-from render.camera import Camera
-from render.lights import LightRig
-from render.material import plain_material
+from clothlab.render import mesh as M
+from clothlab.render.camera import Camera
+from clothlab.render.lights import LightRig
+from clothlab.render.material import plain_material
 from render_testutil import drape, get_renderer
 
 W, H = 128, 96

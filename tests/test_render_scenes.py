@@ -2,17 +2,17 @@
 import numpy as np
 import pytest
 
-from app.scene_render import lights_for
-from render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, day_night
-from app.scene_render import camera_for
-from app.scene_render import settings_for_scene
+from clothlab.app.scene.scene_render import lights_for
+from clothlab.render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, day_night
+from clothlab.app.scene.scene_render import camera_for
+from clothlab.app.scene.scene_render import settings_for_scene
 
 SCENES = ["drape", "hang", "wind", "terrain", "tear"]
 
 
 @pytest.mark.parametrize("name", SCENES)
 def test_scene_tables_give_camera_lights_settings(name):
-    from app.scene_file import load_scene
+    from clothlab.app.scene.scene_file import load_scene
 
     scene = load_scene(name)
     st = settings_for_scene(scene)

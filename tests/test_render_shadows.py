@@ -3,10 +3,10 @@ let light through in the shadow pass and show what is behind in the camera pass.
 import numpy as np
 import pytest
 
-from render import mesh as M
-from render.camera import Camera
-from render.lights import DirectionalLight, LightRig, PointLight, SpotLight
-from render.material import plain_material
+from clothlab.render import mesh as M
+from clothlab.render.camera import Camera
+from clothlab.render.lights import DirectionalLight, LightRig, PointLight, SpotLight
+from clothlab.render.material import plain_material
 from render_testutil import get_renderer
 
 W, H = 128, 96
@@ -131,8 +131,8 @@ def test_light_passes_through_alpha_tested_hole(kind):
         r.set_meshes([M.quad_mesh(corner, eu, ev, 8, red), ground])
         r.set_mask(mask)
     else:
-        from app.world_view import cloth_fields
-        from sim.cloth import Cloth
+        from clothlab.app.scene.world_view import cloth_fields
+        from clothlab.sim.cloth import Cloth
 
         nx = ny = 33
         s, t = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 1, ny), indexing="ij")

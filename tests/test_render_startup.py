@@ -10,7 +10,7 @@ from conftest import clothlab
 def test_cheap_source_notes_still_name_file_line_and_source():
     import taichi as ti
 
-    from app.ti_frontend import install
+    from clothlab.app.taichi_tuning.frontend import install
 
     assert install()                      # installed by init_taichi (conftest); a second call is a no-op
     x = ti.field(ti.f32, shape=4)
@@ -46,7 +46,7 @@ def test_startup_profile_accounts_for_a_command(tmp_path):
 
 
 def test_frame_log_hud_and_csv(tmp_path):
-    from app.window import FrameLog
+    from clothlab.app.window.window import FrameLog
 
     log = FrameLog()
     for k in range(11):                   # 10 intervals of 20 ms: 50 fps; parts 2 + 10 + 5 ms
@@ -87,7 +87,7 @@ def test_hold_fps_out_of_range_is_refused_before_any_window():
 
 def test_init_starts_no_online_version_check_thread():
     """Taichi's daily version check is a daemon thread still parsing TLS certificates when a short command
-    exits without a network; OpenSSL's exit clean-up then crashes the process (app/tiinit.py)."""
+    exits without a network; OpenSSL's exit clean-up then crashes the process (app/taichi_tuning/tiinit.py)."""
     import os
     import subprocess
     import sys
@@ -95,7 +95,7 @@ def test_init_starts_no_online_version_check_thread():
     env = {k: v for k, v in os.environ.items() if k != "TI_SKIP_VERSION_CHECK"}
     code = ("import threading\nstarted = []\nstart = threading.Thread.start\n"
             "threading.Thread.start = lambda t: (started.append(t.name), start(t))[1]\n"
-            "from app.tiinit import init_taichi\ninit_taichi('cpu')\nprint(started)\n")
+            "from app.taichi_tuning.tiinit import init_taichi\ninit_taichi('cpu')\nprint(started)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
                        cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert r.returncode == 0, r.stderr

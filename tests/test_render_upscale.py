@@ -6,7 +6,7 @@ import numpy as np
 def test_upscale_reproduces_an_affine_image_and_keeps_constants():
     import taichi as ti
 
-    from render.upscale import scaled_size, upscale
+    from clothlab.render.upscale import scaled_size, upscale
 
     ws, hs, wd, hd = 20, 12, 40, 24
     xs, ys = np.meshgrid(np.arange(ws), np.arange(hs), indexing="ij")
@@ -30,7 +30,7 @@ def test_corner_to_array_copies_exactly_the_drawn_corner():
     """What the window hands set_image at a render scale: the corner w × h of the renderer's image, nothing else."""
     import taichi as ti
 
-    from render.upscale import corner_to_array
+    from clothlab.render.upscale import corner_to_array
 
     a = np.random.default_rng(1).random((24, 16, 3)).astype(np.float32)
     src = ti.Vector.field(3, ti.f32, shape=a.shape[:2])

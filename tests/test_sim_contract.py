@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from app.errors import UserError
-from app.out_rule import MANIFEST
-from sim.clock import FixedClock
-from app.scene_file import load_scene
+from clothlab.app.errors import UserError
+from clothlab.app.offscreen.out_rule import MANIFEST
+from clothlab.sim.clock import FixedClock
+from clothlab.app.scene.scene_file import load_scene
 
 SCENES = ["drape", "hang", "wind", "terrain", "tear"]
 
@@ -113,7 +113,7 @@ def test_advance_equals_single_steps_bit_for_bit(name):
     """World.advance(n) runs the steps after the first in one launch where nothing acts between them (the tear
     scene checks its links after every step, so it steps one by one): the cloth, the clock and the counters
     equal n calls of step() exactly, with tethers (hang) and a grab held during the steps."""
-    from sim.world import World
+    from clothlab.sim.world import World
 
     a, b = (World(load_scene(name, res=12)) for _ in range(2))
     for w in (a, b):
@@ -137,8 +137,8 @@ def test_the_branch_free_collision_pass_equals_the_general_one(colliders):
     state, with the cloth lying on the sphere or the ground, one step of each agrees: bit for bit on the ground
     alone, to a unit in the last place where a sphere is touched (the vector code rounds differently there; over
     many steps the contacts' stick-or-slip amplifies that, as it does any rounding)."""
-    from sim.colliders import Box, ColliderSet, Plane, Sphere
-    from sim.world import World
+    from clothlab.sim.colliders import Box, ColliderSet, Plane, Sphere
+    from clothlab.sim.world import World
 
     flat, general = (World(load_scene("drape", res=16)) for _ in range(2))
     for w in (flat, general):
@@ -174,8 +174,8 @@ def test_the_branch_free_tether_pass_equals_the_general_one():
     made once a step (sim/tethers.gather_anchors); a box far away forces the general pass, which reads each
     anchor every substep. With a grabbed particle dragged between steps (a moving anchor), the two stay equal
     bit for bit; and the tethers act: the same drag without them ends elsewhere."""
-    from sim.colliders import Box, ColliderSet
-    from sim.world import World
+    from clothlab.sim.colliders import Box, ColliderSet
+    from clothlab.sim.world import World
 
     flat, general, off = (World(load_scene("hang", res=16)) for _ in range(3))
     general.colliders.append(Box(lo=(50.0, 50.0, 50.0), hi=(51.0, 51.0, 51.0)))

@@ -1,4 +1,4 @@
-"""Frames out (app/export.py): `clothlab simulate/render --export obj|ply|npz` files read back — vertex and face
+"""Frames out (app/offscreen/export.py): `clothlab simulate/render --export obj|ply|npz` files read back — vertex and face
 counts against the grid, uv in [0, 1], the live quads only, an untorn cloth one connected piece."""
 import json
 import struct
@@ -6,8 +6,8 @@ import struct
 import numpy as np
 import pytest
 
-from app.export import Exporter, cloth_mesh
-from app.scene_file import load_scene
+from clothlab.app.offscreen.export import Exporter, cloth_mesh
+from clothlab.app.scene.scene_file import load_scene
 from sim_helpers import world_for
 
 

@@ -4,9 +4,9 @@ positions must stay finite and bounded. Worlds are reused per grid size, so scen
 import numpy as np
 import pytest
 
-from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
-from sim.params import SimParams
-from sim.scene import ClothSpec, Scene
+from clothlab.sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
+from clothlab.sim.params import SimParams
+from clothlab.sim.scene import ClothSpec, Scene
 from sim_helpers import world_for
 
 BOUND = 1e4   # metres: "bounded" = no particle flung to infinity

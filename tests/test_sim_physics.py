@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
-from app.scene_file import load_scene
-from sim.world import World
+from clothlab.sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
+from clothlab.app.scene.scene_file import load_scene
+from clothlab.sim.world import World
 from sim_helpers import link_lengths, make_scene, make_world, world_for
 
 
@@ -106,7 +106,7 @@ def test_terrain_kernel_and_numpy_lookup_agree():
     pts[:, 1] = surf - 0.05
     w.cloth.x.from_numpy(pts.reshape(32, 32, 3).astype(np.float32))
     w.cloth.x_prev.from_numpy(pts.reshape(32, 32, 3).astype(np.float32))
-    from sim import constraints as K
+    from clothlab.sim import constraints as K
     K.collide_only(w.cloth, w._colset, 0.005, 0.0)
     y = w.cloth.x.to_numpy().reshape(-1, 3)[:, 1]
     np.testing.assert_allclose(y, surf + 0.005, atol=2e-5)
@@ -197,7 +197,7 @@ def test_the_one_launch_tear_check_breaks_exactly_what_the_parallel_one_does():
     """sim/tearing.py: the serial check (detection + crossing in one launch, the grids that step serially) and
     the parallel pair of kernels break the same stretch links, the same shear/bend links across them and leave
     the same quads alive, on the same overstretched state; and on the next check nothing more breaks."""
-    from sim.tearing import Tearing
+    from clothlab.sim.tearing import Tearing
 
     w = world_for(load_scene("hang", res=12))
     c = w.cloth

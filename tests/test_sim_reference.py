@@ -14,8 +14,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sim.colliders import Plane, Sphere
-from sim.reference import ClothState, constraint_error, reference_step, reference_steps
+from clothlab.sim.colliders import Plane, Sphere
+from clothlab.sim.reference import ClothState, constraint_error, reference_step, reference_steps
 from sim_helpers import make_world
 
 N = 12

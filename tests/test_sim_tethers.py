@@ -3,7 +3,7 @@ dragged cloth follows without overstretching, and the constraint is exactly the 
 import numpy as np
 import pytest
 
-from app.scene_file import load_scene
+from clothlab.app.scene.scene_file import load_scene
 from sim_helpers import make_world, world_for
 
 
@@ -24,7 +24,7 @@ def _drag_corner(tethers):
     """A free 32² cloth lying on the ground; one corner particle is grabbed and dragged 3 m away and 2 m up in
     1 s, then held for 1 s: the cloth hangs from that one particle. -> (metrics, worst mean and max stretch
     during the last 0.5 s, positions, start positions)."""
-    from sim.colliders import Plane
+    from clothlab.sim.colliders import Plane
 
     w = make_world(nx=32, ny=32, size=(1.0, 1.0), center=(0.0, 0.02, 0.0), colliders=[Plane(0.0)],
                    tethers=tethers)
@@ -59,7 +59,7 @@ def test_tethers_are_unilateral_and_exact():
     bit); one beyond it lands at exactly L, on the line from the anchor through where it was."""
     import taichi as ti
 
-    from sim.tethers import tether_particle
+    from clothlab.sim.tethers import tether_particle
 
     w = make_world(nx=10, ny=10, size=(0.9, 0.9), center=(0.0, 1.0, 0.0), plane="xy", gravity=(0.0, 0.0, 0.0),
                    pins={"corners": ["top-left"]})

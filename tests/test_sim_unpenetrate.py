@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
+from clothlab.sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
 from sim_helpers import make_world
 
 

@@ -10,8 +10,8 @@ import os
 import numpy as np
 import pytest
 
-from app.scene_file import load_scene
-from sim.world import World
+from clothlab.app.scene.scene_file import load_scene
+from clothlab.sim.world import World
 
 STEPS = 100_000
 CHUNK = 100             # steps between checks

@@ -1,11 +1,11 @@
-"""The cheaper front end (app/ti_frontend.py) generates the same code: Taichi's vector helpers built directly
+"""The cheaper front end (app/taichi_tuning/frontend.py) generates the same code: Taichi's vector helpers built directly
 give the same bits as Taichi's own inlined versions, and the closed forms."""
 import sys
 
 import numpy as np
 import taichi as ti
 
-from app import ti_frontend
+from clothlab.app.taichi_tuning import frontend as ti_frontend
 
 
 def _kernel(out, a, m):

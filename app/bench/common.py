@@ -119,8 +119,8 @@ def machine_info(arch="cpu"):
 
 
 def _atomic_write(path: Path, write):
-    """write(tmp) then rename onto path: app/atomic.py (umask permissions, stale temporaries swept)."""
-    from app.atomic import atomic_file
+    """write(tmp) then rename onto path: app/offscreen/atomic.py (umask permissions, stale temporaries swept)."""
+    from clothlab.app.offscreen.atomic import atomic_file
 
     with atomic_file(path) as tmp:
         write(tmp)

@@ -33,7 +33,7 @@ def sim_md(j):
     p = j["peer"]
     names = list(p["ms_per_frame"])
     out += ["**Peer: Warp's `benchmark_cloth` set-up** (ms per 1/60 s frame of 16 substeps, median of "
-            f"{p['frames']} frames; clothlab = `app/bench/peer_cloth.py`):", "",
+            f"{p['frames']} frames; clothlab = `app/bench/peers/warp_cloth_setup.py`):", "",
             "| grid | " + " | ".join(names) + " | clothlab / warp_cpu | numpy / clothlab |",
             "|---|" + "---|" * (len(names) + 2)]
     for k, d in enumerate(p["dims"]):
@@ -80,7 +80,7 @@ def sim_md(j):
                 f"k_eff = {e['k_eff_over_k']:.2f} k); Verlet + constraints ({v['solver']}) stable in {n_v}/"
                 f"{len(v['dt']) * len(v['iterations'])} cells of dt × {v.get('pass_key', 'iterations')}."]
     if "tethers" in j:
-        from app.bench.sim_tethers import summary_rows
+        from clothlab.app.bench.sim.tethers import summary_rows
 
         tt = j["tethers"]
         c = tt["cost"]
@@ -277,7 +277,7 @@ def defaults_md(d, where):
 
 def _defaults_record(out_dir, defaults):
     """-> (record, how the summary names it) or (None, None)."""
-    from app.assets import asset_path
+    from clothlab.app.scene.assets import asset_path
 
     for path, where in ((Path(defaults) if defaults else None, f"`{Path(defaults).name}`" if defaults else ""),
                         (out_dir / "defaults.json", "`defaults.json`"),
@@ -291,7 +291,7 @@ def summary(out_dir, defaults=None):
     out_dir = Path(out_dir)
     lines = []
     targets = []
-    from app.bench.summary_perf import startup_md, window_md
+    from clothlab.app.bench.summary_perf import startup_md, window_md
 
     for part, fn in (("sim", sim_md), ("fit", fit_md), ("render", render_md), ("startup", startup_md),
                      ("window", window_md)):
@@ -310,7 +310,7 @@ def summary(out_dir, defaults=None):
     if d:
         lines += defaults_md(d, where) + [""]
     text = "\n".join(lines).rstrip("\n") + "\n"
-    from app.atomic import atomic_file
+    from clothlab.app.offscreen.atomic import atomic_file
 
     with atomic_file(out_dir / "summary.md") as tmp:
         Path(tmp).write_text(text)

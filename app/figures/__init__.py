@@ -11,8 +11,11 @@ import json
 import shutil
 from pathlib import Path
 
-from app.figures import ch2, ch3, ch3_solvers, ch4
-from app.figures.common import Figure, FigureMaker
+from clothlab.app.figures import ch2
+from clothlab.app.figures import ch3
+from clothlab.app.figures import ch3_solvers
+from clothlab.app.figures import ch4
+from clothlab.app.figures.common import Figure, FigureMaker
 
 RECIPES = ch2.FIGURES + ch3.FIGURES + ch3_solvers.FIGURES + ch4.FIGURES     # the order of index.md
 
@@ -51,9 +54,9 @@ def write_index(out: Path, figs, quick):
 
 def make_figures(out, quick=False, log=print):
     """Build every figure into a temporary folder beside `out`; it replaces `out` as a whole when complete
-    (where the folder rule of app/out_rule.py lets it)."""
-    from app.atomic import atomic_dir, check_out_place
-    from app.out_rule import cache_input
+    (where the folder rule of app/offscreen/out_rule.py lets it)."""
+    from clothlab.app.offscreen.atomic import atomic_dir, check_out_place
+    from clothlab.app.offscreen.out_rule import cache_input
 
     out = Path(check_out_place(out, "--out", "dir", inputs=cache_input()))
     with atomic_dir(out) as tmp:

@@ -1,13 +1,13 @@
 """Chapter 2 (rendering): lighting terms, normal mapping, shadow mapping, holes, the kinds of light."""
 import dataclasses
 
-from app.figures.common import Figure
+from clothlab.app.figures.common import Figure
 
 
 def fig_2_7(fm):
     """Ambient only -> + diffuse -> + specular: the three terms of eq. 2.10 on the sphere and the cloth."""
-    from app.world_view import bind_world, cloth_fields, collider_meshes
-    from render import mesh as M
+    from clothlab.app.scene.world_view import bind_world, cloth_fields, collider_meshes
+    from clothlab.render import mesh as M
 
     sb = fm.settled_drape()
     r = sb.renderer
@@ -63,14 +63,14 @@ def fig_2_12(fm):
 def front_light(scene, settings):
     """A high sun from the camera's side: the hanging scenes face +z (the day-night sun always stands at -z).
     It is steep enough that the cloth's shadow falls on the ground just behind the cloth."""
-    from render.lights import DirectionalLight, LightRig
+    from clothlab.render.lights import DirectionalLight, LightRig
 
     return LightRig([DirectionalLight((-0.6, -1.0, -0.3), (1.0, 0.97, 0.92), 1.0)], (0.22, 0.23, 0.26))
 
 
 def above_camera():
     """Looking down on the hanging cloth and the ground behind it, where its shadow lies."""
-    from render.camera import Camera
+    from clothlab.render.camera import Camera
 
     return Camera((0.6, 3.2, 3.4), (0.0, 0.9, -0.4), fov_deg=45.0)
 
@@ -101,7 +101,7 @@ def fig_2_14(fm):
 
 
 def fig_2_3(fm):
-    from render.lights import DirectionalLight, LightRig, PointLight, SpotLight
+    from clothlab.render.lights import DirectionalLight, LightRig, PointLight, SpotLight
 
     amb = (0.06, 0.06, 0.07)
     rigs = {

@@ -1,5 +1,5 @@
 """Chapter 3 (simulation): wind and colliders, the drape over time, stiffness from the neighbour pattern."""
-from app.figures.common import Figure
+from clothlab.app.figures.common import Figure
 
 
 def fig_3_6(fm):

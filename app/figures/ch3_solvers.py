@@ -6,7 +6,7 @@ Each recipe returns its numbers in Figure.data; the charts are drawn from those 
 """
 import numpy as np
 
-from app.figures.common import Figure
+from clothlab.app.figures.common import Figure
 
 PASSES = (1, 2, 4, 8, 16)
 # curve -> (legend, SimParams): the thesis's link-by-link Gauss-Seidel, the code's default with each row and
@@ -35,7 +35,7 @@ def settled_stretch(world, seconds, samples=5):
 
 def fig_3_solvers(fm, passes=PASSES, seconds=1.5):
     """Mean stretch of the hanging cloth after it settles, against the passes per step of each solver."""
-    from app.bench.sim_worlds import PASS_KEY
+    from clothlab.app.bench.sim.worlds import PASS_KEY
 
     world = fm.sandbox("hang", tethers=False).world
     stretch = {}
@@ -91,8 +91,8 @@ def fig_3_iterations(fm, counts=(1, 4, 16), seconds=2.0):
 def fig_3_stability(fm, seconds=None, n_k=None, n_dt=None):
     """Largest stable time step of explicit Euler springs against the spring stiffness, beside the linear
     bound, under the bench's fast drag; Verlet with Jakobsen constraints on the same drag at every step tried."""
-    from app.bench.sim_stability import explicit_bound_dt, k_eff, stable_after
-    from app.bench.sim_worlds import configure
+    from clothlab.app.bench.sim.stability import explicit_bound_dt, k_eff, stable_after
+    from clothlab.app.bench.sim.worlds import configure
 
     seconds = seconds or (0.3 if fm.quick else 1.0)
     ks = list(np.geomspace(10.0, 1e5, n_k or (5 if fm.quick else 9)))

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from app.figures.common import Figure
+from clothlab.app.figures.common import Figure
 
 
 def fig_4_7(fm):
@@ -74,8 +74,8 @@ def draw_sweep(fm, rep, name):
 
 
 def tables_4_1_to_4_3(fm):
-    from fit.report import TABLE_41_N
-    from fit.synth import MATERIALS
+    from clothlab.fit.report import TABLE_41_N
+    from clothlab.fit.synth import MATERIALS
 
     size = fm.sz.fit_size
     reports = {}

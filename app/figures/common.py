@@ -1,7 +1,7 @@
 """What every figure recipe shares: the `Figure` record, the sizes, and `FigureMaker`'s plumbing.
 
 One Renderer is shared by all render figures (its kernels are compiled once); variants of a scene
-reuse one World through set_params/reset; fitted materials come from app.bundled's cache. The
+reuse one World through set_params/reset; fitted materials come from app.scene.bundled's cache. The
 recipes themselves live in ch2.py, ch3.py and ch4.py, one module per thesis chapter.
 """
 import dataclasses
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.errors import UserError
+from clothlab.app.errors import UserError
 
 
 @dataclass
@@ -60,7 +60,7 @@ class FigureMaker:
     """Worlds, the renderer and fitted materials for the recipes; writes images into `out`."""
 
     def __init__(self, out: Path, quick: bool, log=print):
-        from app.tiinit import current_arch, init_taichi, is_initialised
+        from clothlab.app.taichi_tuning.tiinit import current_arch, init_taichi, is_initialised
 
         if not is_initialised():
             init_taichi("cpu")
@@ -76,8 +76,8 @@ class FigureMaker:
     @property
     def renderer(self):
         if self._renderer is None:
-            from render.renderer import Renderer
-            from render.settings import RenderSettings
+            from clothlab.render.renderer import Renderer
+            from clothlab.render.settings import RenderSettings
 
             self._renderer = Renderer(RenderSettings(width=self.sz.width, height=self.sz.height,
                                                      shadow_size=self.sz.shadow))
@@ -85,12 +85,12 @@ class FigureMaker:
 
     def sandbox(self, scene_name, material="plain", lights_fn=None, camera=None, **sim):
         """A Sandbox on a (cached) World of the scene, sharing the one renderer; the world is reset."""
-        from app.actions import Sandbox
-        from app.sandbox_setup import camera_for
-        from app.scene_file import load_scene
-        from app.scene_render import lights_for
-        from app.world_view import bind_world
-        from sim.world import World
+        from clothlab.app.sandbox.actions import Sandbox
+        from clothlab.app.sandbox.setup import camera_for
+        from clothlab.app.scene.scene_file import load_scene
+        from clothlab.app.scene.scene_render import lights_for
+        from clothlab.app.scene.world_view import bind_world
+        from clothlab.sim.world import World
 
         if scene_name not in self._worlds:
             scene = load_scene(scene_name, res=self.sz.res)
@@ -119,7 +119,7 @@ class FigureMaker:
 
     @staticmethod
     def close_camera():
-        from render.camera import Camera
+        from clothlab.render.camera import Camera
 
         return Camera((0.0, 1.55, 1.25), (0.0, 0.95, 0.1), fov_deg=40.0)
 
@@ -154,11 +154,11 @@ class FigureMaker:
 
     # ------------------------------------------------------------------ fitted materials
     def fitted(self, material, size, figures=False):
-        """Fit folder of a bundled synthetic material (the synth zip comes from app.bundled's cache)."""
+        """Fit folder of a bundled synthetic material (the synth zip comes from app.scene.bundled's cache)."""
         key = (material, size, figures)
         if key in self._fits:
             return self._fits[key]
-        from app.bundled import bundled_material
+        from clothlab.app.scene.bundled import bundled_material
 
         d = bundled_material(material, size=size)
         if figures and not (d / "fig_reconstruction.png").is_file():
@@ -172,9 +172,9 @@ class FigureMaker:
         return self.fitted("wool", self.sz.fit_size, figures=True)
 
     def fit_with_figures(self, bundled_dir, material, size):
-        from fit.loader import load_stack
-        from fit.pipeline import FitParams, fit_stack
-        from fit.report import write_output
+        from clothlab.fit.loader import load_stack
+        from clothlab.fit.pipeline import FitParams, fit_stack
+        from clothlab.fit.report import write_output
 
         synth = bundled_dir.parent / "synth"
         zips = sorted(synth.glob("*.zip"))
@@ -194,7 +194,7 @@ class FigureMaker:
         fits read), as DIR/name."""
         from PIL import Image
 
-        from app.bundled import bundled_material
+        from clothlab.app.scene.bundled import bundled_material
 
         zips = sorted((bundled_material(material, size=self.sz.fit_size).parent / "synth").glob("*.zip"))
         if not zips:

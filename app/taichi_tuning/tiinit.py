@@ -1,0 +1,113 @@
+"""The one place that calls ti.init (library modules never do it at import)."""
+import os
+
+_state = {"arch": None}
+
+
+def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", **kwargs) -> str:
+    """Initialise Taichi once per process. arch is 'cpu' or 'gpu'.
+
+    codegen: how much machine-code generation the CPU kernels get, "lean" (the default), "quick" for a command
+    that launches each kernel a few times, or "taichi" (app/taichi_tuning/codegen.py; CLOTHLAB_CODEGEN overrides it).
+    Calling it again with the same arch is a no-op, so the CLI, tests and
+    library entry points can all call it safely. Returns the arch in use.
+    """
+    import taichi as ti
+
+    arch = arch_for(arch)
+    if _state["arch"] == arch:
+        return arch
+    # ti.init starts a daemon thread that checks online for a newer Taichi once a day. Without a network it
+    # is still parsing TLS certificates when a short command exits, and OpenSSL's exit clean-up then races
+    # it: about 1 process in 20 died with SIGSEGV/SIGBUS after all its work was done. Off unless the user
+    # set TI_SKIP_VERSION_CHECK themselves.
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    kwargs.setdefault("default_fp", ti.f32)
+    kwargs.setdefault("random_seed", 0)
+    kwargs.setdefault("log_level", ti.WARN)
+    # Taichi's own control-flow-graph optimization (store forwarding, dead-store elimination on its IR) grows
+    # faster than linearly with a kernel's size: on the staged shading kernel it was most of a cold compile, and
+    # the images are identical without it. LLVM does the same work on the generated code, so warm kernels run
+    # as fast (docs/performance.md has the figures).
+    kwargs.setdefault("cfg_optimization", False)
+    # Offline cache is left on deliberately: it turns the cold JIT of the
+    # large kernels into a disk load on every later run. CLOTHLAB_TI_CACHE moves it.
+    # A place that cannot be written (under a file, read-only) made Taichi die by a signal: a temporary one instead.
+    kwargs.setdefault("offline_cache_file_path", str(kernel_cache()))
+    profile = os.environ.get("CLOTHLAB_STARTUP_PROFILE")
+    if profile:
+        from clothlab.app.taichi_tuning import startup_profile
+
+        startup_profile.install(profile)      # where start-up time goes (clothlab bench startup)
+    import time
+
+    t0 = time.perf_counter()
+    from clothlab.app.taichi_tuning import codegen as cg
+
+    if arch == "cpu":          # (the options are the process's: a GPU backend's code generation is left alone)
+        cg.apply(codegen)      # before ti.init, which generates the runtime's machine code
+    else:
+        cg.level_for(codegen), cg.extra_options()      # (checked all the same)
+    with _without(TAICHI_READS):     # Taichi reads them itself: TI_ARCH=cpu was an assertion failure (SIGABRT)
+        ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
+    if profile:
+        startup_profile.note("init_s", time.perf_counter() - t0)
+    if not os.environ.get("CLOTHLAB_TI_FULL_NOTES"):
+        from clothlab.app.taichi_tuning.frontend import install
+
+        install()      # one source note per statement: halves the front end's time (app/taichi_tuning/frontend.py)
+    _state["arch"] = arch
+    return arch
+
+
+TAICHI_READS = ("TI_ARCH", "TI_OFFLINE_CACHE_FILE_PATH")      # checked here, then hidden from ti.init
+
+
+def arch_for(arch: str) -> str:
+    """The backend a process runs on: TI_ARCH if set (it overrides --arch, as in Taichi), else `arch`; each
+    must be 'cpu' or 'gpu' (one line, exit 2 otherwise: Taichi aborts or crashes on a name it cannot use)."""
+    from clothlab.app.errors import UserError
+
+    env = os.environ.get("TI_ARCH")
+    if env is not None:
+        if env.strip().lower() not in ("cpu", "gpu"):
+            raise UserError(f"environment TI_ARCH must be 'cpu' or 'gpu' (as --arch), got {env!r}; unset it or "
+                            "give --arch")
+        return env.strip().lower()
+    if arch not in ("cpu", "gpu"):
+        raise UserError(f"--arch must be 'cpu' or 'gpu', got {arch!r}")
+    return arch
+
+
+def kernel_cache():
+    """Taichi's offline kernel cache: CLOTHLAB_TI_CACHE, else TI_OFFLINE_CACHE_FILE_PATH, else Taichi's default
+    (~/.cache/taichi/ticache); a temporary folder for this run where that cannot be written (app/scene/cache_dirs.py)."""
+    from clothlab.app.scene.cache_dirs import usable
+
+    path = os.environ.get("CLOTHLAB_TI_CACHE") or os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+    if not path:
+        from taichi.lang import impl
+
+        path = impl.default_cfg().offline_cache_file_path
+    return usable(path, "Taichi's kernel cache", "ticache")
+
+
+class _without:
+    """Environment variables removed for the duration of a `with` block, then restored."""
+
+    def __init__(self, names):
+        self.names, self.saved = names, {}
+
+    def __enter__(self):
+        self.saved = {n: os.environ.pop(n) for n in self.names if n in os.environ}
+
+    def __exit__(self, *exc):
+        os.environ.update(self.saved)
+
+
+def current_arch():
+    return _state["arch"] or "cpu"
+
+
+def is_initialised() -> bool:
+    return _state["arch"] is not None
