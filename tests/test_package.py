@@ -31,12 +31,12 @@ def pyproject():
 
 
 def package_dirs():
-    """Every package folder in the checkout, as dotted names."""
-    found = set()
+    """Every package folder in the checkout, as the dotted names it installs under (clothlab.app.bench, ...)."""
+    found = {"clothlab"}
     for top in TOP:
         for init in (ROOT / top).rglob("__init__.py"):
             if "__pycache__" not in init.parts:
-                found.add(".".join(init.parent.relative_to(ROOT).parts))
+                found.add(".".join(("clothlab",) + init.parent.relative_to(ROOT).parts))
     return found
 
 
@@ -47,15 +47,13 @@ def asset_files():
                   if p.is_file() and p.suffix not in (".py", ".pyc") and "__pycache__" not in p.parts)
 
 
-def test_discovery_finds_every_package_and_package_data_covers_every_asset():
-    from setuptools import find_packages
-
+def test_pyproject_lists_every_package_under_one_namespace_and_every_asset():
     cfg = pyproject()
-    find = cfg["tool"]["setuptools"]["packages"]["find"]
-    pkgs = set(find_packages(where=str(ROOT), include=find["include"], exclude=find.get("exclude", ())))
-    assert pkgs == package_dirs(), f"discovered {sorted(pkgs)} vs folders {sorted(package_dirs())}"
-    assert {"clothlab.app.bench", "clothlab.app.figures"} <= pkgs and not any(p.startswith("tests") for p in pkgs)
-    patterns = cfg["tool"]["setuptools"]["package-data"]["assets"]
+    st = cfg["tool"]["setuptools"]
+    assert st["package-dir"] == {"clothlab": "."}          # the folders stay; the import name is clothlab
+    assert set(st["packages"]) == package_dirs(), sorted(set(st["packages"]) ^ package_dirs())
+    assert all(p == "clothlab" or p.startswith("clothlab.") for p in st["packages"])
+    patterns = st["package-data"]["clothlab.assets"]
     files = asset_files()
     assert {"defaults.json", "scenes/drape.toml", "heightmaps/hills.png", "masks/holes.png"} <= set(files)
     for f in files:
@@ -63,6 +61,8 @@ def test_discovery_finds_every_package_and_package_data_covers_every_asset():
     # tomllib is imported by the scene reader: Python 3.11 at least, and the project says so
     assert cfg["project"]["requires-python"] == ">=3.11"
     assert cfg["project"]["scripts"]["clothlab"] == "clothlab.app.commands.cli:main"
+    taichi = [d for d in cfg["project"]["dependencies"] if d.startswith("taichi")]
+    assert taichi and "<" in taichi[0], "the Taichi requirement has an upper bound (the tuning was checked on 1.7)"
 
 
 def build_wheel(dest: Path) -> Path:
@@ -81,18 +81,24 @@ def wheel(tmp_path_factory):
     return build_wheel(tmp_path_factory.mktemp("wheel"))
 
 
-def test_wheel_holds_every_subpackage_every_asset_and_the_console_script(wheel):
-    names = set(zipfile.ZipFile(wheel).namelist())
+def test_wheel_installs_only_clothlab_with_every_subpackage_asset_and_the_console_script(wheel):
+    z = zipfile.ZipFile(wheel)
+    names = set(z.namelist())
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"clothlab"}, f"the wheel claims import names {sorted(tops)}"
+    (tl,) = [n for n in names if n.endswith(".dist-info/top_level.txt")] or [None]
+    if tl:
+        assert z.read(tl).decode().split() == ["clothlab"]
     for pkg in package_dirs():
         assert f"{pkg.replace('.', '/')}/__init__.py" in names, pkg
     for top in ("app", "sim", "render", "fit"):
         for mod in (ROOT / top).rglob("*.py"):
-            assert str(mod.relative_to(ROOT)) in names, mod
+            assert "clothlab/" + str(mod.relative_to(ROOT)) in names, mod
     for f in asset_files():
-        assert f"assets/{f}" in names, f"assets/{f} is not in the wheel"
-    assert not any(n.startswith(("tests/", "docs/")) for n in names)
+        assert f"clothlab/assets/{f}" in names, f"assets/{f} is not in the wheel"
+    assert not any(n.startswith(("clothlab/tests/", "clothlab/docs/")) for n in names)
     (ep,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
-    assert "clothlab = app.commands.cli:main" in zipfile.ZipFile(wheel).read(ep).decode()
+    assert "clothlab = clothlab.app.commands.cli:main" in z.read(ep).decode()
 
 
 @pytest.mark.slow
@@ -125,12 +131,12 @@ def imports(path: Path):
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for a in node.names:
-                yield node.lineno, a.name, []
+                yield node.lineno, a.name.removeprefix("clothlab."), []
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
                 base = ".".join(pkg[:len(pkg) - node.level + 1] + ([base] if base else []))
-            yield node.lineno, base, [a.name for a in node.names]
+            yield node.lineno, base.removeprefix("clothlab."), [a.name for a in node.names]
 
 
 def test_libraries_import_nothing_from_the_app_nor_from_each_other():
@@ -166,11 +172,12 @@ def test_no_module_imports_a_private_name_of_another():
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
                 for a in node.names:
-                    if a.name in ours or a.name.split(".")[0] in TOP:
-                        aliases[a.asname or a.name] = a.name
+                    name = a.name.removeprefix("clothlab.")
+                    if name in ours or name.split(".")[0] in TOP:
+                        aliases[a.asname or a.name] = name
             elif isinstance(node, ast.ImportFrom) and node.module:
-                for a in node.names:                         # `from render import mesh as M`
-                    full = f"{node.module}.{a.name}"
+                for a in node.names:                         # `from clothlab.render import mesh as M`
+                    full = f"{node.module.removeprefix('clothlab.')}.{a.name}"
                     if full in ours:
                         aliases[a.asname or a.name] = full
         for node in ast.walk(tree):

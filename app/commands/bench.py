@@ -13,6 +13,9 @@ from clothlab.app.commands.cli import add_arch
 PARTS = ("sim", "fit", "render", "startup", "window")
 # every name bench writes in DIR: PART.json, PART_*.json, PART*.png, defaults.json, summary.md
 BENCH_NAMES = rf"^(({'|'.join(PARTS)})(_[^/]*)?\.(json|png)|defaults\.json|summary\.md)$"
+PART_MODULES = {"sim": "clothlab.app.bench.sim.part", "fit": "clothlab.app.bench.fit.part",
+                "render": "clothlab.app.bench.render.part", "startup": "clothlab.app.bench.startup.part",
+                "window": "clothlab.app.bench.render.window_frame"}
 
 
 def register(sub):
@@ -37,9 +40,8 @@ def register(sub):
 
 def run(args):
     from clothlab.app.bench.common import Mode, log
-    from clothlab.app.taichi_tuning.tiinit import init_taichi
-
     from clothlab.app.offscreen.atomic import check_out_place
+    from clothlab.app.taichi_tuning.tiinit import init_taichi
 
     if args.only and args.part != "sim":
         from clothlab.app.errors import UserError
@@ -57,7 +59,7 @@ def run(args):
     t0 = time.perf_counter()
     for part in parts:
         log(f"{part} ({mode.name}) -> {out}/{part}{'_' + args.only if args.only else ''}.json")
-        mod = importlib.import_module(f"app.bench.bench_{part}")
+        mod = importlib.import_module(PART_MODULES[part])
         res = mod.run(mode, out, only=args.only) if args.only else mod.run(mode, out)
         for name, t in res.get("targets", {}).items():
             log(f"target {name}: {t['value']:.3g} -> {'met' if t['met'] else 'NOT met'}"

@@ -7,7 +7,7 @@ install or an installed wheel, from any working directory.
 from importlib.resources import files
 from pathlib import Path
 
-ASSETS = Path(str(files("assets")))
+ASSETS = Path(str(files("clothlab.assets")))
 SCENES_DIR = ASSETS / "scenes"
 
 
