@@ -15,8 +15,10 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 @pytest.fixture(scope="session", autouse=True)
 def ti_cpu():
+    from clothlab.app import taichi_tuning
     from clothlab.app.taichi_tuning.tiinit import init_taichi
 
+    taichi_tuning.apply()          # as the `clothlab` command does (CLOTHLAB_TUNING=off: stock Taichi)
     init_taichi("cpu")
     yield
 

@@ -13,7 +13,9 @@ from conftest import ROOT, clothlab
 LINUX_X64 = sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
 PROBE = """
 import taichi as ti
+from clothlab.app import taichi_tuning
 from clothlab.app.taichi_tuning.tiinit import init_taichi
+taichi_tuning.apply()                    # as the clothlab command does
 init_taichi("cpu")
 x = ti.field(ti.f32, shape=64)
 @ti.kernel

@@ -96,9 +96,9 @@ def _main(argv):
     # garbage: frozen out of its scans.
     gc.freeze()
     gc.set_threshold(50_000, 20, 20)
-    from clothlab.app.taichi_tuning.frontend import install
+    from clothlab.app import taichi_tuning
 
-    install()        # a cheaper Taichi front end, before the commands' kernels are even decorated
+    taichi_tuning.apply()    # the command line's Taichi tuning, before the commands' kernels are even decorated
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)

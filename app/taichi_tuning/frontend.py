@@ -18,13 +18,18 @@ Four pieces of that work buy nothing for a program that compiles, and `install()
   - while Taichi's own modules are imported, `inspect.getframeinfo` (what `_inside_class` asks) reads one
     line through `linecache` as well.
 
-`CLOTHLAB_TI_FULL_NOTES=1` leaves Taichi as it is. Installed only for the Taichi versions whose front end
-has this shape (1.6–1.7); elsewhere it does nothing. `install()` runs before the command's modules are
-imported (app/commands/cli.py), so that their decorations are cheap too, and again from `init_taichi` (a no-op).
+`CLOTHLAB_TI_FULL_NOTES=1` (or `CLOTHLAB_TUNING=off`) leaves Taichi as it is. Installed only where every
+function it replaces has the source it was written for (shape.py: a hash per function, checked before anything
+is patched); elsewhere it prints one warning line and does nothing. `install()` runs from
+`clothlab.app.taichi_tuning.apply()`, which the command line calls before the commands' modules are imported
+(app/commands/cli.py), so that their decorations are cheap too.
 """
 import ast
 import os
+import sys
 import textwrap
+
+from . import shape
 
 _done = {"installed": False}
 TRACEBACK_FRAMES = 4      # innermost frames kept in a field's declaration traceback
@@ -34,24 +39,22 @@ def install() -> bool:
     """Patch Taichi's front end once per process; True if the cheaper front end is in place."""
     if _done["installed"]:
         return True
-    if os.environ.get("CLOTHLAB_TI_FULL_NOTES"):
+    if os.environ.get("CLOTHLAB_TI_FULL_NOTES") or os.environ.get("CLOTHLAB_TUNING") == "off":
         return False
     with _quick_frame_info():
-        import taichi as ti
+        import taichi  # noqa: F401  (Taichi's own import, under the cheaper frame-info lookup)
 
-    if tuple(ti.__version__[:2]) not in ((1, 6), (1, 7)):
+    ok, why = shape.matches()          # before anything is replaced: only the front end it was written for
+    if not ok:
+        if not _done.get("warned"):
+            _done["warned"] = True
+            print(f"clothlab: warning: {why}; running it without the front-end tuning", file=sys.stderr)
         return False
-    try:
-        from taichi.lang import impl
-        from taichi.lang import kernel_impl as K
-        from taichi.lang.ast import ast_transformer_utils as U
-        from taichi.lang.exception import TaichiCompilationError, TaichiSyntaxError, handle_exception_from_cpp
-    except ImportError:
-        return False
-    needed = (hasattr(U, "Builder") and hasattr(U.ASTTransformerContext, "get_pos_info")
-              and hasattr(K, "_get_tree_and_ctx") and hasattr(K, "_inside_class") and hasattr(K, "getsourcelines"))
-    if not needed:
-        return False
+    from taichi.lang import impl
+    from taichi.lang import kernel_impl as K
+    from taichi.lang.ast import ast_transformer_utils as U
+    from taichi.lang.exception import TaichiCompilationError, TaichiSyntaxError, handle_exception_from_cpp
+
     _patch_notes(impl, U, TaichiCompilationError, TaichiSyntaxError, handle_exception_from_cpp)
     _patch_source_lookup(K, U)
     _patch_inside_class(K)
@@ -221,7 +224,7 @@ def _patch_tracebacks():
             mod.get_traceback = get_traceback
 
 
-VECTOR_OPS = ("_reduce", "sum", "norm_sqr", "norm", "norm_inv", "normalized", "dot")
+VECTOR_OPS = shape.VECTOR_OPS
 ORIGINALS = {}            # name -> Taichi's own function that a direct one replaced (matrix_ops; "clamp": ti.math)
 
 

@@ -1,4 +1,9 @@
-"""The one place that calls ti.init (library modules never do it at import)."""
+"""The one place that calls ti.init (library modules never do it at import).
+
+With the command line's tuning applied (`clothlab.app.taichi_tuning.apply()`), it also sets the CPU's
+code-generation level before `ti.init` and leaves Taichi's CFG optimization off; without it, `ti.init` gets
+Taichi's own settings.
+"""
 import os
 
 _state = {"arch": None}
@@ -29,7 +34,11 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     # faster than linearly with a kernel's size: on the staged shading kernel it was most of a cold compile, and
     # the images are identical without it. LLVM does the same work on the generated code, so warm kernels run
     # as fast (docs/performance.md has the figures).
-    kwargs.setdefault("cfg_optimization", False)
+    from clothlab.app import taichi_tuning
+
+    tuned = taichi_tuning.applied()
+    if tuned:
+        kwargs.setdefault("cfg_optimization", False)
     # Offline cache is left on deliberately: it turns the cold JIT of the
     # large kernels into a disk load on every later run. CLOTHLAB_TI_CACHE moves it.
     # A place that cannot be written (under a file, read-only) made Taichi die by a signal: a temporary one instead.
@@ -44,18 +53,14 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     t0 = time.perf_counter()
     from clothlab.app.taichi_tuning import codegen as cg
 
-    if arch == "cpu":          # (the options are the process's: a GPU backend's code generation is left alone)
-        cg.apply(codegen)      # before ti.init, which generates the runtime's machine code
+    if arch == "cpu" and tuned:   # (the options are the process's: a GPU backend's code generation is left alone)
+        cg.apply(codegen)         # before ti.init, which generates the runtime's machine code
     else:
         cg.level_for(codegen), cg.extra_options()      # (checked all the same)
     with _without(TAICHI_READS):     # Taichi reads them itself: TI_ARCH=cpu was an assertion failure (SIGABRT)
         ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
-    if not os.environ.get("CLOTHLAB_TI_FULL_NOTES"):
-        from clothlab.app.taichi_tuning.frontend import install
-
-        install()      # one source note per statement: halves the front end's time (app/taichi_tuning/frontend.py)
     _state["arch"] = arch
     return arch
 

@@ -23,8 +23,10 @@ def main(argv):
     path, serve = argv[0], argv[1] == "serve"
     runs = 0 if serve else max(int(argv[1]), 5)
     d = np.load(path)
+    from clothlab.app import taichi_tuning
     from clothlab.app.taichi_tuning.tiinit import init_taichi
 
+    taichi_tuning.apply()             # tuned as the clothlab command is
     init_taichi("cpu")
     import taichi as ti
 

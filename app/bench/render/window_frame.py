@@ -36,9 +36,11 @@ def _median_ms(rows, col):
 def child(width, height, frames, scale=1.0, hold=HOLD_FPS):
     from clothlab.app.window.display import open_window
     from clothlab.app.sandbox.setup import build_sandbox, material_choices
+    from clothlab.app import taichi_tuning
     from clothlab.app.taichi_tuning.tiinit import init_taichi
     from clothlab.app.window.window import SandboxWindow, ui_workdir
 
+    taichi_tuning.apply()             # tuned as the clothlab command is
     init_taichi("cpu")
     import numpy as np
     import taichi as ti
