@@ -345,6 +345,11 @@ class World:
     def constraint_error(self) -> float:
         return float(K.constraint_error(self.cloth, 8 if self.cloth.extra_ring else 6))
 
+    def positions(self):
+        """The particles' positions now, as a numpy float32 array (nx, ny, 3) in metres (y up); particle
+        (i, j) is row i, column j (flat id i * ny + j). A copy: changing it does not move the cloth."""
+        return self.cloth.x.to_numpy()
+
     def metrics(self) -> dict:
         c, p = self.cloth, self.params
         x = c.x.to_numpy()

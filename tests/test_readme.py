@@ -53,6 +53,23 @@ def test_readme_example_runs_as_written(tmp_path):
     assert np.isfinite(px).all()
     assert px.std(axis=(0, 1)).max() > 0.05, "the rendered frame is (nearly) one flat colour"
     assert px.mean() > 0.05, "the rendered frame is black"
+    # ... and it is the frame the command draws of the same second (the scene's camera, lights and material)
+    from conftest import clothlab
+
+    c = clothlab("render", "--scene", "drape", "--frames", "30", "--width", "320", "--height", "180",
+                 "--out", tmp_path / "cli.png", cwd=tmp_path)
+    assert c.returncode == 0, c.stderr[-2000:]
+    with Image.open(tmp_path / "cli.png") as im:
+        cli = np.asarray(im.convert("RGB"), np.float32) / 255.0
+    # (the command runs on the tuned Taichi, the example on stock Taichi: the cloth may differ in its last bits,
+    # which moves a few edge pixels; another camera, light or material would change most of them)
+    off = np.abs(cli - px).max(axis=2)
+    assert (off > 16 / 255).mean() <= 0.01 and off.mean() < 1 / 255, \
+        f"{(off > 16 / 255).mean():.2%} of the pixels differ from `clothlab render` (mean {off.mean() * 255:.2f}/255)"
+    obj = (tmp_path / "drape.obj").read_text()
+    n_v = obj.count("\nv ")
+    assert n_v >= 16 * 16 and n_v == obj.count("\nvt ") and "\nf " in obj, "export_cloth wrote no cloth mesh"
+    assert (tmp_path / "wool-fitted" / "normal.png").is_file(), "write_fit wrote no material folder"
 
     # the fit: a normal map of the stack's size; the model explains the synthetic wool to well under 1 %
     m = re.search(r"normal map \((\d+), (\d+), 3\), total deviation ([0-9.]+) %", r.stdout)

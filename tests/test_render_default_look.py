@@ -18,7 +18,7 @@ EVENTS = [{"t": 0.0, "set": {"paused": True}},                            # fram
 def test_default_render_is_the_fitted_wool_and_normal_mapping_shows(tmp_path):
     from clothlab.app.scene.bundled import default_material
     from clothlab.app.commands.cli import main
-    from clothlab.app.commands.render import material_for
+    from clothlab.app.scene.view import material_for
     from clothlab.app.scene.scene_file import load_scene
 
     m = material_for(load_scene("drape"), None)                 # what `render` loads without --material

@@ -123,7 +123,7 @@ def drag_script(scene_name, width, height, seconds, res=None, seed=None):
     from clothlab.app.scene.scene_file import load_scene
     from clothlab.sim.world import World
 
-    scene = load_scene(scene_name, res=res, seed=seed)
+    scene = load_scene(scene_name, res=res, seed=seed, where="command line")
     world = World(scene, arch=current_arch())
     t_grab = min(2.0, seconds / 3)
     world.advance(int(round(t_grab * world.params.rate)))

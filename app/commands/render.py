@@ -10,7 +10,6 @@ steps the fixed-rate clock says are due (sim/clock.py), so the result does not d
 """
 import argparse
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -164,49 +163,14 @@ def settings_from_args(scene, args):
     return s.validate("command line")
 
 
-def material_for(scene, material_arg):
-    """--material DIR|plain, else the scene's [render] material (a folder, a bundled name, or 'plain'), else the
-    default look: the bundled fitted wool (app.scene.bundled.default_material, as the window and the demo show)."""
-    from clothlab.render.material import load_material, plain_material
-
-    if material_arg == "plain":
-        return plain_material()
-    if material_arg:
-        return load_material(material_arg)
-    m = ((scene.raw or {}).get("render") or {}).get("material")
-    if m is None:
-        from clothlab.app.scene.bundled import DEFAULT_NAME, DEFAULT_SIZE, default_material, is_cached
-
-        if not is_cached():
-            print(f"render: bundled {DEFAULT_NAME} material ({DEFAULT_SIZE}x{DEFAULT_SIZE}) is synthesised and "
-                  "fitted on first use, then cached (--material plain skips it)", file=sys.stderr, flush=True)
-        return load_material(default_material())
-    from clothlab.app.scene.scene_render import scene_where
-
-    if not isinstance(m, str):
-        raise UserError(f"{scene_where(scene)}: [render] material must be a string (folder, bundled name or 'plain')")
-    if m == "plain":
-        return plain_material()
-    p = Path(m)
-    if not p.is_absolute() and scene.path is not None and (Path(scene.path).parent / p).is_dir():
-        p = Path(scene.path).parent / p
-    if p.is_dir():
-        return load_material(p)
-    try:
-        from clothlab.app.scene.bundled import bundled_material
-    except ImportError:
-        raise UserError(f"{scene_where(scene)}: [render] material {m!r} is not a folder and bundled materials "
-                        "are not available") from None
-    return load_material(bundled_material(m))
-
-
 def build(args):
     """scene, world, renderer, camera, lights from the arguments (the app's extensions reuse this)."""
     from clothlab.app.taichi_tuning import codegen
     from clothlab.app.scene.scene_file import load_scene
     from clothlab.app.taichi_tuning.tiinit import init_taichi
 
-    scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None))
+    scene = load_scene(args.scene, res=getattr(args, "res", None), seed=getattr(args, "seed", None),
+                       where="command line")
     from clothlab.app.offscreen.out_rule import check_apart
 
     for flag in ("--out", "--video"):     # apart from the files the scene names, too (mask, height map, material)
@@ -220,11 +184,12 @@ def build(args):
     from clothlab.app.scene.scene_render import lights_for
     from clothlab.render.renderer import Renderer
     from clothlab.app.scene.scene_render import camera_for
+    from clothlab.app.scene.view import material_for
     from clothlab.sim.world import World
 
     rig = lights_for(scene, settings)
     camera = camera_for(scene, settings)
-    material = material_for(scene, args.material)
+    material = material_for(scene, args.material)       # (app/scene/view.py: the library view draws the same)
     world = World(scene, arch=current_arch())
     renderer = Renderer(settings)
     from clothlab.app.scene.world_view import bind_world

@@ -130,7 +130,7 @@ def run(args):
     from clothlab.app.window.window import ui_workdir
 
     check_window_options(args)
-    load_scene(args.scene, res=args.res)   # a bad scene is named first, with or without a display
+    load_scene(args.scene, res=args.res, where="command line")   # a bad scene is named first, display or not
     check_display()   # before any Taichi work: the no-display path is instant
     resolve_window_paths(args)
     init_taichi(args.arch)

@@ -115,6 +115,14 @@ def write_mesh(path, mesh, fmt: str):
     return Path(path)
 
 
+def export_cloth(world, path, fmt=None):
+    """Write the cloth of a `clothlab.sim.world.World` as it is now to `path`, atomically: OBJ, PLY or NPZ
+    (fmt, else the path's suffix), one vertex per particle with its normal and uv, one quad per live quad
+    (module docstring). Refuses (ValueError) another format. Returns the path."""
+    fmt = (fmt or Path(path).suffix.lstrip(".")).lower()
+    return write_mesh(path, cloth_mesh(world.cloth), fmt)
+
+
 class Exporter:
     """Writes `cloth_NNNNN.FMT` per exported frame and `colliders.FMT` once into a folder."""
 

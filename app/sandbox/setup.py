@@ -48,7 +48,7 @@ def build_sandbox(scene_name, width, height, material=None, res=None, arch="cpu"
     from clothlab.app.scene.scene_file import load_scene
     from clothlab.sim.world import World
 
-    scene = load_scene(scene_name, res=res, seed=seed, **(sim_overrides or {}))
+    scene = load_scene(scene_name, res=res, seed=seed, **(sim_overrides or {}), where="command line")
     settings = render_settings_for(scene, width, height, **(settings_overrides or {}))
     world = World(scene, arch=current_arch())
     renderer = Renderer(settings)

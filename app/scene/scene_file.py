@@ -62,7 +62,8 @@ def _sim_params(tab, where):
     return dataclasses.replace(d, **kw)
 
 
-def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
+def parse_scene(raw: dict, name: str, path: Path = None, where="command line", **overrides) -> Scene:
+    """A scene file's tables (raw) -> Scene; errors name the file (or the scene's name), table and field."""
     label = f"scene {path.name if path else name}"
     base = path.parent if path else C.SCENES_DIR
     C.check_keys(raw, TOP_LEVEL, label)
@@ -164,18 +165,20 @@ def parse_scene(raw: dict, name: str, path: Path = None, **overrides) -> Scene:
     pins["corner_size"] = C.get_number(pt, "corner_size", w, default=1, lo=1, hi=64, integer=True)
     scene = Scene(name=str(raw.get("name", name)), path=path, cloth=cloth, params=params,
                   colliders=colliders, pins=pins, raw=raw)
-    return apply_overrides(scene, **overrides, scene_where=f"{label}: [sim]")
+    return apply_overrides(scene, **overrides, where=where, scene_where=f"{label}: [sim]")
 
 
 def apply_overrides(scene: Scene, res=None, seed=None, where="command line", scene_where=None, **changes) -> Scene:
     """--res / --seed / SimParams fields (--solver, --iterations, --substeps, --rate ...) on top of a scene.
-    Errors name `where` for an override, else the scene's file (`scene_where`, e.g. "scene a.toml: [sim]")."""
+    Errors name `where` for an override (the command line's flags, or a Python caller's keyword arguments),
+    else the scene's file (`scene_where`, e.g. "scene a.toml: [sim]")."""
+    flag = (lambda k: f"--{k}") if where == "command line" else (lambda k: f"{k}=")
     changes = {k: v for k, v in changes.items() if v is not None}
     if "rate" in changes:
-        changes["rate"] = C.check_rate(changes["rate"], f"{where}: --rate")
+        changes["rate"] = C.check_rate(changes["rate"], f"{where}: {flag('rate')}")
     if res is not None:
-        if not (isinstance(res, int) and 2 <= res <= 1024):
-            raise UserError(f"{where}: --res must be an integer in 2..1024, got {res!r}")
+        if not (isinstance(res, int) and not isinstance(res, bool) and 2 <= res <= 1024):
+            raise UserError(f"{where}: {flag('res')} must be an integer in 2..1024, got {res!r}")
         scene.cloth = dataclasses.replace(scene.cloth, nx=res, ny=res)
     if seed is not None:
         scene.seed = C.check_seed(seed, f"{where}: --seed")
@@ -192,8 +195,26 @@ def apply_overrides(scene: Scene, res=None, seed=None, where="command line", sce
     return scene
 
 
-def load_scene(name_or_path, **overrides) -> Scene:
-    """A scene by name (assets/scenes/NAME.toml) or path; overrides: res, seed, and SimParams fields."""
-    path = C.scene_path(name_or_path)
+def load_scene(scene, *, where="load_scene", **overrides) -> Scene:
+    """Read a scene into a `clothlab.sim.scene.Scene` (what `clothlab.sim.world.World` takes).
+
+    scene: the name of a bundled scene (drape, hang, wind, terrain, tear: assets/scenes/NAME.toml), a path to
+    a TOML file, or a dict holding the same tables (what `tomllib.load` returns; it is not modified).
+    overrides: `res` (particles per side, 2..1024), `seed`, and any `clothlab.sim.params.SimParams` field
+    (solver, iterations, substeps, rate, ...). `where` names the overrides in error messages.
+    Returns the Scene; its `raw` keeps every table, so the renderer's [render], [camera] and [[light]] are read
+    from it too. Refuses (`clothlab.app.errors.UserError`, a ValueError whose one line names the file or
+    "scene dict", the table and the field): unknown scenes, tables or fields, and bad values.
+    """
+    if isinstance(scene, dict):
+        import copy
+
+        name = scene.get("name", "dict")
+        return parse_scene(copy.deepcopy(scene), name if isinstance(name, str) else "dict", None, where=where,
+                           **overrides)
+    if not isinstance(scene, (str, Path)):
+        raise UserError(f"load_scene: a scene name, a path to a .toml file or a dict of its tables, "
+                        f"got {type(scene).__name__}")
+    path = C.scene_path(scene)
     raw = C.read_toml(path)
-    return parse_scene(raw, path.stem, path, **overrides)
+    return parse_scene(raw, path.stem, path, where=where, **overrides)
