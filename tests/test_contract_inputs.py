@@ -70,7 +70,9 @@ def test_rate_has_one_rule_in_toml_and_on_the_command_line(tmp_path):
     for r in (59, 59.5, 1000):
         with pytest.raises(INPUT_ERRORS):
             load_scene(write(tmp_path, f"[sim]\nrate = {r}\n"))
-        with pytest.raises(INPUT_ERRORS, match="--rate"):
+        with pytest.raises(INPUT_ERRORS, match="command line: --rate"):
+            load_scene("drape", rate=r, where="command line")
+        with pytest.raises(INPUT_ERRORS, match=r"^load_scene: rate= must be one of 60, 100"):    # a Python caller
             load_scene("drape", rate=r)
 
 
