@@ -14,7 +14,8 @@ from app.errors import UserError
 from render.camera import Camera
 from render.lights import (TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, DirectionalLight, LightRig, PointLight, SpotLight,
                            day_night)
-from render.settings import LIGHT_CHOICES, PCF_CHOICES, RenderSettings
+from render.settings import AMBIENT_CHOICES, ANTIALIAS_CHOICES, LIGHT_CHOICES, PCF_CHOICES, RenderSettings
+from render.sky import sky_for
 
 
 def scene_where(scene):
@@ -28,7 +29,7 @@ def scene_where(scene):
 
 RENDER_KEYS = {"width", "height", "shadows", "shadow_size", "pcf", "pcf_radius", "normal_map", "light",
                "time_of_day", "uv_scale", "bias_const", "bias_slope", "point_shadows", "sky_reflection",
-               "ambient", "material"}
+               "ambient", "material", "bias_normal", "translucency", "ambient_model", "antialias"}
 
 
 def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSettings:
@@ -52,8 +53,13 @@ def settings_for_scene(scene, base: RenderSettings | None = None) -> RenderSetti
         s.pcf = get_choice(t, "pcf", where, PCF_CHOICES)
     if "light" in t:
         s.light = get_choice(t, "light", where, LIGHT_CHOICES)
+    if "ambient_model" in t:
+        s.ambient_model = get_choice(t, "ambient_model", where, AMBIENT_CHOICES)
+    if "antialias" in t:
+        s.antialias = get_choice(t, "antialias", where, ANTIALIAS_CHOICES)
     floats = {"time_of_day": (0.0, 24.0), "uv_scale": (1e-3, 1e3), "pcf_radius": (0.0, 16.0),
-              "bias_const": (0.0, 100.0), "bias_slope": (0.0, 100.0), "sky_reflection": (0.0, 1.0)}
+              "bias_const": (0.0, 100.0), "bias_slope": (0.0, 100.0), "sky_reflection": (0.0, 1.0),
+              "bias_normal": (0.0, 16.0), "translucency": (0.0, 1.0)}
     for k, (lo, hi) in floats.items():
         if k in t:
             setattr(s, k, get_number(t, k, where, lo=lo, hi=hi))
@@ -189,8 +195,6 @@ def lights_for(scene, settings) -> LightRig:
     if not chosen:
         raise UserError(f"{where0}: no {settings.light} light in its [[light]] tables (use --light with one it has)")
     base = sky or day_night(settings.time_of_day)
-    amb = base.ambient if any(lt.kind == TYPE_DIRECTIONAL for lt in chosen) else (0.05, 0.05, 0.06)
     rtab = raw.get("render", {}) if isinstance(raw.get("render", {}), dict) else {}
-    if "ambient" in rtab:
-        amb = _color(rtab, "ambient", f"{where0}: [render]", None)
-    return LightRig(chosen, amb, base.sky_zenith, base.sky_horizon)
+    amb = _color(rtab, "ambient", f"{where0}: [render]", None) if "ambient" in rtab else None
+    return sky_for(chosen, base, amb)     # the sky and the ambient that go with the chosen lights

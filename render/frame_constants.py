@@ -15,7 +15,8 @@ vec3 = ti.math.vec3
 CONSTANTS = (("td", 8), ("eye", 3), ("right", 3), ("up", 3), ("fwd", 3), ("sx", 1), ("sy", 1),
              ("ambient", 3), ("zenith", 3), ("horizon", 3), ("mat_k", 4), ("uv_scale", 1), ("use_nmap", 1),
              ("shadows_on", 1), ("pcf_radius", 1), ("bias_c", 1), ("bias_s", 1),
-             ("sky_reflect", 1), ("out_mode", 1), ("far", 1), ("W", 1), ("H", 1))
+             ("sky_reflect", 1), ("out_mode", 1), ("far", 1), ("W", 1), ("H", 1),
+             ("ground_amb", 3), ("translucency", 1), ("bias_n", 1))
 OFFSET = {}
 _n = 0
 for _name, _size in CONSTANTS:

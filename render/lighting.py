@@ -6,6 +6,10 @@ For every light
 with a = attenuation (eq. 2.3/2.4, spot cone and gobo), s = shadow visibility (PCF); then
     P = I_A ⊗ K_A·T_amb + I_D ⊗ K_D·T_alb + I_S ⊗ K_S·T_spec.
 The specular term is taken only where n·l > 0 (no highlights on the side facing away from the light).
+Two additions (docs/theory.md eq. 2.10a, 2.10b), both off in the thesis's model (RenderSettings.thesis):
+    I_A = I_ground + (I_sky − I_ground) · (1 + n·up) / 2                          (eq. 2.10a, hemisphere)
+    I_D += τ · max(−n·l, 0) · L · a · s   on two-sided surfaces (the cloth)         (eq. 2.10b, translucency)
+With I_sky = I_ground = the rig's constant ambient and τ = 0 both are exactly eq. 2.10.
 
 Written without branches: every pixel of a block runs the same instructions (a sky pixel computes a light
 and discards it, a light that does not reach the pixel adds zero), the lights are unrolled per kind at
@@ -52,10 +56,11 @@ def sky_color(d, zenith, horizon):
 
 @ti.func
 def light_pixel(lb: ti.template(), sm: ti.template(), geo, d, p, n, ngv, T_alb, T_amb, T_spec, k, refl, uv, tt,
-                ambient, zenith, horizon, shadows_on, pcf_radius, bias_c, bias_s, out_mode, far, use_static, dark,
-                kinds: ti.template(), n_taps: ti.template()):
+                ambient, ground_amb, trans, zenith, horizon, shadows_on, pcf_radius, bias_c, bias_s, bias_n, out_mode,
+                far, use_static, dark, kinds: ti.template(), n_taps: ti.template()):
     """The colour of a pixel whose ray d meets the surface (p, n, ngv, maps, k, refl; `surface`) if geo, else
-    the sky. Also returns `fixed` (1 unless a shadow lookup saw some light: then a lower depth in the map,
+    the sky. ambient, ground_amb: I_sky and I_ground of eq. 2.10a; trans: τ of eq. 2.10b for this pixel (0 unless
+    its surface is two-sided). Also returns `fixed` (1 unless a shadow lookup saw some light: then a lower depth in the map,
     the cloth, could change the colour) and the last shadow tap's texel and compared depth (-1, 0 if none)."""
     v = -d
     diff = vec3(0.0)
@@ -88,7 +93,9 @@ def light_pixel(lb: ti.template(), sm: ti.template(), geo, d, p, n, ngv, T_alb, 
                 g = lb.gobo[ti.max(ti.cast(r0[2], ti.i32), 0), gi, gj].dot(vec3(1.0)) / 3.0
                 a = ti.select((r0[2] >= 0) & (a > 0) & (c[3] > 1e-6), a * g, a)
         nl = n.dot(l)
-        lit = (L.sum() > 0) & (nl > 0) & (a > 0) & geo     # (L = 0: a light switched off, the moon by day)
+        front = nl > 0
+        back = (trans > 0) & (nl < 0)                     # eq. 2.10b: light through the fabric from behind
+        lit = (L.sum() > 0) & (front | back) & (a > 0) & geo     # (L = 0: a light switched off, the moon by day)
         slot = ti.cast(r0[1], ti.i32)
         mapped = lit & (shadows_on != 0) & (slot >= 0)
         if ti.static(kind == TYPE_POINT):
@@ -96,16 +103,18 @@ def light_pixel(lb: ti.template(), sm: ti.template(), geo, d, p, n, ngv, T_alb, 
         cg = ngv.dot(l)
         sg = ti.select(cg > 0, 1.0, -1.0)         # the side of the surface the light is on
         s_m, tap_m, thr_m = shadow_visibility(sm, ti.max(slot, 0), p, ngv * sg, cg * sg, n_taps, pcf_radius,
-                                              bias_c, bias_s, use_static)
+                                              bias_c, bias_s, bias_n, use_static)
         s = ti.select(mapped, ti.select(dark, 0.0, s_m), 1.0)
         fixed = ti.select(mapped & (s_m > 0), 0, fixed)
         tap = ti.select(mapped, tap_m, tap)
         thr = ti.select(mapped, thr_m, thr)
         on = lit & (s > 0)
         h = (l + v).normalized()                                                       # eq. 2.9
-        diff += ti.select(on, nl * L * a * s, 0.0)                                     # eq. 2.5
-        spec += ti.select(on, pow01(ti.max(n.dot(h), 0.0), k[3]) * L * a * s, 0.0)    # eq. 2.8
-    col = ambient * k[0] * T_amb + diff * k[1] * T_alb + spec * k[2] * T_spec          # eq. 2.10
+        diff += ti.select(on & front, nl * L * a * s, 0.0)                             # eq. 2.5
+        diff += ti.select(on & back, -trans * nl * L * a * s, 0.0)                     # eq. 2.10b
+        spec += ti.select(on & front, pow01(ti.max(n.dot(h), 0.0), k[3]) * L * a * s, 0.0)    # eq. 2.8
+    I_A = ground_amb + (ambient - ground_amb) * (0.5 + 0.5 * n[1])                    # eq. 2.10a
+    col = I_A * k[0] * T_amb + diff * k[1] * T_alb + spec * k[2] * T_spec              # eq. 2.10
     # Fresnel (Schlick) sky reflection, fig. 2.8
     cv = 1.0 - ti.max(n.dot(v), 0.0)
     F = (0.04 + 0.96 * (cv * cv) * (cv * cv) * cv) * refl

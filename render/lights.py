@@ -58,9 +58,11 @@ class SpotLight:
 class LightRig:
     """What `Renderer.render` lights the scene with: the lights plus ambient I_A and the sky colours."""
     lights: list = field(default_factory=list)
-    ambient: tuple = (0.25, 0.25, 0.25)     # I_A of eq. 2.10
+    ambient: tuple = (0.25, 0.25, 0.25)     # I_A of eq. 2.10 (the thesis's constant ambient)
     sky_zenith: tuple = (0.30, 0.50, 0.85)
     sky_horizon: tuple = (0.75, 0.85, 0.95)
+    sky_ambient: tuple | None = None        # I_sky, I_ground of the hemisphere ambient (eq. 2.10a, render/sky.py);
+    ground_ambient: tuple | None = None     # None: both are `ambient` (the thesis's constant)
 
 
 def attenuation(light, d):
@@ -80,6 +82,9 @@ def _mix(a, b, t):
     return tuple(float(x + (y - x) * t) for x, y in zip(a, b))
 
 
+MOON_INTENSITY = 0.4     # a full moon, bright enough that a night render shows the scene (linear colours, no exposure)
+
+
 def day_night(time_of_day: float, tilt_deg: float = 30.0) -> LightRig:
     """Sun and moon for a time of day in hours (sunrise 6 h in +x, noon at 90° − tilt elevation towards +z
     (the side the scene cameras look from),
@@ -92,7 +97,7 @@ def day_night(time_of_day: float, tilt_deg: float = 30.0) -> LightRig:
     warm = _smoothstep(0.0, 0.5, sun_up)
     sun_color = _mix((1.0, 0.55, 0.3), (1.0, 0.97, 0.92), warm)
     sun = DirectionalLight(tuple(-to_sun), sun_color, 1.0 * day, True, "sun")
-    moon = DirectionalLight(tuple(to_sun), (0.55, 0.62, 0.9), 0.22 * _smoothstep(-0.05, 0.2, -sun_up), True, "moon")
+    moon = DirectionalLight(tuple(to_sun), (0.55, 0.62, 0.9), MOON_INTENSITY * _smoothstep(-0.05, 0.2, -sun_up), True, "moon")
     night_amb, day_amb = (0.03, 0.035, 0.06), (0.22, 0.24, 0.28)
     dusk = 1.0 - abs(2 * _smoothstep(-0.1, 0.3, sun_up) - 1.0)    # peaks around sunrise/sunset
     zen = _mix(_mix((0.01, 0.015, 0.04), (0.30, 0.50, 0.85), day), (0.35, 0.28, 0.40), 0.5 * dusk)

@@ -43,6 +43,7 @@ from render.frame_constants import N_CONSTANTS, pack_constants
 from render.lighting import OUTPUT_MODES, light_kinds_code
 from render.shading import SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
 from render.shadows import ShadowMaps, light_cameras, mark_changed
+from render.antialias import AntiAlias
 from render.tiles import ScreenTiles, build_light_boxes, select_tiles
 
 MAX_SLOTS = 16
@@ -57,6 +58,11 @@ class Renderer:
         self.settings = (settings or RenderSettings()).validate()
         W, H = self.settings.width, self.settings.height
         self.image = ti.Vector.field(3, ti.f32, shape=(W, H))
+        self.shaded = ti.Vector.field(3, ti.f32, shape=(W, H))   # the shading's image before anti-aliasing
+        self.aa = AntiAlias(W, H)
+        self.tri_px = ti.field(ti.i32, shape=(W, H))       # each pixel's triangle (−1: sky), from the shading
+        self.tri_static = ti.field(ti.i32, shape=(W, H))   # ... and the static scene's
+        self._aa_full = True          # the next anti-aliased frame filters the whole image
         # The fields have the settings' size; a frame is drawn into the corner (w, h) = self.size of them
         # (set_render_scale): changing the render scale reallocates nothing and recompiles nothing.
         self.size = (W, H)
@@ -386,10 +392,14 @@ class Renderer:
         tx = self.textures
         dims = list(tx.dims)
         shadows_on = int(st.shadows and n_slots > 0)
-        args = (dims, camera.eye, r, u, f, th * aspect, th, rig.ambient, rig.sky_zenith,
+        amb_sky = amb_ground = rig.ambient                 # eq. 2.10a; the thesis's constant when they are equal
+        if st.ambient_model == "hemisphere" and rig.sky_ambient is not None:
+            amb_sky, amb_ground = rig.sky_ambient, rig.ground_ambient
+        args = (dims, camera.eye, r, u, f, th * aspect, th, amb_sky, rig.sky_zenith,
                 rig.sky_horizon, (m.k_ambient, m.k_diffuse, m.k_specular, m.exponent), st.uv_scale,
                 int(st.normal_map and m.normal is not None), shadows_on, rad,
-                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H)
+                st.bias_const, st.bias_slope, st.sky_reflection, out, camera.far, W, H,
+                amb_ground, st.translucency, st.bias_normal)
         # the frame's camera and shading constants reach the kernels through fields, set by one launch
         # no cloth: any 2-D vec3 field stands in for its particles, and nx = 0 reads none of it
         cx = self.cloth.x if self.cloth is not None else self.img_static
@@ -449,29 +459,42 @@ class Renderer:
         # is built on the first frame that repeats them.
         key = (np.asarray(args[0], np.float64).tobytes(), tuple(np.asarray(a, np.float64).tobytes() for a in args[1:]),
                self.lights._key, self._static_version, id(self.shadow), id(self.geom), id(self.textures.field),
-               n_slots, tuple(slots))
+               n_slots, tuple(slots), st.antialias != "off" and st.output == "color")
         mode = SHADE_LIST
         if key != self._shade_key:
             self._shade_key, self._cache_ok, mode = key, False, SHADE_FULL
-        margin = rad + 3.0            # texels: PCF reach + tap rounding + the half-texel normal offset + slack
-        fields = (self.geom, self.lights, self.shadow, self.vis, self.image, tx.field)
+        # texels: PCF reach + tap rounding + the normal offset + slack
+        margin = rad + 2.5 + st.bias_normal
+        aa = st.antialias != "off" and st.output == "color"
+        target = self.shaded if aa else self.image      # the anti-aliasing filters shaded into image
+        fields = (self.geom, self.lights, self.shadow, self.vis, target, tx.field)
         extra = (self.vis_static, self.img_static, self.fixed, self.tap_static, self.thr_static, self.img_dark,
                  self.todo, self.todo_n)
         same = tx.same_dims()
         cst = self.shade_cst
+        tris = (self.tri_px, self.tri_static)
         if mode == SHADE_LIST and not self._cache_ok:
-            shade(*fields, cst, *extra, SHADE_STATIC, same, lk, taps)
+            shade(*fields, cst, *extra, SHADE_STATIC, same, lk, taps, *tris)
             if n_slots == 1 and taps == 1 and shadows_on:
-                shade(*fields, cst, *extra, SHADE_DARK, same, lk, taps)
+                shade(*fields, cst, *extra, SHADE_DARK, same, lk, taps, *tris)
             build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, cst, n_slots)
             self.tiles.reset()
             self._cache_ok = True
         if mode == SHADE_LIST:
             select_tiles(self.tiles, self.shadow, self.dirty, n_slots, margin)
-            classify(self.shadow, self.vis, self.vis_static, self.image, self.img_static, self.fixed, self.dirty,
+            classify(self.shadow, self.vis, self.vis_static, target, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, cst, shadows_on, n_slots, margin, self.tap_static,
                      self.thr_static, self.img_dark, taps)
-        shade(*fields, cst, *extra, mode, same, lk, taps)
+            if aa:
+                self.aa.seed(self.tri_px, self.tri_static, self.tiles.list, self.tiles.n, W, H)
+        shade(*fields, cst, *extra, mode, same, lk, taps, *tris)
+        if aa:
+            # a full frame (or the first after a frame without the filter) filters the whole image; an
+            # incremental one the tiles classify looked at and their neighbours (render/antialias.py)
+            full = mode != SHADE_LIST or self._aa_full
+            self.aa.apply(self.shaded, self.image, self.tri_px, self.geom, cst, self.tiles.list, self.tiles.n, W, H,
+                          int(full))
+        self._aa_full = not aa
         return self.image
 
     def invalidate_cache(self):

@@ -3,6 +3,8 @@ from dataclasses import dataclass
 
 LIGHT_CHOICES = ("sun", "point", "spot", "all")
 PCF_CHOICES = (1, 9, 16)
+AMBIENT_CHOICES = ("hemisphere", "constant")
+ANTIALIAS_CHOICES = ("edges", "off")
 
 
 @dataclass
@@ -17,11 +19,26 @@ class RenderSettings:
     light: str = "all"             # which of the scene's lights: sun (+moon), point, spot, all
     time_of_day: float = 15.0      # hours, 0..24, drives sun and moon (day–night cycle)
     uv_scale: float = 4.0          # material tiles per cloth side
-    bias_const: float = 1.0        # shadow bias in texels (world size of a texel)...
-    bias_slope: float = 1.0        # ...plus this times tan(angle between N and L) (slope scaled)
+    bias_const: float = 0.25       # shadow bias in texels (world size of a texel)...
+    bias_slope: float = 0.25       # ...plus this times (1 + PCF radius) tan(angle between N and L) (slope scaled)...
+    bias_normal: float = 0.5       # ...and the receiver moved this many texels along its normal; the smallest
+                                   # acne-free bias measured (docs/rendering.md "Shadow bias")
     point_shadows: bool = True     # cube-map shadows for point lights (6 extra depth passes)
     sky_reflection: float = 0.35   # Fresnel sky reflection on the sphere (fig. 2.8); 0 = off
     output: str = "color"          # debug views: color | uv | normal | depth
+    translucency: float = 0.3      # fraction of the diffuse light a two-sided surface (the cloth) passes to its
+                                   # other side (eq. 2.10b); 0 = the thesis's opaque cloth
+    ambient_model: str = "hemisphere"   # I_A: sky above, ground below, mixed by n·up (eq. 2.10a); "constant" = the
+                                   # thesis's one ambient colour (LightRig.ambient)
+    antialias: str = "edges"       # 4×4 coverage samples at objects' edges (render/antialias.py); "off" = one
+                                   # sample per pixel
+
+    def thesis(self):
+        """The same settings with the thesis's lighting model (eq. 2.10: constant ambient, opaque cloth) and
+        no anti-aliasing."""
+        from dataclasses import replace
+
+        return replace(self, translucency=0.0, ambient_model="constant", antialias="off")
 
     def validate(self, where="render settings"):
         from render.errors import RenderError
@@ -39,6 +56,15 @@ class RenderSettings:
             raise RenderError(f"{where}: time_of_day must be in 0..24 hours, got {self.time_of_day!r}")
         if not float(self.uv_scale) > 0:
             raise RenderError(f"{where}: uv_scale must be > 0, got {self.uv_scale!r}")
+        if not 0.0 <= float(self.translucency) <= 1.0:
+            raise RenderError(f"{where}: translucency must be in 0..1, got {self.translucency!r}")
+        if self.ambient_model not in AMBIENT_CHOICES:
+            raise RenderError(f"{where}: ambient_model must be one of {', '.join(AMBIENT_CHOICES)}, "
+                              f"got {self.ambient_model!r}")
+        if self.antialias not in ANTIALIAS_CHOICES:
+            raise RenderError(f"{where}: antialias must be one of {', '.join(ANTIALIAS_CHOICES)}, got {self.antialias!r}")
+        if not 0.0 <= float(self.bias_normal) <= 16.0:
+            raise RenderError(f"{where}: bias_normal must be in 0..16 texels, got {self.bias_normal!r}")
         if self.output not in ("color", "uv", "normal", "depth"):
             raise RenderError(f"{where}: output must be color, uv, normal or depth, got {self.output!r}")
         return self

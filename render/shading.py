@@ -98,7 +98,8 @@ R_P0, R_P1, R_P2, R_N0, R_N1, R_N2, R_UV0, R_UV1, R_UV2, R_FLAGS, R_COLOR, R_K, 
 N_R = 36
 G_P, G_N, G_NG, G_ALB, G_AMB, G_SPEC, G_K, G_REFL, G_UV, G_T, G_B1, G_B2, G_SGN = (0, 3, 6, 9, 12, 15, 18, 22, 23, 25,
                                                                                  26, 27, 28)
-N_G = 29
+G_TRANS = 29          # τ of eq. 2.10b for the pixel's surface (0 unless two-sided)
+N_G = 30
 
 
 @ti.kernel
@@ -106,14 +107,17 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           tex: ti.template(), cst: ti.template(),
           vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
           thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
-          mode: ti.i32, same_dims: ti.template(), kinds: ti.template(), n_taps: ti.template()):
+          mode: ti.i32, same_dims: ti.template(), kinds: ti.template(), n_taps: ti.template(),
+          tri_px: ti.template(), tri_static: ti.template()):
     """mode SHADE_FULL: shade every pixel of `vis` into `image`. SHADE_STATIC: shade the static scene (`vis_static`,
     the static shadow maps) into the cache `img_static`. SHADE_LIST: shade only the pixels `classify` listed in
     `todo` (the pixel list balances the work: the cloth's pixels are few and clustered). SHADE_STATIC also records in
     `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter, and per pixel
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
-    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
+    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like). Every mode that
+    stores a colour stores the pixel's triangle too (−1: sky), into `tri_px` (SHADE_STATIC: `tri_static`), for
+    render/antialias.py.
     cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (render/frame_constants.py). Compile-time:
     same_dims (the material's four maps share one size, so one bilinear footprint serves all four,
     sample_packed4), kinds (`lighting.light_kinds_code` of the rig: the light loop is unrolled per kind) and
@@ -151,6 +155,8 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         up = vec3([cst[OFFSET["up"] + i] for i in ti.static(range(3))])
         fwd = vec3([cst[OFFSET["fwd"] + i] for i in ti.static(range(3))])
         ambient = vec3([cst[OFFSET["ambient"] + i] for i in ti.static(range(3))])
+        ground_amb = vec3([cst[OFFSET["ground_amb"] + i] for i in ti.static(range(3))])
+        translucency, bias_n = cst[OFFSET["translucency"]], cst[OFFSET["bias_n"]]
         zenith = vec3([cst[OFFSET["zenith"] + i] for i in ti.static(range(3))])
         horizon = vec3([cst[OFFSET["horizon"] + i] for i in ti.static(range(3))])
         mat_k = vec4([cst[OFFSET["mat_k"] + i] for i in ti.static(range(4))])
@@ -207,6 +213,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                     G[G_K + c, i] = k[c]
                 G[G_REFL, i], G[G_UV, i], G[G_UV + 1, i], G[G_T, i] = rv[R_REFL] * sky_reflect, uv[0], uv[1], tt
                 G[G_B1, i], G[G_B2, i], G[G_SGN, i] = b1, b2, sgn
+                G[G_TRANS, i] = ti.select(rv[R_FLAGS + 2] > 0.5, translucency, 0.0)
                 n_tex += ti.select(textured & (tids[i] >= 0), 1, 0)
         if n_tex > 0:
             for i in range(BLOCK):       # material: the cloth's maps (scalar: texture loads by index)
@@ -236,7 +243,8 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                 col, fx, tap, thr = light_pixel(
                     lb, sm, tids[i] >= 0, d, gv[G_P:G_P + 3], gv[G_N:G_N + 3], gv[G_NG:G_NG + 3], gv[G_ALB:G_ALB + 3],
                     gv[G_AMB:G_AMB + 3], gv[G_SPEC:G_SPEC + 3], gv[G_K:G_K + 4], gv[G_REFL], gv[G_UV:G_UV + 2], gv[G_T],
-                    ambient, zenith, horizon, shadows_on, pcf_radius, bias_c, bias_s, out_mode, far, static,
+                    ambient, ground_amb, gv[G_TRANS], zenith, horizon, shadows_on, pcf_radius, bias_c, bias_s, bias_n,
+                    out_mode, far, static,
                     mode == SHADE_DARK, kinds, n_taps)
                 cr[i], cgn[i], cb[i] = col[0], col[1], col[2]
                 fxb[i], tapb[i], thrb[i] = fx, tap, thr
@@ -246,6 +254,7 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
             col = vec3(cr[i], cgn[i], cb[i])
             if mode == SHADE_STATIC:
                 img_static[x, y] = col
+                tri_static[x, y] = tids[i]
                 fixed[x, y] = ti.cast(fxb[i], ti.u8)
                 tap_static[x, y] = tapb[i]
                 thr_static[x, y] = thrb[i]
@@ -253,3 +262,4 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                 img_dark[x, y] = col
             else:
                 image[x, y] = col
+                tri_px[x, y] = tids[i]

@@ -102,7 +102,8 @@ class ShadowMaps:
 
 
 @ti.func
-def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps: ti.template(), radius, bias_c, bias_s, use_static):
+def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps: ti.template(), radius, bias_c, bias_s, bias_n,
+                      use_static):
     """Fraction of PCF taps that see the light at world point p (1 = lit). ng: geometric normal facing
     the light side, cos_nl: N·L of the geometric normal. use_static: read the cached static-only maps.
     n_taps (compile-time): 1, 9 or 16 (`pcf_offsets`). Also returns the texel of the last tap read (iu·S + iv,
@@ -115,7 +116,7 @@ def shadow_visibility(sm: ti.template(), slot, p, ng, cos_nl, n_taps: ti.templat
     dr = sm.drow[slot]
     d_lin = dr.dot(ti.math.vec4(p, 1.0))
     texel = ti.select(par[0] > 0.5, par[1], par[1] * ti.max(d_lin, 1e-4))
-    q = p + ng * (0.5 * texel)                                 # normal offset
+    q = p + ng * (bias_n * texel)                              # normal offset
     c = sm.vp[slot] @ ti.math.vec4(q, 1.0)
     cw = ti.select(c[3] > 1e-6, c[3], 1.0)
     u = (c[0] / cw * 0.5 + 0.5) * S - 0.5

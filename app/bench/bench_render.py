@@ -119,6 +119,57 @@ def full_redraw_ms(bench, rounds):
     return 1e3 * float(np.median(ts))
 
 
+def look_cost(bench, rounds):
+    """What the look beyond the thesis costs (hemisphere ambient, translucency, coverage samples at edges,
+    docs/rendering.md): ms of the incremental still-camera frame and of the full redraw (orbiting camera) at the
+    defaults and with the thesis's model (RenderSettings.thesis), in the same run, rounds interleaved (a load
+    spike on the shared machine hits both alike). Incremental: per round and model two frames to build the
+    caches, then three timed frames while the cloth moves. Returns the medians and the ratios new / thesis."""
+    import time
+
+    from render.settings import RenderSettings
+
+    d = RenderSettings()
+    look = dataclasses.replace(bench.base, shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
+    models = {"thesis": look.thesis(), "look": look}
+    inc = {k: [] for k in models}
+    full = {k: [] for k in models}
+    cam0 = bench.camera
+    e, t = np.asarray(cam0.eye, float), np.asarray(cam0.target, float)
+    v = e - t
+    bench.restore()
+    n = max(rounds, B.MIN_RUNS)
+    for k in range(n + 1):
+        for name, st in models.items():
+            bench.r.settings = st
+            for j in range(5):
+                bench.world.step()
+                B.ti_sync()
+                t0 = time.perf_counter()
+                bench.r.render(cam0, bench.rig)
+                B.ti_sync()
+                if j >= 2 and k > 0:              # round 0 compiles and builds the fields
+                    inc[name].append(time.perf_counter() - t0)
+        for i, (name, st) in enumerate(models.items()):
+            bench.r.settings = st
+            a = 0.02 * (2 * k + i + 1)
+            c, s = np.cos(a), np.sin(a)
+            cam = dataclasses.replace(cam0, eye=tuple(t + np.array([c * v[0] - s * v[2], v[1], s * v[0] + c * v[2]])))
+            bench.world.step()
+            B.ti_sync()
+            t0 = time.perf_counter()
+            bench.r.render(cam, bench.rig)
+            B.ti_sync()
+            if k > 0:
+                full[name].append(time.perf_counter() - t0)
+    bench.restore()
+    med = {f"{kind}_ms": {m: 1e3 * float(np.median(ts[m])) for m in models} for kind, ts in (("incremental", inc),
+                                                                                           ("full_redraw", full))}
+    med["ratio_incremental"] = med["incremental_ms"]["look"] / med["incremental_ms"]["thesis"]
+    med["ratio_full_redraw"] = med["full_redraw_ms"]["look"] / med["full_redraw_ms"]["thesis"]
+    return med
+
+
 def shadow_error(on, off, ref_on, geom):
     """Fraction (%) of receiver pixels whose shadow term s = L_on / L_off differs from the reference by
     more than SHADOW_DIFF. Receivers: geometry pixels with direct light (L_off > 0.02)."""
@@ -199,7 +250,12 @@ def run(mode, out_dir):
            "default": {"shadow_size": d.shadow_size, "pcf": d.pcf, "normal_map": d.normal_map, "ms_per_frame": default_ms},
            "ggui": gg}
     out["full_redraw_ms"] = full_ms
-    t = {"render_default_le_16.7ms": {"value": default_ms, "met": default_ms <= 16.7}}
+    lc = look_cost(b, rounds)
+    out["look_cost"] = lc
+    B.log(f"render look vs thesis: incremental x{lc['ratio_incremental']:.3f}, full redraw x{lc['ratio_full_redraw']:.3f}")
+    t = {"render_default_le_16.7ms": {"value": default_ms, "met": default_ms <= 16.7},
+         "look_incremental_le_1.15x_thesis": {"value": lc["ratio_incremental"], "met": lc["ratio_incremental"] <= 1.15},
+         "look_full_redraw_le_1.15x_thesis": {"value": lc["ratio_full_redraw"], "met": lc["ratio_full_redraw"] <= 1.15}}
     if gg.get("ms_per_frame"):
         r = default_ms / gg["ms_per_frame"]
         out["ratio_default_over_ggui"] = r
