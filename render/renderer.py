@@ -22,6 +22,8 @@ Per frame (`render`), at most these kernel launches:
      `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
      those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
      the other tiles keep the cached colour an earlier frame wrote.
+  7. [antialias on] coverage samples at objects' edges, `shaded` → `.image` (render/antialias.py): the whole
+     image on a full frame, the tiles of step 6 and their neighbours on an incremental one.
 Static meshes are uploaded once (set_meshes); nothing goes through numpy per frame. A frame is drawn into the
 corner self.size of the fields (set_render_scale), so the render scale changes without reallocating anything.
 """

@@ -40,7 +40,7 @@ def test_nearer_of_two_overlapping_triangles_wins_everywhere():
     near_t = np.array([[-1.0, -0.8, 0.3], [1.2, -0.6, 0.5], [0.0, 1.1, 0.1]])      # tilted, in front
     far_t = np.array([[-1.3, 0.9, -0.4], [-0.2, -1.2, -0.2], [1.3, 0.6, -0.6]])
     for order in (0, 1):
-        r = get_renderer(W, H, shadows=False)
+        r = get_renderer(W, H, shadows=False, antialias="off")  # per pixel
         meshes = [tri_mesh(near_t, (1.0, 0.0, 0.0)), tri_mesh(far_t, (0.0, 0.0, 1.0))]
         r.set_meshes(meshes if order == 0 else meshes[::-1])
         r.set_material(plain_material())

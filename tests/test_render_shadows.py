@@ -52,7 +52,7 @@ def scene(r):
 
 @pytest.mark.parametrize("pcf", [1, 9, 16])
 def test_sphere_shadow_matches_ray_casting_without_acne(pcf):
-    r = get_renderer(W, H, shadow_size=1024, pcf=pcf, sky_reflection=0.0)
+    r = get_renderer(W, H, shadow_size=1024, pcf=pcf, sky_reflection=0.0, antialias="off")  # per pixel
     scene(r)
     r.render(CAM, LightRig([DirectionalLight(tuple(SUN), (1.0, 1.0, 1.0), 1.0)], (AMB, AMB, AMB)))
     img = r.image.to_numpy()[..., 0]
