@@ -124,14 +124,16 @@ def look_cost(bench, rounds):
     docs/rendering.md): ms of the incremental still-camera frame and of the full redraw (orbiting camera) at the
     defaults and with the thesis's model (RenderSettings.thesis), in the same run, rounds interleaved (a load
     spike on the shared machine hits both alike). Incremental: per round and model two frames to build the
-    caches, then three timed frames while the cloth moves. Returns the medians and the ratios new / thesis."""
+    caches, then three timed frames while the cloth moves. Returns the medians (also of the thesis's model with
+    the anti-aliasing alone: what each part costs) and the ratios new / thesis."""
     import time
 
     from render.settings import RenderSettings
 
     d = RenderSettings()
     look = dataclasses.replace(bench.base, shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
-    models = {"thesis": look.thesis(), "look": look}
+    models = {"thesis": look.thesis(), "thesis_antialiased": dataclasses.replace(look.thesis(), antialias=look.antialias),
+              "look": look}
     inc = {k: [] for k in models}
     full = {k: [] for k in models}
     cam0 = bench.camera
