@@ -29,7 +29,7 @@ SAMPLES = 4                 # per side of a pixel at an edge: 4 × 4 coverage sa
 TILE = 16                   # render/tiles.py TILE: the incremental frame's unit
 
 
-MAX_CAND = 4                # distinct triangles of the 3×3 a pixel's samples are tested against
+MAX_CAND = 6                # distinct triangles of the 3×3 a pixel's samples are tested against
 
 
 @ti.func
