@@ -121,6 +121,7 @@ class AntiAlias:
         self.nx, self.ny = -(-width // TILE), -(-height // TILE)
         self.edges = ti.field(ti.i32, shape=self.nx * self.ny * (TILE + 2) * (TILE + 2))   # x·H + y
         self.n_edges = ti.field(ti.i32, shape=())
+        self.flag = ti.field(ti.u8, shape=(width, height))     # 1: a 4-neighbour shows another triangle
 
     @ti.kernel
     def seed(self, tri: ti.template(), tri_static: ti.template(), tiles: ti.template(), tiles_n: ti.template(),
@@ -135,11 +136,19 @@ class AntiAlias:
                 tri[x, y] = tri_static[x, y]
 
     @ti.func
-    def _copy_and_list(self, src: ti.template(), dst: ti.template(), tri: ti.template(), geom: ti.template(), x, y,
-                       W, H):
+    def _copy_and_flag(self, src: ti.template(), dst: ti.template(), tri: ti.template(), x, y, W, H):
+        """Copy the pixel and flag it if a 4-neighbour shows another triangle (branch-free: it vectorizes)."""
         dst[x, y] = src[x, y]
-        if is_edge(tri, geom, x, y, W, H):
-            self.edges[ti.atomic_add(self.n_edges[None], 1)] = x * H + y
+        t0 = tri[x, y]
+        d = ((tri[ti.max(x - 1, 0), y] != t0) | (tri[ti.min(x + 1, W - 1), y] != t0)
+             | (tri[x, ti.max(y - 1, 0)] != t0) | (tri[x, ti.min(y + 1, H - 1)] != t0))
+        self.flag[x, y] = ti.cast(ti.select(d, 1, 0), ti.u8)
+
+    @ti.func
+    def _list(self, tri: ti.template(), geom: ti.template(), x, y, W, H):
+        if self.flag[x, y] != 0:
+            if is_edge(tri, geom, x, y, W, H):
+                self.edges[ti.atomic_add(self.n_edges[None], 1)] = x * H + y
 
     @ti.kernel
     def apply(self, src: ti.template(), dst: ti.template(), tri: ti.template(), geom: ti.template(),
@@ -147,22 +156,34 @@ class AntiAlias:
         """dst = the filtered src over the drawn W × H corner (full != 0), or over the tiles[0:tiles_n] (tile
         ids tx·ny + ty, render/tiles.py) and a ring of one pixel around each (the filter reads one pixel
         around: a pixel next to a changed tile may change; a ring pixel between two listed tiles is done twice,
-        with the same result). First the pixels are copied and the edge pixels listed (columns, each a
-        contiguous run), then the list gets its coverage samples, in one loop for both kinds of frame (reading
+        with the same result). First the pixels are copied and flagged where a neighbour shows another triangle,
+        then the flagged ones whose neighbour is another object listed (columns, each a contiguous run), then
+        the list gets its coverage samples, in one loop for both kinds of frame (reading
         src only: the order does not matter), so a pixel gets the same bits whichever frame filters it."""
         ny = ti.static(self.ny)
         self.n_edges[None] = 0
         for x in range(W * full):
             for y in range(H):
-                self._copy_and_list(src, dst, tri, geom, x, y, W, H)
-        for k in range(tiles_n[None] * (1 - full)):
-            t = tiles[k]
-            x0, y0 = (t // ny) * TILE - 1, (t % ny) * TILE - 1
-            for i in range(TILE + 2):
-                for j in range(TILE + 2):
-                    x, y = x0 + i, y0 + j
-                    if 0 <= x < W and 0 <= y < H:
-                        self._copy_and_list(src, dst, tri, geom, x, y, W, H)
+                self._copy_and_flag(src, dst, tri, x, y, W, H)
+        for x in range(W * full):
+            for y in range(H):
+                self._list(tri, geom, x, y, W, H)
+        for c in range(tiles_n[None] * (1 - full) * (TILE + 2)):      # a column of a tile and its ring
+            t = tiles[c // (TILE + 2)]
+            x = (t // ny) * TILE - 1 + c % (TILE + 2)
+            y0 = ti.max((t % ny) * TILE - 1, 0)
+            y1 = ti.min((t % ny) * TILE + TILE + 1, H)
+            if 0 <= x < W:
+                for y in range(y0, y1):
+                    self._copy_and_flag(src, dst, tri, x, y, W, H)
+        for c in range(tiles_n[None] * (1 - full) * (TILE + 2)):
+            t = tiles[c // (TILE + 2)]
+            x = (t // ny) * TILE - 1 + c % (TILE + 2)
+            y0 = ti.max((t % ny) * TILE - 1, 0)
+            y1 = ti.min((t % ny) * TILE + TILE + 1, H)
+            if 0 <= x < W:
+                for y in range(y0, y1):
+                    self._list(tri, geom, x, y, W, H)
         for k in range(self.n_edges[None]):
             x, y = self.edges[k] // H, self.edges[k] % H
             dst[x, y] = coverage(src, tri, geom, cst, x, y)
