@@ -212,3 +212,20 @@ def test_antialiasing_halves_the_edge_error_of_a_4x4_supersampled_frame():
         err[aa] = np.abs(r.pixels() - ref).mean(-1)[edge].mean()
     assert err["off"] > 0.01                           # the edges are really jagged without it
     assert err["edges"] <= 0.5 * err["off"], err
+
+
+@pytest.mark.parametrize("field,value", [("translucency", 1.5), ("ambient_model", "sky"), ("antialias", "msaa"),
+                                         ("bias_normal", -1.0)])
+def test_bad_look_fields_in_a_scene_are_refused_naming_the_field(field, value):
+    from types import SimpleNamespace
+
+    from app.errors import UserError
+    from app.scene_render import settings_for_scene
+
+    scene = SimpleNamespace(raw={"render": {field: value}}, path="look.toml", name="look")
+    with pytest.raises(UserError, match=field) as e:
+        settings_for_scene(scene)
+    assert "look.toml" in str(e.value)
+    ok = settings_for_scene(SimpleNamespace(raw={"render": {"translucency": 0.0, "ambient_model": "constant",
+                                                            "antialias": "off"}}, path="ok.toml", name="ok"))
+    assert (ok.translucency, ok.ambient_model, ok.antialias) == (0.0, "constant", "off")
