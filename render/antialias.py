@@ -19,9 +19,9 @@ an earlier frame, and the result is the full frame's to the bit (one code path f
 """
 import taichi as ti
 
-from render.frame_constants import OFFSET, camera
-from render.lighting import sky_color
-from render.surface import pixel_ray
+from .frame_constants import OFFSET, camera
+from .lighting import sky_color
+from .surface import pixel_ray
 
 vec3 = ti.math.vec3
 

@@ -16,7 +16,7 @@ ground. The rig keeps the thesis's constant ambient in `LightRig.ambient` for Re
 """
 import numpy as np
 
-from render.lights import TYPE_DIRECTIONAL, LightRig
+from .lights import TYPE_DIRECTIONAL, LightRig
 
 SKY_AMBIENT = 0.35                      # I_sky = this · the sky's mean colour
 NIGHT_AMBIENT = (0.06, 0.07, 0.10)      # I_sky at least this (moon- and starlit air)

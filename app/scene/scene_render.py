@@ -14,8 +14,8 @@ from clothlab.app.errors import UserError
 from clothlab.render.camera import Camera
 from clothlab.render.lights import (TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, DirectionalLight, LightRig, PointLight, SpotLight,
                            day_night)
-from render.settings import AMBIENT_CHOICES, ANTIALIAS_CHOICES, LIGHT_CHOICES, PCF_CHOICES, RenderSettings
-from render.sky import sky_for
+from clothlab.render.settings import AMBIENT_CHOICES, ANTIALIAS_CHOICES, LIGHT_CHOICES, PCF_CHOICES, RenderSettings
+from clothlab.render.sky import sky_for
 
 
 def scene_where(scene):

@@ -128,7 +128,7 @@ def look_cost(bench, rounds):
     the anti-aliasing alone: what each part costs) and the ratios new / thesis."""
     import time
 
-    from render.settings import RenderSettings
+    from clothlab.render.settings import RenderSettings
 
     d = RenderSettings()
     look = dataclasses.replace(bench.base, shadow_size=d.shadow_size, pcf=d.pcf, normal_map=d.normal_map)
