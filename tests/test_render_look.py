@@ -68,7 +68,7 @@ def contact_scene(pcf=1, **settings):
     to 0.6 m at z = −1.2), the sun in front of it, a camera looking under it from behind; the image, each pixel's
     ground pixels, the distance from each along l to the cloth (numpy ray cast; inf: the sun reaches it), the
     ground pixels clear of the shadow by a margin, and l."""
-    from clothlab.app.world_view import cloth_fields
+    from clothlab.app.scene.world_view import cloth_fields
     from clothlab.sim.cloth import Cloth
 
     sun = np.array([0.15, -0.8, -0.6])
@@ -159,8 +159,8 @@ def test_back_face_is_dim_not_black_and_the_thesis_switch_gives_eq_2_10():
 def test_lamp_only_and_night_renders_are_not_black(light, hour):
     """The drape lit by its lantern alone, its flashlight alone, and the moon at night: the objects' mean
     brightness is at least 0.08 (linear), and the sky is no bright day sky over them."""
-    from clothlab.app.scene_file import load_scene
-    from clothlab.app.scene_render import camera_for, lights_for, settings_for_scene
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.app.scene.scene_render import camera_for, lights_for, settings_for_scene
 
     world, r, cam, _ = drape(W, H, light, 1, 60)
     st = dataclasses.replace(settings_for_scene(load_scene("drape", res=16)), light=light, time_of_day=hour)
@@ -202,7 +202,7 @@ def test_antialiasing_halves_the_edge_error_of_a_4x4_supersampled_frame():
     j[:-1] |= jy
     edge = j.reshape(h, 4, w, 4).any((1, 3)) & (d.reshape(h, 4, w, 4).min((1, 3)) < 10.0 / cam.far)
     assert edge.sum() > 300
-    from clothlab.app.world_view import bind_world
+    from clothlab.app.scene.world_view import bind_world
 
     err = {}
     for aa in ("off", "edges"):
@@ -220,7 +220,7 @@ def test_bad_look_fields_in_a_scene_are_refused_naming_the_field(field, value):
     from types import SimpleNamespace
 
     from clothlab.app.errors import UserError
-    from clothlab.app.scene_render import settings_for_scene
+    from clothlab.app.scene.scene_render import settings_for_scene
 
     scene = SimpleNamespace(raw={"render": {field: value}}, path="look.toml", name="look")
     with pytest.raises(UserError, match=field) as e:

@@ -35,7 +35,8 @@ SPHERE_CAM = Camera((0.4, 1.2, 2.4), tuple(SPHERE_C), fov_deg=40.0)
 
 def render_frame(lights, mesh=None, cam=CAM):
     """The renderer's linear float image [px, py] (py up) of the plain quad (or `mesh`), and the rig it was lit with."""
-    r = get_renderer(W, H, shadows=False, normal_map=False, sky_reflection=0.0)
+    r = get_renderer(W, H, shadows=False, normal_map=False, sky_reflection=0.0, antialias="off", translucency=0.0,
+                     ambient_model="constant")     # the thesis's model (eq. 2.10), which the reference writes out
     r.set_meshes([quad() if mesh is None else mesh])
     r.set_material(plain_material())
     rig = LightRig(lights, tuple(AMBIENT))
