@@ -105,11 +105,12 @@ class Camera(_LookAt):
         return ("persp", tuple(np.round(self.view_proj(aspect).ravel(), 9)))
 
     def ray(self, px, py, width, height):
-        """(origin, unit direction) of the ray through the centre of pixel (px, py), py up."""
+        """(origin, unit direction) of the ray through the centre of pixel (px, py) of a width x height image:
+        px counts columns from the left, py rows from the top (the API's one pixel convention, docs/api.md)."""
         r, u, f = self.basis()
         t = np.tan(np.radians(self.fov_deg) / 2)
         sx = (2.0 * (px + 0.5) / width - 1.0) * t * width / height
-        sy = (2.0 * (py + 0.5) / height - 1.0) * t
+        sy = (1.0 - 2.0 * (py + 0.5) / height) * t
         d = f + sx * r + sy * u
         return np.asarray(self.eye, dtype=np.float64), d / np.linalg.norm(d)
 
@@ -137,9 +138,10 @@ class OrthoCamera(_LookAt):
         return ("ortho", tuple(np.round(self.view_proj().ravel(), 9)))
 
     def ray(self, px, py, width, height):
+        """(origin, direction) of the ray through pixel (px, py), py from the top, as Camera.ray."""
         r, u, f = self.basis()
         sx = (2.0 * (px + 0.5) / width - 1.0) * self.half_width
-        sy = (2.0 * (py + 0.5) / height - 1.0) * self.half_height
+        sy = (1.0 - 2.0 * (py + 0.5) / height) * self.half_height
         return np.asarray(self.eye, dtype=np.float64) + sx * r + sy * u, f
 
     @staticmethod

@@ -25,7 +25,7 @@ def _pixel_of(sb, p):
 
 
 def _ray_dist(sb, script_pixel, q):
-    o, d = sb.camera.ray(script_pixel[0], (H - 1) - script_pixel[1], W, H)
+    o, d = sb.camera.ray(script_pixel[0], script_pixel[1], W, H)
     v = np.asarray(q, float) - o
     return float(np.linalg.norm(v - (v @ d) * d))
 
@@ -64,12 +64,12 @@ def test_side_grab_moves_the_whole_handle_edge_rigidly(hang):
     x0 = sb.world.cloth.x.to_numpy()
     nx, ny = x0.shape[:2]
     p0 = _pixel_of(sb, x0[1, ny // 2])                  # near the i = 0 edge
-    pid = sb.grab_at(p0[0], (H - 1) - p0[1], side=True)
+    pid = sb.grab_at(p0[0], p0[1], side=True)
     assert pid is not None
     ids = sb.grab.ids
     assert sorted(ids.tolist()) == [j for j in range(ny)]          # the whole i = 0 side
     before = sb.world.cloth.x.to_numpy().reshape(-1, 3)[ids]
-    sb.move_to(p0[0] + 10, (H - 1) - p0[1] + 5)
+    sb.move_to(p0[0] + 10, p0[1] - 5)
     sb.advance(3)
     after = sb.world.cloth.x.to_numpy().reshape(-1, 3)[ids]
     shift = after - before
@@ -156,7 +156,7 @@ def test_demo_drag_script_grabs_the_settled_cloth():
     from clothlab.app.commands.demo import drag_script
     from clothlab.app.sandbox.setup import camera_for, render_settings_for
     from clothlab.app.sandbox.picking import Picker
-    from clothlab.app.sandbox.script import parse_script, to_upward_pixel
+    from clothlab.app.sandbox.script import parse_script
     from clothlab.app.scene.scene_file import load_scene
     from clothlab.sim.world import World
 
@@ -169,5 +169,5 @@ def test_demo_drag_script_grabs_the_settled_cloth():
     world = World(scene)
     world.advance(script.step_index(grab, world.params.rate))
     cam = camera_for(scene, render_settings_for(scene, w, h))
-    o, d = cam.ray(*to_upward_pixel(grab.args["pixel"], h), w, h)
+    o, d = cam.ray(*grab.args["pixel"], w, h)
     assert Picker().pick(world.cloth, o, d) is not None

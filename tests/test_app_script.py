@@ -4,7 +4,7 @@ import json
 import pytest
 
 from clothlab.app.errors import UserError
-from clothlab.app.sandbox.script import load_script, parse_script, to_upward_pixel
+from clothlab.app.sandbox.script import load_script, parse_script
 
 
 def test_valid_script_parses_sorted_with_pixels_and_settings():
@@ -21,7 +21,6 @@ def test_valid_script_parses_sorted_with_pixels_and_settings():
     assert s.events[4].args["pcf"] == 9 and s.events[4].args["shadows"] is False
     # fires before the first step starting at or after t: ceil(t * rate)
     assert s.step_index(s.events[0], 100) == 50 and s.step_index(s.events[1], 60) == 36
-    assert to_upward_pixel((10, 0), 48) == (10, 47)
 
 
 @pytest.mark.parametrize("events, needle", [

@@ -67,7 +67,7 @@ def _project(points):
 
 
 def _ray_distance(points, cam, pixel):
-    o, d = cam.ray(pixel[0] - 0.5, (H - pixel[1]) - 0.5, W, H)
+    o, d = cam.ray(pixel[0] - 0.5, pixel[1] - 0.5, W, H)
     v = points.reshape(-1, 3) - o
     return np.linalg.norm(v - np.outer(v @ d, d), axis=1)
 
@@ -127,7 +127,7 @@ class WindowLog:
 
     def wait_cursor(self, x, y, dragging=None, what="the cursor"):
         """Until a frame reads the cursor at window pixel (x, y) (y from the top); -> that frame's (px, py, drag)."""
-        want = (x - 0.5, H - y - 0.5)     # the window's pixel index coordinates, y up
+        want = (x - 0.5, y - 0.5)         # the window's pixel coordinates, y from the top (as xdotool's)
 
         def at(line):
             f = self.frame(line)

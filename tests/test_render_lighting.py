@@ -36,7 +36,7 @@ def samples(step=7):
     out = []
     for px in range(2, W, step):
         for py in range(2, H, step):
-            o, d = CAM.ray(px, py, W, H)
+            o, d = CAM.ray(px, H - 1 - py, W, H)    # (field index py counts up, Camera.ray's down)
             if d[1] >= -1e-6:
                 continue
             t = -o[1] / d[1]

@@ -49,7 +49,7 @@ def test_nearer_of_two_overlapping_triangles_wins_everywhere():
         both = 0
         for px in range(W):
             for py in range(H):
-                o, d = cam.ray(px, py, W, H)
+                o, d = cam.ray(px, H - 1 - py, W, H)    # (field index py counts up)
                 hits, unsure = [], False
                 for tri, col in ((near_t, 0), (far_t, 2)):
                     t, u, v = ray_tri(o, d, *tri)
@@ -90,7 +90,7 @@ def test_perspective_correct_uv_on_a_slanted_quad():
     y_near, y_far = screen_y(c0 + 0.5 * eu), screen_y(c0 + 0.5 * eu + ev)
     for px in range(0, W, 3):
         for py in range(0, H, 2):
-            o, d = cam.ray(px, py, W, H)
+            o, d = cam.ray(px, H - 1 - py, W, H)    # (field index py counts up)
             t = np.dot(c0 - o, n) / np.dot(d, n)
             p = o + t * d - c0
             u, v = np.dot(p, eu) / np.dot(eu, eu), np.dot(p, ev) / np.dot(ev, ev)
@@ -119,7 +119,7 @@ def test_sub_pixel_triangles_cover_every_pixel_centre_of_their_surface():
     count = 0
     for px in range(W):
         for py in range(H):
-            o, d = cam.ray(px, py, W, H)
+            o, d = cam.ray(px, H - 1 - py, W, H)    # (field index py counts up)
             t = np.dot(c0 - o, n) / np.dot(d, n)
             q = o + t * d - c0
             u, v = np.dot(q, eu) / np.dot(eu, eu), np.dot(q, ev) / np.dot(ev, ev)
@@ -134,7 +134,7 @@ def test_camera_ray_hits_the_pixel_it_projects_to():
                 OrthoCamera((0.0, 5.0, 1.0), (0.0, 0.0, 0.0), half_width=2.0, half_height=1.5, near=0.1, far=10)):
         vp = cam.view_proj(W / H)
         for px, py in ((0, 0), (W - 1, H - 1), (17, 50)):
-            o, d = cam.ray(px, py, W, H)
+            o, d = cam.ray(px, H - 1 - py, W, H)    # (field index py counts up)
             p = o + 2.7 * d
             c = vp @ np.append(p, 1.0)
             sx, sy = (c[0] / c[3] * 0.5 + 0.5) * W, (c[1] / c[3] * 0.5 + 0.5) * H
@@ -153,7 +153,7 @@ def test_near_plane_clipping_keeps_the_visible_part():
     img = r.image.to_numpy()
     for px in range(0, W, 5):
         for py in range(0, H, 5):
-            o, d = cam.ray(px, py, W, H)
+            o, d = cam.ray(px, H - 1 - py, W, H)    # (field index py counts up)
             if d[1] < -1e-3:
                 p = o - o[1] / d[1] * d
                 if abs(p[0]) < 4.9 and abs(p[2]) < 4.9:

@@ -87,7 +87,7 @@ def reference_image(rig, points, normals=None, eye=CAM.eye, **material):
 def test_pixel_rays_are_the_cameras():
     o, d = pixel_rays(CAM, W, H)
     for px, py in ((0, 0), (W - 1, 7), (31, H - 1), (40, 20)):
-        o1, d1 = CAM.ray(px, py, W, H)
+        o1, d1 = CAM.ray(px, H - 1 - py, W, H)    # (the field index py counts up, Camera.ray's down)
         assert np.allclose(o, o1) and np.allclose(d[px, py], d1, atol=1e-12)
 
 

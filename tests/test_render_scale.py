@@ -31,7 +31,7 @@ def test_a_scaled_frame_is_the_frame_of_the_scaled_size_and_scale_1_comes_back_e
     count = 0
     for px in range(0, w, 2):
         for py in range(h):
-            o, d = cam.ray(px, py, w, h)          # the scaled frame's own pixel rays
+            o, d = cam.ray(px, h - 1 - py, w, h)  # the scaled frame's own pixel rays (field py up)
             t = np.dot(c0 - o, n) / np.dot(d, n)
             p = o + t * d - c0
             u, v = np.dot(p, eu) / np.dot(eu, eu), np.dot(p, ev) / np.dot(ev, ev)

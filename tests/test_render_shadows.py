@@ -26,7 +26,7 @@ def camera_rays(cam):
     sy = (2.0 * (py + 0.5) / H - 1.0) * t
     d = f + sx[..., None] * r + sy[..., None] * u
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    o, d0 = cam.ray(7, 5, W, H)
+    o, d0 = cam.ray(7, H - 1 - 5, W, H)      # (field index 5 counts up, Camera.ray's rows down)
     assert np.allclose(d[7, 5], d0)
     return np.asarray(o, float), d
 

@@ -142,7 +142,7 @@ def drag_script(scene_name, width, height, seconds, res=None, seed=None):
         ndc = pv[:3] / pv[3]
         qx = float(np.clip(round((ndc[0] + 1) / 2 * width - 0.5), 0, width - 1))
         qy = float(np.clip(round(height - (ndc[1] + 1) / 2 * height - 0.5), 0, height - 1))  # y from the top
-        o, d = cam.ray(qx, (height - 1) - qy, width, height)
+        o, d = cam.ray(qx, qy, width, height)
         if picker.pick(world.cloth, o, d) is not None:
             px, py = qx, qy
             break

@@ -145,7 +145,8 @@ class Sandbox:
         return f / np.linalg.norm(f)
 
     def grab_at(self, px, py, side=False):
-        """Left click at pixel (px, py) (y up): hold the particle under it, or with side=True the handle side.
+        """Left click at pixel (px, py), py counted from the top of the image as in an input script or a screenshot:
+        hold the particle under it, or with side=True the handle side.
 
         The held particles get inverse mass 0 (world.grab) and from now on follow the cursor in the
         camera-facing plane through the picked point. Returns the picked particle id or None (missed).

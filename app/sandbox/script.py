@@ -169,11 +169,6 @@ def load_script(path, width=None, height=None) -> Script:
     return parse_script(data, p.name, width, height)
 
 
-def to_upward_pixel(pixel, height):
-    """Script pixels count rows from the top; the renderer's image and camera rays count them upwards."""
-    return pixel[0], (height - 1) - pixel[1]
-
-
 class ScriptPlayer:
     """Runs a Script against a `app.sandbox.actions.Sandbox`: the same calls the mouse and panel make.
 
@@ -194,12 +189,12 @@ class ScriptPlayer:
         sb = self.sb
         a = ev.args
         if ev.kind == "grab":
-            px, py = to_upward_pixel(a["pixel"], sb.height)
+            px, py = a["pixel"]
             if sb.grab_at(px, py, side=a["side"]) is None:
                 self.missed.append(ev.index)
                 self.log(f"script {self.script.path}: events[{ev.index}] grab at pixel {list(a['pixel'])} hits no cloth")
         elif ev.kind == "move":
-            sb.move_to(*to_upward_pixel(a["pixel"], sb.height))
+            sb.move_to(*a["pixel"])
         elif ev.kind == "release":
             sb.release()
         elif ev.kind == "wind":

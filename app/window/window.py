@@ -168,8 +168,9 @@ class SandboxWindow:
 
     def _cursor_pixel(self, win):
         cx, cy = win.get_cursor_pos()
-        # continuous cursor position -> pixel index coordinates (Camera.ray adds the 0.5 of the centre)
-        return cx * self.sb.width - 0.5, cy * self.sb.height - 0.5, (cx, cy)
+        # GGUI's cursor (0..1, y up) -> pixel coordinates, y from the top (the API's convention; Camera.ray adds
+        # the 0.5 of the centre)
+        return cx * self.sb.width - 0.5, (1.0 - cy) * self.sb.height - 0.5, (cx, cy)
 
     # ------------------------------------------------------------------ input
     def _mouse_and_keys(self, win, dt):

@@ -89,7 +89,7 @@ def child(width, height, frames, scale=1.0, hold=HOLD_FPS):
                 # grab where the middle particle of the cloth is seen (the pixel its position projects to)
                 x = sb.world.cloth.x.to_numpy()
                 c = sb.camera.view_proj(sb.width / sb.height) @ np.append(x[x.shape[0] // 2, x.shape[1] // 2], 1.0)
-                at = ((c[0] / c[3] * 0.5 + 0.5) * sb.width - 0.5, (c[1] / c[3] * 0.5 + 0.5) * sb.height - 0.5)
+                at = ((c[0] / c[3] * 0.5 + 0.5) * sb.width - 0.5, (0.5 - c[1] / c[3] * 0.5) * sb.height - 0.5)
                 pid = sb.grab_at(*at)
                 held["pid"], held["at"] = (pid if pid is not None else -1), at
             if held["pid"] >= 0:
