@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import FitError
 from .mask import read_mask
-from .safe_io import read_image_raw
+from .safe_io import folded_stderr, read_image_raw
 from .stack import Stack
 
 FILES = ("filenames.txt", "light_directions.txt")
@@ -86,7 +86,7 @@ def read_lights(folder: Path, count: int):
 def _decode_into(out, k, path: Path, shape):
     """Decode image k into out[k] (float32 RGB in [0, 1]); -> an error message or None."""
     try:
-        arr = read_image_raw(path)
+        arr = read_image_raw(path, fold=False)          # (read_images folds stderr around all threads)
     except FitError as e:
         return str(e)
     if arr is None:
@@ -111,7 +111,7 @@ def read_images(paths, threads=THREADS) -> np.ndarray:
         raise FitError(f"{paths[0]}: missing or not a decodable image")
     shape = first.shape[:2]
     out = np.empty((len(paths), *shape, 3), np.float32)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
+    with folded_stderr(), ThreadPoolExecutor(max_workers=threads) as pool:
         errors = list(pool.map(lambda kp: _decode_into(out, kp[0], kp[1], shape), enumerate(paths)))
     for e in errors:
         if e:

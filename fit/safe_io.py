@@ -177,15 +177,19 @@ def read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, label: str) -> bytes
 
 
 # ------------------------------------------------------------------------------------------------ images
-def read_image_raw(path: Path, where: str = None):
+def read_image_raw(path: Path, where: str = None, fold: bool = True):
     """An image file as OpenCV decodes it (uint8/uint16, BGR(A) or grey), its declared size checked before
     decoding and the file read by Python (any bytes in the path); None if it cannot be decoded. FitError
-    names the file when it is unreadable, too large or declares too many pixels."""
+    names the file when it is unreadable, too large or declares too many pixels. fold: libpng's warnings kept
+    off stderr (file descriptor 2 is the process's: threads decoding at once pass False and fold around
+    them all, or one thread's restore would leave another's redirection in place)."""
     import cv2
     import numpy as np
 
     where = where or str(path)
     data = read_file(Path(path), where)
     declared_size(data, where)
+    if not fold:
+        return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     with folded_stderr():
         return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)

@@ -70,7 +70,9 @@ def check_window_options(args):
         check_out_place(args.profile, "--profile", kind="file")
     from clothlab.app.offscreen.out_rule import scene_file
 
-    ins = [("--scene", scene_file(args.scene)), ("--material", None if args.material == "plain" else args.material)]
+    scene = getattr(args, "scene", None)          # (the lesson's window has its own scenes: bundled ones)
+    material = getattr(args, "material", None)
+    ins = [("--scene", scene_file(scene) if scene else None), ("--material", None if material == "plain" else material)]
     for flag, v in (("--screenshot", args.screenshot), ("--dump-positions", args.dump_positions)):
         if v:
             check_out_place(v, flag, "file", inputs=ins)          # before any work
