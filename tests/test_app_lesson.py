@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, clothlab
-from test_app_window import HAVE_X, WAIT_S, WindowLog, _env, _exe, needs_x, xdisplay  # noqa: F401 (fixture)
+from test_app_window import HAVE_X, WAIT_S, WindowLog, clothlab_exe, needs_x, window_env, xdisplay  # noqa: F401 (fixture)
 
 THEORY = (ROOT / "docs" / "theory.md").read_text()
 
@@ -167,12 +167,12 @@ def test_lesson_window_steps_with_the_arrow_keys(xdisplay, tmp_path):
     from clothlab.app.lesson.steps import STEPS
 
     n = len(STEPS)
-    env = _env(xdisplay)
+    env = window_env(xdisplay)
     args = ["lesson", "--step", 2, "--width", 320, "--height", 240, "--res", 10, "--max-fps", 30,
             "--material", "plain", "--exit-after-frames", 20000, "--screenshot", tmp_path / "l.png"]
     err_file = tmp_path / "lesson.stderr"
     with open(err_file, "w") as err:
-        proc = subprocess.Popen(_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+        proc = subprocess.Popen(clothlab_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=err, text=True)
     xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
     try:
@@ -205,7 +205,7 @@ def test_the_explicit_euler_step_in_a_real_window_blows_up_and_the_window_carrie
     k = 1 + next(i for i, st in enumerate(STEPS) if st.settings.get("solver") == "explicit")
     r = clothlab("lesson", "--step", k, "--width", 160, "--height", 120, "--res", 10, "--material", "plain",
                  "--exit-after-frames", 90, "--max-fps", 30, "--screenshot", tmp_path / "e.png",
-                 env=_env(xdisplay), timeout=WAIT_S, cwd=tmp_path)
+                 env=window_env(xdisplay), timeout=WAIT_S, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "clothlab: blown up at t = " in r.stdout and "Backspace resets" in r.stdout
     assert "90 frames in" in r.stdout and r.stdout.rstrip().endswith(f"lesson: step {k} of {len(STEPS)}")

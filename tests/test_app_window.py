@@ -26,7 +26,7 @@ needs_x = pytest.mark.skipif(not HAVE_X, reason="needs xvfb-run, xdotool and lav
                                                "(apt-get install xvfb xauth xdotool mesa-vulkan-drivers)")
 
 
-def _exe():
+def clothlab_exe():
     exe = VENV_BIN / "clothlab"
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "clothlab.app.commands.cli"]
 
@@ -43,7 +43,7 @@ def xdisplay():
     p.wait(timeout=10)
 
 
-def _env(x):
+def window_env(x):
     e = dict(os.environ, DISPLAY=x[0], XAUTHORITY=x[1], VK_ICD_FILENAMES=LVP)
     e.pop("WAYLAND_DISPLAY", None)
     return e
@@ -86,7 +86,7 @@ def test_no_display_exits_2_with_one_line(tmp_path):
 @needs_x
 def test_no_vulkan_exits_2_with_one_line(xdisplay):
     r = clothlab("run", "--scene", "hang", "--width", W, "--height", H, "--material", "plain",
-                 env={**_env(xdisplay), "VK_ICD_FILENAMES": "/nonexistent_icd.json"}, timeout=180)
+                 env={**window_env(xdisplay), "VK_ICD_FILENAMES": "/nonexistent_icd.json"}, timeout=180)
     assert r.returncode == 2, r.stderr
     assert "no Vulkan" in r.stderr and "clothlab render" in r.stderr and "Traceback" not in r.stderr
 
@@ -153,18 +153,18 @@ def test_real_pointer_drag_pulls_the_cloth_to_the_cursor(xdisplay, tmp_path):
     assert 0.35 * W < p0[0] < W and 0 < p0[1] < H and p1[0] < W, (p0, p1)   # right of the panel, on screen
 
     # undisturbed run
-    r = clothlab(*_run_args(tmp_path, "still"), env=_env(xdisplay), timeout=240)
+    r = clothlab(*_run_args(tmp_path, "still"), env=window_env(xdisplay), timeout=240)
     assert r.returncode == 0, r.stderr
     assert "left drag" in r.stdout                        # key help printed on start
 
     # dragged run: real X pointer events while the window runs; every step waits for the window to report
     # that it has seen the last one, and Esc ends the run (the frame cap only bounds a run that never got it)
-    env = {**_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
+    env = {**window_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
     args = _run_args(tmp_path, "drag")
     args[args.index("--exit-after-frames") + 1] = FRAME_CAP
     err_file = tmp_path / "drag.stderr"
     with open(err_file, "w") as err:          # a file, not a pipe: nothing the window prints can block it
-        proc = subprocess.Popen(_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+        proc = subprocess.Popen(clothlab_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=err, text=True)
     xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
     try:
@@ -270,12 +270,12 @@ def test_a_press_on_the_panel_never_grabs_the_cloth_behind_it():
 def test_right_drag_orbit_lowers_the_render_scale_and_a_still_view_returns_to_full_scale(xdisplay, tmp_path):
     """--hold-fps 240 cannot be held under lavapipe, so while a real right-drag orbits the camera the render
     scale drops below 1 (app/window/hold_fps.py); once the view is still it is 1 again (the still image is exact)."""
-    env = {**_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
+    env = {**window_env(xdisplay), "CLOTHLAB_DEBUG_INPUT": "1"}
     args = _run_args(tmp_path, "orbit") + ["--hold-fps", 240, "--profile", tmp_path / "orbit.csv"]
     args[args.index("--exit-after-frames") + 1] = FRAME_CAP
     err_file = tmp_path / "orbit.stderr"
     with open(err_file, "w") as err:
-        proc = subprocess.Popen(_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+        proc = subprocess.Popen(clothlab_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=err, text=True)
     xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
     try:
