@@ -38,6 +38,36 @@ A1v4 = ti.types.ndarray(dtype=vec4, ndim=1)
 AP = ti.types.ndarray(dtype=vecP, ndim=4)     # samples P[i, jb, c, k][lane]
 
 
+def f64_math():
+    """Whether the backend has float64 log and exp: the LLVM backends (CPU, CUDA) do; SPIR-V's (Vulkan, Metal,
+    OpenGL) are 32-bit only (float64 adds, multiplies, divides and square roots are there where the device has
+    float64 at all). Read at compile time (ti.static)."""
+    return ti.lang.impl.current_cfg().arch in (ti.x64, ti.arm64, ti.cuda)
+
+
+@ti.func
+def log64(x):
+    """log of a float64; in float32 where the backend has no float64 log (f64_math), x clamped to float32's
+    smallest normal (its callers only use the logarithm of x above 1e-7 there)."""
+    r = ti.f64(0.0)
+    if ti.static(f64_math()):
+        r = ti.log(x)
+    else:
+        r = ti.cast(ti.log(ti.max(ti.cast(x, ti.f32), 1.2e-38)), ti.f64)
+    return r
+
+
+@ti.func
+def exp64(x):
+    """exp of a float64; in float32 where the backend has no float64 exp (f64_math)."""
+    r = ti.f64(0.0)
+    if ti.static(f64_math()):
+        r = ti.exp(x)
+    else:
+        r = ti.cast(ti.exp(ti.cast(x, ti.f32)), ti.f64)
+    return r
+
+
 @ti.func
 def decode(x):
     """The measured value of a stored channel (clipped samples are stored as -1 - v)."""

@@ -19,7 +19,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from fit.kernel_types import A1, A1R, A1v, A2, A2v, A3, AP, sample, vecR
+from fit.kernel_types import A1, A1R, A1v, A2, A2v, A3, AP, exp64, log64, sample, vecR
 
 KMAX = 1024
 NBINS = 4000
@@ -178,8 +178,8 @@ def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2
                 c0, w1, w2 = _term(corr, suffix, 0, i, p, bb, L, g, kmax)
                 ct += c0
                 if g > 0.0:
-                    ell = -ti.log(g)
-                    log_ell = ti.log(ti.max(ell, 1e-300))
+                    ell = -log64(g)
+                    log_ell = log64(ti.max(ell, 1e-300))
                     _bin(bins, centers, 0, i, ell, log_ell, w1)
                     _bin(bins, centers, 0, i, 2.0 * ell, log_ell + LOG2, w2)     # (g^2)^n
                 c0, w1, w2 = _term(corr, suffix, 1, i, p, bb, L, gi, kmax)
@@ -189,8 +189,8 @@ def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2
             const[0, i] = ct
             const[1, i] = ci
             if gi > 0.0:                                     # g shared by all texels: bin once
-                ell_i = -ti.log(gi)
-                log_i = ti.log(ti.max(ell_i, 1e-300))
+                ell_i = -log64(gi)
+                log_i = log64(ti.max(ell_i, 1e-300))
                 _bin(bins, centers, 1, i, ell_i, log_i, w1i)
                 _bin(bins, centers, 1, i, 2.0 * ell_i, log_i + LOG2, w2i)
 
@@ -214,7 +214,7 @@ def _evaluate(tot: D3, centers: D1, curve: D2):
                 m0, m1, m2, m3 = tot[v, b, 0], tot[v, b, 1], tot[v, b, 2], tot[v, b, 3]
                 c = centers[b]
                 if (m0 != 0.0 or m1 != 0.0 or m2 != 0.0 or m3 != 0.0) and c * kf < 60.0:
-                    s += ti.exp(-c * kf) * (m0 + kf * m1 + kf * kf * 0.5 * m2 + kf * kf * kf / 6.0 * m3)
+                    s += exp64(-c * kf) * (m0 + kf * m1 + kf * kf * 0.5 * m2 + kf * kf * kf / 6.0 * m3)
             curve[v, k] = s
 
 
