@@ -9,7 +9,7 @@ since it would shade the same triangle against the same depth texels.
 import taichi as ti
 
 from render.frame_constants import camera
-from render.raster import EMPTY_KEY
+from render.raster import EMPTY_ID, vis_depth
 from render.shadows import CHANGE_TILE
 from render.tiles import EYE_PLANE, TILE, pixel_point
 
@@ -83,12 +83,12 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
             for j in range(TILE):
                 y = ty * TILE + j
                 if x < W and y < H:
-                    key = vis[x, y]
+                    tid = vis.id[x, y]
                     reuse = False
                     dark = False
-                    if key == vis_static[x, y]:
+                    if tid == vis_static.id[x, y] and vis.depth[x, y] == vis_static.depth[x, y]:
                         reuse = True
-                        if key != ti.u64(EMPTY_KEY) and test_shadow and fixed[x, y] == 0:
+                        if tid != EMPTY_ID and test_shadow and fixed[x, y] == 0:
                             if n_slots == 1 and n_taps == 1:
                                 # one map, one tap: the cached pixel was lit by the texel it read (else it would be
                                 # `fixed`); it keeps its cached colour iff that texel is still as far, else it
@@ -101,7 +101,7 @@ def classify(sm: ti.template(), vis: ti.template(), vis_static: ti.template(), i
                                 uv = tl.luv[x, y]
                                 reuse = uv[0] < EYE_PLANE and not reach_changed(sm, dirty[1], 0, uv[0], uv[1], margin)
                             else:
-                                p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
+                                p = pixel_point(vis_depth(vis, x, y), x, y, W, H, eye, right, up, fwd, sx, sy)
                                 reuse = not shadow_touched(sm, dirty, p, n_slots, margin)
                     if dark:
                         image[x, y] = img_dark[x, y]

@@ -1,9 +1,12 @@
 """Triangle rasterization, parallel over triangles (docs/rendering.md).
 
-- Camera pass: a 64-bit visibility buffer; each covered pixel does one `atomic_min` of
-  (linear depth bits << 32 | triangle id), so concurrent triangles never race and the nearest wins
-  (ties: the lower id). Shading is deferred (render/shading.py) and recomputes everything from the id.
-- Shadow pass: the same rasterizer into i32 depth maps (positive f32 bits compare like ints).
+- Camera pass: a visibility buffer of two 32-bit fields (VisBuffer), filled in two sweeps over the
+  triangles in one launch: the depth sweep does an `atomic_min` of each covered pixel's linear depth bits
+  (positive f32 bits compare like ints), the id sweep an `atomic_min` of the triangle id where the
+  triangle's depth equals the pixel's. Concurrent triangles never race, the nearest wins and ties go to
+  the lower id, with 32-bit atomics only (every backend has them; many Vulkan and Metal devices have no
+  64-bit ones). Shading is deferred (render/shading.py) and recomputes everything from the id.
+- Shadow pass: the same rasterizer into i32 depth maps.
 - Depth is the perspective-correctly interpolated *linear* view depth (metres), so one code path serves
   perspective and orthographic projections (ortho: 1/w = 1, the interpolation is affine).
 - Perspective-correct barycentrics: β_i ∝ λ_i / w_i (λ = screen-space barycentrics).
@@ -17,9 +20,11 @@
 import numpy as np
 import taichi as ti
 
-EMPTY_KEY = 0xFFFFFFFFFFFFFFFF
 EMPTY_DEPTH = 0x7F800000          # +inf as i32 bits
-TARGET_VIS, TARGET_DEPTH = 0, 1   # what a pass writes: the 64-bit visibility buffer, or an i32 shadow depth map
+EMPTY_ID = 0x7FFFFFFF             # no triangle (sky): larger than every triangle id
+EMPTY_KEY = (EMPTY_DEPTH << 32) | EMPTY_ID     # VisBuffer.to_numpy() of an empty pixel
+# what a pass writes: the visibility buffer's depth, an i32 shadow depth map, the visibility buffer's id
+TARGET_VIS, TARGET_DEPTH, TARGET_VIS_ID = 0, 1, 2
 
 vec2, vec3, vec4 = ti.math.vec2, ti.math.vec3, ti.math.vec4
 mat4 = ti.math.mat4
@@ -29,6 +34,34 @@ def _cap(n, lo=64):
     """Capacity rounded up to a power of two, so that later scenes of similar size reuse the fields
     (and the compiled kernels: Taichi specialises kernels per field)."""
     return max(lo, 1 << int(np.ceil(np.log2(max(n, 1)))))
+
+
+@ti.data_oriented
+class VisBuffer:
+    """The camera pass's visibility buffer: per pixel the nearest surface's linear depth (f32 bits as i32,
+    EMPTY_DEPTH: nothing) and its triangle id (EMPTY_ID: sky). Kernels take the buffer as a template and
+    read `.depth` and `.id`."""
+
+    def __init__(self, width, height):
+        self.depth = ti.field(ti.i32, shape=(width, height))
+        self.id = ti.field(ti.i32, shape=(width, height))
+
+    def to_numpy(self):
+        """(W, H) uint64 keys depth_bits << 32 | id: one array that two pixels share iff they see the same
+        triangle at the same depth (EMPTY_KEY: sky)."""
+        d = self.depth.to_numpy().astype(np.uint32).astype(np.uint64)
+        return (d << np.uint64(32)) | self.id.to_numpy().astype(np.uint32).astype(np.uint64)
+
+    @ti.kernel
+    def copy_from(self, src: ti.template()):
+        for x, y in self.depth:
+            self.depth[x, y], self.id[x, y] = src.depth[x, y], src.id[x, y]
+
+
+@ti.func
+def vis_depth(vis: ti.template(), x, y):
+    """Linear view depth (metres) of a visibility-buffer pixel that shows a triangle."""
+    return ti.bit_cast(vis.depth[x, y], ti.f32)
 
 
 @ti.data_oriented
@@ -188,7 +221,8 @@ def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
                dirty: ti.template(), dslot, track, trackf: ti.template()):
     """Rasterize a triangle whose vertices (all in front of the near plane) project to q_i = (x, y, 1/w,
     depth) (render.raster.project); e_i = barycentrics of vertex i in the original triangle (for clipped
-    pieces). mode TARGET_VIS: visibility buffer, TARGET_DEPTH: shadow depth (compile-time). track != 0:
+    pieces). mode (compile-time): TARGET_VIS the visibility buffer's depth sweep, TARGET_VIS_ID its id sweep
+    (after the depth sweep of the same triangles), TARGET_DEPTH a shadow depth map target[slot]. track != 0:
     grow dirty[dslot] by the triangle's pixel box where trackf asks."""
     s0, s1, s2 = vec2(q0[0], q0[1]), vec2(q1[0], q1[1]), vec2(q2[0], q2[1])
     iw0, iw1, iw2 = q0[2], q1[2], q2[2]
@@ -237,12 +271,15 @@ def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
                     if keep:
                         # A plain read first skips the atomic where the pixel already holds something nearer:
                         # values only fall during a pass, so a stale read is never too small.
+                        di = ti.bit_cast(depth, ti.i32)
                         if ti.static(mode == TARGET_VIS):
-                            key = (ti.cast(ti.bit_cast(depth, ti.u32), ti.u64) << ti.u64(32)) | ti.cast(tid, ti.u64)
-                            if key < target[px, py]:
-                                ti.atomic_min(target[px, py], key)
+                            if di < target.depth[px, py]:
+                                ti.atomic_min(target.depth[px, py], di)
+                        elif ti.static(mode == TARGET_VIS_ID):
+                            # the same arithmetic as the depth sweep gives the same bits: equal = nearest
+                            if di == target.depth[px, py]:
+                                ti.atomic_min(target.id[px, py], tid)
                         else:
-                            di = ti.bit_cast(depth, ti.i32)
                             if di < target[slot, px, py]:
                                 ti.atomic_min(target[slot, px, py], di)
                 l0 += a0y

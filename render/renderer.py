@@ -35,8 +35,8 @@ from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
 from render.cloth_fields import ClothFields
 from render.material import Material, plain_material
 from render.normalmap import PackedTextures
-from render.raster import (EMPTY_DEPTH, EMPTY_KEY, TARGET_DEPTH, TARGET_VIS, GeometryBuffers, project_vertices,
-                           raster_triangle)
+from render.raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, VisBuffer,
+                           project_vertices, raster_triangle)
 from render.settings import RenderSettings
 from render.classify import classify
 from render.frame_constants import N_CONSTANTS, pack_constants
@@ -62,8 +62,8 @@ class Renderer:
         self.size = (W, H)
         self._vis_cached = False     # vis_static holds the static scene for the camera key _cam_key
         self._maps_fresh = False     # the shadow maps were re-rendered whole this frame (nothing of them to restore)
-        self.vis = ti.field(ti.u64, shape=(W, H))
-        self.vis_static = ti.field(ti.u64, shape=(W, H))
+        self.vis = VisBuffer(W, H)           # depth and triangle id per pixel (render/raster.py)
+        self.vis_static = VisBuffer(W, H)
         self.img_static = ti.Vector.field(3, ti.f32, shape=(W, H))    # the static scene shaded (SHADE_STATIC)
         self._static_version = 0     # bumped whenever anything the static shading depends on is re-made
         self._shade_key = None       # shade arguments of the last frame ...
@@ -194,16 +194,27 @@ class Renderer:
     @ti.kernel
     def _raster_vis(self, geom: ti.template(), vis: ti.template(), mask: ti.template(), has_mask: ti.i32,
                     alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32, track: ti.i32, W: ti.i32,
-                    H: ti.i32, clear: ti.i32, nv: ti.i32):
-        """Triangles [t0, t1) into the visibility buffer (W × H drawn), after clearing it there if `clear`
-        and projecting vertices [0, nv) (those the triangles use). One launch: each costs ~0.2 ms of Python."""
-        for x in range(W * clear):      # columns in parallel, each a contiguous run (an ndrange with runtime
-            for y in range(H):          # bounds divides per element: several times slower here)
-                vis[x, y] = ti.u64(EMPTY_KEY)
-        project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
+                    H: ti.i32, clear: ti.i32, nv: ti.i32, sweep: ti.template()):
+        """Triangles [t0, t1) into the visibility buffer (W × H drawn): sweep TARGET_VIS, the depth sweep, after
+        clearing the buffer there if `clear` and projecting vertices [0, nv) (those the triangles use); sweep
+        TARGET_VIS_ID, the id sweep of the same triangles (render/raster.py; its own kernel: SPIR-V code
+        generation fails on the rasterizer twice in one kernel). The cloth's ids are the lowest, so where a
+        cloth triangle lowered the depth of a pixel restored from the static cache, its id also beats the static
+        one there. One launch per sweep: each costs ~0.2 ms of Python."""
+        if ti.static(sweep == TARGET_VIS):
+            for x in range(W * clear):      # columns in parallel, each a contiguous run (an ndrange with runtime
+                for y in range(H):          # bounds divides per element: several times slower here)
+                    vis.depth[x, y] = EMPTY_DEPTH
+                    vis.id[x, y] = EMPTY_ID
+            project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
         for t in range(t0, t1):
             raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H, alive,
-                            ny, mask, has_mask, vis, 0, TARGET_VIS, self.dirty, 0, track, self.trackf, True)
+                            ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+
+    def _draw_vis(self, g, mask, has, alive, ny, t0, t1, track, W, H, clear, nv):
+        """_raster_vis's two sweeps of triangles [t0, t1) (the id sweep tracks no dirty rectangle)."""
+        self._raster_vis(g, self.vis, mask, has, alive, ny, t0, t1, g.n_cloth_tris, track, W, H, clear, nv, TARGET_VIS)
+        self._raster_vis(g, self.vis, mask, has, alive, ny, t0, t1, g.n_cloth_tris, 0, W, H, 0, 0, TARGET_VIS_ID)
 
     @ti.kernel
     def _set_frame(self, a: ti.types.ndarray(dtype=ti.f32, ndim=1), x: ti.template(), nx: ti.i32, ny: ti.i32,
@@ -235,7 +246,7 @@ class Renderer:
         """The fused clear: every buffer gets its cached static content back inside its dirty rectangle (the
         visibility buffer's only if not vis_clean: it was just drawn whole), then this frame's dirty rectangles
         from the nv cloth vertices (none: nv = 0). One launch: each costs ~0.2 ms of Python here."""
-        WF, HF = vis.shape
+        WF, HF = vis.depth.shape
         S = sm.size
         for s, c in ti.ndrange(n_slots + 1, ti.max(WF, S)):   # columns: the inner loop runs along y (contiguous)
             rect = self.dirty[s]
@@ -243,7 +254,7 @@ class Renderer:
                 if s == 0:
                     if c < WF and vis_clean == 0:
                         for y in range(ti.max(rect[1], 0), ti.min(rect[3], HF - 1) + 1):
-                            vis[c, y] = vis_static[c, y]
+                            vis.depth[c, y], vis.id[c, y] = vis_static.depth[c, y], vis_static.id[c, y]
                 elif c < S:
                     for y in range(ti.max(rect[1], 0), ti.min(rect[3], S - 1) + 1):
                         sm.depth[s - 1, c, y] = sm.static[s - 1, c, y]
@@ -405,9 +416,9 @@ class Renderer:
         whole = moved or not self._vis_cached
         if whole:
             t0 = 0 if moved else g.n_cloth_tris
-            self._raster_vis(g, self.vis, mask, has, alive, ny, t0, g.n_tris, g.n_cloth_tris, 0, W, H, 1, g.n_verts)
+            self._draw_vis(g, mask, has, alive, ny, t0, g.n_tris, 0, W, H, 1, g.n_verts)
             if not moved:
-                self._copy(self.vis_static, self.vis)
+                self.vis_static.copy_from(self.vis)
             if moved:                         # (a repeat frame's shading cache is not valid yet either way)
                 self._static_version += 1
             self._cam_key, self._vis_cached = ckey, not moved
@@ -430,7 +441,7 @@ class Renderer:
             if n_slots:
                 self._raster_shadow(g, sm, n_slots, mask, has, alive, ny, 0, nct, nct, 1)
             if not moved:
-                self._raster_vis(g, self.vis, mask, has, alive, ny, 0, nct, nct, 1, W, H, 0, nv)
+                self._draw_vis(g, mask, has, alive, ny, 0, nct, 1, W, H, 0, nv)
             if n_slots and not moved:
                 # which map tiles the cloth changed: only SHADE_LIST reads them, and a moved frame is always
                 # shaded in full (its camera key bumped the static version), so it skips the pass

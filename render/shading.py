@@ -7,7 +7,7 @@ import taichi as ti
 
 from render.frame_constants import OFFSET
 from render.lighting import light_pixel, sky_color
-from render.raster import EMPTY_KEY
+from render.raster import EMPTY_ID
 from render.surface import fetch, material, pixel_ray, surface
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
@@ -174,11 +174,10 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                 pid = todo[base + ti.min(i, nb - 1)]
             pids[i] = pid
             x, y = pid // HS, pid % HS
-            key = vis[x, y]
+            tid = vis.id[x, y]
             if static:
-                key = vis_static[x, y]
-            if key != ti.u64(EMPTY_KEY):
-                tid = ti.cast(key & ti.u64(0xFFFFFFFF), ti.i32)
+                tid = vis_static.id[x, y]
+            if tid != EMPTY_ID:
                 p0, p1, p2, n0, n1, n2, uv0, uv1, uv2, flags, color, k, refl = fetch(geom, tid)
                 rv = ti.Vector([p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], n0[0], n0[1], n0[2],
                                 n1[0], n1[1], n1[2], n2[0], n2[1], n2[2], uv0[0], uv0[1], uv1[0], uv1[1], uv2[0], uv2[1],

@@ -13,7 +13,7 @@ the cached static colour from an earlier frame, so it is not touched at all.
 import taichi as ti
 
 from render.frame_constants import camera
-from render.raster import EMPTY_KEY
+from render.raster import EMPTY_ID, vis_depth
 from render.shadows import CHANGE_TILE
 
 TILE = 16
@@ -45,9 +45,8 @@ class ScreenTiles:
 
 
 @ti.func
-def pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy):
-    """World point of a visibility-buffer pixel from the linear depth in its key (D·fwd = 1)."""
-    depth = ti.bit_cast(ti.cast(key >> ti.u64(32), ti.u32), ti.f32)
+def pixel_point(depth, x, y, W, H, eye, right, up, fwd, sx, sy):
+    """World point of a visibility-buffer pixel from its linear depth (render.raster.vis_depth; D·fwd = 1)."""
     D = fwd + ((x + 0.5) / W * 2.0 - 1.0) * sx * right + ((y + 0.5) / H * 2.0 - 1.0) * sy * up
     return eye + depth * D
 
@@ -67,9 +66,8 @@ def build_light_boxes(tl: ti.template(), sm: ti.template(), vis_static: ti.templ
         for i, j in ti.ndrange(TILE, TILE):
             x, y = tx * TILE + i, ty * TILE + j
             if x < W and y < H:
-                key = vis_static[x, y]
-                if key != ti.u64(EMPTY_KEY) and fixed[x, y] == 0:
-                    p = pixel_point(key, x, y, W, H, eye, right, up, fwd, sx, sy)
+                if vis_static.id[x, y] != EMPTY_ID and fixed[x, y] == 0:
+                    p = pixel_point(vis_depth(vis_static, x, y), x, y, W, H, eye, right, up, fwd, sx, sy)
                     for s in range(n_slots):
                         c = sm.vp[s] @ vec4(p, 1.0)
                         b = tl.lbox[s, tx, ty]
