@@ -36,8 +36,11 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def add_arch(p):
-    p.add_argument("--arch", choices=["cpu", "gpu"], default="cpu",
-                   help="Taichi backend passed to ti.init (default: cpu)")
+    from app.tiinit import ARCHES
+
+    p.add_argument("--arch", choices=list(ARCHES), default="cpu",
+                   help="Taichi backend: cpu, gpu (Taichi's pick of the GPU backends this machine has), or one "
+                        "backend by name (default: cpu)")
 
 
 def build_parser(only=None):

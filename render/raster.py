@@ -26,6 +26,13 @@ EMPTY_KEY = (EMPTY_DEPTH << 32) | EMPTY_ID     # VisBuffer.to_numpy() of an empt
 # what a pass writes: the visibility buffer's depth, an i32 shadow depth map, the visibility buffer's id
 TARGET_VIS, TARGET_DEPTH, TARGET_VIS_ID = 0, 1, 2
 
+class RasterConfig:
+    """How the rasterizer loops over triangles are launched, read when their kernels compile.
+    block_dim: threads per work group (0: the backend's default; the app sets a smaller one on a driver that
+    gets atomics inside loops wrong in wider groups, app/backend_probe.py)."""
+    block_dim = 0
+
+
 vec2, vec3, vec4 = ti.math.vec2, ti.math.vec3, ti.math.vec4
 mat4 = ti.math.mat4
 

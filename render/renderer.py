@@ -35,8 +35,8 @@ from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
 from render.cloth_fields import ClothFields
 from render.material import Material, plain_material
 from render.normalmap import PackedTextures
-from render.raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, VisBuffer,
-                           project_vertices, raster_triangle)
+from render.raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, RasterConfig,
+                           VisBuffer, project_vertices, raster_triangle)
 from render.settings import RenderSettings
 from render.classify import classify
 from render.frame_constants import N_CONSTANTS, pack_constants
@@ -207,9 +207,15 @@ class Renderer:
                     vis.depth[x, y] = EMPTY_DEPTH
                     vis.id[x, y] = EMPTY_ID
             project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
-        for t in range(t0, t1):
-            raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H, alive,
-                            ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+        if ti.static(RasterConfig.block_dim):
+            ti.loop_config(block_dim=RasterConfig.block_dim)
+            for t in range(t0, t1):
+                raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+        else:
+            for t in range(t0, t1):
+                raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
 
     def _draw_vis(self, g, mask, has, alive, ny, t0, t1, track, W, H, clear, nv):
         """_raster_vis's two sweeps of triangles [t0, t1) (the id sweep tracks no dirty rectangle)."""
@@ -236,9 +242,15 @@ class Renderer:
                        has_mask: ti.i32, alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32,
                        track: ti.i32):
         S = sm.size
-        for s, t in ti.ndrange(n_slots, (t0, t1)):
-            raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
-                            sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
+        if ti.static(RasterConfig.block_dim):
+            ti.loop_config(block_dim=RasterConfig.block_dim)
+            for s, t in ti.ndrange(n_slots, (t0, t1)):
+                raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
+        else:
+            for s, t in ti.ndrange(n_slots, (t0, t1)):
+                raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
 
     @ti.kernel
     def _restore(self, vis: ti.template(), vis_static: ti.template(), sm: ti.template(), n_slots: ti.i32,

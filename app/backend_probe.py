@@ -1,0 +1,39 @@
+"""Checks of a GPU backend's driver that its device capabilities do not tell, run once after ti.init.
+
+Atomics inside a loop: every rasterizer (render/raster.py) does its per-pixel `atomic_min` inside loops over
+the triangle's pixels. Mesa's lavapipe (the Vulkan driver on the CPU) runs such an atomic only for the first
+iterations once a work group is wider than its SIMD width: a triangle then writes two or three pixels. With
+work groups of 8 it is right. `atomics_in_loops_ok(block_dim)` runs the ten-line case and says whether the
+answer is right; `app.tiinit` then has the rasterizer loops run in work groups of PROBE_BLOCK
+(render.raster.RasterConfig), or refuses the backend.
+"""
+import numpy as np
+
+PROBE_BLOCK = 8       # a work group no wider than lavapipe's SIMD width
+_N = 64               # iterations per thread: more than a driver unrolls
+
+
+def atomics_in_loops_ok(block_dim: int = 0) -> bool:
+    """Whether atomic_min inside a runtime loop gives the right answer on the initialised backend, with work
+    groups of block_dim threads (0: the backend's default)."""
+    import taichi as ti
+
+    f = ti.field(ti.i32, shape=4 * _N)
+
+    @ti.kernel
+    def probe(n: ti.i32, m: ti.i32):
+        for t in range(n):
+            for i in range(m):
+                f[t * m + i] = 1 << 30
+        if ti.static(block_dim):
+            ti.loop_config(block_dim=block_dim)
+            for t in range(n):
+                for i in range(m):
+                    ti.atomic_min(f[t * m + i], i)
+        else:
+            for t in range(n):
+                for i in range(m):
+                    ti.atomic_min(f[t * m + i], i)
+
+    probe(4, _N)
+    return bool(np.array_equal(f.to_numpy(), np.tile(np.arange(_N, dtype=np.int32), 4)))
