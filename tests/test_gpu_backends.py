@@ -1,0 +1,133 @@
+"""The same commands on Taichi's Vulkan backend (a GPU's SPIR-V code path; lavapipe, Mesa's CPU driver, where
+there is no GPU) against the CPU: each backend in its own `clothlab` process, compared on what it wrote.
+Skipped with a reason where no Vulkan device is present. Cold, a Vulkan process compiles every shader (slow on
+lavapipe): the default run keeps one render, one simulate and one fit; the other scenes are `slow`."""
+import functools
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import clothlab
+
+pytestmark = pytest.mark.gpu
+
+VK = {"VK_ICD_FILENAMES": os.environ.get("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")}
+SCENES = ["drape", "hang", "tear", "terrain", "wind"]
+FAST_SCENES = {"drape"}
+
+
+@functools.lru_cache(maxsize=1)
+def vulkan_backend():
+    """The backend a `ti.init(arch=ti.vulkan)` process gets ("vulkan", or what Taichi fell back to)."""
+    code = "import taichi as ti; ti.init(arch=ti.vulkan, log_level=ti.ERROR); print(ti.lang.impl.current_cfg().arch.name)"
+    env = dict(os.environ, **VK, TI_SKIP_VERSION_CHECK="ON", ENABLE_TAICHI_HEADER_PRINT="0")
+    try:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    except subprocess.TimeoutExpired:
+        return "none (ti.init timed out)"
+    return (r.stdout.strip().splitlines() or ["none"])[-1]
+
+
+@pytest.fixture(scope="module")
+def vulkan():
+    b = vulkan_backend()
+    if b != "vulkan":
+        pytest.skip(f"no Vulkan device (ti.init(arch=vulkan) gave {b})")
+
+
+def run_both(args, tmp_path, name, suffix=""):
+    """`clothlab *args --out OUT --arch A` for A = cpu, vulkan -> (cpu OUT, vulkan OUT); each must succeed and
+    say which backend it got."""
+    outs = []
+    for arch, backend in (("cpu", "x64"), ("vulkan", "vulkan")):
+        out = tmp_path / f"{name}-{arch}{suffix}"
+        r = clothlab(*args, "--out", out, "--arch", arch, env=VK, timeout=1500)
+        assert r.returncode == 0, (arch, r.stderr[-2000:])
+        assert f"clothlab: backend {backend}" in r.stderr, r.stderr[-500:]
+        outs.append(out)
+    return outs
+
+
+def scene_params(scenes):
+    return [s if s in FAST_SCENES else pytest.param(s, marks=pytest.mark.slow) for s in scenes]
+
+
+def off_fraction(a, b, tol=16):
+    """Fraction of pixels whose largest channel difference exceeds tol (8-bit)."""
+    return float((np.abs(a.astype(np.int32) - b.astype(np.int32)).max(axis=2) > tol).mean())
+
+
+def test_off_fraction_counts_pixels():
+    a = np.zeros((4, 5, 3), np.uint8)
+    b = a.copy()
+    b[0, 0, 1], b[1, 1, 2], b[2, 2, 0] = 17, 16, 200
+    assert off_fraction(a, b) == 2 / 20
+
+
+@pytest.mark.parametrize("scene", scene_params(SCENES))
+def test_render_frame_matches_cpu(vulkan, tmp_path, scene):
+    """One frame (the scene's lights and shadows, plain cloth): at most 1 % of the pixels off by more than 16/255."""
+    from PIL import Image
+
+    c, g = run_both(("render", "--scene", scene, "--frames", "1", "--width", "160", "--height", "90", "--material",
+                     "plain"), tmp_path, scene, ".png")
+    a, b = np.asarray(Image.open(c)), np.asarray(Image.open(g))
+    assert a.shape == b.shape == (90, 160, 3)
+    assert a.std() > 5.0                       # a picture, not a blank
+    assert off_fraction(a, b) <= 0.01
+
+
+# open: after 0.5 s these differ from the CPU by more than 1e-3 m (tear 1.03e-3, wind 1.05e-2 measured; the same
+# with the CPU on the parallel solver too), where drape, hang and terrain agree
+SIM_OPEN = {"tear", "wind"}
+
+
+def sim_params():
+    return [pytest.param(s, marks=[pytest.mark.slow, pytest.mark.xfail(reason="differs from the CPU: open", strict=False)])
+            if s in SIM_OPEN else p for s, p in zip(SCENES, scene_params(SCENES))]
+
+
+@pytest.mark.parametrize("scene", sim_params())
+def test_simulate_matches_cpu(vulkan, tmp_path, scene):
+    """0.5 s of the scene: mean |dx| <= 1e-3 m between the backends' final positions."""
+    c, g = run_both(("simulate", "--scene", scene, "--seconds", "0.5"), tmp_path, scene)
+    x, y = np.load(c / "positions.npy"), np.load(g / "positions.npy")
+    assert x.shape == y.shape and np.isfinite(y).all()
+    assert float(np.linalg.norm(x - y, axis=-1).mean()) <= 1e-3
+
+
+@pytest.mark.parametrize("method", ["thesis", pytest.param("robust", marks=pytest.mark.slow)])
+def test_fit_matches_cpu(vulkan, tmp_path, method):
+    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees."""
+    from fit_data import bonn
+
+    z, _, _ = bonn(tmp_path, N=32)
+    c, g = run_both(("fit", z, "--method", method, "--no-figures"), tmp_path, method)
+    nc, ng = np.load(c / "normal.npy"), np.load(g / "normal.npy")
+    nc = nc / np.linalg.norm(nc, axis=-1, keepdims=True)
+    ng = ng / np.linalg.norm(ng, axis=-1, keepdims=True)
+    ang = np.degrees(np.arccos(np.clip((nc * ng).sum(-1), -1.0, 1.0)))
+    assert float(ang.mean()) <= 0.05
+    assert json.loads((g / "report.json").read_text())       # the report is written on Vulkan too
+
+
+def test_unavailable_backend_is_one_line(tmp_path):
+    """A backend this machine lacks (metal off macOS) is refused with one line and exit 2, nothing written."""
+    if sys.platform == "darwin":
+        pytest.skip("Metal exists here")
+    out = tmp_path / "m"
+    r = clothlab("simulate", "--scene", "drape", "--seconds", "0.1", "--out", out, "--arch", "metal", timeout=300)
+    assert r.returncode == 2
+    assert "no metal backend" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_atomics_in_loops_probe_on_the_cpu():
+    """The driver check tiinit runs on a GPU backend answers right on the CPU (LLVM), whatever the block size."""
+    from app.backend_probe import PROBE_BLOCK, atomics_in_loops_ok
+
+    assert atomics_in_loops_ok() and atomics_in_loops_ok(PROBE_BLOCK)
