@@ -1,6 +1,5 @@
 """The one place that calls ti.init (library modules never do it at import)."""
 import os
-import sys
 
 _state = {"arch": None, "asked": None, "backend": None}
 
@@ -12,7 +11,7 @@ CPU_BACKENDS = ("x64", "arm64")
 
 def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", **kwargs) -> str:
     """Initialise Taichi once per process. arch is one of ARCHES; a named backend that this machine lacks is a
-    UserError (Taichi would fall back to the CPU). Says on stderr which backend it got.
+    UserError (Taichi would fall back to the CPU). Says on stdout which backend it got.
 
     codegen: how much machine-code generation the CPU kernels get, "lean" (the default), "quick" for a command
     that launches each kernel a few times, or "taichi" (app/codegen.py; CLOTHLAB_CODEGEN overrides it).
@@ -79,7 +78,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
 
             RasterConfig.block_dim = PROBE_BLOCK
             note = f" (rasterizer in work groups of {PROBE_BLOCK}: its driver drops atomics in loops of wider ones)"
-    sys.stderr.write(f"clothlab: backend {backend}{note}\n")
+    print(f"clothlab: backend {backend}{note}", flush=True)     # (stdout, beside Taichi's own start line)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
     if not os.environ.get("CLOTHLAB_TI_FULL_NOTES"):

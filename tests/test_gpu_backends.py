@@ -47,7 +47,7 @@ def run_both(args, tmp_path, name, suffix=""):
         out = tmp_path / f"{name}-{arch}{suffix}"
         r = clothlab(*args, "--out", out, "--arch", arch, env=VK, timeout=1500)
         assert r.returncode == 0, (arch, r.stderr[-2000:])
-        assert f"clothlab: backend {backend}" in r.stderr, r.stderr[-500:]
+        assert f"clothlab: backend {backend}" in r.stdout, r.stdout[-500:]
         outs.append(out)
     return outs
 
