@@ -6,6 +6,11 @@ iterations once a work group is wider than its SIMD width: a triangle then write
 work groups of 8 it is right. `atomics_in_loops_ok(block_dim)` runs the ten-line case and says whether the
 answer is right; `app.tiinit` then has the rasterizer loops run in work groups of PROBE_BLOCK
 (render.raster.RasterConfig), or refuses the backend.
+
+A cap on loop iterations: lavapipe also ends every invocation's loops after about 65535 iterations in all
+(a guard against endless shaders), silently. `loop_cap()` measures it; `app.tiinit` names it in the backend
+line, since work that one thread loops over beyond it (the triangles of a large frame, the specular sweep's
+per-sample loop over all texels) comes out cut short.
 """
 import numpy as np
 
@@ -37,3 +42,22 @@ def atomics_in_loops_ok(block_dim: int = 0) -> bool:
 
     probe(4, _N)
     return bool(np.array_equal(f.to_numpy(), np.tile(np.arange(_N, dtype=np.int32), 4)))
+
+
+def loop_cap(n: int = 1 << 18):
+    """The number of iterations a loop of n runs on the initialised backend, None if all of them."""
+    import taichi as ti
+
+    c = ti.field(ti.i32, shape=())
+
+    @ti.kernel
+    def count(m: ti.i32):
+        for _ in range(1):
+            k = 0
+            for i in range(m):
+                k += 1
+            c[None] = k
+
+    count(n)
+    got = int(c[None])
+    return None if got == n else got

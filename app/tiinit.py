@@ -67,7 +67,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
                         "try --arch gpu or --arch cpu")
     note = ""
     if backend not in CPU_BACKENDS + ("cuda", "amdgpu"):
-        from app.backend_probe import PROBE_BLOCK, atomics_in_loops_ok
+        from app.backend_probe import PROBE_BLOCK, atomics_in_loops_ok, loop_cap
 
         if not atomics_in_loops_ok():     # (lavapipe: app/backend_probe.py)
             if not atomics_in_loops_ok(PROBE_BLOCK):
@@ -78,6 +78,9 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
 
             RasterConfig.block_dim = PROBE_BLOCK
             note = f" (rasterizer in work groups of {PROBE_BLOCK}: its driver drops atomics in loops of wider ones)"
+        cap = loop_cap()
+        if cap is not None:
+            note += f" (its driver ends a thread's loops after {cap} iterations: large frames and fits come out cut short)"
     print(f"clothlab: backend {backend}{note}", flush=True)     # (stdout, beside Taichi's own start line)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)

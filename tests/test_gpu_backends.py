@@ -102,7 +102,9 @@ def test_simulate_matches_cpu(vulkan, tmp_path, scene):
 
 @pytest.mark.parametrize("method", ["thesis", pytest.param("robust", marks=pytest.mark.slow)])
 def test_fit_matches_cpu(vulkan, tmp_path, method):
-    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees."""
+    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees. (Open: on
+    lavapipe the specular exponent sweep differs, its per-sample loop over the texels being cut at the driver's
+    loop cap; the normals do not depend on it.)"""
     from fit_data import bonn
 
     z, _, _ = bonn(tmp_path, N=32)
@@ -131,3 +133,10 @@ def test_atomics_in_loops_probe_on_the_cpu():
     from app.backend_probe import PROBE_BLOCK, atomics_in_loops_ok
 
     assert atomics_in_loops_ok() and atomics_in_loops_ok(PROBE_BLOCK)
+
+
+def test_loop_cap_probe_on_the_cpu():
+    """The CPU runs every iteration of a long loop (lavapipe stops near 65535: app/backend_probe.py)."""
+    from app.backend_probe import loop_cap
+
+    assert loop_cap() is None
