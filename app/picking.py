@@ -1,20 +1,23 @@
 """Mouse picking: the cloth particle under a pixel, by a ray through that pixel.
 
-One parallel kernel tests the ray against every drawn cloth triangle (Moeller–Trumbore, two-sided)
-and keeps the nearest hit with a single 64-bit atomic_min of (distance bits, triangle id) — positive
-f32 distances order like their bit patterns, so there is no race and no second pass over the cloth.
-A tiny serial kernel decodes the winner into the hit point and the nearest corner of its quad.
+A parallel kernel tests the ray against every drawn cloth triangle (Moeller–Trumbore, two-sided) and keeps
+the nearest distance with a 32-bit atomic_min of its bits (positive f32 distances order like their bit
+patterns), a second one the lowest triangle id whose distance (the same arithmetic, so the same bits) is that
+one: no race, and no 64-bit atomics (many Vulkan and Metal devices have none). A tiny serial kernel decodes
+the winner into the hit point and the nearest corner of its quad.
 """
 import numpy as np
 import taichi as ti
 
-NO_HIT = np.iinfo(np.int64).max
+NO_HIT = np.iinfo(np.int32).max
+SWEEP_T, SWEEP_ID = 0, 1
 
 
 @ti.data_oriented
 class Picker:
     def __init__(self):
-        self.best = ti.field(ti.i64, shape=())
+        self.best_t = ti.field(ti.i32, shape=())              # nearest hit distance, f32 bits (NO_HIT: none)
+        self.best_id = ti.field(ti.i32, shape=())             # its triangle (quad·2 + k)
         self.result = ti.Vector.field(4, ti.f32, shape=())   # hit point xyz, t
         self.result_id = ti.field(ti.i32, shape=())           # flat particle id i*ny + j
 
@@ -40,8 +43,12 @@ class Picker:
 
     @ti.kernel
     def _hit_all(self, x: ti.template(), quad_alive: ti.template(), o: ti.types.vector(3, ti.f32),
-                 d: ti.types.vector(3, ti.f32)):
-        self.best[None] = ti.i64(9223372036854775807)
+                 d: ti.types.vector(3, ti.f32), sweep: ti.template()):
+        """sweep SWEEP_T: the nearest distance; SWEEP_ID (after it): the lowest triangle id at that distance."""
+        if ti.static(sweep == SWEEP_T):
+            self.best_t[None] = NO_HIT
+        else:
+            self.best_id[None] = NO_HIT
         for i, j in quad_alive:
             if quad_alive[i, j] == 1:
                 ny1 = quad_alive.shape[1]
@@ -52,17 +59,18 @@ class Picker:
                     c = x[i + 1, j + 1] if k == 0 else x[i, j + 1]
                     t, _u, _v = self._tri(o, d, a, b, c)
                     if t > 1e-6:
-                        tri = (i * ny1 + j) * 2 + k
-                        key = (ti.i64(ti.bit_cast(ti.f32(t), ti.i32)) << 32) | ti.i64(tri)
-                        ti.atomic_min(self.best[None], key)
+                        tb = ti.bit_cast(ti.f32(t), ti.i32)
+                        if ti.static(sweep == SWEEP_T):
+                            ti.atomic_min(self.best_t[None], tb)
+                        elif tb == self.best_t[None]:
+                            ti.atomic_min(self.best_id[None], (i * ny1 + j) * 2 + k)
 
     @ti.kernel
     def _resolve(self, x: ti.template(), o: ti.types.vector(3, ti.f32), d: ti.types.vector(3, ti.f32),
                  ny1: ti.i32):
-        key = self.best[None]
         # decode, don't re-intersect: a ray through an edge or vertex could round differently a second time
-        t = ti.bit_cast(ti.i32(key >> 32), ti.f32)
-        q = ti.i32(key & ti.i64(0xFFFFFFFF)) // 2
+        t = ti.bit_cast(self.best_t[None], ti.f32)
+        q = self.best_id[None] // 2
         i = q // ny1
         j = q % ny1
         ny = ny1 + 1
@@ -84,9 +92,10 @@ class Picker:
         o = ti.Vector([float(c) for c in origin])
         d = np.asarray(direction, dtype=np.float64)
         d = ti.Vector([float(c) for c in d / np.linalg.norm(d)])
-        self._hit_all(cloth.x, cloth.quad_alive, o, d)
-        if int(self.best[None]) == NO_HIT:
+        self._hit_all(cloth.x, cloth.quad_alive, o, d, SWEEP_T)
+        if int(self.best_t[None]) == NO_HIT:
             return None
+        self._hit_all(cloth.x, cloth.quad_alive, o, d, SWEEP_ID)
         self._resolve(cloth.x, o, d, cloth.quad_alive.shape[1])
         r = self.result[None]
         return int(self.result_id[None]), np.array([r[0], r[1], r[2]], dtype=np.float64), float(r[3])
