@@ -61,3 +61,23 @@ def loop_cap(n: int = 1 << 18):
     count(n)
     got = int(c[None])
     return None if got == n else got
+
+
+def has_f64() -> bool:
+    """Whether the initialised backend compiles and runs float64 arithmetic (the fit's sums need it; f64 is
+    optional on Vulkan and absent on Metal)."""
+    import taichi as ti
+
+    a = ti.ndarray(ti.f64, shape=2)
+
+    @ti.kernel
+    def add(x: ti.types.ndarray(dtype=ti.f64, ndim=1)):
+        for i in range(1):
+            x[1] = x[0] * 3.0 + 1.0
+
+    try:
+        a.from_numpy(np.array([2.0, 0.0]))
+        add(a)
+        return bool(a.to_numpy()[1] == 7.0)
+    except RuntimeError:          # a code-generation error: no float64 on this device
+        return False

@@ -90,7 +90,12 @@ def run(args):
     if gt is not None and gt.shape != (*stack.size, 3):
         raise UserError(f"--gt {args.gt}: shape {gt.shape} does not match the stack {args.stack} "
                         f"(need ({stack.size[0]}, {stack.size[1]}, 3))")
-    init_taichi(args.arch, codegen="quick")       # each fit kernel runs a few times (app/codegen.py)
+    if init_taichi(args.arch, codegen="quick") == "gpu":     # each fit kernel runs a few times (app/codegen.py)
+        from app.backend_probe import has_f64
+
+        if not has_f64():
+            raise UserError(f"--arch {args.arch}: this backend has no float64, which the fit's sums need; "
+                            "try --arch cpu")
     res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
     with atomic_dir(args.out) as d:           # DIR replaced as a whole when complete
         write_output(res, d, params.normal_convention, figures=not args.no_figures)
