@@ -158,7 +158,12 @@ def run(args):
             stack.mask, stack.mask_source = read_mask(args.mask, stack.size, f"--mask {args.mask}"), str(args.mask)
         except FitError as e:
             raise UserError(str(e)) from None
-    init_taichi(args.arch, codegen="quick")       # each fit kernel runs a few times (app/taichi_tuning/codegen.py)
+    if init_taichi(args.arch, codegen="quick") == "gpu":     # each fit kernel runs a few times (codegen.py)
+        from clothlab.app.taichi_tuning.backend_probe import has_f64
+
+        if not has_f64():
+            raise UserError(f"--arch {args.arch}: this backend has no float64, which the fit's sums need; "
+                            "try --arch cpu")
     res = fit_stack(stack, params, gt=gt, load_seconds=t_load)
     with atomic_dir(args.out) as d:           # DIR replaced as a whole when complete
         write_output(res, d, params.normal_convention, figures=not args.no_figures)

@@ -6,22 +6,31 @@ Taichi's own settings.
 """
 import os
 
-_state = {"arch": None}
+_state = {"arch": None, "asked": None, "backend": None}
+
+# --arch choices: "gpu" is Taichi's pick (CUDA, Vulkan, Metal, OpenGL, in Taichi's order, else the CPU); the
+# others ask for that backend and nothing else
+ARCHES = ("cpu", "gpu", "cuda", "vulkan", "metal", "opengl")
+CPU_BACKENDS = ("x64", "arm64")
 
 
 def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", **kwargs) -> str:
-    """Initialise Taichi once per process. arch is 'cpu' or 'gpu'.
+    """Initialise Taichi once per process. arch is one of ARCHES (TI_ARCH, if set, overrides it); a named backend
+    that this machine lacks is a UserError (Taichi would fall back to the CPU). Says on stdout which backend it got.
 
     codegen: how much machine-code generation the CPU kernels get, "lean" (the default), "quick" for a command
     that launches each kernel a few times, or "taichi" (app/taichi_tuning/codegen.py; CLOTHLAB_CODEGEN overrides it).
-    Calling it again with the same arch is a no-op, so the CLI, tests and
-    library entry points can all call it safely. Returns the arch in use.
+    Calling it again with the same arch is a no-op, so the CLI, tests and library entry points can all call it
+    safely. Returns the kind of backend in use, "cpu" or "gpu" (what the libraries' `arch` arguments take);
+    backend_name() is the backend itself.
     """
     import taichi as ti
 
+    from clothlab.app.errors import UserError
+
     arch = arch_for(arch)
-    if _state["arch"] == arch:
-        return arch
+    if _state["arch"] is not None and arch in (_state["asked"], _state["arch"], _state["backend"]):
+        return _state["arch"]
     # ti.init starts a daemon thread that checks online for a newer Taichi once a day. Without a network it
     # is still parsing TLS certificates when a short command exits, and OpenSSL's exit clean-up then races
     # it: about 1 process in 20 died with SIGSEGV/SIGBUS after all its work was done. Off unless the user
@@ -58,11 +67,34 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     else:
         cg.level_for(codegen), cg.extra_options()      # (checked all the same)
     with _without(TAICHI_READS):     # Taichi reads them itself: TI_ARCH=cpu was an assertion failure (SIGABRT)
-        ti.init(arch=ti.cpu if arch == "cpu" else ti.gpu, debug=debug, **kwargs)
+        ti.init(arch=getattr(ti, arch), debug=debug, **kwargs)
+    backend = ti.lang.impl.current_cfg().arch.name
+    if arch not in ("cpu", "gpu") and backend != arch:
+        ti.reset()
+        raise UserError(f"--arch {arch}: this machine has no {arch} backend (Taichi offered {backend}); "
+                        "try --arch gpu or --arch cpu")
+    note = ""
+    if backend not in CPU_BACKENDS + ("cuda", "amdgpu"):
+        from clothlab.app.taichi_tuning.backend_probe import PROBE_BLOCK, atomics_in_loops_ok, loop_cap
+
+        if not atomics_in_loops_ok():     # (lavapipe: backend_probe.py)
+            if not atomics_in_loops_ok(PROBE_BLOCK):
+                ti.reset()
+                raise UserError(f"--arch {arch}: the {backend} driver drops atomic operations inside loops, which "
+                                "the renderer needs; try --arch cpu")
+            from clothlab.render.raster import RasterConfig
+
+            RasterConfig.block_dim = PROBE_BLOCK
+            note = f" (rasterizer in work groups of {PROBE_BLOCK}: its driver drops atomics in loops of wider ones)"
+        cap = loop_cap()
+        if cap is not None:
+            note += f" (its driver ends a thread's loops after {cap} iterations: large frames and fits come out cut short)"
+    print(f"clothlab: backend {backend}{note}", flush=True)     # (stdout, beside Taichi's own start line)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
-    _state["arch"] = arch
-    return arch
+    _state["arch"] = "cpu" if backend in CPU_BACKENDS else "gpu"
+    _state["asked"], _state["backend"] = arch, backend
+    return _state["arch"]
 
 
 TAICHI_READS = ("TI_ARCH", "TI_OFFLINE_CACHE_FILE_PATH")      # checked here, then hidden from ti.init
@@ -70,17 +102,17 @@ TAICHI_READS = ("TI_ARCH", "TI_OFFLINE_CACHE_FILE_PATH")      # checked here, th
 
 def arch_for(arch: str) -> str:
     """The backend a process runs on: TI_ARCH if set (it overrides --arch, as in Taichi), else `arch`; each
-    must be 'cpu' or 'gpu' (one line, exit 2 otherwise: Taichi aborts or crashes on a name it cannot use)."""
+    must be one of ARCHES (one line, exit 2 otherwise: Taichi aborts or crashes on a name it cannot use)."""
     from clothlab.app.errors import UserError
 
     env = os.environ.get("TI_ARCH")
     if env is not None:
-        if env.strip().lower() not in ("cpu", "gpu"):
-            raise UserError(f"environment TI_ARCH must be 'cpu' or 'gpu' (as --arch), got {env!r}; unset it or "
-                            "give --arch")
+        if env.strip().lower() not in ARCHES:
+            raise UserError(f"environment TI_ARCH must be one of {', '.join(ARCHES)} (as --arch), got {env!r}; "
+                            "unset it or give --arch")
         return env.strip().lower()
-    if arch not in ("cpu", "gpu"):
-        raise UserError(f"--arch must be 'cpu' or 'gpu', got {arch!r}")
+    if arch not in ARCHES:
+        raise UserError(f"--arch must be one of {', '.join(ARCHES)}, got {arch!r}")
     return arch
 
 
@@ -111,7 +143,13 @@ class _without:
 
 
 def current_arch():
+    """"cpu" or "gpu": the kind of backend Taichi runs on (the libraries' `arch` arguments)."""
     return _state["arch"] or "cpu"
+
+
+def backend_name():
+    """The Taichi backend in use (x64, arm64, cuda, vulkan, metal, opengl), None before init_taichi."""
+    return _state["backend"]
 
 
 def is_initialised() -> bool:
