@@ -19,7 +19,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from fit.kernel_types import A1, A1R, A1v, A2, A2v, A3, AP, exp64, log64, sample, vecR
+from .kernel_types import A1, A1R, A1v, A2, A2v, A3, AP, exp64, log64, sample, vecR
 
 KMAX = 1024
 NBINS = 4000

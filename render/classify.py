@@ -8,10 +8,10 @@ since it would shade the same triangle against the same depth texels.
 """
 import taichi as ti
 
-from render.frame_constants import camera
-from render.raster import EMPTY_ID, vis_depth
-from render.shadows import CHANGE_TILE
-from render.tiles import EYE_PLANE, TILE, pixel_point
+from .frame_constants import camera
+from .raster import EMPTY_ID, vis_depth
+from .shadows import CHANGE_TILE
+from .tiles import EYE_PLANE, TILE, pixel_point
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 

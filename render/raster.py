@@ -29,7 +29,7 @@ TARGET_VIS, TARGET_DEPTH, TARGET_VIS_ID = 0, 1, 2
 class RasterConfig:
     """How the rasterizer loops over triangles are launched, read when their kernels compile.
     block_dim: threads per work group (0: the backend's default; the app sets a smaller one on a driver that
-    gets atomics inside loops wrong in wider groups, app/backend_probe.py)."""
+    gets atomics inside loops wrong in wider groups, app/taichi_tuning/backend_probe.py)."""
     block_dim = 0
 
 

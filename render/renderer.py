@@ -32,21 +32,21 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from render import mesh as M
-from render.lights import TYPE_POINT, TYPE_SPOT, LightRig
-from render.cloth_fields import ClothFields
-from render.material import Material, plain_material
-from render.normalmap import PackedTextures
-from render.raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, RasterConfig,
+from . import mesh as M
+from .lights import TYPE_POINT, TYPE_SPOT, LightRig
+from .cloth_fields import ClothFields
+from .material import Material, plain_material
+from .normalmap import PackedTextures
+from .raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, RasterConfig,
                            VisBuffer, project_vertices, raster_triangle)
-from render.settings import RenderSettings
-from render.classify import classify
-from render.frame_constants import N_CONSTANTS, pack_constants
-from render.lighting import OUTPUT_MODES, light_kinds_code
-from render.shading import SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
-from render.shadows import ShadowMaps, light_cameras, mark_changed
-from render.antialias import AntiAlias
-from render.tiles import ScreenTiles, build_light_boxes, select_tiles
+from .settings import RenderSettings
+from .classify import classify
+from .frame_constants import N_CONSTANTS, pack_constants
+from .lighting import OUTPUT_MODES, light_kinds_code
+from .shading import SHADE_DARK, SHADE_FULL, SHADE_LIST, SHADE_STATIC, LightBuffer, shade
+from .shadows import ShadowMaps, light_cameras, mark_changed
+from .antialias import AntiAlias
+from .tiles import ScreenTiles, build_light_boxes, select_tiles
 
 MAX_SLOTS = 16
 BIG = 1 << 30

@@ -5,10 +5,10 @@ scalar code) and its light (render/lighting.py: eq. 2.10 with every light and sh
 import numpy as np
 import taichi as ti
 
-from render.frame_constants import OFFSET
-from render.lighting import light_pixel, sky_color
-from render.raster import EMPTY_ID
-from render.surface import fetch, material, pixel_ray, surface
+from .frame_constants import OFFSET
+from .lighting import light_pixel, sky_color
+from .raster import EMPTY_ID
+from .surface import fetch, material, pixel_ray, surface
 
 vec3, vec4 = ti.math.vec3, ti.math.vec4
 

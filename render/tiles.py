@@ -12,9 +12,9 @@ the cached static colour from an earlier frame, so it is not touched at all.
 """
 import taichi as ti
 
-from render.frame_constants import camera
-from render.raster import EMPTY_ID, vis_depth
-from render.shadows import CHANGE_TILE
+from .frame_constants import camera
+from .raster import EMPTY_ID, vis_depth
+from .shadows import CHANGE_TILE
 
 TILE = 16
 INF = 1e30

@@ -130,20 +130,20 @@ def test_unavailable_backend_is_one_line(tmp_path):
 
 def test_atomics_in_loops_probe_on_the_cpu():
     """The driver check tiinit runs on a GPU backend answers right on the CPU (LLVM), whatever the block size."""
-    from app.backend_probe import PROBE_BLOCK, atomics_in_loops_ok
+    from clothlab.app.taichi_tuning.backend_probe import PROBE_BLOCK, atomics_in_loops_ok
 
     assert atomics_in_loops_ok() and atomics_in_loops_ok(PROBE_BLOCK)
 
 
 def test_f64_probe_on_the_cpu():
     """The fit's float64 check passes on the CPU (a backend without float64 is refused by `clothlab fit`)."""
-    from app.backend_probe import has_f64
+    from clothlab.app.taichi_tuning.backend_probe import has_f64
 
     assert has_f64()
 
 
 def test_loop_cap_probe_on_the_cpu():
-    """The CPU runs every iteration of a long loop (lavapipe stops near 65535: app/backend_probe.py)."""
-    from app.backend_probe import loop_cap
+    """The CPU runs every iteration of a long loop (lavapipe stops near 65535: app/taichi_tuning/backend_probe.py)."""
+    from clothlab.app.taichi_tuning.backend_probe import loop_cap
 
     assert loop_cap() is None

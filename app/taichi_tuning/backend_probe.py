@@ -4,11 +4,11 @@ Atomics inside a loop: every rasterizer (render/raster.py) does its per-pixel `a
 the triangle's pixels. Mesa's lavapipe (the Vulkan driver on the CPU) runs such an atomic only for the first
 iterations once a work group is wider than its SIMD width: a triangle then writes two or three pixels. With
 work groups of 8 it is right. `atomics_in_loops_ok(block_dim)` runs the ten-line case and says whether the
-answer is right; `app.tiinit` then has the rasterizer loops run in work groups of PROBE_BLOCK
+answer is right; `app.taichi_tuning.tiinit` then has the rasterizer loops run in work groups of PROBE_BLOCK
 (render.raster.RasterConfig), or refuses the backend.
 
 A cap on loop iterations: lavapipe also ends every invocation's loops after about 65535 iterations in all
-(a guard against endless shaders), silently. `loop_cap()` measures it; `app.tiinit` names it in the backend
+(a guard against endless shaders), silently. `loop_cap()` measures it; `app.taichi_tuning.tiinit` names it in the backend
 line, since work that one thread loops over beyond it (the triangles of a large frame, the specular sweep's
 per-sample loop over all texels) comes out cut short.
 """
