@@ -8,6 +8,7 @@ normals — so that what a step hands to the renderer, the metrics and the tests
 import dataclasses
 import os
 import time
+from typing import NamedTuple
 
 import numpy as np
 import taichi as ti
@@ -63,7 +64,27 @@ def _verlet_from_velocity(c: ti.template(), dt: ti.f32):
         c.x_prev[i, j] = c.x[i, j] - c.v[i, j] * dt
 
 
+class StepPlan(NamedTuple):
+    """What one step runs, chosen once per change of the parameters (World._make_plan).
+
+    kind: "serial" (the whole step in one kernel launch on one thread, sim/solver.py), "parallel" (a launch per
+    iteration or substep, each phase a parallel loop) or "explicit" (the explicit Euler springs, the foil).
+    run: the kernel (serial, parallel) or the function (explicit); args: what it takes, the step count aside."""
+    kind: str
+    run: object
+    args: tuple
+
+
 class World:
+    """The simulation of one scene: the static model (the cloth's links and rest lengths, the colliders) and the
+    state that each step changes (positions, the previous positions, pins and grabs), in Taichi fields.
+
+    World(scene, arch="cpu"): scene is a `clothlab.sim.scene.Scene` (`clothlab.load_scene` reads one); arch is the
+    kind of backend Taichi was initialised with, "cpu" or "gpu" (the caller's `ti.init`). Attributes: cloth
+    (`clothlab.sim.cloth.Cloth`: its fields x, x_prev, normal, inv_mass, active, ...), colliders, params
+    (`SimParams`), time (simulated seconds), steps. Particles are named by flat ids i * ny + j.
+    """
+
     def __init__(self, scene, arch: str = "cpu"):
         """arch: the backend Taichi was initialised with, "cpu" or "gpu" (the caller's `ti.init`); it picks
         how the work is split (one chain range per CPU thread, or one chain per GPU thread)."""
@@ -109,10 +130,13 @@ class World:
             self.cloth.set_links(new.bend_distance, new.extra_ring)
 
     def set_wind(self, strength, direction=None):
+        """Wind of `strength` m/s² along `direction` (3 numbers, normalised; None keeps the current one): each
+        particle feels w = s (n·r) n (eq. 3.5). Refused (SimError) outside the ranges of SimParams."""
         d = self.params.wind_direction if direction is None else tuple(float(c) for c in direction)
         self.set_params(wind_strength=float(strength), wind_direction=d)
 
     def set_pins(self, ids):
+        """Pin exactly these particles (flat ids i * ny + j; [] frees the cloth): they keep their positions."""
         self.pins = sorted(int(i) for i in ids)
         self.cloth.set_pins(self.pins)
 
@@ -121,6 +145,7 @@ class World:
         self.cloth.set_mask(mask)
 
     def set_holes(self, on: bool):
+        """Holes of the mask on (particles in them leave the simulation) or off (the whole cloth)."""
         self.cloth.set_holes_enabled(on)
 
     def grab(self, ids, targets):
@@ -132,6 +157,8 @@ class World:
         self._grab_ids = ids
 
     def move_grab(self, targets):
+        """Move the grabbed particles to `targets` ((n, 3) world positions, or one for all); nothing if none
+        are held. Refused (ValueError): a number of targets other than the grabbed particles'."""
         ids = getattr(self, "_grab_ids", None)
         if ids is None or ids.size == 0:
             return
@@ -139,6 +166,7 @@ class World:
         _scatter_grab(self.cloth, ids, tg, -1)
 
     def release(self):
+        """Let go of every grabbed particle (they move freely from the next step on)."""
         _release_all(self.cloth)
         self.cloth.refresh_inv_mass()
         self.cloth.tethers_stale = True
@@ -177,6 +205,10 @@ class World:
 
     # ---- the step (algorithm 3.1) ------------------------------------------------------------------------
     def step(self):
+        """One fixed step of dt = 1/rate (algorithm 3.1): the forces (gravity and wind, eq. 3.5) and Verlet's
+        prediction (eq. 3.14), then the relaxation of the distance constraints (eq. 3.3-3.4) with the colliders
+        projected in every pass, then the tearing check; the particle normals for the next step's wind. Which
+        kernels do it is planned once per change of the parameters (StepPlan)."""
         t0 = time.perf_counter()
         p, c = self.params, self.cloth
         self._colset.upload(self.colliders)        # no-op unless a collider was moved
@@ -186,14 +218,14 @@ class World:
         if key != self._plan_key:                  # parameters changed: upload scalars, pick the kernels
             self._plan = self._make_plan(p, nt)
             self._plan_key = key
-        kind, a = self._plan
-        if kind == "serial":                       # the whole step in one launch (sim/solver.py)
-            a[0](*a[1:], 1)
-        elif kind == "explicit":
-            I.explicit_euler_step(*a)
+        plan = self._plan
+        if plan.kind == "serial":                  # the whole step in one launch (sim/solver.py)
+            plan.run(*plan.args, 1)                # (the last argument: how many steps)
+        elif plan.kind == "explicit":
+            plan.run(*plan.args)
         else:
-            self._parallel_step(p, *a)
-        if p.tear_threshold > 0 and kind != "serial":      # (the serial step kernel checks inside)
+            self._parallel_step(p, plan.run, *plan.args)
+        if p.tear_threshold > 0 and plan.kind != "serial":      # (the serial step kernel checks inside)
             self._torn_parallel += self._tear().apply(p.tear_threshold)
         if p.solver == "explicit" or p.self_collision:
             c.update_normals()                     # for the next step's wind and for lighting
@@ -235,8 +267,9 @@ class World:
         _set_plan(c, np.array([p.gravity, wr / nr if nr > 0 else (0.0, 0.0, 0.0)], np.float32),
                   np.array(args + (0.0,) * (16 - len(args)), np.float32))
         if p.solver == "explicit":
-            return "explicit", (c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
-                                p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction)
+            return StepPlan("explicit", I.explicit_euler_step,
+                            (c, self._colset, ndir, p.dt, p.damping ** (p.dt * 100.0), p.spring_k,
+                             p.mass / (c.nx * c.ny), p.wind_strength, tol, p.friction))
         jac = p.solver == "jacobi"
         # small grids on the CPU: one thread is cheaper than the thread pool (never on a GPU)
         serial = c.nx * c.ny <= p.serial_max_particles and self.arch != "gpu"
@@ -244,10 +277,10 @@ class World:
         # self-collision the separation pass runs after the last launch, so they follow it
         late_normals = p.self_collision
         if serial and not jac and not p.self_collision:
-            return "serial", (self._kernel("serial", ndir, nt, p.tear_threshold > 0, self._colset.kinds, p.direct_chains),
-                              nsub, iters, int(not late_normals))
-        return "parallel", (self._kernel("iteration", ndir, jac, serial, self._parts(), nt, p.direct_chains), nsub, iters,
-                            dt, damp, int(not late_normals))
+            return StepPlan("serial", self._kernel("serial", ndir, nt, p.tear_threshold > 0, self._colset.kinds,
+                                                   p.direct_chains), (nsub, iters, int(not late_normals)))
+        return StepPlan("parallel", self._kernel("iteration", ndir, jac, serial, self._parts(), nt, p.direct_chains),
+                        (nsub, iters, dt, damp, int(not late_normals)))
 
     def _parallel_step(self, p, kern, nsub, iters, dt, damp, normals):
         """One launch per iteration (or substep), each phase a parallel loop; self-collision in between."""
@@ -297,17 +330,16 @@ class World:
     def advance(self, n: int):
         """n fixed steps. Where nothing acts between them (the one-thread plan, whose kernel also runs the
         tearing check; no self-collision pass), the steps after the first run in one launch: the same operations
-        in the same order as n calls of step(), without n launches' Python time (~0.1 ms each here)."""
+        in the same order as n calls of step(), without n launches' Python time."""
         n = int(n)
         if n <= 0:
             return
         self.step()                                # plans (and, the first time, compiles) the step
         n -= 1
         p = self.params
-        if n and self._plan[0] == "serial" and not p.self_collision:
+        if n and self._plan.kind == "serial" and not p.self_collision:
             t0 = time.perf_counter()
-            a = self._plan[1]
-            a[0](*a[1:], n)
+            self._plan.run(*self._plan.args, n)
             for _ in range(n):                     # the same float sums as n single steps
                 self.time += p.dt
             self.steps += n
@@ -343,6 +375,7 @@ class World:
 
     # ---- metrics (metrics.json of `clothlab simulate`) ---------------------------------------------------
     def constraint_error(self) -> float:
+        """Sum over the simulated links of (|x_j - x_i| - l_ij)² in m² (0 = every link at its rest length)."""
         return float(K.constraint_error(self.cloth, 8 if self.cloth.extra_ring else 6))
 
     def positions(self):
@@ -351,6 +384,9 @@ class World:
         return self.cloth.x.to_numpy()
 
     def metrics(self) -> dict:
+        """What `clothlab simulate` writes to metrics.json: time, steps, stretch (mean and max, %), speeds,
+        energy, torn links, wall time. A blown-up cloth (positions not finite) is a state, not an error: its
+        values that are not finite are None (null in JSON) and `finite` is False."""
         c, p = self.cloth, self.params
         x = c.x.to_numpy()
         act = c.active.to_numpy().astype(bool)
