@@ -54,6 +54,14 @@ BIG = 1 << 30
 
 @ti.data_oriented
 class Renderer:
+    """The per-pixel renderer: meshes and a cloth given as Taichi fields in, a lit image out. It knows nothing
+    of the simulator: `set_meshes(meshes, cloth=ClothFields(x, quad_alive, hole_mask))` binds plain meshes
+    (clothlab.render.mesh) and the cloth's fields by reference, so every `render(camera, lights)` draws their
+    current state. `set_material(material)` picks the cloth's look (clothlab.render.material). The frame is
+    in `image` (a Taichi field (W, H) indexed [x, y], y up, what GGUI's canvas shows) and `pixels()` (numpy
+    (H, W, 3), row 0 at the top); `save_png(path)` writes it. Renderer(settings): a RenderSettings, refused
+    (RenderError) if out of range.
+    """
     min_shadow_slots = 1      # shadow-map slots allocated at least (re-allocating means recompiling kernels)
 
     def __init__(self, settings: RenderSettings | None = None):

@@ -9,6 +9,21 @@ ANTIALIAS_CHOICES = ("edges", "off")
 
 @dataclass
 class RenderSettings:
+    """What the renderer draws and how (each field's comment below says more; docs/rendering.md the why).
+
+    width, height: the image in pixels (16..8192). shadows, shadow_size (texels per side of each shadow map),
+    pcf (1, 9 or 16 taps) and pcf_radius (texels), bias_const / bias_slope / bias_normal (the shadow bias),
+    point_shadows (cube maps for point lights). normal_map: tangent-space normal mapping of the cloth (eq. 2.12).
+    light: which of the scene's lights shine, "sun" (with the moon), "point", "spot" or "all". time_of_day:
+    hours 0..24 for the sun, the moon and the sky. uv_scale: material tiles per cloth side. sky_reflection: the
+    sphere's Fresnel sky reflection (0 = off). output: what a frame shows, "color" (the shaded image), "uv" (the
+    texture coordinates as red and green), "normal" (the shading normal mapped from [-1, 1] to [0, 1]) or
+    "depth" (the distance from the camera, near bright). translucency: the fraction of the diffuse light a
+    two-sided surface passes to its other side (eq. 2.10b). ambient_model: "hemisphere" (sky above, ground below,
+    eq. 2.10a) or "constant". antialias: "edges" (coverage samples at objects' edges) or "off".
+    `thesis()` returns the same settings with the thesis's model (eq. 2.10 exactly); `validate(where)` refuses
+    (RenderError naming `where` and the field) any value out of range and returns the settings.
+    """
     width: int = 1280
     height: int = 720
     shadows: bool = True
