@@ -303,12 +303,33 @@ def test_output_paths_with_any_bytes_are_written(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------ environment
-@pytest.mark.parametrize("value", ["banana", "opengl", "vulkan", ""])
-def test_ti_arch_other_than_cpu_or_gpu_is_one_line(value, tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize("value", ["banana", "x64", ""])
+def test_ti_arch_that_names_no_backend_is_one_line(value, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("TI_ARCH", value)
     err = refuse(capsys, tmp_path, "simulate", "--scene", "hang", "--seconds", "0.05", "--res", "4",
                  needle="TI_ARCH")
     assert repr(value) in err
+
+
+@pytest.mark.parametrize("how", ["TI_ARCH", "--arch"])
+@pytest.mark.parametrize("backend", ["opengl", "metal"])
+def test_a_backend_this_machine_lacks_is_one_line_never_a_signal(backend, how, tmp_path):
+    """OpenGL is asked in a child process: where its driver is broken, asking Taichi in-process kills it."""
+    import taichi as ti
+    from taichi.lang.misc import is_arch_supported
+
+    if backend == "metal" and is_arch_supported(ti.metal):
+        pytest.skip("this machine has Metal")
+    out = tmp_path / "s"
+    extra = ("--arch", backend) if how == "--arch" else ()
+    r = clothlab("simulate", "--scene", "hang", "--seconds", "0.05", "--res", "4", *extra, "--out", out,
+                 env={"TI_ARCH": backend} if how == "TI_ARCH" else None)
+    if r.returncode == 0:                       # (a machine that has it: it ran there)
+        assert f"clothlab: backend {backend}" in r.stdout
+        return
+    assert r.returncode == 2, (r.returncode, r.stderr)           # never a signal (negative) or a traceback
+    assert r.stderr.count("\n") == 1 and f"no working {backend} backend" in r.stderr, r.stderr
+    assert not out.exists()
 
 
 def test_ti_arch_cpu_is_honoured_like_arch_cpu(tmp_path):

@@ -161,7 +161,7 @@ def drag_script(scene_name, width, height, seconds, res=None, seed=None):
 
 def offscreen_demo(args):
     from clothlab.app.commands.cli import build_parser
-    from clothlab.app.commands.render import run as render_run
+    from clothlab.app.offscreen.frames import render as render_run
     from clothlab.app.taichi_tuning.tiinit import init_taichi
 
     from clothlab.app.offscreen.atomic import atomic_dir, check_out_place

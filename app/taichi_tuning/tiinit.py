@@ -31,6 +31,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     arch = arch_for(arch)
     if _state["arch"] is not None and arch in (_state["asked"], _state["arch"], _state["backend"]):
         return _state["arch"]
+    asked, arch = arch, backend_available(arch)     # before ti.init: a missing or broken driver is one line
     # ti.init starts a daemon thread that checks online for a newer Taichi once a day. Without a network it
     # is still parsing TLS certificates when a short command exits, and OpenSSL's exit clean-up then races
     # it: about 1 process in 20 died with SIGSEGV/SIGBUS after all its work was done. Off unless the user
@@ -93,7 +94,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
     _state["arch"] = "cpu" if backend in CPU_BACKENDS else "gpu"
-    _state["asked"], _state["backend"] = arch, backend
+    _state["asked"], _state["backend"] = asked, backend
     return _state["arch"]
 
 
@@ -114,6 +115,48 @@ def arch_for(arch: str) -> str:
     if arch not in ARCHES:
         raise UserError(f"--arch must be one of {', '.join(ARCHES)}, got {arch!r}")
     return arch
+
+
+SAFE_TO_ASK = ("cuda", "vulkan", "metal")      # Taichi answers is_arch_supported for these without crashing
+
+
+def backend_available(arch: str) -> str:
+    """The arch to pass to ti.init for `arch`, checked before: a named backend this machine lacks is a UserError
+    (one line), never Taichi's fallback or a crash. Asking Taichi about OpenGL where its driver is broken kills
+    the process by a signal, so that one is asked in a child process; "gpu" whose every candidate is missing or
+    broken runs on the CPU, as Taichi's own pick would (the backend line says so)."""
+    if arch == "cpu":
+        return arch
+    import taichi as ti
+    from taichi.lang.misc import is_arch_supported
+
+    from clothlab.app.errors import UserError
+
+    where = f"environment TI_ARCH={arch!r}" if os.environ.get("TI_ARCH") else f"--arch {arch}"
+    if arch == "gpu":
+        if any(is_arch_supported(getattr(ti, a)) for a in SAFE_TO_ASK):
+            return arch
+        return arch if _works_in_child("opengl") else "cpu"
+    ok = is_arch_supported(getattr(ti, arch)) if arch in SAFE_TO_ASK else _works_in_child(arch)
+    if not ok:
+        raise UserError(f"{where}: this machine has no working {arch} backend; try --arch gpu or --arch cpu")
+    return arch
+
+
+def _works_in_child(arch: str) -> bool:
+    """Whether Taichi reports `arch` supported, asked in a child process (a broken driver may end it by a signal)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, taichi as ti; from taichi.lang.misc import is_arch_supported; "
+            f"sys.exit(0 if is_arch_supported(ti.{arch}) else 3)")
+    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0", TI_SKIP_VERSION_CHECK="ON")
+    env.pop("TI_ARCH", None)
+    try:
+        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return r.returncode == 0
 
 
 def kernel_cache():
