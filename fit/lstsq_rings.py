@@ -197,7 +197,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
 
 @ti.kernel
 def sum_blocks(err_blk: A2R, ring_tot: A1d):
-    """ring_tot[r] = sum of err_blk over all blocks, in f64 (one thread: 8k blocks, ~30 us; no atomics)."""
+    """ring_tot[r] = sum of err_blk over all blocks, in f64 (one thread over the blocks: cheap, and no atomics)."""
     ti.loop_config(serialize=True)
     for _ in range(1):
         acc = [ti.f64(0.0) for _ in ti.static(range(MAX_RINGS))]

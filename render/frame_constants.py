@@ -1,10 +1,10 @@
 """The frame's constants: camera basis, material, settings, the drawn size, in one f32 field.
 
 The per-frame values reach the kernels (`shading.shade`, `classify.classify`, `tiles.build_light_boxes`) in a 1-D
-field filled from `pack_constants` by one launch a frame, not as kernel arguments: Taichi spends tens of µs of Python
-setting each vector argument, which made every `shade` launch cost ~1 ms whatever the image size (the fixed cost of a
+field filled from `pack_constants` by one launch a frame, not as kernel arguments: Taichi spends Python time
+setting each vector argument, which made every `shade` launch cost a fixed time whatever the image size (the fixed cost of a
 frame at a small render scale). Integers in it are exact (< 2^24). Kernels read them by plain indexing at the offsets
-in OFFSET (a helper function per constant made `shade`'s front end 2.5× slower at start-up); `camera` reads the eight
+in OFFSET (a helper function per constant made `shade`'s front end several times slower at start-up); `camera` reads the eight
 values that place a pixel's ray, for the kernels that need only those.
 """
 import numpy as np

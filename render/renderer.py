@@ -99,7 +99,7 @@ class Renderer:
         self.lights = LightBuffer()
         self.shadow = ShadowMaps(16, 1)
         # this frame's camera and shading constants (_set_frame), read by the kernels: as kernel arguments the
-        # 4×4 matrix, the depth row and shade's 25 values cost ~0.5 ms of Python per launch that took them,
+        # 4×4 matrix, the depth row and shade's 25 values cost Python time at every launch that took them,
         # several times the launch itself
         self.cam_vp = ti.Matrix.field(4, 4, ti.f32, shape=())
         self.cam_drow = ti.Vector.field(4, ti.f32, shape=())
@@ -216,7 +216,7 @@ class Renderer:
         TARGET_VIS_ID, the id sweep of the same triangles (render/raster.py; its own kernel: SPIR-V code
         generation fails on the rasterizer twice in one kernel). The cloth's ids are the lowest, so where a
         cloth triangle lowered the depth of a pixel restored from the static cache, its id also beats the static
-        one there. One launch per sweep: each costs ~0.2 ms of Python."""
+        one there. One launch per sweep: each costs Python time."""
         if ti.static(sweep == TARGET_VIS):
             for x in range(W * clear):      # columns in parallel, each a contiguous run (an ndrange with runtime
                 for y in range(H):          # bounds divides per element: several times slower here)
@@ -243,7 +243,7 @@ class Renderer:
                    geom: ti.template()):
         """a = the view-projection matrix (16, row-major), the depth row (4), the near distance, then the
         shading constants (render.frame_constants.pack_constants); and the cloth's nx × ny vertices from its
-        particle field x into geom (none: nx = 0). One launch: each costs ~0.2 ms of Python here."""
+        particle field x into geom (none: nx = 0). One launch: each costs Python time."""
         for i, j in ti.ndrange(nx, ny):
             M.cloth_vertex(x, i, j, nx, ny, geom.vpos, geom.vnrm, geom.vtan)
         self.cam_vp[None] = ti.Matrix([[a[4 * i + j] for j in ti.static(range(4))] for i in ti.static(range(4))])
@@ -273,7 +273,7 @@ class Renderer:
                  vis_clean: ti.i32, geom: ti.template(), W: ti.i32, H: ti.i32, nv: ti.i32):
         """The fused clear: every buffer gets its cached static content back inside its dirty rectangle (the
         visibility buffer's only if not vis_clean: it was just drawn whole), then this frame's dirty rectangles
-        from the nv cloth vertices (none: nv = 0). One launch: each costs ~0.2 ms of Python here."""
+        from the nv cloth vertices (none: nv = 0). One launch: each costs Python time."""
         WF, HF = vis.depth.shape
         S = sm.size
         for s, c in ti.ndrange(n_slots + 1, ti.max(WF, S)):   # columns: the inner loop runs along y (contiguous)

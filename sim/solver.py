@@ -1,6 +1,6 @@
 """The fused step kernels of the Verlet/constraint solvers (algorithm 3.1, rotated: integrate, relax, collide).
 
-A kernel launch costs ~15-20 us of CPU here, so the work of a step is fused:
+A kernel launch has a fixed CPU cost (docs/performance.md), so the work of a step is fused:
 - `serial_step_kernel`: the whole fixed step — every substep's Verlet predict (eq. 3.14), every iteration's link
   sweeps (eq. 3.3-3.4, sim/gauss_seidel.py) and collider pass, the normals (eq. 3.5) — is ONE launch
   running on the calling thread. Grids up to `serial_max_particles` use it: on 2 shared cores a parallel
@@ -30,7 +30,7 @@ def serial_step_kernel(c, cs, ndir, tethers=0, torn=None, kinds=None, direct=Tru
     """Kernel(nsub, iters, normals, nsteps): `nsteps` fixed steps of gauss-seidel (nsub = 1, `iters` iterations)
     or xpbd (`nsub` substeps x 1 iteration) on one thread, in one launch (World.advance runs a frame's steps
     so when nothing acts between them). It closes over the fields of cloth c and colliders cs (a template
-    argument would cost ~20-100 us of Python per launch). tethers: the tether slots in use (sim/tethers.py; 0
+    argument would cost Python time at every launch). tethers: the tether slots in use (sim/tethers.py; 0
     compiles no tether code). torn: a 0-d i32 field, or None: with it, each step ends with the tearing check
     (sim/tearing.serial_check, threshold step_args[A_TEAR]) and adds the links it broke to torn[None].
     kinds: the colliders' kinds (ColliderSet.kinds; default: those cs holds now); the kernel is built for them.

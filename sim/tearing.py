@@ -8,7 +8,7 @@ row over it, ring links over it); likewise for vertical ones with i and j swappe
 
 The check runs once per fixed step, after the step. Grids that step on one thread (sim/solver.py
 `serial_step_kernel`) check inside the step kernel, after each step (`serial_check`): a launch of its own and
-reading its count back cost more than the check (at 64², ~0.06 ms and ~0.02 ms against ~0.035 ms), and with
+reading its count back cost more than the check itself (docs/performance.md), and with
 the check inside, World.advance runs a tearing scene's steps in one launch too. The parallel plan checks in
 two parallel kernels after the step kernel (`Tearing.apply`).
 """
@@ -126,7 +126,7 @@ def _serial_body(c: ti.template(), ndir: ti.template(), count: ti.template(), th
 
 
 def _kernels(c, ndir, count):
-    """The check's kernels, closed over the cloth's fields: a template argument holding the cloth costs ~0.1 ms
+    """The check's kernels, closed over the cloth's fields: a template argument holding the cloth costs Python time
     of Python per launch here (Taichi walks the object to key the instantiation), more than the check itself."""
     @ti.kernel
     def detect(thr: ti.f32) -> ti.i32:

@@ -301,7 +301,7 @@ class World:
 
     def _kernel(self, kind, *static):
         """The step kernels close over this world's fields (no per-launch walk over template objects,
-        ~20 us a launch); built once per world and variant, rebuilt if the colliders replaced a field."""
+        a measurable cost per launch); built once per world and variant, rebuilt if the colliders replaced a field."""
         key = (kind, self._colset.generation) + static
         k = self._kernels.get(key)
         if k is None:
