@@ -124,7 +124,7 @@ def test_unavailable_backend_is_one_line(tmp_path):
     out = tmp_path / "m"
     r = clothlab("simulate", "--scene", "drape", "--seconds", "0.1", "--out", out, "--arch", "metal", timeout=300)
     assert r.returncode == 2
-    assert "no metal backend" in r.stderr and "Traceback" not in r.stderr
+    assert "no working metal backend" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
 
 
