@@ -23,6 +23,8 @@ from .kernel_types import A1, A1R, A1v, A2, A2v, A3, AP, exp64, log64, sample, v
 
 KMAX = 1024
 NBINS = 4000
+SLICE_TEXELS = 16384  # texels a sweep launch visits per sample: short launches (Ctrl-C between them), and within
+                      # the loop length every driver runs (lavapipe ends a thread's loops near 65535 iterations)
 LMIN = 1e-7          # -log g below this: bin 0, g treated as 1 (+ moments)
 RHO = 1.0 / 200.0    # relative bin width in -log g
 LMAX = 30.0          # g < e^-30: g^n negligible for every n >= 1
@@ -62,8 +64,11 @@ class SpecularSweep:
     def sweep(self, robust=False):
         """-> (ns, sse_thesis, sse_improved): total squared error for every n = 1..kmax, both variants."""
         f = self.fit
-        _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.centers, self.bins, self.const,
-                    self.corr, self.suffix, bool(robust), self.kmax)
+        H, W = f.T.shape[0], f.T.shape[1]
+        rows = max(1, SLICE_TEXELS // max(W, 1))
+        for y0 in range(0, H, rows):        # slices of rows: a launch stays short (Ctrl-C is seen between them)
+            _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.centers, self.bins, self.const,
+                        self.corr, self.suffix, bool(robust), self.kmax, y0, min(H, y0 + rows))
         _reduce(self.bins, self.tot)
         _evaluate(self.tot, self.centers, self.curve)
         curve = self.curve.to_numpy()[:, 1:]
@@ -143,16 +148,18 @@ def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
 
 @ti.kernel
 def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
-                const: D2, corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32):
-    H, W, S = Tm.shape[0], Tm.shape[1], P.shape[3]
+                const: D2, corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32, y0: ti.i32, y1: ti.i32):
+    """The sweep's sums over the texel rows y0..y1-1, added to what earlier slices left (the first clears)."""
+    W, S = Tm.shape[1], P.shape[3]
     for i in range(S):
-        for v, b, m in ti.ndrange(2, NBINS, 4):          # this thread's rows: clear them (no separate fill)
-            bins[v, i, b, m] = 0.0
-        for v, k in ti.ndrange(2, corr.shape[2]):
-            corr[v, i, k] = 0.0
-            suffix[v, i, k] = 0.0
-        const[0, i] = 0.0
-        const[1, i] = 0.0
+        if y0 == 0:
+            for v, b, m in ti.ndrange(2, NBINS, 4):      # this thread's rows: clear them (no separate fill)
+                bins[v, i, b, m] = 0.0
+            for v, k in ti.ndrange(2, corr.shape[2]):
+                corr[v, i, k] = 0.0
+                suffix[v, i, k] = 0.0
+            const[0, i] = 0.0
+            const[1, i] = 0.0
         if wuse[i] > 0.0:
             l = light[i]
             h = half[i]
@@ -161,7 +168,7 @@ def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2
             w1i = ti.f64(0.0)
             w2i = ti.f64(0.0)
             ct = ti.f64(0.0)
-            for y, x in ti.ndrange(H, W):
+            for y, x in ti.ndrange((y0, y1), W):
                 T = Tm[y, x]
                 n = nm[y, x]
                 L = Lm[y, x]
@@ -186,8 +193,8 @@ def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2
                 ci += c0
                 w1i += w1
                 w2i += w2
-            const[0, i] = ct
-            const[1, i] = ci
+            const[0, i] = const[0, i] + ct               # (row i is this thread's: no atomics)
+            const[1, i] = const[1, i] + ci
             if gi > 0.0:                                     # g shared by all texels: bin once
                 ell_i = -log64(gi)
                 log_i = log64(ti.max(ell_i, 1e-300))
