@@ -63,7 +63,7 @@ def test_the_command_lines_tuning_replaces_them(tmp_path):
     r = run_py(SNAPSHOT + """
 from clothlab.app import taichi_tuning
 assert taichi_tuning.apply()
-""" + CHECK, tmp_path)
+""" + CHECK, tmp_path, CLOTHLAB_TUNING="on")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "Builder.__call__" in r.stdout and "norm" in r.stdout, r.stdout
 
@@ -85,7 +85,7 @@ from clothlab.app import taichi_tuning
 from clothlab.app.taichi_tuning import shape
 shape.CHECKED = {k: "0" * 16 for k in shape.CHECKED}          # as if Taichi's functions had changed
 assert not taichi_tuning.apply() or True
-""" + CHECK, tmp_path)
+""" + CHECK, tmp_path, CLOTHLAB_TUNING="on")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "changed: none" in r.stdout, r.stdout
     warn = [ln for ln in r.stderr.splitlines() if "clothlab: warning" in ln]
