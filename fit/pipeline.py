@@ -122,7 +122,9 @@ def lit_offset(fit, stack, obj):
     """Median over the fitted object texels of the thesis LS ambient over the unclipped samples (in units of the
     texel's mean brightness): what the lit samples carry beyond n . l when the black ones are left out."""
     fit.fit_thesis(stack.frontal_index())
-    ok = obj & ~fit.unusable.to_numpy().astype(bool) & ~fit.singular.to_numpy().astype(bool)
+    ok = ~fit.unusable.to_numpy().astype(bool) & ~fit.singular.to_numpy().astype(bool)
+    if obj is not None:                              # (None: every texel is the object)
+        ok &= obj
     return float(np.median(fit.amb.to_numpy()[ok])) if ok.any() else 0.0
 
 
