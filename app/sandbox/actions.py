@@ -97,13 +97,18 @@ class Sandbox:
         """One step; if it leaves a position non-finite or the cloth blown apart (`blown_up`), the cloth goes back to
         the step before (the last picture of the blow-up that can be drawn), the simulation pauses and
         `blown_up_at` records the time. Backspace (reset) starts again."""
+        import taichi as ti
+
         c = self.world.cloth
-        before = (c.x.to_numpy(), c.x_prev.to_numpy(), c.v.to_numpy())
+        fields = (c.x, c.x_prev, c.v)
+        if getattr(self, "_before", None) is None or self._before[0].shape != c.x.shape:
+            self._before = tuple(ti.Vector.field(3, ti.f32, shape=f.shape) for f in fields)
+        for b, f in zip(self._before, fields):          # the step before, kept on the device
+            b.copy_from(f)
         self.world.advance(1)
-        x = c.x.to_numpy()
-        if blown_up(x, c.x_init_np):
-            for f, a in zip((c.x, c.x_prev, c.v), before):
-                f.from_numpy(a)
+        if blown_up(c.x.to_numpy(), c.x_init_np):
+            for f, b in zip(fields, self._before):
+                f.copy_from(b)
             c.update_normals()
             self.blown_up_at = float(self.world.time)
             self.paused = True
