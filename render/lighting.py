@@ -98,8 +98,8 @@ def light_pixel(lb: ti.template(), sm: ti.template(), geo, d, p, n, ngv, T_alb, 
         lit = (L.sum() > 0) & (front | back) & (a > 0) & geo     # (L = 0: a light switched off, the moon by day)
         slot = ti.cast(r0[1], ti.i32)
         mapped = lit & (shadows_on != 0) & (slot >= 0)
-        if ti.static(kind == TYPE_POINT):
-            slot += cube_face(p - lb.data[li, 2].xyz)
+        if ti.static(kind == TYPE_POINT):    # a cube map's face; a light without a map (−1) keeps none
+            slot = ti.select(slot >= 0, slot + cube_face(p - lb.data[li, 2].xyz), slot)
         cg = ngv.dot(l)
         sg = ti.select(cg > 0, 1.0, -1.0)         # the side of the surface the light is on
         s_m, tap_m, thr_m = shadow_visibility(sm, ti.max(slot, 0), p, ngv * sg, cg * sg, n_taps, pcf_radius,

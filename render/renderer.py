@@ -484,7 +484,8 @@ class Renderer:
                 spot_vps[k] = light_cameras(lt, *self.shadow_bounds)[0].view_proj(1.0)
         # a light that is off (the moon by day) adds nothing: the shading kernel is compiled and run without it
         on = [k for k, lt in enumerate(rig.lights) if lt.intensity * float(np.sum(lt.color)) > 0]
-        self.lights.upload([rig.lights[k] for k in on], [slots[k] for k in on], [spot_vps[k] for k in on])
+        self.lights.upload([rig.lights[k] for k in on], [slots[k] for k in on], [spot_vps[k] for k in on],
+                           self.shadow.n_slots)
         lk = light_kinds_code([rig.lights[k] for k in on])      # shade unrolls its light loop per kind
         # Static pixels are shaded once into img_static and copied while nothing they depend on changes
         # (SHADE_LIST re-shades only the cloth and the pixels its shadow can reach). A frame whose

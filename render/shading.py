@@ -7,6 +7,7 @@ import taichi as ti
 
 from .frame_constants import OFFSET
 from .lighting import light_pixel, sky_color
+from .lights import TYPE_POINT
 from .raster import EMPTY_ID
 from .surface import fetch, material, pixel_ray, surface
 
@@ -37,7 +38,10 @@ class LightBuffer:
         self._gobo_ids = {}
         self._key = None
 
-    def upload(self, lights, slots, spot_vps):
+    def upload(self, lights, slots, spot_vps, n_slots):
+        """The lights with their first shadow slot (−1: no shadow) and spot projections. n_slots: the slots the
+        shadow maps bound with them have; a light whose maps (a point light's six cube faces) do not all lie
+        below it is stored without a shadow, so the shading never indexes past the maps it reads."""
         from PIL import Image
 
         from .normalmap import to_field_layout
@@ -63,6 +67,9 @@ class LightBuffer:
                     self.gobo.from_numpy(full)
                     self._gobo_ids[gid] = len(self._gobo_ids)
                 gob = self._gobo_ids[gid]
+            faces = 6 if lt.kind == TYPE_POINT else 1
+            if slot < 0 or slot + faces > n_slots:
+                slot = -1
             a[k, 0] = (lt.kind, slot, gob, getattr(lt, "radius", None) or 0.0)
             a[k, 1, :3] = np.asarray(lt.color, np.float32) * lt.intensity
             if hasattr(lt, "position"):
