@@ -308,10 +308,15 @@ def test_split_step_shows_the_middle_halves_of_both_cloths_and_more_passes_stret
     img = split.rgb8()
     a = sb.pixels_rgb8()                                                  # the left cloth's own (stretch) view
     b = split.right.pixels_rgb8()
-    w = 96
-    assert (img[:, : w // 2 - 1] == a[:, w // 4: w // 4 + w // 2 - 1]).all()
-    assert (img[:, w // 2 + 1:] == b[:, w // 4 + 1: w // 4 + w // 2]).all()
-    assert (img[:, w // 2 - 1: w // 2 + 1] == 255).all()                   # the line between them
+    w, strip = 96, 12                                                     # the labels' strip: font 8 px + padding
+    assert (img[strip:, : w // 2 - 1] == a[strip:, w // 4: w // 4 + w // 2 - 1]).all()
+    assert (img[strip:, w // 2 + 1:] == b[strip:, w // 4 + 1: w // 4 + w // 2]).all()
+    assert (img[strip:, w // 2 - 1: w // 2 + 1] == 255).all()              # the line between them
+    from clothlab.app.lesson.caption import draw_labels
+    labels = draw_labels(np.zeros_like(img), STEPS[k].labels)
+    drawn = labels.max(-1) > 0
+    assert drawn[:strip, : w // 2].any() and drawn[:strip, w // 2:].any() and not drawn[strip:].any()
+    assert (img[drawn] == labels[drawn]).all()                            # each half's label drawn into the frame
     ls.go(k + 1)
     assert ls.split is None
 

@@ -384,3 +384,122 @@ def test_blown_up_means_not_finite_or_torn_apart_never_a_cloth_dragged_far():
     bad = start.copy()
     bad[0, 0, 1] = np.nan
     assert blown_up(bad, start)
+
+
+LABEL_RGB = (255, 236, 170)       # app/lesson/caption.py draw_labels: the labels' text colour
+
+
+LABEL_BOX = (12, 12, 16)          # ... over a dark box
+
+
+def _label_pixels(rgb8):
+    """Pixels of the labels' text: a bright mix of the text colour over the box (anti-aliased glyphs)."""
+    c = rgb8.astype(float)
+    box, txt = np.array(LABEL_BOX, float), np.array(LABEL_RGB, float)
+    t = (c[..., 0] - box[0]) / (txt[0] - box[0])
+    mix = box + t[..., None] * (txt - box)
+    return (t >= 0.5) & (np.abs(c - mix).max(-1) <= 10)
+
+
+def test_split_screen_outside_the_lesson_compares_one_setting_and_follows_the_panel_otherwise():
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.window.split_view import SPLITS
+    from clothlab.app.window.window import SPLIT_BLOW_UP_S, SandboxWindow
+
+    w, h = 128, 96
+    sb, rig = build_sandbox("hang", w, h, material="plain", res=10)
+    win = SandboxWindow(sb, rig, ["plain"], split_builder=lambda: build_sandbox("hang", w, h, material="plain",
+                                                                                res=10)[0])
+    win.set_split("iterations")
+    split = win._split()
+    right = split.right
+    assert split.left is sb and right is not sb and right.camera is sb.camera
+    assert (sb.get("solver"), sb.get("iterations"), sb.get("tethers")) == ("gauss-seidel", 1, False)
+    assert (right.get("solver"), right.get("iterations"), right.get("tethers")) == ("gauss-seidel", 16, False)
+    assert win.status == f"split screen iterations: left {SPLITS['iterations'][2][0]} | right {SPLITS['iterations'][2][1]}"
+    sb.set("wind_strength", 6.0)                  # the teacher changes the left panel ...
+    sb.set("iterations", 2)
+    split.follow()
+    assert right.get("wind_strength") == 6.0      # ... both halves get it, but the compared value stays
+    assert right.get("iterations") == 16
+    sb.set("wind_strength", 0.0)
+    sb.set("iterations", 1)
+    split.follow()
+    for _ in range(8):
+        split.advance(sb.advance(10))
+    assert sb.world.steps == right.world.steps == 80
+    ml, mr = sb.world.metrics(), right.world.metrics()
+    assert mr["stretch_mean_pct"] < 0.5 * ml["stretch_mean_pct"]     # 16 passes against 1 (eq. 3.4)
+    split.render(sb.render(), 0.25)
+    img = split.rgb8()
+    a, b = sb.pixels_rgb8(), right.pixels_rgb8()
+    x0 = 32
+    hw = (w - x0) // 2
+    src = (w - hw) // 2
+    strip = 16                                     # the labels' strip at the top (font h / 20, at least 8 px)
+    assert (img[strip:, :x0] == a[strip:, :x0]).all()                  # left of the pair: the left image
+    assert (img[strip:, x0:x0 + hw - 1] == a[strip:, src:src + hw - 1]).all()
+    assert (img[strip:, x0 + hw + 1:] == b[strip:, src + 1:src + w - x0 - hw]).all()
+    lab = _label_pixels(img[:strip])
+    assert lab[:, x0:x0 + hw].any() and lab[:, x0 + hw:].any() and not lab[:, :x0].any()   # a label on each half
+    win.set_split("euler")
+    assert win._split() is split and sb.get("solver") == "explicit" and right.get("solver") == "xpbd"
+    assert sb.world.steps == right.world.steps == 0                   # both start again
+    # in slow motion: the springs blow up SPLIT_BLOW_UP_S wall seconds in
+    assert 0 < win.time_scale < 1 and f"({win.time_scale:.2g}x slow motion)" in win.status
+    blow = round(win.time_scale * SPLIT_BLOW_UP_S / sb.world.params.dt)
+    split.advance(sb.advance(blow - 1))
+    assert sb.blown_up_at is None
+    split.advance(sb.advance(5))
+    assert sb.blown_up_at is not None and right.blown_up_at is None   # the springs blow up, the constraints hold
+    assert right.world.steps == sb.world.steps == blow                # (both stop at the last finite step)
+    win.set_split("off")
+    assert win._split() is None and win.status == "split screen off" and win.time_scale == 1.0
+
+
+def test_bad_split_is_refused_with_one_line():
+    r = clothlab("run", "--scene", "hang", "--split", "bogus", env={"DISPLAY": "", "WAYLAND_DISPLAY": ""})
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--split" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+@needs_x
+def test_c_key_turns_the_split_screen_on_in_a_real_window(xdisplay, tmp_path):
+    """`clothlab run`, then C: 1 against 16 passes side by side, each half labelled; the window's screenshot
+    shows the two halves differ (the one-pass cloth sags further) and the labels drawn."""
+    env = window_env(xdisplay)
+    args = ["run", "--scene", "hang", "--res", 10, "--width", W, "--height", H, "--max-fps", 30,
+            "--material", "plain", "--exit-after-frames", FRAME_CAP, "--screenshot", tmp_path / "split.png"]
+    err_file = tmp_path / "split.stderr"
+    with open(err_file, "w") as err:
+        proc = subprocess.Popen(clothlab_exe() + [str(a) for a in args], env=env, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=err, text=True)
+    xdo = lambda *a: subprocess.run(["xdotool", *map(str, a)], env=env, check=True, timeout=30)  # noqa: E731
+    try:
+        log = WindowLog(proc)
+        log.wait(lambda line: "window open" in line, "the window to open")
+        wid = subprocess.run(["xdotool", "search", "--sync", "--name", "clothlab - hang"], env=env,
+                             capture_output=True, text=True, timeout=WAIT_S).stdout.split()[0]
+        xdo("mousemove", "--window", wid, 250, 60)        # over the cloth's side of the window: it has the keys
+        xdo("key", "c")
+        line = log.wait(lambda s: s if s.startswith("split screen") else None, "C to turn the split screen on")
+        assert line.startswith("split screen iterations: left 1 pass | right 16 passes"), line
+        time.sleep(3)                                     # a few simulated seconds: the cloths settle apart
+        xdo("key", "Escape")
+        log.wait(lambda s: "frames in" in s, "the window to close after Esc")
+        proc.wait(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err_file.read_text()[-3000:]
+    from PIL import Image
+
+    from clothlab.app.window.window import PANEL
+    img = np.asarray(Image.open(tmp_path / "split.png").convert("RGB")).astype(int)
+    assert img.shape[:2] == (H, W)
+    x0 = int(round(PANEL[2] * W))
+    hw = (W - x0) // 2
+    left, right = img[H // 8:, x0 + 2:x0 + hw - 2], img[H // 8:, x0 + hw + 2:x0 + 2 * hw - 2]
+    assert np.abs(left - right).mean() > 2.0                          # two different cloths, not one twice
+    lab = _label_pixels(img[:H // 8].astype(np.uint8))
+    assert lab[:, x0:x0 + hw].any() and lab[:, x0 + hw:].any()        # each half's label drawn

@@ -17,6 +17,12 @@ def register(sub):
                     "--dump-positions, each renamed into place when complete (permissions follow the umask).",
         epilog=KEY_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", default="hang", help="scene name (assets/scenes/NAME.toml) or a .toml path (default: hang)")
+    from clothlab.app.window.split_view import SPLIT_CHOICES
+
+    p.add_argument("--split", choices=SPLIT_CHOICES, default="off",
+                   help="start with the split screen: the same cloth under two settings side by side, iterations "
+                        "(1 | 16 passes), pcf (1 | 16 taps) or euler (explicit Euler springs | Verlet constraints); "
+                        "the C key cycles them (default off)")
     add_window_options(p)
     add_arch(p)
     p.set_defaults(func=run)
@@ -94,9 +100,10 @@ def resolve_window_paths(args):
                         "give the --out folder of `clothlab fit`, or 'plain'")
 
 
-def open_sandbox_window(args, title, build):
+def open_sandbox_window(args, title, build, split_builder=None):
     """Open the window (a missing Vulkan is reported at once), then build(args) -> (Sandbox, CameraRig, materials)
-    with the window saying so; -> (SandboxWindow, the open window) to run inside `ui_workdir()`."""
+    with the window saying so; -> (SandboxWindow, the open window) to run inside `ui_workdir()`.
+    split_builder() -> a second Sandbox of the scene, the split screen's right half (None: no split screen)."""
     from pathlib import Path
 
     from clothlab.app.window.display import open_window
@@ -119,7 +126,8 @@ def open_sandbox_window(args, title, build):
                         dump_positions=args.dump_positions, profile=args.profile, fps_limit=fps_limit,
                         window_res=(args.width, args.height), render_scale=args.render_scale,
                         hold_fps=args.hold_fps,
-                        max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False)
+                        max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False,
+                        split_builder=split_builder)
     return win, window
 
 
@@ -129,7 +137,7 @@ def run(args):
     from clothlab.app.window.display import check_display
     from clothlab.app.scene.scene_file import load_scene
     from clothlab.app.taichi_tuning.tiinit import init_taichi
-    from clothlab.app.window.window import ui_workdir
+    from clothlab.app.window.window import show_status, ui_workdir
 
     check_window_options(args)
     load_scene(args.scene, res=args.res, where="command line")   # a bad scene is named first, display or not
@@ -144,7 +152,18 @@ def run(args):
                                 arch=args.arch, default_material=True)
         return sb, rig, material_choices(sb.material)
 
+    def build_right():
+        """The split screen's right half: the same scene, size and material as the window's sandbox."""
+        from clothlab.app.sandbox.setup import build_sandbox
+
+        sb, _rig = build_sandbox(args.scene, args.width, args.height, material=win.sb.material, res=args.res,
+                                 arch=args.arch)
+        return sb
+
     title = f"clothlab - {Path(args.scene).stem}"
     with ui_workdir():
-        win, window = open_sandbox_window(args, title, build)
+        win, window = open_sandbox_window(args, title, build, split_builder=build_right)
+        if args.split != "off":
+            show_status(window, f"building the split screen ({args.split}) ...")
+            win.set_split(args.split)
         return win.run(window)

@@ -34,8 +34,8 @@ def wrap_to_width(text, font, width):
     return out
 
 
-def draw_labels(rgb8, labels):
-    """A split frame's labels, one at the top left of each half."""
+def draw_labels(rgb8, labels, x0=0):
+    """A split frame's labels, one at the top left of each half (the halves share the columns right of x0)."""
     if not labels:
         return rgb8
     from PIL import Image, ImageDraw
@@ -47,7 +47,7 @@ def draw_labels(rgb8, labels):
     d = ImageDraw.Draw(img)
     pad = max(2, size // 3)
     for k, text in enumerate(labels[:2]):
-        x = pad + k * (w // 2)
+        x = x0 + pad + k * ((w - x0) // 2)
         d.rectangle([x - pad // 2, pad // 2, x + font.getlength(text) + pad // 2, pad + size + pad // 2], fill=(12, 12, 16))
         d.text((x, pad), text, font=font, fill=(255, 236, 170))
     return np.asarray(img)

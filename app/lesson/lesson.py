@@ -82,16 +82,8 @@ class Lesson:
         sb.caption = self.caption()
         return sb, rig
 
-    def _slow_motion(self, sb, limit=1000):
-        """The time scale at which the cloth blows up `blow_up_after_s` into the step: the steps to the blow-up
-        counted by running it once (then back to the start), so the scale fits any cloth size."""
-        n = 0
-        while sb.blown_up_at is None and n < limit:
-            sb.advance(1)
-            n += 1
-        sb.reset()
-        sb.paused = False
-        return min(1.0, n * sb.world.params.dt / self.blow_up_after_s)
+    def _slow_motion(self, sb):
+        return blow_up_time_scale(sb, self.blow_up_after_s)
 
     def caption(self, k=None):
         """'K/N title (cites)' and the step's sentences, its numbers filled in from the sandbox."""
@@ -106,3 +98,16 @@ class Lesson:
     def position(self):
         """What `clothlab lesson` prints on exit."""
         return f"lesson: step {self.k + 1} of {len(self.steps)}"
+
+
+def blow_up_time_scale(sb, after_s, limit=1000):
+    """The time scale (simulated seconds per wall second, at most 1) at which sb's cloth blows up `after_s` wall
+    seconds after its start: the steps to the blow-up counted by running it once (then back to the start), so
+    the scale fits any cloth size. A cloth that holds for `limit` steps plays at limit steps per after_s."""
+    n = 0
+    while sb.blown_up_at is None and n < limit:
+        sb.advance(1)
+        n += 1
+    sb.reset()
+    sb.paused = False
+    return min(1.0, n * sb.world.params.dt / after_s)

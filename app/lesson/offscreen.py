@@ -48,7 +48,6 @@ PICTURE_AT = 0.7    # the handout's picture: this far into the step (a drag held
 
 def play_step(lesson, k, seconds, fps, on_frame):
     """Step k: `seconds * fps` frames; on_frame(i, rgb8, caption) for each. -> the picture's rgb8 (PICTURE_AT)."""
-    from clothlab.app.lesson.caption import draw_labels
     from clothlab.app.sandbox.script import ScriptPlayer
     from clothlab.sim.clock import FixedClock
 
@@ -68,8 +67,8 @@ def play_step(lesson, k, seconds, fps, on_frame):
             rgb = sb.pixels_rgb8()
         else:
             split.advance(sb.world.steps - before)       # the steps the left took (none once it blew up)
-            split.render(sb.render())
-            rgb = draw_labels(split.rgb8(), split.labels)
+            split.render(sb.render())                    # (its labels drawn in)
+            rgb = split.rgb8()
         on_frame(i, rgb, sb.caption)
         if i == pic_at:
             picture = rgb

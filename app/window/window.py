@@ -24,16 +24,18 @@ controls:
   R                reset the camera        Z/X   zoom in / out
   space            pause / resume          N     single simulation step
   backspace        reset the cloth         H     hide / show the panel
+  C                split screen: off / iterations (1 | 16) / pcf (1 | 16 taps) / euler (explicit Euler | Verlet)
   O                export the cloth mesh now (panel format; ./clothlab-export/cloth_NNNNN.obj|ply|npz)
   esc              quit
 panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins, tethers, material,
-  normal mapping, shadows, PCF, holes, tearing, self-collision, light, day-night speed,
+  normal mapping, shadows, PCF, holes, tearing, self-collision, light, day-night speed, split screen,
   pause / step / reset, export, hold fps (adapts the render scale while the view moves);
   HUD: fps and ms per frame in simulation / render / present, sim steps/s, particles, mean stretch %,
   render scale (--profile FILE.csv writes the same per frame)."""
 
 PANEL = (0.0, 0.0, 0.30, 1.0)   # x, y (top-left), width, height as fractions of the window
 CAPTION = (0.31, 0.79, 0.68, 0.2)   # the lesson's caption: a strip below the cloth, right of the panel
+SPLIT_BLOW_UP_S = 3.0               # the euler split screen's slow motion: the springs blow up this long in
 
 
 def in_panel(cursor, visible=True, rect=PANEL):
@@ -62,7 +64,7 @@ def _cycle(options, current):
 class SandboxWindow:
     def __init__(self, sandbox, rig, materials, title="clothlab", exit_after_frames=0,
                  screenshot=None, dump_positions=None, fps_limit=60, max_catchup_steps=10, key_help=True,
-                 profile=None, window_res=None, render_scale=1.0, hold_fps=0):
+                 profile=None, window_res=None, render_scale=1.0, hold_fps=0, split_builder=None):
         from clothlab.sim.clock import FixedClock
 
         self.sb = sandbox
@@ -95,6 +97,12 @@ class SandboxWindow:
         self.lesson = None                  # app.lesson.lesson.Lesson: Right/Left step through it, its caption is drawn
         self.time_scale = 1.0               # simulated seconds per wall second (a lesson step's slow motion)
         self._sim_t = 0.0                   # wall seconds times time_scale since the clock started
+        # split screen outside the lesson (C, the panel, --split): the right half is a second sandbox of the scene,
+        # built by split_builder() on first use
+        self.split_builder = split_builder
+        self.split_mode = "off"
+        self.split = None
+        self._split_view = None
 
     # ------------------------------------------------------------------ lesson
     def set_lesson(self, lesson):
@@ -109,18 +117,60 @@ class SandboxWindow:
         if sb is not self.sb:
             sb.export_dir = self.sb.export_dir
         self.sb, self.rig = sb, rig
-        from clothlab.sim.clock import FixedClock
-
-        self.clock = FixedClock(sb.rate, self.clock.max_catchup_steps)
-        self._sim_t = 0.0
+        self._restart_clock()
         self.time_scale = ls.time_scale
         self.dragging, self.orbiting, self._view_key = False, None, None
         self._wind_az, self._wind_el = self._wind_angles()
         print(f"{ls.position()}: {ls.step.title}", flush=True)
 
+    def _restart_clock(self):
+        """The fixed clock from zero (a new step, a new split screen: their slow motion counts from there)."""
+        from clothlab.sim.clock import FixedClock
+
+        self.clock = FixedClock(self.sb.rate, self.clock.max_catchup_steps)
+        self._sim_t = 0.0
+
     def _split(self):
-        """The lesson's split screen while its step has one (the left half is this window's sandbox)."""
-        return self.lesson.split if self.lesson is not None else None
+        """The split screen on now: the lesson's while its step has one, else the one C / --split chose (the left
+        half is this window's sandbox)."""
+        return self.lesson.split if self.lesson is not None else self.split
+
+    # ------------------------------------------------------------------ split screen
+    def set_split(self, mode):
+        """Split screen `mode` (app/window/split_view.py SPLITS, or "off"): both halves get the comparison's values,
+        the right one its own on top; both cloths start again. The lesson's steps choose their own."""
+        from clothlab.app.window.split_view import SPLIT_CHOICES, SplitView
+
+        if mode not in SPLIT_CHOICES:
+            raise ValueError(f"split must be one of {', '.join(SPLIT_CHOICES)}, got {mode!r}")
+        if self.lesson is not None:
+            self.status = "split screen: the lesson's steps choose it"
+            return
+        self.split_mode, self.split = mode, None
+        if mode == "off":
+            self.time_scale = 1.0
+            self.status = "split screen off"
+            print(self.status, flush=True)
+            return
+        if self.split_builder is None:
+            self.status = "split screen: not offered here"
+            self.split_mode = "off"
+            return
+        if self._split_view is None:
+            self._split_view = SplitView(self.sb, self.split_builder(), ())
+        self.split = self._split_view
+        self.split.compare(mode)
+        self.dragging = False
+        self._restart_clock()
+        self.time_scale = 1.0
+        if mode == "euler":            # slow motion: the springs blow up a few seconds in, watchable
+            from clothlab.app.lesson.lesson import blow_up_time_scale
+
+            self.time_scale = blow_up_time_scale(self.sb, SPLIT_BLOW_UP_S)
+        labels = self.split.labels
+        slow = f" ({self.time_scale:.2g}x slow motion)" if self.time_scale < 1 else ""
+        self.status = f"split screen {mode}: left {labels[0]} | right {labels[1]}{slow}"
+        print(self.status, flush=True)
 
     def _caption(self, gui):
         """The lesson's caption in a strip below the cloth (GGUI text wraps nowhere: wrapped to the strip here)."""
@@ -208,6 +258,10 @@ class SandboxWindow:
                 self.panel_visible = not self.panel_visible
             elif key in ("o", "O"):
                 self._export()
+            elif key in ("c", "C"):
+                from clothlab.app.window.split_view import SPLIT_CHOICES
+
+                self.set_split(_cycle(SPLIT_CHOICES, self.split_mode))
             elif key in (ti.ui.RIGHT, ti.ui.LEFT) and self.lesson is not None:
                 self._go(self.lesson.k + (1 if key == ti.ui.RIGHT else -1))
                 sb = self.sb
@@ -288,6 +342,10 @@ class SandboxWindow:
                 self.set_hold_fps(hf)
             if self.hold:
                 g.text(f"render scale {sb.renderer.size[0] / sb.width:.3f} (moving: {self.hold.moving_scale:.3f})")
+            if self.lesson is None and g.button(f"split screen (C): {self.split_mode}"):
+                from clothlab.app.window.split_view import SPLIT_CHOICES
+
+                self.set_split(_cycle(SPLIT_CHOICES, self.split_mode))
             if g.button(f"view: {sb.view}"):
                 from clothlab.app.window.teaching_view import VIEWS
                 sb.set("view", _cycle(VIEWS, sb.view))
@@ -427,6 +485,8 @@ class SandboxWindow:
                 steps = sb.advance(n)
                 split = self._split()
                 if split is not None:
+                    if split is self.split:
+                        split.follow()          # the panel's changes on the left reach the right half too
                     split.advance(steps)
                 if whole and sb.blown_up_at is not None:     # said once on the terminal too
                     print(f"clothlab: {sb.status_line()}", flush=True)
