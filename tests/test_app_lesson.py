@@ -408,3 +408,52 @@ def test_shadow_map_view_keeps_the_frame_and_insets_the_light_s_depth_top_right(
     assert (inset[..., 0] == inset[..., 1]).all() and inset.std() > 5      # grey, and not flat
     sb.set("shadows", False)
     assert (_view(sb, "shadow map")[:s, 160 - s:] == _view(sb, "off")[:s, 160 - s:]).all()   # no map: no inset
+
+
+def test_fit_board_shows_the_captures_samples_then_the_fitted_maps_and_the_step_pages_through_them():
+    import json
+
+    from clothlab.app.lesson.fit_board import BACKGROUND, MAPS, PHOTOS, compose, fitted_maps, photographs
+    from clothlab.app.lesson.lesson import Lesson
+    from clothlab.app.lesson.steps import STEPS
+    from clothlab.app.sandbox.setup import build_sandbox
+    from clothlab.app.scene.bundled import bundled_material
+    from clothlab.fit.loader import load_stack
+
+    folder = bundled_material("wool", size=16)
+    photos = photographs(folder)
+    # the samples of the capture the fit read, at the light directions asked for (the Bonn layout has each)
+    stack, _ = load_stack(json.loads((folder / "report.json").read_text())["source"])
+    assert [lab for _, lab in photos] == [f"light theta {t} (phi {p})" for t, p in PHOTOS]
+    for (img, _), (t, p) in zip(photos, PHOTOS):
+        k = int(np.flatnonzero((stack.theta == t) & (stack.phi == p))[0])
+        assert (img == np.clip(stack.images[k] * 255 + 0.5, 0, 255).astype(np.uint8)).all()
+    maps = fitted_maps(folder)
+    assert [lab.split(" (")[1] for _, lab in maps] == [f"{eq})" for _, _, eq in MAPS]
+    # a page: the tiles in a row, square, equal, left to right right of x0, above the caption's part
+    colours = [(200, 30, 30), (30, 200, 30), (30, 30, 200)]
+    tiles = [(np.full((4, 4, 3), c, np.uint8), f"tile {k} (eq. 4.14)") for k, c in enumerate(colours)]
+    page = compose(tiles, "title", 240, 135, x0=40)
+    boxes = []
+    for c in colours:
+        ys, xs = np.nonzero((page == c).all(-1))
+        boxes.append((xs.min(), xs.max(), ys.min(), ys.max()))
+        assert (page[ys.min():ys.max() + 1, xs.min():xs.max() + 1] == c).all()       # one solid square
+        assert xs.max() - xs.min() == ys.max() - ys.min() and xs.size == (xs.max() - xs.min() + 1) ** 2
+    assert boxes[0][0] > 40 and boxes[0][1] < boxes[1][0] and boxes[1][1] < boxes[2][0] and boxes[2][1] < 240
+    assert max(b[3] for b in boxes) < 0.6 * 135 and (page[:, :40] == BACKGROUND).all()
+    # the lesson's fit step: the photographs page, then (after board_period_s simulated seconds) the maps page
+    k = next(i for i, st in enumerate(STEPS) if st.board == "fit")
+    ls = Lesson(lambda scene: build_sandbox(scene, 96, 64, material="plain", res=8), material=str(folder),
+                board_period_s=0.25)
+    sb, _ = ls.go(k)
+    assert ls.board is not None and ls.board.folder == folder
+    ls.board.render(sb)
+    first = ls.board.rgb8()
+    assert (first == compose(photos, ls.board.pages[0][0], 96, 64)).all()
+    sb.advance(int(0.3 * sb.rate))
+    ls.board.render(sb)
+    second = ls.board.rgb8()
+    assert (second == compose(maps, ls.board.pages[1][0], 96, 64)).all() and not (second == first).all()
+    ls.go(k + 1)
+    assert ls.board is None

@@ -57,14 +57,15 @@ def lesson_material(arg):
     return next((m for m in found if "wool" in m), found[0] if found else "plain")
 
 
-def make_lesson(args, width, height, blow_up_after_s=1.5):
+def make_lesson(args, width, height, blow_up_after_s=1.5, board_period_s=4.0):
     from clothlab.app.lesson.lesson import Lesson
     from clothlab.app.sandbox.setup import build_sandbox
 
     def build(scene):
         return build_sandbox(scene, width, height, material="plain", res=args.res, arch=args.arch)
 
-    return Lesson(build, material=lesson_material(args.material), blow_up_after_s=blow_up_after_s)
+    return Lesson(build, material=lesson_material(args.material), blow_up_after_s=blow_up_after_s,
+                  board_period_s=board_period_s)
 
 
 def run(args):
@@ -147,7 +148,9 @@ def offscreen(args):
     out = check_out_place(args.out, "--out", "dir", inputs=cache_input())
     t0 = time.time()
     init_taichi(args.arch)
-    lesson = make_lesson(args, w, h, blow_up_after_s=0.6 * args.seconds_per_step)
+    # the slow-motion blow-up 0.6 into its step; the fit step's photographs for the first half, its maps after
+    lesson = make_lesson(args, w, h, blow_up_after_s=0.6 * args.seconds_per_step,
+                         board_period_s=0.5 * args.seconds_per_step)
     with atomic_dir(out) as d:
         write_lesson(lesson, d, args.seconds_per_step, args.fps, log=lambda m: print(m, flush=True))
     print(f"clothlab lesson: {len(lesson)} steps in {time.time() - t0:.0f} s\n  video:   {out}/lesson.mp4\n"

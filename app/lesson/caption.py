@@ -9,7 +9,7 @@ FONT_FRACTION = 1 / 20      # font size as a fraction of the frame height (at le
 MIN_FONT = 8
 
 
-def _font(size):
+def label_font(size):
     from PIL import ImageFont
 
     try:
@@ -42,7 +42,7 @@ def draw_labels(rgb8, labels, x0=0):
 
     h, w = rgb8.shape[:2]
     size = max(MIN_FONT, int(round(h * FONT_FRACTION)))
-    font = _font(size)
+    font = label_font(size)
     img = Image.fromarray(np.ascontiguousarray(rgb8))
     d = ImageDraw.Draw(img)
     pad = max(2, size // 3)
@@ -61,7 +61,7 @@ def draw_caption(rgb8, text, max_height=0.42):
 
     h, w = rgb8.shape[:2]
     size = max(MIN_FONT, int(round(h * FONT_FRACTION)))
-    font = _font(size)
+    font = label_font(size)
     pad = max(2, size // 3)
     step = size + max(1, size // 4)
     lines = wrap_to_width(text, font, w - 2 * pad)

@@ -9,10 +9,11 @@ from clothlab.app.lesson.steps import BASE, FITTED, STEPS
 
 
 class Lesson:
-    def __init__(self, build, material="plain", steps=STEPS, on_build=None, blow_up_after_s=1.5):
+    def __init__(self, build, material="plain", steps=STEPS, on_build=None, blow_up_after_s=1.5, board_period_s=4.0):
         """build(scene name) -> (Sandbox, CameraRig); material: the fitted folder the steps' FITTED means
         ('plain' when none); on_build(scene) is called before a scene is built (the window says so);
-        blow_up_after_s: wall (or video) seconds into a slow-motion step at which its cloth blows up."""
+        blow_up_after_s: wall (or video) seconds into a slow-motion step at which its cloth blows up;
+        board_period_s: simulated seconds each page of the fit step's board shows."""
         if not steps:
             raise ValueError("a lesson needs at least one step")
         self.build = build
@@ -25,6 +26,9 @@ class Lesson:
         self.time_scale = 1.0         # simulated seconds per wall second in the current step
         self._scales = {}             # step -> its time scale, once it has been shown
         self.split = None             # app.window.window.split_view.SplitView while a split-screen step is current
+        self.board = None             # app.lesson.fit_board.FitBoard while the fit step is current (drawn instead
+        self._board = None            # of the scene)
+        self.board_period_s = float(board_period_s)
         self._splits = {}
         self._built = {}
 
@@ -74,6 +78,13 @@ class Lesson:
                 self._splits[st.scene] = SplitView(sb, right, st.labels)
             self.split = self._splits[st.scene]
             self.split.labels = tuple(st.labels)
+        self.board = None
+        if st.board == "fit":
+            if self._board is None:
+                from clothlab.app.lesson.fit_board import FitBoard
+
+                self._board = FitBoard(self.material, sb.renderer.image.shape, self.board_period_s)
+            self.board = self._board
         sb.reset()                      # the start of the scene; pins found on the cloth as it starts
         sb.paused = False
         rig.reset()

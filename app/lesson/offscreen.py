@@ -52,7 +52,7 @@ def play_step(lesson, k, seconds, fps, on_frame):
     from clothlab.sim.clock import FixedClock
 
     sb, _rig = lesson.go(k)
-    split = lesson.split
+    split, board = lesson.split, lesson.board
     player = ScriptPlayer(step_script(lesson, sb, seconds), sb)
     clock = FixedClock(sb.rate, 1 << 30)        # every step the simulated time asks for: a video never drops one
     frames = max(1, int(round(seconds * fps)))
@@ -62,7 +62,10 @@ def play_step(lesson, k, seconds, fps, on_frame):
         n = clock.due((i + 1) / fps * lesson.time_scale)
         before = sb.world.steps
         player.advance(n)
-        if split is None:
+        if board is not None:                            # the fit step: its board instead of the scene
+            board.render(sb)
+            rgb = board.rgb8()
+        elif split is None:
             sb.render()
             rgb = sb.pixels_rgb8()
         else:

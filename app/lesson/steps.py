@@ -30,6 +30,7 @@ class Step:
     view: str = "off"           # the teaching view (app/window/teaching_view.py): particles, links, stretch
     compare: dict = field(default_factory=dict)     # split screen: the right half's values over the step's
     labels: tuple = ()          # split screen: what the left and the right half show
+    board: str = ""             # "fit": the step shows the fit's photographs and maps (app/lesson/fit_board.py)
 
 
 STEPS = [
@@ -106,6 +107,14 @@ STEPS = [
          "are on together, without shadows.",
          "Light: sun, point, spot, all.",
          {"light": "all", "shadows": False}),
+    Step("The fit: photographs in, maps out", "drape", "eq. 4.14, 4.21-4.27, 4.29",
+         "A fabric is photographed under 81 light directions; the first page shows four of them, its highlights "
+         "and shadows moving with the light. Per texel the fit solves the 243 equations of all photographs for a "
+         "normal n and an ambient a by least squares (eq. 4.21-4.27). The diffuse texture T is the mean of all "
+         "photographs (eq. 4.14), the specular map what the frontal photograph keeps above that model (eq. 4.29). "
+         "The second page shows the maps.",
+         "clothlab fit --out DIR on a Bonn zip or a DiLiGenT folder (docs/fitting.md), then --material DIR.",
+         {}, board="fit"),
     Step("A fitted BTF material", "drape", "eq. 4.14",
          "The plain texture is replaced by lighting maps fitted to the photographs of a real fabric (chapter 4): "
          "colour, ambient and specular per texel. Normal mapping is still off.",

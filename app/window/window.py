@@ -492,9 +492,14 @@ class SandboxWindow:
                     print(f"clothlab: {sb.status_line()}", flush=True)
                 scale = self._pick_scale()
                 tb = time.perf_counter()
-                img = sb.render()
+                board = self.lesson.board if self.lesson is not None else None
+                x0 = PANEL[2] if self.panel_visible else 0.0
+                if board is not None:          # the lesson's fit step: its board instead of the scene
+                    img = board.render(sb, x0)
+                else:
+                    img = sb.render()
                 if split is not None:          # the pair beside the panel
-                    img = split.render(img, PANEL[2] if self.panel_visible else 0.0)
+                    img = split.render(img, x0)
                 img = self._shown(img)
                 tc = time.perf_counter()
                 canvas.set_image(img)
