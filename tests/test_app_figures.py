@@ -4,7 +4,7 @@ import re
 import numpy as np
 from PIL import Image
 
-REQUIRED = ["2.7", "2.9", "2.12", "2.14", "2.3", "3.6", "3.7", "3.8", "3.A", "3.B", "3.C", "4.7", "4.9/4.13/4.17",
+REQUIRED = ["2.7", "2.9", "2.12", "2.14", "2.3", "3.6", "3.7", "3.8", "3.A", "3.B", "3.C", "3.D", "4.7", "4.9/4.13/4.17",
             "4.10", "4.14/4.15", "4.16", "4.11"]
 
 
@@ -26,7 +26,8 @@ def test_figures_quick_writes_every_listed_figure(run_cli, tmp_path):
         assert re.search(r"^\*.+(eq\.|fig\.).+\*$", sec, flags=re.M), sec[:80]
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", index)
     assert len(images) >= 40
-    for name in ("fig4_7_sample.png", "fig3_solvers.png", "fig3_stability.png", "table4_1_sweep.png"):
+    for name in ("fig4_7_sample.png", "fig3_solvers.png", "fig3_stability.png", "table4_1_sweep.png",
+                 "fig3_collisions_clearance.png", "fig3_collisions_box.png"):
         assert name in images, name
     for name in images:
         p = out / name
@@ -158,3 +159,44 @@ def test_draw_label_writes_into_the_corner_only(tmp_path):
     a = np.asarray(Image.open(p).convert("RGB"), int)
     assert (a[:30, :100] != (120, 160, 200)).any()
     assert (a[60:, :] == (120, 160, 200)).all() and (a[:, 150:] == (120, 160, 200)).all()
+
+
+def test_clearance_is_the_distance_to_the_nearest_collider_surface():
+    from clothlab.app.figures.ch3_collisions import clearance
+    from clothlab.sim.colliders import Box, Plane, Sphere
+
+    cols = [Plane(0.0), Sphere((0.0, 1.0, 0.0), 0.5), Box((2.0, 0.0, 0.0), (3.0, 1.0, 1.0))]
+    pts = [(0.0, 1.7, 0.0),      # 0.2 above the sphere (1.7 above the ground)
+           (0.0, 1.0, 0.3),      # inside the sphere, 0.2 from its surface
+           (1.5, 0.5, 0.5),      # 0.5 left of the box, 0.5 above the ground
+           (2.5, 0.9, 0.5),      # inside the box, 0.1 below its top
+           (4.0, 3.0, 2.0),      # off the box's corner (1, 2, 1) away; 3 above the ground
+           (6.0, 0.02, 6.0)]     # just above the ground
+    assert clearance(pts, cols) == pytest.approx([0.2, -0.2, 0.5, -0.1, min(3.0, np.sqrt(6.0)), 0.02])
+
+
+def test_collisions_figure_holds_contacts_on_the_tolerance_shell_and_quads_sag_as_predicted(tiny_maker):
+    from PIL import Image
+
+    from clothlab.app.figures import ch3_collisions
+
+    fm = tiny_maker
+    fig = ch3_collisions.fig_3_collisions(fm)
+    assert set(fig.data) == {"sphere", "sphere + terrain", "box"}
+    for name, v in fig.data.items():
+        # the projection is the last move of each pass: no particle inside the tolerance shell, some on it
+        assert v["min_particle_clearance_m"] >= v["tolerance_m"] - 1e-5, name
+        assert 0 < v["contact_particles"] < v["particles"], name
+    sph = fig.data["sphere"]
+    predicted = ch3_collisions.sphere_quad_clearance(sph["tolerance_m"], sph["rest_spacing_m"])
+    assert sph["min_quad_centre_clearance_m"] == pytest.approx(predicted, abs=1e-3)    # the sag of a face
+    assert fig.data["box"]["min_quad_centre_clearance_m"] < 0                             # past the box's edge
+    assert f"{1e3 * predicted:.1f} mm" in fig.caption and "eq. 3.7" in fig.caption
+    for (label, name), v in zip(fig.panels, fig.data.values()):
+        img = np.asarray(Image.open(fm.out / name).convert("RGB"), int)
+        assert f"{v['contact_particles']} particles in contact" in label
+        marks = (np.abs(img - ch3_collisions.MARK).max(-1) == 0).sum()
+        assert marks >= 9                                        # the contacts drawn (3×3 dots, some overlap)
+        corner = img[: img.shape[0] // 4, : img.shape[1] // 2]
+        assert (corner.min(axis=-1) > 240).any() and (corner.max(axis=-1) < 30).mean() > 0.1     # the label
+    assert fig.panels[-1][1] == "fig3_collisions_clearance.png" and (fm.out / fig.panels[-1][1]).is_file()

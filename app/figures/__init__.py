@@ -3,8 +3,8 @@
 Every figure is made by the real simulator, renderer and fit — nothing is drawn by hand — and
 carries a caption naming what it shows and which equation it demonstrates. DIR/index.md collects
 them with the images side by side. The recipes are grouped by thesis chapter (ch2.py rendering,
-ch3.py simulation, ch3_solvers.py the solvers, iterations and explicit Euler against Verlet, ch4.py
-fitting); every recipe returns its Figure with the numbers its charts and tables were drawn from
+ch3.py simulation, ch3_solvers.py the solvers, iterations and explicit Euler against Verlet, ch3_collisions.py
+contacts and clearance on sphere, terrain and box, ch4.py fitting); every recipe returns its Figure with the numbers its charts and tables were drawn from
 (Figure.data); common.py holds the shared plumbing (`FigureMaker`).
 """
 import json
@@ -13,11 +13,12 @@ from pathlib import Path
 
 from clothlab.app.figures import ch2
 from clothlab.app.figures import ch3
+from clothlab.app.figures import ch3_collisions
 from clothlab.app.figures import ch3_solvers
 from clothlab.app.figures import ch4
 from clothlab.app.figures.common import Figure, FigureMaker
 
-RECIPES = ch2.FIGURES + ch3.FIGURES + ch3_solvers.FIGURES + ch4.FIGURES     # the order of index.md
+RECIPES = ch2.FIGURES + ch3.FIGURES + ch3_solvers.FIGURES + ch3_collisions.FIGURES + ch4.FIGURES   # index.md's order
 
 __all__ = ["Figure", "FigureMaker", "RECIPES", "build_all", "make_figures", "write_index"]
 

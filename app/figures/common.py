@@ -83,8 +83,9 @@ class FigureMaker:
                                                      shadow_size=self.sz.shadow))
         return self._renderer
 
-    def sandbox(self, scene_name, material="plain", lights_fn=None, camera=None, **sim):
-        """A Sandbox on a (cached) World of the scene, sharing the one renderer; the world is reset."""
+    def sandbox(self, scene_name, material="plain", lights_fn=None, camera=None, scene=None, **sim):
+        """A Sandbox on a (cached) World of the scene, sharing the one renderer; the world is reset. scene: a
+        Scene made here (e.g. a bundled one with other colliders) instead of loading `scene_name`."""
         from clothlab.app.sandbox.actions import Sandbox
         from clothlab.app.sandbox.setup import camera_for
         from clothlab.app.scene.scene_file import load_scene
@@ -93,7 +94,7 @@ class FigureMaker:
         from clothlab.sim.world import World
 
         if scene_name not in self._worlds:
-            scene = load_scene(scene_name, res=self.sz.res)
+            scene = scene or load_scene(scene_name, res=self.sz.res)
             self._worlds[scene_name] = (scene, World(scene, arch=self.arch))
         scene, world = self._worlds[scene_name]
         base = dataclasses.asdict(scene.params)
