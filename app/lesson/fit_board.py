@@ -122,7 +122,7 @@ class FitBoard:
         self.period = float(period)
         self.image = ti.Vector.field(3, ti.f32, shape=shape)
         self._key = None
-        self._size = shape
+        self._size = self._wh = tuple(shape)       # the fields' size; the size last drawn
 
     def page(self, t):
         """The page shown t simulated seconds into the step: 0 the photographs, 1 the maps."""
