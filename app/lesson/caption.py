@@ -9,7 +9,7 @@ FONT_FRACTION = 1 / 20      # font size as a fraction of the frame height (at le
 MIN_FONT = 8
 
 
-def _font(size):
+def label_font(size):
     from PIL import ImageFont
 
     try:
@@ -34,20 +34,20 @@ def wrap_to_width(text, font, width):
     return out
 
 
-def draw_labels(rgb8, labels):
-    """A split frame's labels, one at the top left of each half."""
+def draw_labels(rgb8, labels, x0=0):
+    """A split frame's labels, one at the top left of each half (the halves share the columns right of x0)."""
     if not labels:
         return rgb8
     from PIL import Image, ImageDraw
 
     h, w = rgb8.shape[:2]
     size = max(MIN_FONT, int(round(h * FONT_FRACTION)))
-    font = _font(size)
+    font = label_font(size)
     img = Image.fromarray(np.ascontiguousarray(rgb8))
     d = ImageDraw.Draw(img)
     pad = max(2, size // 3)
     for k, text in enumerate(labels[:2]):
-        x = pad + k * (w // 2)
+        x = x0 + pad + k * ((w - x0) // 2)
         d.rectangle([x - pad // 2, pad // 2, x + font.getlength(text) + pad // 2, pad + size + pad // 2], fill=(12, 12, 16))
         d.text((x, pad), text, font=font, fill=(255, 236, 170))
     return np.asarray(img)
@@ -61,7 +61,7 @@ def draw_caption(rgb8, text, max_height=0.42):
 
     h, w = rgb8.shape[:2]
     size = max(MIN_FONT, int(round(h * FONT_FRACTION)))
-    font = _font(size)
+    font = label_font(size)
     pad = max(2, size // 3)
     step = size + max(1, size // 4)
     lines = wrap_to_width(text, font, w - 2 * pad)

@@ -9,10 +9,11 @@ from clothlab.app.lesson.steps import BASE, FITTED, STEPS
 
 
 class Lesson:
-    def __init__(self, build, material="plain", steps=STEPS, on_build=None, blow_up_after_s=1.5):
+    def __init__(self, build, material="plain", steps=STEPS, on_build=None, blow_up_after_s=1.5, board_period_s=4.0):
         """build(scene name) -> (Sandbox, CameraRig); material: the fitted folder the steps' FITTED means
         ('plain' when none); on_build(scene) is called before a scene is built (the window says so);
-        blow_up_after_s: wall (or video) seconds into a slow-motion step at which its cloth blows up."""
+        blow_up_after_s: wall (or video) seconds into a slow-motion step at which its cloth blows up;
+        board_period_s: simulated seconds each page of the fit step's board shows."""
         if not steps:
             raise ValueError("a lesson needs at least one step")
         self.build = build
@@ -25,6 +26,9 @@ class Lesson:
         self.time_scale = 1.0         # simulated seconds per wall second in the current step
         self._scales = {}             # step -> its time scale, once it has been shown
         self.split = None             # app.window.window.split_view.SplitView while a split-screen step is current
+        self.board = None             # app.lesson.fit_board.FitBoard while the fit step is current (drawn instead
+        self._board = None            # of the scene)
+        self.board_period_s = float(board_period_s)
         self._splits = {}
         self._built = {}
 
@@ -74,6 +78,13 @@ class Lesson:
                 self._splits[st.scene] = SplitView(sb, right, st.labels)
             self.split = self._splits[st.scene]
             self.split.labels = tuple(st.labels)
+        self.board = None
+        if st.board == "fit":
+            if self._board is None:
+                from clothlab.app.lesson.fit_board import FitBoard
+
+                self._board = FitBoard(self.material, sb.renderer.image.shape, self.board_period_s)
+            self.board = self._board
         sb.reset()                      # the start of the scene; pins found on the cloth as it starts
         sb.paused = False
         rig.reset()
@@ -82,16 +93,8 @@ class Lesson:
         sb.caption = self.caption()
         return sb, rig
 
-    def _slow_motion(self, sb, limit=1000):
-        """The time scale at which the cloth blows up `blow_up_after_s` into the step: the steps to the blow-up
-        counted by running it once (then back to the start), so the scale fits any cloth size."""
-        n = 0
-        while sb.blown_up_at is None and n < limit:
-            sb.advance(1)
-            n += 1
-        sb.reset()
-        sb.paused = False
-        return min(1.0, n * sb.world.params.dt / self.blow_up_after_s)
+    def _slow_motion(self, sb):
+        return blow_up_time_scale(sb, self.blow_up_after_s)
 
     def caption(self, k=None):
         """'K/N title (cites)' and the step's sentences, its numbers filled in from the sandbox."""
@@ -106,3 +109,16 @@ class Lesson:
     def position(self):
         """What `clothlab lesson` prints on exit."""
         return f"lesson: step {self.k + 1} of {len(self.steps)}"
+
+
+def blow_up_time_scale(sb, after_s, limit=1000):
+    """The time scale (simulated seconds per wall second, at most 1) at which sb's cloth blows up `after_s` wall
+    seconds after its start: the steps to the blow-up counted by running it once (then back to the start), so
+    the scale fits any cloth size. A cloth that holds for `limit` steps plays at limit steps per after_s."""
+    n = 0
+    while sb.blown_up_at is None and n < limit:
+        sb.advance(1)
+        n += 1
+    sb.reset()
+    sb.paused = False
+    return min(1.0, n * sb.world.params.dt / after_s)

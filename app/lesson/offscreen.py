@@ -48,12 +48,11 @@ PICTURE_AT = 0.7    # the handout's picture: this far into the step (a drag held
 
 def play_step(lesson, k, seconds, fps, on_frame):
     """Step k: `seconds * fps` frames; on_frame(i, rgb8, caption) for each. -> the picture's rgb8 (PICTURE_AT)."""
-    from clothlab.app.lesson.caption import draw_labels
     from clothlab.app.sandbox.script import ScriptPlayer
     from clothlab.sim.clock import FixedClock
 
     sb, _rig = lesson.go(k)
-    split = lesson.split
+    split, board = lesson.split, lesson.board
     player = ScriptPlayer(step_script(lesson, sb, seconds), sb)
     clock = FixedClock(sb.rate, 1 << 30)        # every step the simulated time asks for: a video never drops one
     frames = max(1, int(round(seconds * fps)))
@@ -63,13 +62,16 @@ def play_step(lesson, k, seconds, fps, on_frame):
         n = clock.due((i + 1) / fps * lesson.time_scale)
         before = sb.world.steps
         player.advance(n)
-        if split is None:
+        if board is not None:                            # the fit step: its board instead of the scene
+            board.render(sb)
+            rgb = board.rgb8()
+        elif split is None:
             sb.render()
             rgb = sb.pixels_rgb8()
         else:
             split.advance(sb.world.steps - before)       # the steps the left took (none once it blew up)
-            split.render(sb.render())
-            rgb = draw_labels(split.rgb8(), split.labels)
+            split.render(sb.render())                    # (its labels drawn in)
+            rgb = split.rgb8()
         on_frame(i, rgb, sb.caption)
         if i == pic_at:
             picture = rgb
