@@ -16,7 +16,7 @@ from conftest import clothlab
 pytestmark = pytest.mark.gpu
 
 VK = {"VK_ICD_FILENAMES": os.environ.get("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")}
-SCENES = ["drape", "hang", "tear", "terrain", "wind"]
+SCENES = ["drape", "hang", "tear", "terrain", "wind", "box", "cylinder"]
 FAST_SCENES = {"drape"}
 
 

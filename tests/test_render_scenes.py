@@ -1,4 +1,4 @@
-"""The renderer's scene tables ([camera], [[light]], [render]) of the five scenes, and the day-night cycle."""
+"""The renderer's scene tables ([camera], [[light]], [render]) of the bundled scenes, and the day-night cycle."""
 import numpy as np
 import pytest
 
@@ -7,7 +7,7 @@ from clothlab.render.lights import TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT, day_
 from clothlab.app.scene.scene_render import camera_for
 from clothlab.app.scene.scene_render import settings_for_scene
 
-SCENES = ["drape", "hang", "wind", "terrain", "tear"]
+SCENES = ["drape", "hang", "wind", "terrain", "tear", "box", "cylinder"]
 
 
 @pytest.mark.parametrize("name", SCENES)

@@ -10,7 +10,7 @@ from clothlab.app.offscreen.out_rule import MANIFEST
 from clothlab.sim.clock import FixedClock
 from clothlab.app.scene.scene_file import load_scene
 
-SCENES = ["drape", "hang", "wind", "terrain", "tear"]
+SCENES = ["drape", "hang", "wind", "terrain", "tear", "box", "cylinder"]
 
 
 def test_clock_runs_exactly_floor_elapsed_times_rate():

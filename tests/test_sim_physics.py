@@ -6,6 +6,7 @@ import pytest
 
 from clothlab.sim.colliders import Box, Cylinder, Plane, Sphere, Terrain, terrain_model
 from clothlab.app.scene.scene_file import load_scene
+from clothlab.sim.unpenetrate import clear_of
 from clothlab.sim.world import World
 from sim_helpers import link_lengths, make_scene, make_world, world_for
 
@@ -263,6 +264,22 @@ def test_drape_comes_to_rest_with_small_stretch_at_the_defaults(res):
     assert m["stretch_mean_pct"] <= 1.0, m
     assert m["sphere"]["min_distance"] >= 0.5
 
+
+_RIM_BUZZ = ("known limit (docs/simulation.md, 'A cloth over an edge'): at 64² the cloth hanging over the cylinder's "
+             "round rim keeps moving (0.1-0.5 m/s after 8 s) with the scene's compliance as with rigid links")
+
+
+@pytest.mark.parametrize("name,res", [("box", 32), ("cylinder", 32), ("box", 64),
+                                      pytest.param("cylinder", 64, marks=pytest.mark.xfail(strict=True, reason=_RIM_BUZZ))])
+def test_a_cloth_over_an_edge_comes_to_rest_at_the_scene_settings(name, res):
+    """The box and cylinder scenes (a cloth dropped onto a cube / a cylinder on the ground, hanging over their
+    edges), with the compliance their files set: after 8 s max speed <= 0.05 m/s, mean stretch <= 1 %, every
+    particle clear of every collider."""
+    w = world_for(load_scene(name, res=res))
+    w.advance(800)
+    m = w.metrics()
+    assert m["finite"] and m["max_speed"] <= 0.05 and m["stretch_mean_pct"] <= 1.0, m
+    assert clear_of(w.colliders, w.positions(), 0.0)
 
 
 def test_tear_comes_to_rest_and_wind_stays_bounded_at_64():
