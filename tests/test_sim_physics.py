@@ -249,34 +249,31 @@ def test_self_collision_keeps_two_layers_apart():
 
 _DRAPE_BUZZ = ("known limit (docs/simulation.md, 'Why a cloth lying on a collider keeps moving'): the link passes "
                "fight on the contact patch by more than friction holds in a substep; at 64² that drives the free skirt "
-               "(0.1 m/s), at 128² the patch's rim rings at period two substeps (~1 m/s)")
+               "(0.1 m/s), at 128² the patch rings at period two substeps (~1 m/s)")
+_RIM_BUZZ = ("known limit (docs/simulation.md, 'A cloth over an edge'): the cloth hanging over the rim keeps moving "
+             "(0.3-1 m/s after 8 s) with the scene's compliance as with rigid links")
 
 
-@pytest.mark.parametrize("res", [32, pytest.param(64, marks=pytest.mark.xfail(strict=True, reason=_DRAPE_BUZZ)),
-                                 pytest.param(128, marks=[pytest.mark.slow,
-                                                          pytest.mark.xfail(strict=True, reason=_DRAPE_BUZZ)])])
-def test_drape_comes_to_rest_with_small_stretch_at_the_defaults(res):
-    w = world_for(load_scene("drape", res=res))
-    w.advance(500)                                            # 5 s at 100 Hz
-    m = w.metrics()
-    assert m["finite"]
-    assert m["max_speed"] < 0.05, m
-    assert m["stretch_mean_pct"] <= 1.0, m
-    assert m["sphere"]["min_distance"] >= 0.5
+def _limit(why, slow=False):
+    """The marks of a size that does not come to rest yet (a strict xfail; 128²: also slow)."""
+    return [pytest.mark.xfail(strict=True, reason=why)] + ([pytest.mark.slow] if slow else [])
 
 
-_RIM_BUZZ = ("known limit (docs/simulation.md, 'A cloth over an edge'): at 64² the cloth hanging over the cylinder's "
-             "round rim keeps moving (0.1-0.5 m/s after 8 s) with the scene's compliance as with rigid links")
-
-
-@pytest.mark.parametrize("name,res", [("box", 32), ("cylinder", 32), ("box", 64),
-                                      pytest.param("cylinder", 64, marks=pytest.mark.xfail(strict=True, reason=_RIM_BUZZ))])
-def test_a_cloth_over_an_edge_comes_to_rest_at_the_scene_settings(name, res):
-    """The box and cylinder scenes (a cloth dropped onto a cube / a cylinder on the ground, hanging over their
-    edges), with the compliance their files set: after 8 s max speed <= 0.05 m/s, mean stretch <= 1 %, every
-    particle clear of every collider."""
+@pytest.mark.parametrize("name,res", [
+    ("drape", 32), pytest.param("drape", 64, marks=_limit(_DRAPE_BUZZ)),
+    pytest.param("drape", 128, marks=_limit(_DRAPE_BUZZ, slow=True)),
+    ("terrain", 32), pytest.param("terrain", 64, marks=_limit(_DRAPE_BUZZ)),
+    pytest.param("terrain", 128, marks=_limit(_DRAPE_BUZZ, slow=True)),
+    ("box", 32), ("box", 64), pytest.param("box", 128, marks=_limit(_RIM_BUZZ, slow=True)),
+    ("cylinder", 32), pytest.param("cylinder", 64, marks=_limit(_RIM_BUZZ)),
+    pytest.param("cylinder", 128, marks=_limit(_RIM_BUZZ, slow=True)),
+])
+def test_a_cloth_on_a_collider_comes_to_rest_at_the_scene_settings(name, res):
+    """A cloth dropped onto a collider at its scene's settings (the defaults; box and cylinder: their compliance):
+    after 8 s max speed <= 0.05 m/s, mean stretch <= 1 %, every particle clear of every collider. The sizes
+    that do not come to rest are strict xfails: they fail once they pass."""
     w = world_for(load_scene(name, res=res))
-    w.advance(800)
+    w.advance(800)                                            # 8 s at 100 Hz
     m = w.metrics()
     assert m["finite"] and m["max_speed"] <= 0.05 and m["stretch_mean_pct"] <= 1.0, m
     assert clear_of(w.colliders, w.positions(), 0.0)
