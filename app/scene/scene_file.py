@@ -198,7 +198,7 @@ def apply_overrides(scene: Scene, res=None, seed=None, where="command line", sce
 def load_scene(scene, *, where="load_scene", **overrides) -> Scene:
     """Read a scene into a `clothlab.sim.scene.Scene` (what `clothlab.sim.world.World` takes).
 
-    scene: the name of a bundled scene (drape, hang, wind, terrain, tear: assets/scenes/NAME.toml), a path to
+    scene: the name of a bundled scene (drape, hang, wind, terrain, tear, box, cylinder: assets/scenes/NAME.toml), a path to
     a TOML file, or a dict holding the same tables (what `tomllib.load` returns; it is not modified).
     overrides: `res` (particles per side, 2..1024), `seed`, and any `clothlab.sim.params.SimParams` field
     (solver, iterations, substeps, rate, ...). `where` names the overrides in error messages.
