@@ -36,6 +36,7 @@ import taichi as ti
 from . import lobe
 from . import lstsq_clipped
 from . import lstsq_rings
+from . import loop_steer
 from . import robust
 from . import robust_trimmed
 from .kernel_types import (A1, A1d, A1i, A2, A2R, A2i, A2v, A4, AP, CLIP_HI, CLIP_LO, EPS_W, LANES, MAX_RINGS,
@@ -84,6 +85,7 @@ class BTFFit:
         self.mse = ti.ndarray(ti.f32, shape=(H, W))      # per-texel MSE without specular (fig. 4.14)
         self.stream_sum = ti.ndarray(vec3, shape=(H, W))
         self.n_rings = 0
+        self.steer = loop_steer.STEER | loop_steer.TABLE  # loop idioms of the block kernels (fit.loop_steer)
 
     # ---------------------------------------------------------------- host side
     def load(self, stack, use=None):
@@ -158,16 +160,18 @@ class BTFFit:
         if self.ring_table is not None and not exact:
             lstsq_rings.fit_thesis_rings(self.P, self.lightp, self.light4, self.ring_range, self.ring_table, self.T,
                                          self.n, self.amb, self.singular, self.nclip, self.err_blk, self.mse,
-                                         *self.shared_args(), 1, lstsq_rings.MASK, float(self.cf_tau), self.n_rings)
+                                         *self.shared_args(), 1, lstsq_rings.MASK, float(self.cf_tau), self.n_rings,
+                                         self.steer)
             lstsq_rings.sum_blocks(self.err_blk, self.ring_tot)
         else:
             _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n,
                         self.amb, self.singular, self.nclip, self.err_ring, self.mse, *self.shared_args(),
-                        self.n_rings)
+                        loop_steer.OPAQUE, self.n_rings, self.steer)
         # texels with clipped samples: the same least squares over their usable samples only
         lstsq_clipped.fit_clipped_blocks(self.P, self.lightp, self.wuse, self.ring_range, self.nclip, self.T, self.n,
                                          self.amb, self.singular, self.unusable, self.err_ring, self.err_cblk,
-                                         self.mse, int(self.min_usable), 1, lstsq_rings.MASK, self.n_rings)
+                                         self.mse, int(self.min_usable), 1, lstsq_rings.MASK, self.n_rings,
+                                         self.steer)
         lstsq_clipped.add_clipped_errors(self.err_cblk, self.ring_tot)
 
     def ring_sums(self):
@@ -195,7 +199,7 @@ class BTFFit:
                                           self.amb, self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
                                           float(trim[0]), float(trim[1]), int(irls_iters), int(bool(ambient)),
                                           float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable),
-                                          robust_trimmed.MASK, self.n_rings)
+                                          robust_trimmed.MASK, self.n_rings, self.steer)
 
     def refit_with_lobe(self, kmax, ambient=True):
         """After a robust fit: a and |n| refitted with the specular lobe modelled, the exponent by least squares
@@ -321,7 +325,7 @@ def _channel_sums(P: ti.template(), L: ti.template(), nxt: ti.template(), i, jb,
 @ti.kernel
 def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2,
                 singular: A2i, nclip: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
-                n_rings: ti.template()):
+                mask: ti.i32, n_rings: ti.template(), steer: ti.template()):
     """fit.kernel_types.ls_texel + guard_singular + the probe for the eight texels of a block at once (each line
     below is 8-wide: lane l is texel 8 jb + l)."""
     S = P.shape[3]
@@ -363,7 +367,10 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
                 d1 = P[i, jb, 1, k] - clamp01(t1 * q)
                 d2 = P[i, jb, 2, k] - clamp01(t2 * q)
                 acc += d0 * d0 + d1 * d1 + d2 * d2
-                k = step[k]
+                if ti.static(steer & loop_steer.TABLE):
+                    k = step[k]
+                else:
+                    k = loop_steer.next_index(k, mask, steer)
             er[r] = ti.select(bad > 0.0, 0.0, acc)      # texels with clipped samples: fit.lstsq_clipped
         store_lanes(Tout, nout, aout, singular, i, jb, t0, t1, t2, n0, n1, n2, a, ok)
         store_clipped(nclip, i, jb, bad)

@@ -15,13 +15,15 @@ the ring totals. Texels without clipped samples are only marked usable: one read
 """
 import taichi as ti
 
+from .loop_steer import next_index, once_bound, once_next
 from .kernel_types import A1, A1d, A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, vec3, vecP, vecR
 
 MIN_SPREAD = 1e-6       # det(C_u) / (tr(C_u) / 3)^3 below this: the usable lights lie on one cone (or plane)
 
 
 @ti.func
-def _usable_channel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, jb, c: ti.template(), mask):
+def _usable_channel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, jb, c: ti.template(), mask,
+                   steer: ti.template()):
     """Over the used, unclipped samples of the eight texels of block (i, jb), channel c, 8-wide: (sum_k u_k p_ck,
     sum_k u_k p_ck l_k) and, in channel 0's pass, (N_u, sum_k u_k l_k, the six entries of sum_k u_k l_k l_k^T). A
     clipped sample is negative in every channel (fit.kernel_types), so each channel's own sign tells u_k.
@@ -50,7 +52,7 @@ def _usable_channel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, 
             q11 += u * (l1 * l1)
             q12 += u * (l1 * l2)
             q22 += u * (l2 * l2)
-        k = (k + 1) & mask
+        k = next_index(k, mask, steer)
     return sp, m0, m1, m2, nu, s0, s1, s2, q00, q01, q02, q11, q12, q22
 
 
@@ -58,7 +60,7 @@ def _usable_channel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, 
 def refit_lanes(P: ti.template(), L: ti.template(), wuse: ti.template(), ring_range: ti.template(), i, jb, has,
                 Tout: ti.template(), nout: ti.template(), aout: ti.template(), singular: ti.template(),
                 unusable: ti.template(), err_ring: ti.template(), mse: ti.template(), min_usable, one, mask,
-                n_rings: ti.template()):
+                n_rings: ti.template(), steer: ti.template()):
     """The refit of the lanes of block (i, jb) where has > 0 (sums, solve and probe 8-wide, lane l = texel
     8 jb + l): writes those texels' maps, unusable flag and per-ring errors; -> their per-ring errors summed
     (vecR)."""
@@ -66,14 +68,14 @@ def refit_lanes(P: ti.template(), L: ti.template(), wuse: ti.template(), ring_ra
     W = Tout.shape[1]
     eb = vecR(0.0)
     sp0, mr0, mr1, mr2, nu, sl0, sl1, sl2, c00, c01, c02, c11, c12, c22 = _usable_channel(P, L, wuse, i, jb,
-                                                                                          0, mask)
-    sp1, mg0, mg1, mg2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 1, mask)
-    sp2, mb0, mb1, mb2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 2, mask)
+                                                                                          0, mask, steer)
+    sp1, mg0, mg1, mg2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 1, mask, steer)
+    sp2, mb0, mb1, mb2, _, _, _, _, _, _, _, _, _, _ = _usable_channel(P, L, wuse, i, jb, 2, mask, steer)
     t0, t1, t2 = vecP(0.0), vecP(0.0), vecP(0.0)
     n0, n1, n2, av = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
     ok, bad = vecP(0.0), vecP(0.0)
     it = 0
-    while it < one:     # the closed form, 8-wide, in a one-trip loop (fit.lstsq_rings' code-generation notes)
+    while it < once_bound(one, steer):     # the closed form, 8-wide, in a one-trip loop (fit.loop_steer)
         enough = nu >= ti.cast(min_usable, ti.f32)
         ni = 1.0 / ti.select(enough, nu, 1.0)
         b0, b1, b2 = sl0 * ni, sl1 * ni, sl2 * ni                      # lbar_u
@@ -101,7 +103,7 @@ def refit_lanes(P: ti.template(), L: ti.template(), wuse: ti.template(), ring_ra
         av = ti.select(good, 1.0 - (b0 * n0 + b1 * n1 + b2 * n2), 0.0)
         ok = ti.select(good, 1.0, 0.0)
         bad = ti.select(fits, 0.0, 1.0)
-        it = (it + 1) & mask
+        it = once_next(it, mask, steer)
     # probe, 8-wide: squared error per ring over every sample, the clipped ones as measured
     er = [vecP(0.0) for _ in ti.static(range(MAX_RINGS))]
     for r in ti.static(range(n_rings)):
@@ -114,7 +116,7 @@ def refit_lanes(P: ti.template(), L: ti.template(), wuse: ti.template(), ring_ra
             e1 = ti.select(x1 < 0.0, -1.0 - x1, x1) - clamp01(t1 * q)
             e2 = ti.select(x2 < 0.0, -1.0 - x2, x2) - clamp01(t2 * q)
             acc += e0 * e0 + e1 * e1 + e2 * e2
-            k = (k + 1) & mask
+            k = next_index(k, mask, steer)
         er[r] = ti.select(has > 0.0, acc, 0.0)
         eb[r] = er[r].sum()
     for l in ti.static(range(LANES)):
@@ -136,7 +138,7 @@ def refit_lanes(P: ti.template(), L: ti.template(), wuse: ti.template(), ring_ra
 @ti.kernel
 def fit_clipped_blocks(P: AP, L: A2, wuse: A1, ring_range: A1i, nclip: A2i, Tout: A2v, nout: A2v, aout: A2,
                        singular: A2i, unusable: A2i, err_ring: A2R, err_cblk: A2R, mse: A2, min_usable: ti.i32,
-                       one: ti.i32, mask: ti.i32, n_rings: ti.template()):
+                       one: ti.i32, mask: ti.i32, n_rings: ti.template(), steer: ti.template()):
     """The refit after the thesis kernels, for the eight texels of a block at once (refit_lanes). Blocks
     without clipped samples only mark their texels usable (one read of nclip each); in a block with some, only the
     texels with clipped samples are written, and their per-ring errors summed into err_cblk[i, jb] (0 elsewhere)
@@ -153,7 +155,7 @@ def fit_clipped_blocks(P: AP, L: A2, wuse: A1, ring_range: A1i, nclip: A2i, Tout
         eb = vecR(0.0)
         if has.max() > 0.0:
             eb = refit_lanes(P, L, wuse, ring_range, i, jb, has, Tout, nout, aout, singular, unusable, err_ring, mse,
-                             min_usable, one, mask, n_rings)
+                             min_usable, one, mask, n_rings, steer)
         err_cblk[i, jb] = eb
 
 

@@ -32,6 +32,7 @@ Three code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves
 import numpy as np
 import taichi as ti
 
+from .loop_steer import next_index, once_bound, once_next
 from .kernel_types import (A1d, A1i, A1v4, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, store_clipped,
                               store_lanes, vec3, vecP, vecR)
 
@@ -80,7 +81,7 @@ def _quad(R: ti.template(), r, o, n0, n1, n2):
 @ti.kernel
 def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
                      nclip: A2i, err_blk: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3, one: ti.i32,
-                     mask: ti.i32, tau: ti.f32, n_rings: ti.template()):
+                     mask: ti.i32, tau: ti.f32, n_rings: ti.template(), steer: ti.template()):
     """The maps of fit.lstsq._fit_thesis, for the eight texels of a block at once (lane l = texel 8 jb + l); the
     errors per ring summed over each block (err_blk[i, jb][r]) instead of per texel."""
     S = P.shape[3]
@@ -102,7 +103,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                     pp += pc * pc
                     if ti.static(c == 0):
                         bad += ti.select(pc < 0.0, 1.0, 0.0)
-                    k = (k + 1) & mask
+                    k = next_index(k, mask, steer)
                 g = g + R[r, 19] * s
                 RC[r] = RC[r] + pp
             tt[c] = g / N
@@ -123,7 +124,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                 sb0 += tp * lk[0]
                 sb1 += tp * lk[1]
                 sb2 += tp * lk[2]
-                k = (k + 1) & mask
+                k = next_index(k, mask, steer)
             RA[r], RB0[r], RB1[r], RB2[r] = sa, sb0, sb1, sb2
             u = R[r, 19]
             h0 = h0 + u * sb0
@@ -150,7 +151,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
             ec = vecP(0.0)
             fr = vecP(0.0)
             it = 0
-            while it < one:                       # one trip (module doc)
+            while it < once_bound(one, steer):                       # one trip (module doc)
                 Q = (a * a * R[r, 0] + 2.0 * a * (n0 * R[r, 1] + n1 * R[r, 2] + n2 * R[r, 3])
                      + _quad(R, r, 4, n0, n1, n2))
                 e = RC[r] - 2.0 * (a * RA[r] + n0 * RB0[r] + n1 * RB1[r] + n2 * RB2[r]) + w * Q
@@ -161,7 +162,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                 ec = ti.max(e, 0.0)                          # rounding can take an exact fit a hair below 0
                 fr = ti.select(no_clip & (e >= tau * RC[r]), 1.0, 0.0)   # and enough digits (module doc)
                 fr = ti.select(bad > 0.0, 1.0, fr)       # lanes fit.lstsq_clipped redoes need no exact pass here
-                it = (it + 1) & mask
+                it = once_next(it, mask, steer)
             er[r] = ec
             fine[r] = fr
         # the exact reconstruction of the rings where some lane may clip (after all closed forms: ~5 % faster)
@@ -176,7 +177,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
                     d1 = P[i, jb, 1, k] - clamp01(t1 * q)
                     d2 = P[i, jb, 2, k] - clamp01(t2 * q)
                     acc += d0 * d0 + d1 * d1 + d2 * d2
-                    k = (k + 1) & mask
+                    k = next_index(k, mask, steer)
                 ec = acc
             er[r] = ti.select(bad > 0.0, 0.0, ec)
         # per-ring sums of the block, not per texel: only their totals are used, and every scalar store costs

@@ -28,6 +28,7 @@ The per-sample light products come from one table (`light_table`): l, the six en
 import numpy as np
 import taichi as ti
 
+from .loop_steer import next_index
 from .kernel_types import A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, decode, vec3, vecP, vecR
 
 ARITY = 8                  # each search round cuts its interval into 8 (7 counts per pass over the samples)
@@ -97,7 +98,7 @@ def _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, am
 
 
 @ti.func
-def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
+def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask, steer: ti.template()):
     """Median of |q_k - a - n . l_k| over the lit samples (q_k counts, n . l_k >= thr), 8-wide, by bisection on
     the value: ROUNDS_MAD rounds, each keeps the sixteenth of [lo, hi] where the count crosses half."""
     S = Q.shape[2]
@@ -109,7 +110,7 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
         lit = (v >= 0.0) & (nl >= thr)
         rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
         cnt += ti.select(lit, 1.0, 0.0)
-        k = (k + 1) & mask
+        k = next_index(k, mask, steer)
     lo, hi = vecP(0.0), rmax
     for _ in range(ROUNDS_MAD):
         d = (hi - lo) * (1.0 / ARITY_MAD)
@@ -122,7 +123,7 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
             res = ti.select((v >= 0.0) & (nl >= thr), ti.abs(v - a - nl), 1e30)
             for c in ti.static(range(ARITY_MAD - 1)):
                 e[c] += ti.select(res <= cut[c], 1.0, 0.0)
-            k = (k + 1) & mask
+            k = next_index(k, mask, steer)
         m = vecP(0.0)                                   # cuts below the median: 2 count < cnt there
         for c in ti.static(range(ARITY_MAD - 1)):
             m += ti.select(2.0 * e[c] >= cnt, 0.0, 1.0)
@@ -134,7 +135,7 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
 def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
                        unusable: A2i, nclip: A2i, err_ring: A2R, mse: A2, trim_lo: ti.f32, trim_hi: ti.f32,
                        irls_iters: ti.i32, ambient: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32,
-                       min_usable: ti.i32, mask: ti.i32, n_rings: ti.template()):
+                       min_usable: ti.i32, mask: ti.i32, n_rings: ti.template(), steer: ti.template()):
     """Steps 1-3 of the module doc and the probe (squared error per ring of the reconstruction with max()
     restored, every sample, the clipped ones as measured) for the eight texels of a block at once."""
     S = P.shape[3]
@@ -152,7 +153,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
             s0 += u * x0
             s1 += u * x1
             s2 += u * x2
-            k = (k + 1) & mask
+            k = next_index(k, mask, steer)
         enough = nu >= ti.cast(min_usable, ti.f32)
         ni = _safe_inv(nu)
         t0, t1, t2 = ti.select(enough, s0 * ni, 0.0), ti.select(enough, s1 * ni, 0.0), ti.select(enough, s2 * ni, 0.0)
@@ -167,7 +168,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
             Q[i, jb, k] = v
             qmin = ti.min(qmin, ti.select(v >= 0.0, v, 1e30))
             qmax = ti.max(qmax, v)
-            k = (k + 1) & mask
+            k = next_index(k, mask, steer)
         # 1. thresholds: at most m_lo samples below t_lo, at most m_hi above t_hi
         # ... but keep at least KEEP_SPARE more samples than unknowns: with few usable samples (a texel lit by 6 of
         # 50 lights) a fixed fraction would leave too few to determine n (and a), or none to spare
@@ -191,7 +192,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 for c in ti.static(range(ARITY - 1)):
                     nb[c] += ti.select(vb < cut0[c], 1.0, 0.0)
                     na[c] += ti.select(v > cut1[c], 1.0, 0.0)
-                k = (k + 1) & mask
+                k = next_index(k, mask, steer)
             # the low threshold: the last cut with at most m_lo below; the high one: the first with at most m_hi
             # above
             ml, mh = vecP(0.0), vecP(0.0)
@@ -224,7 +225,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
             b1 += wv * l0
             b2 += wv * l1
             b3 += wv * l2
-            k = (k + 1) & mask
+            k = next_index(k, mask, steer)
         ok, a, n0, n1, n2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
         live = valid & ok & (qmax - qmin > FLAT_Q)       # samples that do not vary carry no normal: singular
         a, n0, n1, n2 = ti.select(live, a, 0.0), ti.select(live, n0, 0.0), ti.select(live, n1, 0.0), \
@@ -235,7 +236,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         for it in range(irls_iters):
             thr = shadow_cos * ti.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
             if it < MAD_STEPS:
-                sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, mask), scale)
+                sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, mask, steer), scale)
             ci = 1.0 / (tukey_c * sigma)
             m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
             m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
@@ -267,7 +268,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 b1 += wv * l0
                 b2 += wv * l1
                 b3 += wv * l2
-                k = (k + 1) & mask
+                k = next_index(k, mask, steer)
             ok2, a2, p0, p1, p2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
             take = ok2 & live
             a, n0, n1, n2 = ti.select(take, a2, a), ti.select(take, p0, n0), ti.select(take, p1, n1), \
@@ -286,7 +287,7 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 e1 = decode(P[i, jb, 1, k]) - clamp01(t1 * qq)
                 e2 = decode(P[i, jb, 2, k]) - clamp01(t2 * qq)
                 acc += e0 * e0 + e1 * e1 + e2 * e2
-                k = (k + 1) & mask
+                k = next_index(k, mask, steer)
             er[r] = acc
         for l in ti.static(range(LANES)):
             j = jb * LANES + l

@@ -11,6 +11,7 @@ from pathlib import Path
 from clothlab.app.commands.cli import add_arch
 
 PARTS = ("sim", "fit", "render", "startup", "window")
+ONLY = {"resolution": "sim", "loops": "fit"}      # parts run alone: --only NAME -> the part it belongs to
 # every name bench writes in DIR: PART.json, PART_*.json, PART*.png, defaults.json, summary.md
 BENCH_NAMES = rf"^(({'|'.join(PARTS)})(_[^/]*)?\.(json|png)|defaults\.json|summary\.md)$"
 PART_MODULES = {"sim": "clothlab.app.bench.sim.part", "fit": "clothlab.app.bench.fit.part",
@@ -31,8 +32,9 @@ def register(sub):
     p.add_argument("--quick", action="store_true", help="reduced grid (10-16 minutes on 2 cores)")
     p.add_argument("--tiny", action="store_true",
                    help="every part on tiny inputs: the code paths end to end, figures meaningless (what CI runs)")
-    p.add_argument("--only", choices=("resolution",), default=None,
-                   help="sim only: run just this part (resolution: each scene's size, the rule's pick)")
+    p.add_argument("--only", choices=tuple(ONLY), default=None,
+                   help="run just this part: resolution (bench sim: each scene's size, the rule's pick), loops "
+                        "(bench fit: the fit's loop idioms against plain loops)")
     p.add_argument("--out", default="out/bench", metavar="DIR", help="output folder (default out/bench)")
     add_arch(p)
     p.set_defaults(func=run)
@@ -43,10 +45,10 @@ def run(args):
     from clothlab.app.offscreen.atomic import check_out_place
     from clothlab.app.taichi_tuning.tiinit import init_taichi
 
-    if args.only and args.part != "sim":
+    if args.only and args.part != ONLY[args.only]:
         from clothlab.app.errors import UserError
 
-        raise UserError(f"--only {args.only}: only `clothlab bench sim` has parts to run alone")
+        raise UserError(f"--only {args.only}: a part of `clothlab bench {ONLY[args.only]}`, not of {args.part}")
     out = Path(check_out_place(args.out, "--out", "into"))   # before any work; each file is written atomically
     from clothlab.app.offscreen.out_rule import check_names, start_manifest
 

@@ -13,7 +13,7 @@ DILIGENT = (96, 512, 612)  # the benchmark's objects: 96 lights, 612x512 16-bit 
 READER_RUNS = 3
 
 
-def _stack(material, N, seed=0):
+def material_stack(material, N, seed=0):
     """Synthesise once (cached next to the bundled materials) and read it back like `clothlab fit` does."""
     from clothlab.app.scene.bundled import cache_root
     from clothlab.fit.loader import load_stack
@@ -50,7 +50,7 @@ def bench_material(material, N, runs):
     from clothlab.fit.probe import angular_error_deg, unit_normals
     from clothlab.fit.specular import SpecularSweep
 
-    stack, gt = _stack(material, N)
+    stack, gt = material_stack(material, N)
     H, W = stack.size
     fr = stack.frontal_index()
     all_use = np.ones(stack.samples, bool)
@@ -120,7 +120,11 @@ def bench_material(material, N, runs):
             "total_deviation_pct": dev, "ratio_thesis_over_stream": paired, "ratio_robust_over_stream": ratio_robust}
 
 
-def run(mode, out_dir):
+def run(mode, out_dir, only=None):
+    if only == "loops":                    # fit.loop_steer's idioms against the plain loops (app/bench/fit/loops.py)
+        from clothlab.app.bench.fit import loops
+
+        return loops.run(mode, out_dir)
     from clothlab.fit.synth import MATERIALS
 
     N = mode.pick(256, 256, 32)
