@@ -6,6 +6,8 @@ intended code is SLP across the eight lanes, every sample one step of a scalar l
   by the loop vectoriser, which vectorises over k on top of the lanes: every 8-wide load becomes strided gathers.
   `next_index` steps `(k + 1) & opaque`, with opaque = OPAQUE passed as a kernel argument: the same index for every
   k < 2^31 - 1, but LLVM cannot prove that, so the loop has no computable trip count and stays a loop over k.
+  (A table of k + 1, `k = step[k]`, hides the trip count too, no faster; fit.lstsq's `k = nxt[k]` does it as a
+  side effect of skipping the samples that do not enter the fit.)
 - A closed form written as straight-line code before per-texel stores is vectorised across the three colour
   channels instead of the lanes. Inside a loop that runs once (`while it < once_bound(one, steer)`, `one` = 1 a
   kernel argument, `it = once_next(it, opaque, steer)`) its loop-carried values are what SLP vectorises lane-wise.
@@ -18,7 +20,6 @@ import taichi as ti
 OPAQUE = 0x7FFFFFFF     # k & OPAQUE == k for every index; a kernel argument, so the compiler cannot know it
 INDEX = 1               # sample loops step with next_index's opaque mask
 ONCE = 2                # closed forms run in a one-trip loop of opaque bound
-TABLE = 4               # the exact probe steps k = step[k] (a table of k + 1) instead
 STEER = INDEX | ONCE
 PLAIN = 0
 

@@ -53,8 +53,6 @@ class BTFFit:
         self.P = ti.ndarray(vecP, shape=(H, self.nb, 3, S))   # samples, texel blocks (module doc)
         self.ring_range = ti.ndarray(ti.i32, shape=MAX_RINGS + 1)  # samples of ring r: [lo[r], lo[r + 1])
         self.nxt = ti.ndarray(ti.i32, shape=S + 1)         # next sample that enters the fit (_channel_sums)
-        self.step = ti.ndarray(ti.i32, shape=S)            # k + 1 (see _channel_sums)
-        self.step.from_numpy(np.arange(1, S + 1, dtype=np.int32))
         self.ring_tot = ti.ndarray(ti.f64, shape=MAX_RINGS)   # per-ring errors summed over all texels (thesis)
         self.ring_table = None                              # fit.lstsq_rings.ring_stats, when use is ring-aligned
         self.cf_tau = 1e-4                                   # closed form where E_r >= cf_tau C_r (fit.lstsq_rings)
@@ -85,7 +83,7 @@ class BTFFit:
         self.mse = ti.ndarray(ti.f32, shape=(H, W))      # per-texel MSE without specular (fig. 4.14)
         self.stream_sum = ti.ndarray(vec3, shape=(H, W))
         self.n_rings = 0
-        self.steer = loop_steer.STEER | loop_steer.TABLE  # loop idioms of the block kernels (fit.loop_steer)
+        self.steer = loop_steer.STEER                    # loop idioms of the block kernels (fit.loop_steer)
 
     # ---------------------------------------------------------------- host side
     def load(self, stack, use=None):
@@ -160,17 +158,17 @@ class BTFFit:
         if self.ring_table is not None and not exact:
             lstsq_rings.fit_thesis_rings(self.P, self.lightp, self.light4, self.ring_range, self.ring_table, self.T,
                                          self.n, self.amb, self.singular, self.nclip, self.err_blk, self.mse,
-                                         *self.shared_args(), 1, lstsq_rings.MASK, float(self.cf_tau), self.n_rings,
+                                         *self.shared_args(), 1, loop_steer.OPAQUE, float(self.cf_tau), self.n_rings,
                                          self.steer)
             lstsq_rings.sum_blocks(self.err_blk, self.ring_tot)
         else:
-            _fit_thesis(self.P, self.lightp, self.nxt, self.step, self.ring_range, self.ring_tot, self.T, self.n,
+            _fit_thesis(self.P, self.lightp, self.nxt, self.ring_range, self.ring_tot, self.T, self.n,
                         self.amb, self.singular, self.nclip, self.err_ring, self.mse, *self.shared_args(),
                         loop_steer.OPAQUE, self.n_rings, self.steer)
         # texels with clipped samples: the same least squares over their usable samples only
         lstsq_clipped.fit_clipped_blocks(self.P, self.lightp, self.wuse, self.ring_range, self.nclip, self.T, self.n,
                                          self.amb, self.singular, self.unusable, self.err_ring, self.err_cblk,
-                                         self.mse, int(self.min_usable), 1, lstsq_rings.MASK, self.n_rings,
+                                         self.mse, int(self.min_usable), 1, loop_steer.OPAQUE, self.n_rings,
                                          self.steer)
         lstsq_clipped.add_clipped_errors(self.err_cblk, self.ring_tot)
 
@@ -199,7 +197,7 @@ class BTFFit:
                                           self.amb, self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
                                           float(trim[0]), float(trim[1]), int(irls_iters), int(bool(ambient)),
                                           float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable),
-                                          robust_trimmed.MASK, self.n_rings, self.steer)
+                                          loop_steer.OPAQUE, self.n_rings, self.steer)
 
     def refit_with_lobe(self, kmax, ambient=True):
         """After a robust fit: a and |n| refitted with the specular lobe modelled, the exponent by least squares
@@ -323,7 +321,7 @@ def _channel_sums(P: ti.template(), L: ti.template(), nxt: ti.template(), i, jb,
 
 
 @ti.kernel
-def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2,
+def _fit_thesis(P: AP, L: A2, nxt: A1i, ring_range: A1i, ring_tot: A1d, Tout: A2v, nout: A2v, aout: A2,
                 singular: A2i, nclip: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3,
                 mask: ti.i32, n_rings: ti.template(), steer: ti.template()):
     """fit.kernel_types.ls_texel + guard_singular + the probe for the eight texels of a block at once (each line
@@ -335,8 +333,8 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
     for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
         # pass 1: the 12 running sums (module doc), eq. 4.25; one loop per channel (each channel's samples are
         # read once), four 8-wide accumulators each, which LLVM's SLP pass keeps in vector registers.
-        # `k = nxt[k]` (= k + 1) instead of a counted loop: the loop vectoriser would otherwise vectorise over k
-        # on top of the lanes (strided gathers, ~3x slower); an uncountable loop keeps the lanes.
+        # `k = nxt[k]` (the next sample that enters the fit) has no trip count LLVM could compute, so the loop
+        # vectoriser leaves it to SLP across the lanes, as fit.loop_steer.next_index does for the other loops.
         s0, m00, m01, m02, bad = _channel_sums(P, L, nxt, i, jb, 0)
         s1, m10, m11, m12, _ = _channel_sums(P, L, nxt, i, jb, 1)
         s2, m20, m21, m22, _ = _channel_sums(P, L, nxt, i, jb, 2)
@@ -355,22 +353,18 @@ def _fit_thesis(P: AP, L: A2, nxt: A1i, step: A1i, ring_range: A1i, ring_tot: A1
         n0, n1, n2 = ti.select(ok, n0, 0.0), ti.select(ok, n1, 0.0), ti.select(ok, n2, 0.0)
         a = ti.select(ok, 1.0 - (lbar[0] * n0 + lbar[1] * n1 + lbar[2] * n2), 0.0)
         # probe ("Probe"): reconstruct every sample; squared error of the clipped reconstruction per ring
-        # (rings are contiguous sample ranges; every sample counts, also the ones excluded from the fit;
-        # uncountable loops again, see pass 1)
+        # (rings are contiguous sample ranges; every sample counts, also the ones excluded from the fit)
         er = [vecP(0.0) for _ in ti.static(range(MAX_RINGS))]
         for r in ti.static(range(n_rings)):
             acc = vecP(0.0)
             k = ring_range[r]
-            while k < ring_range[r + 1]:              # uncountable again (see _channel_sums): k = step[k] = k + 1
+            while k < ring_range[r + 1]:              # stepped by fit.loop_steer.next_index: no trip count
                 q = a + n0 * L[0, k] + n1 * L[1, k] + n2 * L[2, k]
                 d0 = P[i, jb, 0, k] - clamp01(t0 * q)
                 d1 = P[i, jb, 1, k] - clamp01(t1 * q)
                 d2 = P[i, jb, 2, k] - clamp01(t2 * q)
                 acc += d0 * d0 + d1 * d1 + d2 * d2
-                if ti.static(steer & loop_steer.TABLE):
-                    k = step[k]
-                else:
-                    k = loop_steer.next_index(k, mask, steer)
+                k = loop_steer.next_index(k, mask, steer)
             er[r] = ti.select(bad > 0.0, 0.0, acc)      # texels with clipped samples: fit.lstsq_clipped
         store_lanes(Tout, nout, aout, singular, i, jb, t0, t1, t2, n0, n1, n2, a, ok)
         store_clipped(nclip, i, jb, bad)

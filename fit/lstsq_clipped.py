@@ -27,7 +27,7 @@ def _usable_channel(P: ti.template(), L: ti.template(), wuse: ti.template(), i, 
     """Over the used, unclipped samples of the eight texels of block (i, jb), channel c, 8-wide: (sum_k u_k p_ck,
     sum_k u_k p_ck l_k) and, in channel 0's pass, (N_u, sum_k u_k l_k, the six entries of sum_k u_k l_k l_k^T). A
     clipped sample is negative in every channel (fit.kernel_types), so each channel's own sign tells u_k.
-    `k = (k + 1) & mask`: see fit.lstsq_rings' code-generation notes."""
+    Stepped by fit.loop_steer.next_index."""
     sp, m0, m1, m2 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
     nu, s0, s1, s2 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
     q00, q01, q02, q11, q12, q22 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)

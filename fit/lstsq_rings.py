@@ -18,13 +18,10 @@ The fit itself (T first, then sum_k (T . p_k) l_k) is closer to a float64 solve 
 
 Requires `use` constant on each ring (`--exclude-rings` is); other masks take the exact kernel in fit.lstsq.
 
-Three code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves them to LLVM's SLP vectoriser):
-- Loops over samples step with `k = (k + 1) & mask` (mask = 0x7fffffff, a kernel argument): a plain counted loop is
-  vectorised over k on top of the lanes (strided gathers), and `k = step[k]` puts a load in the loop-carried chain
-  (~6 cycles a sample). The unknown mask is neither.
-- The per-ring closed form is computed inside a one-trip loop (`while it < one`): its loop-carried values are what
-  SLP vectorises lane-wise; as straight-line code before per-texel stores it was vectorised across channels instead
-  and ran 8x scalar.
+Code-generation notes (Taichi 1.7 scalarises the 8-wide vectors and leaves them to LLVM's SLP vectoriser):
+- Loops over samples step with fit.loop_steer.next_index, and the per-ring closed form runs in its one-trip loop
+  (once_bound / once_next): fit.loop_steer says why; `clothlab bench fit --only loops` times both against plain
+  loops (docs/performance.md).
 - Per-ring errors are summed per block (err_blk) and reduced by `sum_blocks`, not stored per texel: each scalar
   store costs ~8 instructions (Taichi reloads the ndarray's pointer after every store), and f64 `+=` on a shared
   total compiles to compare-and-swap loops.
@@ -37,7 +34,6 @@ from .kernel_types import (A1d, A1i, A1v4, A2, A2R, A2i, A2v, AP, EPS_W, LANES, 
                               store_lanes, vec3, vecP, vecR)
 
 RS = 20        # per ring: N_r, sigma (3), L_r (6: xx yy zz xy xz yz), centre c (3), ellipsoid B (6), used (0/1)
-MASK = 0x7FFFFFFF
 A2f = ti.types.ndarray(dtype=ti.f32, ndim=2)
 
 
@@ -151,7 +147,7 @@ def fit_thesis_rings(P: AP, L: A2, L4: A1v4, ring_range: A1i, R: A2f, Tout: A2v,
             ec = vecP(0.0)
             fr = vecP(0.0)
             it = 0
-            while it < once_bound(one, steer):                       # one trip (module doc)
+            while it < once_bound(one, steer):    # one trip (fit.loop_steer)
                 Q = (a * a * R[r, 0] + 2.0 * a * (n0 * R[r, 1] + n1 * R[r, 2] + n2 * R[r, 3])
                      + _quad(R, r, 4, n0, n1, n2))
                 e = RC[r] - 2.0 * (a * RA[r] + n0 * RB0[r] + n1 * RB1[r] + n2 * RB2[r]) + w * Q

@@ -22,7 +22,7 @@ every line below 8-wide (lane l = texel 8 jb + l). The second pass writes q_k of
 array Q[i, jb, k] (an 8-vector per sample, S x 32 bytes per block, which stays in L1 while the block is fitted),
 and every later pass reads it back: one load a sample instead of three loads and four multiply-adds (a per-texel
 local array indexed by k, the alternative, spills to the stack and runs scalar). Loops over samples step with
-`k = (k + 1) & mask` (fit.lstsq_rings' code-generation notes: LLVM then vectorises across the lanes, not over k).
+fit.loop_steer.next_index (LLVM then vectorises across the lanes, not over k; fit.loop_steer says why).
 The per-sample light products come from one table (`light_table`): l, the six entries of l l^T, and the use flag.
 """
 import numpy as np
@@ -40,7 +40,6 @@ FLAT_Q = 1e-4              # max q - min q below this (q has mean 1): a constant
 DET_MIN = 1e-10            # |det M| of the 4x4 normal equations below this: no solution (the step is skipped)
 LQ_ROWS = 10               # light_table rows: l0 l1 l2, l0l0 l0l1 l0l2 l1l1 l1l2 l2l2, use
 KEEP_SPARE = 2.0           # the trimming keeps at least this many samples more than unknowns (3, 4 with a)
-MASK = 0x7FFFFFFF
 AQ = ti.types.ndarray(dtype=vecP, ndim=3)     # Q[i, jb, k]: q_k of the block's eight texels (scratch)
 
 

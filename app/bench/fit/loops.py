@@ -22,7 +22,7 @@ def _cases():
          {"steered": L.STEER, "plain_index": L.ONCE, "plain_once": L.INDEX, "plain": L.PLAIN}),
         ("thesis_exact", "fit.lstsq._fit_thesis (every sample reconstructed) + fit.lstsq_clipped",
          lambda fit, fr: fit.fit_thesis(fr, exact=True),
-         {"step_table": L.STEER | L.TABLE, "steered": L.STEER, "plain_index": L.ONCE}),
+         {"steered": L.STEER, "plain_index": L.ONCE}),
         ("trimmed_irls", "fit.robust_trimmed.fit_trimmed_blocks (trimmed start + IRLS: --method robust)",
          lambda fit, fr: fit.fit_trimmed(fr, irls_iters=_irls_iters()),
          {"steered": L.STEER, "plain_index": L.ONCE}),
