@@ -20,6 +20,8 @@ def layout_lights(parsed):
 
 
 def check_full_view(parsed, stack, where):
+    """Refuse (FitError naming `where`) a view of a Bonn capture that lacks some of its layout's light
+    directions (parsed: the file names' angles); --allow-partial skips this check."""
     layout, name = layout_lights(parsed)
     tv, pv = stack.view
     have = {(int(round(t)), int(round(p))) for t, p in zip(stack.theta, stack.phi)}

@@ -37,6 +37,7 @@ class Entry:
         self.where, self.basename, self._read = where, basename, read
 
     def read(self) -> bytes:
+        """The file's bytes (read now, from the folder or the zip)."""
         return self._read()
 
 
@@ -84,6 +85,9 @@ def parsed_entries(path: Path):
 
 
 def read_btf(path, view=(0, 0), parsed=None) -> Stack:
+    """A Bonn UBO2003 capture (zip, nested zips or folder; file names carry tl/pl/tv/pv) -> the Stack of one
+    view (tv, pv), samples sorted by light. Refused (FitError naming the file): no angle-named files, a view
+    that is not there, a light given twice, unreadable or oversized images."""
     path = Path(path)
     parsed = parsed if parsed is not None else parsed_entries(path)
     if not parsed:

@@ -33,6 +33,7 @@ THREADS = 4
 
 
 def is_diligent(folder: Path) -> bool:
+    """True when folder holds the DiLiGenT layout's files (filenames.txt and light_directions.txt)."""
     return folder.is_dir() and all((folder / f).is_file() for f in FILES)
 
 
@@ -166,6 +167,9 @@ def read_ground_truth(folder: Path, size):
 
 
 def read_diligent(folder) -> Stack:
+    """A DiLiGenT-layout folder -> Stack (kind "diligent"): the images of filenames.txt, their light directions
+    and intensities, mask.png and the ground truth (Normal_gt) where present. Refused (FitError naming the file and line):
+    unreadable or inconsistent files."""
     folder = Path(folder)
     fp = folder / "filenames.txt"
     try:

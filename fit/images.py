@@ -17,6 +17,7 @@ IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 
 
 def is_image_name(name: str) -> bool:
+    """True when the file name ends in an image suffix the readers decode (IMAGE_EXTS, any case)."""
     return name.lower().endswith(IMAGE_EXTS)
 
 

@@ -103,6 +103,9 @@ class BTFFit:
         _relayout(np.ascontiguousarray(images, dtype=np.float32), self.inv_intensity, self.P)
 
     def set_lights(self, lights, rings, use=None, view_dir=(0.0, 0.0, 1.0)):
+        """The light directions (S, 3), ring labels (S,), which samples enter the fit (use, default all) and
+        the view direction (for the half vectors): the shared 3x3 block of the module doc and the tables the
+        kernels read. `separable` is False where the used lights cannot separate normal and ambient."""
         lights = np.asarray(lights, np.float64)
         rings = np.asarray(rings)
         use = np.ones(len(lights), bool) if use is None else np.asarray(use, bool)
@@ -148,6 +151,7 @@ class BTFFit:
         self.Cinv = np.linalg.inv(C) if self.separable else np.zeros((3, 3))
 
     def shared_args(self):
+        """(N, lbar, C^-1) of the used lights (module doc), as the kernels take them."""
         return (self.N, vec3(*self.lbar.astype(np.float32)), ti.math.mat3(self.Cinv.astype(np.float32).tolist()))
 
     def fit_thesis(self, frontal: int, exact: bool = False):

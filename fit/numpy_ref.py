@@ -10,6 +10,7 @@ from .kernel_types import CLIP_HI, CLIP_LO
 
 
 def stream_pass_numpy(images):
+    """Sum of the samples per texel, (H, W, 3): numpy's lower bound (one read of every sample)."""
     return images.sum(axis=0)
 
 
@@ -74,6 +75,7 @@ def probe_numpy(images, lights, fit, rings):
 
 
 def fit_probe_numpy(images, lights, rings, use=None):
+    """fit_numpy then probe_numpy -> (fit dict, sse per ring label, per-texel MSE)."""
     fit = fit_numpy(images, lights, use)
     sse, mse = probe_numpy(images, np.asarray(lights, np.float64), fit, np.asarray(rings))
     return fit, sse, mse

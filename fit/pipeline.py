@@ -63,7 +63,7 @@ class FitResult:
     scale), ambient (a), diffuse (T), specular (the signed specular map L), mse (per-texel mean squared error
     maps for "none", "thesis" and "improved"), report (the dict written to report.json: sizes, deviations,
     exponents, angular errors against a ground truth, counts of background, unusable and undetermined texels),
-    unusable / background (bool maps), kappa and residual (per-texel conditioning and RMS residual: the
+    sweep: the exponent sweep's curves {"n", "thesis", "improved"}; unusable / background (bool maps), kappa and residual (per-texel conditioning and RMS residual: the
     confidence map). `clothlab.fit.report.write_output(result, folder)` writes it as a material folder.
     """
     normal: np.ndarray                # (H, W, 3) unit normals, light frame
@@ -82,6 +82,7 @@ class FitResult:
 
 
 def resolve_method(name):
+    """A method name or alias (ALIASES) -> the method (METHODS); anything else is refused (FitError)."""
     m = ALIASES.get(name, name)
     if m not in METHODS:
         raise FitError(f"--method must be one of {', '.join(METHODS + tuple(ALIASES))}, got {name!r}")
@@ -89,6 +90,8 @@ def resolve_method(name):
 
 
 def use_mask(stack, exclude):
+    """(S,) bool: the samples outside the excluded rings. Refused (FitError): a ring the stack does not have, or
+    too few remaining lights to determine the normal."""
     labels = sorted(set(int(r) for r in stack.rings))
     bad = [r for r in exclude if r not in labels]
     if bad:
@@ -107,6 +110,8 @@ def separable_lights(lights):
 
 
 def run_method(fit, stack, params, method, ambient=True):
+    """Run one method on a loaded BTFFit with the params' knobs (ambient: fit a, or hold it at 0) -> the fitted
+    n (H, W, 3) as numpy."""
     fr = stack.frontal_index()
     if method == "thesis":
         fit.fit_thesis(fr)

@@ -15,6 +15,7 @@ def total_deviation_pct(orig, recon) -> float:
 
 
 def rmse_psnr(mse: float):
+    """(RMSE, PSNR in dB for a peak of 1) of a mean squared error; PSNR is inf for mse <= 0."""
     rmse = math.sqrt(max(mse, 0.0))
     psnr = float("inf") if mse <= 0 else 10.0 * math.log10(1.0 / mse)
     return rmse, psnr

@@ -60,6 +60,8 @@ def _clean(o):
 
 
 def write_maps(res, d: Path, convention):
+    """The FitResult's maps as PNGs (8- and 16-bit normals in `convention`, albedo, ambient, specular, the
+    flags) and arrays into folder d."""
     enc = encode_normals(res.normal, convention)
     bg = getattr(res, "background", None)
     if bg is not None and bg.any():             # no data: alpha 0 in the PNGs, NaN in the array
@@ -87,6 +89,7 @@ def write_maps(res, d: Path, convention):
 
 
 def report_md(rep):
+    """The report dict as Markdown (report.md): source, method, counts, the per-ring and per-method tables."""
     lines = [f"# BTF fit report: {Path(rep['source']).name}", "",
              f"{rep['samples']} samples ({rep['samples_fitted']} fitted), {rep['size'][0]}x{rep['size'][1]} texels, "
              f"method **{rep['method']}**, view {rep['view'][0]},{rep['view'][1]}, "
@@ -128,6 +131,7 @@ def report_md(rep):
 
 
 def write_figures(res, d: Path):
+    """The report's figures (maps, error curves of the exponent sweep) as PNGs into folder d (matplotlib)."""
     import matplotlib
 
     matplotlib.use("Agg")

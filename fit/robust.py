@@ -78,6 +78,8 @@ def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v
                       singular: A2i, unusable: A2i, nclip: A2i, err_ring: A2R, mse: A2, N: ti.f32, lbar: vec3,
                       Cinv: ti.math.mat3,
                       iters: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32, min_usable: ti.i32):
+    """ls-irls per texel (module doc): `iters` IRLS steps from the thesis LS start, and the probe; writes the
+    maps, flags and per-ring errors."""
     S = P.shape[3]
     for i, j in ti.ndrange(Tout.shape[0], Tout.shape[1]):
         nu = 0.0

@@ -69,6 +69,8 @@ class PixelBudget:
         self.where, self.cap, self.used = where, MAX_STACK_PIXELS if cap is None else cap, 0
 
     def take(self, data: bytes, image_where: str):
+        """Count one image's pixels from its header -> (width, height); refused (FitError) once the stack's
+        images hold more than the cap, or an image declares an impossible size."""
         w, h = declared_size(data, image_where)
         self.used += w * h
         if self.used > self.cap:

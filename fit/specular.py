@@ -43,6 +43,9 @@ A3R = ti.types.ndarray(dtype=vecR, ndim=3)
 
 
 class SpecularSweep:
+    """The exponent sweep (eq. 4.29/4.30) on a fitted BTFFit: `sweep()` the total error of every exponent
+    1..kmax, thesis and improved variants. Refuses (RuntimeError) a fit whose specular_map() has not run."""
+
     def __init__(self, fit, kmax=KMAX):
         if not fit.spec_ready:                   # L_specular is the sweep's input, made by the fit's specular_map()
             raise RuntimeError("SpecularSweep: call fit.specular_map() after the fit first")

@@ -22,6 +22,11 @@ def light_dir(theta_deg, phi_deg):
 
 @dataclass
 class Stack:
+    """One view under many lights: images float32 (S, H, W, 3) in [0, 1]; lights float64 (S, 3) unit directions
+    (light frame, eq. 4.28); theta and phi (S,) in degrees; rings (S,) ring labels (theta groups); names: the
+    image files; source: the file or folder read; kind "btf", "stack" or "diligent"; view (tv, pv); intensity:
+    (S,) or (S, 3) per-light intensity (None: all 1); mask: (H, W) bool object texels or None, with mask_source;
+    gt: (H, W, 3) ground-truth normals or None, with gt_source. `check_stack` refuses what no fit can use."""
     images: np.ndarray            # float32 (S, H, W, 3), values in [0, 1]
     lights: np.ndarray            # float64 (S, 3) unit light directions (light frame)
     theta: np.ndarray             # float (S,) light polar angle in degrees
@@ -39,10 +44,12 @@ class Stack:
 
     @property
     def samples(self):
+        """S, the number of images (lights)."""
         return self.images.shape[0]
 
     @property
     def size(self):
+        """(H, W) of the images."""
         return self.images.shape[1], self.images.shape[2]
 
     def view_dir(self):
@@ -67,6 +74,8 @@ def rank_condition(lights: np.ndarray) -> float:
 
 
 def check_stack(stack: Stack, where: str):
+    """Refuse (FitError naming `where`) fewer than MIN_LIGHTS lights, a light given twice, or light directions
+    all in one plane through the surface point."""
     if stack.samples < MIN_LIGHTS:
         raise FitError(f"{where}: only {stack.samples} light(s); the fit needs at least {MIN_LIGHTS} "
                         "(3 unknowns per texel: the normal)")

@@ -65,6 +65,8 @@ def parse_lights(path: Path):
 
 
 def read_stack(folder) -> Stack:
+    """A folder of images and lights.json (kind "stack") -> Stack. Refused (FitError naming the file and field):
+    a bad lights.json entry, a missing or unreadable image, images of different sizes, too many pixels."""
     folder = Path(folder)
     lights_path = folder / "lights.json"
     entries = parse_lights(lights_path)

@@ -30,6 +30,10 @@ def bonn_angles():
 
 @dataclass
 class SynthParams:
+    """How `write_bonn` renders a synthetic material: relief_px (height amplitude in pixels at 256^2), shadows
+    (cast through the height field), ks and exponent (the Blinn-Phong lobe), spec_flat (the lobe around (0, 0, 1)
+    instead of the texel normal), ambient (level A), occlusion (0: no cavity darkening), exposure (image scale),
+    jpeg_quality (0: lossless PNG), views (the (tv, pv) views written)."""
     relief_px: float = 6.0        # height amplitude in pixels at size 256 (scaled with the size)
     shadows: bool = True          # cast shadows marched through the height field
     ks: float = 0.1               # specular strength
@@ -149,6 +153,7 @@ class HeightFieldRenderer:
         self.hmax = float(hpx.max())
 
     def render(self, l, v, p: "SynthParams"):
+        """The image under light direction l seen from view direction v with params p -> (N, N, 3) numpy."""
         _render(self.h, self.nrm, self.alb, self.occ, self.img, ti.math.vec3(*l), ti.math.vec3(*v), int(p.shadows),
                 float(p.ks), float(p.exponent), float(p.ambient), int(p.spec_flat), float(p.exposure), self.hmax)
         return self.img.to_numpy()
@@ -259,4 +264,5 @@ def write_bonn(out_dir, material, N=256, seed=0, params=None, sep=" ", flat=Fals
 
 
 def params_for(material, **overrides):
+    """The material's SynthParams (DEFAULTS; a KeyError for an unknown name) with these fields replaced."""
     return replace(DEFAULTS[material], **overrides)

@@ -26,6 +26,10 @@ ALBEDO = np.array([0.21, 0.18, 0.15])      # diffuse colour (dark enough that a 
 
 @dataclass
 class ObjectParams:
+    """How a glossy synthetic object is rendered: exponent (Blinn-Phong, 10-200), peak (specular / diffuse
+    peak, 0-4), shadows (cast), ambient (level), lights (LIGHT_SETS: "hemi50" or "bonn81"), count and max_theta
+    (the hemisphere set's lights and lowest elevation, degrees from the zenith), bits (8 or 16), grey (one-channel
+    PNGs), intensities (per-light intensities in lights.json), relief (the bumps' height scale)."""
     exponent: float = 50.0        # Blinn-Phong exponent (10-200)
     peak: float = 1.0             # peak specular / peak diffuse (0-4)
     shadows: bool = True          # cast shadows
@@ -50,6 +54,7 @@ def hemisphere(count, max_theta_deg=75.0):
 
 
 def light_set(p: ObjectParams):
+    """(count, 3) unit light directions of p.lights; an unknown set is refused (ValueError)."""
     if p.lights == "bonn81":
         return np.array([light_dir(t, ph) for t, ph in bonn_angles()])
     if p.lights == "hemi50":

@@ -51,6 +51,7 @@ def perspective(fov_y_deg, aspect, near, far):
 
 
 def orthographic(half_w, half_h, near, far):
+    """View → clip of a box of half extents half_w × half_h (metres) from near to far: z_ndc ∈ [0, 1] (4×4)."""
     m = np.eye(4)
     m[0, 0] = 1.0 / half_w
     m[1, 1] = 1.0 / half_h
@@ -84,7 +85,8 @@ class _LookAt:
 
 @dataclass
 class Camera(_LookAt):
-    """Perspective look-at camera. fov_deg is the vertical field of view."""
+    """Perspective look-at camera: from eye (x, y, z) towards target, up the world direction that is up on
+    screen, fov_deg the vertical field of view in degrees, near and far the clip distances in metres."""
     eye: tuple = (0.0, 1.5, 3.0)
     target: tuple = (0.0, 0.5, 0.0)
     up: tuple = (0.0, 1.0, 0.0)
@@ -95,9 +97,11 @@ class Camera(_LookAt):
     orthographic = False
 
     def proj(self, aspect):
+        """View → clip for an image of this aspect (width / height): 4×4 numpy."""
         return perspective(self.fov_deg, aspect, self.near, self.far)
 
     def view_proj(self, aspect):
+        """World → clip (proj @ view) for this aspect: 4×4 numpy."""
         return self.proj(aspect) @ self.view()
 
     def key(self, aspect=1.0):
@@ -117,7 +121,8 @@ class Camera(_LookAt):
 
 @dataclass
 class OrthoCamera(_LookAt):
-    """Orthographic camera (the sun's and moon's shadow pass); half extents in metres."""
+    """Orthographic camera (the sun's and moon's shadow pass): from eye towards target, up as Camera's;
+    half_width and half_height the half extents of the view in metres, near and far the clip distances."""
     eye: tuple = (0.0, 10.0, 0.0)
     target: tuple = (0.0, 0.0, 0.0)
     up: tuple = (0.0, 1.0, 0.0)
@@ -129,12 +134,15 @@ class OrthoCamera(_LookAt):
     orthographic = True
 
     def proj(self, aspect=None):
+        """View → clip (aspect is ignored: the extents are fixed): 4×4 numpy."""
         return orthographic(self.half_width, self.half_height, self.near, self.far)
 
     def view_proj(self, aspect=None):
+        """World → clip (proj @ view): 4×4 numpy."""
         return self.proj() @ self.view()
 
     def key(self, aspect=1.0):
+        """Hashable state, used by the renderer to know when cached passes are stale."""
         return ("ortho", tuple(np.round(self.view_proj().ravel(), 9)))
 
     def ray(self, px, py, width, height):

@@ -49,6 +49,8 @@ def light_kinds(code):
 
 @ti.func
 def sky_color(d, zenith, horizon):
+    """The sky's colour in unit direction d (a ti.func): horizon to zenith by sqrt of the height above the
+    horizon; below it the horizon colour, darkened towards the ground."""
     t = ti.sqrt(ti.math.clamp(d[1], 0.0, 1.0))
     below = horizon * (1.0 - 0.5 * ti.min(-d[1] * 4, 1.0))
     return ti.select(d[1] < 0, below, horizon * (1 - t) + zenith * t)

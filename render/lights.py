@@ -18,6 +18,8 @@ TYPE_DIRECTIONAL, TYPE_POINT, TYPE_SPOT = 0, 1, 2
 
 @dataclass
 class DirectionalLight:
+    """The sun or the moon: direction (x, y, z) the light travels, color (linear RGB) times intensity,
+    shadows (an orthographic shadow map), name."""
     direction: tuple = (-0.4, -1.0, -0.3)
     color: tuple = (1.0, 1.0, 1.0)
     intensity: float = 1.0
@@ -28,6 +30,8 @@ class DirectionalLight:
 
 @dataclass
 class PointLight:
+    """A lantern at position (x, y, z): color times intensity; attenuation (c, l, q) of eq. 2.3, or radius r of
+    eq. 2.4 where set; shadows (a cube map of six faces); name."""
     position: tuple = (0.0, 2.0, 0.0)
     color: tuple = (1.0, 0.85, 0.6)
     intensity: float = 1.0
@@ -40,6 +44,9 @@ class PointLight:
 
 @dataclass
 class SpotLight:
+    """A flashlight at position, pointing along direction: full intensity inside inner_deg, none outside
+    outer_deg (half angles, degrees; smoothstep between, fig. 2.4); color, intensity, attenuation and radius as
+    PointLight's; gobo: a projected texture (H, W, 3) in [0, 1] or None; shadows (a perspective map); name."""
     position: tuple = (0.0, 3.0, 0.0)
     direction: tuple = (0.0, -1.0, 0.0)
     inner_deg: float = 15.0                 # full intensity inside this half angle
@@ -56,7 +63,9 @@ class SpotLight:
 
 @dataclass
 class LightRig:
-    """What `Renderer.render` lights the scene with: the lights plus ambient I_A and the sky colours."""
+    """What `Renderer.render` lights the scene with: lights (DirectionalLight, PointLight, SpotLight), ambient
+    I_A (eq. 2.10), the sky's colours sky_zenith and sky_horizon, and the hemisphere ambient's sky_ambient and
+    ground_ambient (eq. 2.10a; None: both are `ambient`)."""
     lights: list = field(default_factory=list)
     ambient: tuple = (0.25, 0.25, 0.25)     # I_A of eq. 2.10 (the thesis's constant ambient)
     sky_zenith: tuple = (0.30, 0.50, 0.85)

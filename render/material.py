@@ -20,6 +20,11 @@ from .errors import RenderError
 
 @dataclass
 class Material:
+    """The cloth's maps (eq. 2.10): albedo T_alb, ambient T_amb and specular T_spec, (H, W, 3) float32 in [0, 1],
+    image rows top down; normal: decoded tangent-space normals (H, W, 3), OpenGL green, or None; exponent: the
+    Blinn-Phong exponent (eq. 2.8); k_ambient, k_diffuse, k_specular: K_A, K_D, K_S; normal_convention: how the
+    file stored green ("opengl" or "directx"); name; source: the folder it was read from (None: built in code);
+    extra: what else the reader found (the maps' size). `load_material` builds one from a folder."""
     albedo: np.ndarray                      # T_alb (H, W, 3) in [0, 1]
     ambient: np.ndarray                     # T_amb
     specular: np.ndarray                    # T_spec

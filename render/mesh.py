@@ -12,7 +12,10 @@ import taichi as ti
 
 @dataclass
 class Surface:
-    """Per-object shading parameters (eq. 2.10 coefficients for objects without material maps)."""
+    """Per-object shading parameters (eq. 2.10 coefficients for objects without material maps): color T, ka
+    K_A, kd K_D, ks K_S, exponent (Blinn-Phong); textured: the cloth material's maps instead; masked: alpha test
+    against the hole mask; two_sided: the back shaded with the flipped normal; checker: checkerboard cell size in
+    uv units (0 = none); reflect: Fresnel sky reflection strength."""
     color: tuple = (0.7, 0.7, 0.7)     # T (constant texture colour)
     ka: float = 1.0                    # K_A
     kd: float = 1.0                    # K_D
@@ -27,6 +30,8 @@ class Surface:
 
 @dataclass
 class MeshData:
+    """A static mesh: per vertex pos (N, 3), unit normal nrm, unit tangent tan (perpendicular to nrm,
+    eq. 2.12) and uv (N, 2); tris (M, 3) vertex ids; surface (Surface) and name."""
     pos: np.ndarray            # (N, 3)
     nrm: np.ndarray            # (N, 3) unit
     tan: np.ndarray            # (N, 3) unit, ⟂ nrm
@@ -119,6 +124,7 @@ def terrain_mesh(heights, model, max_res=256, surface=None):
 
 
 def box_mesh(lo, hi, surface=None):
+    """The axis-aligned box between corners lo and hi: six outward-facing quads (default surface: brown)."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     e = hi - lo
     faces = [  # corner, edge_u, edge_v with edge_u × edge_v pointing outwards
@@ -130,6 +136,7 @@ def box_mesh(lo, hi, surface=None):
 
 
 def cylinder_mesh(center, radius, height, slices=48, surface=None):
+    """A capped cylinder, axis y, base disc centred at center: side of `slices` segments and two caps."""
     c = np.asarray(center, float)
     u, v = np.meshgrid(np.linspace(0, 1, slices + 1), np.linspace(0, 1, 2), indexing="ij")
     phi = 2 * np.pi * u
@@ -149,6 +156,7 @@ def cylinder_mesh(center, radius, height, slices=48, surface=None):
 
 
 def merge(meshes, surface, name):
+    """One MeshData of several (vertex ids renumbered), with this surface and name."""
     offs = np.cumsum([0] + [len(m.pos) for m in meshes])
     return MeshData(np.concatenate([m.pos for m in meshes]), np.concatenate([m.nrm for m in meshes]),
                     np.concatenate([m.tan for m in meshes]), np.concatenate([m.uv for m in meshes]),

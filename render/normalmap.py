@@ -14,6 +14,7 @@ import taichi as ti
 
 @ti.func
 def texel3(tex: ti.template(), o: ti.template(), c, r):
+    """Components o..o+2 of texel (c, r) of a packed texture field (a ti.func)."""
     return ti.Vector([tex[c, r][o], tex[c, r][o + 1], tex[c, r][o + 2]])
 
 
@@ -93,6 +94,8 @@ class PackedTextures:
         self.dims = (1, 1) * 4
 
     def upload(self, imgs):
+        """Pack the four maps (numpy (H, W, 1 or 3), image rows top down) into the field; grey maps are
+        repeated to three channels."""
         arrs = []
         for img in imgs:
             a = to_field_layout(img)

@@ -61,6 +61,7 @@ class VisBuffer:
 
     @ti.kernel
     def copy_from(self, src: ti.template()):
+        """Depth and ids of another VisBuffer of the same size (a kernel)."""
         for x, y in self.depth:
             self.depth[x, y], self.id[x, y] = src.depth[x, y], src.id[x, y]
 
@@ -98,6 +99,7 @@ class GeometryBuffers:
 
     @staticmethod
     def sizes(meshes, cloth_shape):
+        """(vertices, triangles) the meshes and a cloth of cloth_shape (nx, ny) or None need."""
         nv = sum(len(m.pos) for m in meshes)
         nt = sum(len(m.tris) for m in meshes)
         if cloth_shape is not None:
@@ -107,10 +109,12 @@ class GeometryBuffers:
         return nv, nt
 
     def fits(self, meshes, cloth_shape):
+        """True when the meshes and the cloth fit the fields' capacity (and MAX_OBJ objects)."""
         nv, nt = self.sizes(meshes, cloth_shape)
         return nv <= self.cap_verts and nt <= self.cap_tris and len(meshes) + 1 <= self.MAX_OBJ
 
     def upload(self, meshes, cloth_shape=None, cloth_surface=None):
+        """Copy the meshes (after the cloth's grid of cloth_shape, if any) and their surfaces in -> self."""
         from .mesh import cloth_uv, grid_tris
 
         pos, nrm, tan, uv, tris, obj, surfaces = [], [], [], [], [], [], []
@@ -155,6 +159,7 @@ class GeometryBuffers:
         return self
 
     def upload_surfaces(self):
+        """Copy the objects' Surface parameters into the fields again (after a change of self.surfaces)."""
         s = self.surfaces
         n = self.MAX_OBJ
 
@@ -194,6 +199,7 @@ def sample_mask(mask: ti.template(), uv):
 
 @ti.func
 def edge(a, b, px, py):
+    """The edge function of a -> b at (px, py): positive on its left (a ti.func)."""
     return (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0])
 
 

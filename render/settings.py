@@ -56,6 +56,7 @@ class RenderSettings:
         return replace(self, translucency=0.0, ambient_model="constant", antialias="off")
 
     def validate(self, where="render settings"):
+        """The settings, checked: any value out of range is refused (RenderError naming `where` and the field)."""
         from .errors import RenderError
 
         if not (isinstance(self.width, int) and isinstance(self.height, int)) or not (

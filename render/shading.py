@@ -38,6 +38,8 @@ class LightBuffer:
         self._key = None
 
     def upload(self, lights, slots, spot_vps):
+        """Copy the lights, their shadow slots and the spots' view-projections (and gobos) into the fields;
+        more than MAX_LIGHTS lights are refused (RenderError)."""
         from PIL import Image
 
         from .normalmap import to_field_layout

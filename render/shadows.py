@@ -55,6 +55,9 @@ def light_cameras(light, lo, hi):
 
 @ti.data_oriented
 class ShadowMaps:
+    """The shadow maps of all shadow-casting lights: n_slots depth maps of size × size texels (module doc),
+    with the static geometry's depth cached apart from the cloth's."""
+
     def __init__(self, size, n_slots):
         self.size = size
         self.n_slots = max(n_slots, 1)

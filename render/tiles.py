@@ -25,6 +25,8 @@ vec3, vec4 = ti.math.vec3, ti.math.vec4
 
 @ti.data_oriented
 class ScreenTiles:
+    """The 16×16 tiles of a width × height image and which of them the incremental frame shades (module doc)."""
+
     def __init__(self, width, height, max_slots):
         self.nx, self.ny = -(-width // TILE), -(-height // TILE)
         self.lbox = ti.Vector.field(4, ti.f32, shape=(max_slots, self.nx, self.ny))   # u0, v0, u1, v1 (texels)

@@ -4,6 +4,10 @@ import math
 
 
 class FixedClock:
+    """Hands out whole steps of 1/rate seconds for the time that passed (`due`), at most max_catchup_steps at
+    once; the steps a stall would need beyond that are dropped, not replayed. Refuses (ValueError) rate <= 0 or
+    max_catchup_steps < 1."""
+
     def __init__(self, rate: float = 100.0, max_catchup_steps: int = 10):
         if rate <= 0 or max_catchup_steps < 1:
             raise ValueError("FixedClock needs rate > 0 and max_catchup_steps >= 1")
@@ -12,6 +16,7 @@ class FixedClock:
         self.reset()
 
     def reset(self):
+        """Start counting again from 0 (no steps handed out, none dropped)."""
         self.steps = 0      # steps handed out so far
         self.dropped = 0    # steps skipped by the catch-up cap (a stall is not replayed later)
 

@@ -22,6 +22,9 @@ STRETCH_DIRS = (0, 1)
 
 
 def link_offsets(bend_distance: int, extra_ring: bool):
+    """The eight link directions as grid offsets (stretch x, stretch y, two shear diagonals, then the bend
+    links and the ring at distance bend_distance, fig. 3.4/3.8) and which of them are used (the ring only with
+    extra_ring) -> (offsets, used)."""
     k = int(bend_distance)
     offs = [(1, 0), (0, 1), (1, 1), (1, -1), (k, 0), (0, k), (k, k), (k, -k)]
     used = [True] * 6 + [bool(extra_ring)] * 2
@@ -222,6 +225,8 @@ class Cloth:
 
     @ti.func
     def quad_ok(self, i, j):
+        """1 when grid quad (i, j)..(i + 1, j + 1) is drawn: its four particles simulated and its four stretch
+        edges and two shear diagonals untorn, else 0 (also past the last row or column); a ti.func."""
         ok = 0
         if i + 1 < self.x.shape[0] and j + 1 < self.x.shape[1]:
             ok = self.active[i, j] * self.active[i + 1, j] * self.active[i, j + 1] * self.active[i + 1, j + 1]
@@ -245,6 +250,7 @@ class Cloth:
         return p.reshape(self.nx, self.ny)
 
     def set_pins(self, ids):
+        """Pin exactly these particles (flat ids i * ny + j); ids outside the grid are refused (SimError)."""
         self._pins_np = self._pin_array(ids)
         self.pinned.from_numpy(self._pins_np)
         self.refresh_inv_mass()
@@ -252,6 +258,7 @@ class Cloth:
 
     @ti.kernel
     def refresh_inv_mass(self):
+        """inv_mass from the pins and grabs: 0.5 per free particle (eq. 3.4), 0 for a pinned or grabbed one."""
         self._inv_mass_loop()
 
     @ti.func
@@ -290,6 +297,7 @@ class Cloth:
         self.hole_mask = self._mask_field if on else None     # what the renderer alpha-tests
 
     def set_holes_enabled(self, on: bool):
+        """Put the hole mask in effect (True) or simulate every particle (False); the links are rebuilt."""
         self.holes_enabled = bool(on)
         self._apply_mask()
         self.refresh_links()
@@ -332,6 +340,8 @@ class Cloth:
 
     @ti.kernel
     def update_normals(self):
+        """normal[i, j] = the unit grid normal at each particle (central differences; (0, 1, 0) where it is
+        degenerate)."""
         self._normals_loop()
 
     @ti.func
@@ -340,6 +350,7 @@ class Cloth:
             self.normal[i, j] = self.normal_at(i, j)
 
     def link_count(self) -> int:
+        """Number of links simulated now (all directions, torn and masked ones left out)."""
         return int(self.link_on.to_numpy().sum())
 
     def stretch_stats(self):

@@ -15,6 +15,7 @@ HEIGHT_TEXEL_MAX = 65535.0
 
 @dataclass
 class Sphere:
+    """A solid sphere: center (x, y, z) in metres and radius in metres."""
     center: tuple
     radius: float
 
@@ -34,7 +35,7 @@ class Box:
 
 @dataclass
 class Cylinder:
-    """Capped cylinder, axis y; center = centre of the base disc."""
+    """Capped cylinder, axis y: center = centre of the base disc (x, y, z), radius and height in metres."""
     center: tuple
     radius: float
     height: float
@@ -51,7 +52,8 @@ def terrain_model(origin, size):
 @dataclass
 class Terrain:
     """Height-map terrain: heights (H, W) float32 in [0, 1]; model maps terrain-local -> world
-    (local x along columns, z along rows with row 0 at z = 0, y = height value)."""
+    (local x along columns, z along rows with row 0 at z = 0, y = height value); source: the file the heights
+    came from ("" when given as an array)."""
     heights: np.ndarray
     model: np.ndarray = field(default_factory=lambda: np.eye(4))
     source: str = ""
@@ -62,6 +64,7 @@ class Terrain:
 
     @property
     def model_inv(self):
+        """World -> terrain-local: the inverse of model (4x4 float64)."""
         return np.linalg.inv(self.model)
 
     @classmethod
@@ -156,6 +159,9 @@ class ColliderSet:
         return tuple(out)
 
     def upload(self, colliders, force=False):
+        """Copy a list of colliders into the fields (skipped when they are unchanged, unless force). Refused
+        (SimError): more than MAX_SPHERES spheres, MAX_BOXES boxes, MAX_CYLINDERS cylinders, one ground or one
+        terrain."""
         sig = self._signature(colliders)
         if sig == self._sig and not force:
             return

@@ -90,6 +90,8 @@ def collide_particle_flat(c: ti.template(), cs: ti.template(), i, j, tol, mu, gr
 
 @ti.func
 def jacobi_gather(c: ti.template(), i, j, ndir, omega):
+    """The Jacobi correction of particle (i, j): the projections of all its simulated links (eq. 3.3-3.4) from
+    the old positions, averaged and times omega (a ti.func; 0 for a pinned particle)."""
     nx, ny = c.x.shape[0], c.x.shape[1]
     acc = ti.Vector([0.0, 0.0, 0.0])
     cnt = 0
@@ -126,6 +128,8 @@ def relax_jacobi(c: ti.template(), ndir: ti.i32, omega: ti.f32):
 
 @ti.kernel
 def collide_only(c: ti.template(), cs: ti.template(), tol: ti.f32, fric: ti.f32):
+    """The collider pass alone (eq. 3.7): every particle projected out of the colliders cs, tol metres off
+    their surfaces, with friction coefficient fric."""
     for i, j in c.x:
         collide_particle(c, cs, i, j, tol, fric)
 

@@ -35,6 +35,8 @@ def verlet_particle(c: ti.template(), i, j, dt, damp, ws, vmax):
 
 @ti.kernel
 def verlet_predict(c: ti.template(), dt: ti.f32, damp: ti.f32, ws: ti.f32, vmax: ti.f32):
+    """The Verlet step of every particle (eq. 3.14, verlet_particle): damping damp, wind strength ws, speed
+    capped at vmax m/s, step dt seconds."""
     for i, j in c.x:
         verlet_particle(c, i, j, dt, damp, ws, vmax)
 

@@ -10,6 +10,22 @@ SOLVERS = ("gauss-seidel", "jacobi", "xpbd", "explicit")
 
 @dataclass
 class SimParams:
+    """What the simulator does each step (the comments at each field say more; docs/theory.md chapter 3 the why).
+
+    solver: "gauss-seidel", "jacobi", "xpbd" or "explicit" (SOLVERS). iterations: relaxation iterations per step
+    (gauss-seidel, jacobi). substeps: xpbd Verlet substeps per fixed step. rate: fixed steps per second (dt =
+    1/rate). damping: Verlet velocity factor per 1/100 s (eq. 3.14). gravity: acceleration (x, y, z) in m/s^2.
+    bend_distance: grid distance of the bend links (fig. 3.4); extra_ring: the diagonal ring at that distance
+    (fig. 3.8). tear_threshold: strain l/l0 - 1 above which a stretch link breaks (0 = no tearing).
+    self_collision: cloth-cloth separation, at distance min(thickness, rest spacing); thickness in metres.
+    compliance: xpbd compliance (m/N, 0 = rigid). spring_k: N/m per link (explicit). mass: kg of the whole cloth.
+    wind_strength, wind_direction: s and r of eq. 3.5. collision_tolerance: metres kept off colliders.
+    friction: Coulomb coefficient on colliders. direct_chains: rows and columns of stretch links solved exactly.
+    jacobi_omega: over-relaxation of the Jacobi average. tethers: long-range attachments to pinned particles
+    (off while tearing). speed_limit: m/s cap on the implied Verlet velocity. max_catchup_steps: FixedClock's
+    cap per frame. serial_max_particles: grids up to this size step on one thread in one launch.
+    `check_params` refuses (SimError naming the field) values the kernels cannot use.
+    """
     # Solver of the distance constraints (eq. 3.3-3.4):
     #   gauss-seidel: the thesis's relaxation, links coloured into independent sets (plain stores, no atomics)
     #   jacobi:       the same projections gathered per particle (double buffered), averaged and over-relaxed
@@ -53,6 +69,7 @@ class SimParams:
 
     @property
     def dt(self) -> float:
+        """The fixed step in seconds, 1 / rate."""
         return 1.0 / self.rate
 
 

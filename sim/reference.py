@@ -44,7 +44,13 @@ vec2i, vec3, vec4 = ti.types.vector(2, ti.i32), ti.math.vec3, ti.math.vec4
 
 @dataclasses.dataclass
 class ClothState:
-    """The cloth as the reference reads it: numpy copies, float32 / int32, grid (nx, ny) as in sim/cloth.py."""
+    """The cloth as the reference reads it: numpy copies, float32 / int32, grid (nx, ny) as in sim/cloth.py.
+
+    x, x_prev: positions x^n and x^{n-1} (nx, ny, 3), metres. normal: unit normals at x^n (nx, ny, 3).
+    inv_mass: r_i of eq. 3.4 (nx, ny). active: 1 = simulated, 0 = in a hole. grabbed: 1 = held at grab_target
+    (nx, ny, 3). rest: (8, nx, ny) rest length of the link of direction d owned by (i, j); link_on: 1 = that
+    link is simulated. dirs: (8, 2) grid offset of each direction.
+    """
     x: np.ndarray            # (nx, ny, 3) positions x^n, metres
     x_prev: np.ndarray       # (nx, ny, 3) positions x^{n-1}
     normal: np.ndarray       # (nx, ny, 3) unit normals at x^n (the wind of the next step reads them)
@@ -62,6 +68,7 @@ class ClothState:
         return cls(*(np.ascontiguousarray(getattr(cloth, f.name).to_numpy()) for f in dataclasses.fields(cls)))
 
     def copy(self):
+        """A deep copy (every array copied)."""
         return ClothState(*(np.array(getattr(self, f.name)) for f in dataclasses.fields(self)))
 
 

@@ -21,6 +21,10 @@ EDGES = ("bottom", "top", "left", "right")
 
 @dataclass
 class ClothSpec:
+    """The cloth of a scene: nx x ny particles over size (metres along u and v) around center (x, y, z);
+    plane "xz" (lying flat, normal up) or "xy" (hanging); jitter: metres of seeded random offset along the normal;
+    mask: a hole-mask PNG (white = cloth) or None; holes: whether the mask is in effect. `check` refuses a rest
+    spacing below MIN_SPACING."""
     nx: int = 32
     ny: int = 32
     size: tuple = (1.6, 1.6)       # metres along u and v
@@ -53,11 +57,16 @@ class ClothSpec:
         return x.astype(np.float32)
 
     def normal(self):
+        """The rest plane's unit normal: (0, 1, 0) for "xz", (0, 0, 1) for "xy"."""
         return np.array([0, 1, 0] if self.plane == "xz" else [0, 0, 1], np.float32)
 
 
 @dataclass
 class Scene:
+    """A scene as read from its TOML (clothlab.load_scene builds one): name; path of the file (None for a dict);
+    cloth (ClothSpec); params (SimParams); colliders (Sphere, Plane, Box, Cylinder, Terrain); pins, a dict of
+    "corners", "edges", "ids" and "corner_size"; seed of the jitter; raw, the whole file's tables as read
+    (the renderer's settings come from its [render] table). `check_pins` refuses ids outside the grid."""
     name: str
     path: Path = None
     cloth: ClothSpec = field(default_factory=ClothSpec)
@@ -76,6 +85,8 @@ class Scene:
                            f"{self.cloth.ny} grid (0..{n - 1}), got {bad[0]!r}")
 
     def pin_ids(self):
+        """Sorted flat ids (i * ny + j) of the pinned particles: the ids, the corners (corner_size x corner_size
+        patches) and whole edges named in pins."""
         nx, ny = self.cloth.nx, self.cloth.ny
         ids = set(int(i) for i in self.pins.get("ids", []))
         corner = {"bottom-left": (0, 0), "bottom-right": (nx - 1, 0), "top-left": (0, ny - 1), "top-right": (nx - 1, ny - 1)}
@@ -100,6 +111,7 @@ class Scene:
         return sorted(i for i in ids if 0 <= i < nx * ny)
 
     def initial_positions(self):
+        """(nx, ny, 3) float32 start positions: the rest grid plus the seeded jitter along the normal."""
         x = self.cloth.rest_positions()
         if self.cloth.jitter > 0:
             rng = np.random.default_rng(self.seed)

@@ -23,6 +23,9 @@ def _hash(cell, mask):
 
 @ti.data_oriented
 class SelfCollision:
+    """Cloth-cloth separation: particles closer than h = min(thickness, rest spacing) that are not grid
+    neighbours are pushed apart, found through a spatial hash of cell size h (build, then separate)."""
+
     def __init__(self, cloth):
         self.cloth = cloth
         n = cloth.nx * cloth.ny
@@ -47,6 +50,7 @@ class SelfCollision:
             self._separate(self.h, 1.0 / self.h)
 
     def apply(self, thickness: float):
+        """build(thickness), then one separate() pass."""
         self.build(thickness)
         self.separate()
 

@@ -144,6 +144,8 @@ def _kernels(c, ndir, count):
 
 
 class Tearing:
+    """Tearing (section 3.6): stretch links strained past a threshold break, with the links across them."""
+
     def __init__(self, cloth):
         self.cloth = cloth
         self.count = ti.field(ti.i32, shape=())
