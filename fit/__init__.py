@@ -6,7 +6,8 @@ mask (object and background texels); confidence (per-texel conditioning, a kerne
 the confidence map);
 fit (Taichi kernels sharing kernel_types and loop_steer, how their loops step): lstsq (BTFFit,
 eq. 4.21-4.27), lstsq_rings (closed-form per-ring errors), lstsq_clipped (texels with clipped samples),
-robust_trimmed (trimmed start + IRLS: --method robust), robust (IRLS from the LS start), lobe (robust fits: the diffuse part refitted with the lobe modelled, eq. L.1/L.2),
+robust_trimmed (trimmed start + IRLS: --method robust), robust (IRLS from the LS start), lobe (robust fits: the
+diffuse part refitted with the lobe modelled, eq. L.1/L.2),
 specular (eq. 4.29/4.30 exponent sweep); probe (errors), pipeline (the whole fit),
 report (output folder, tables, figures); synth (synthetic fabrics) and synth_objects (glossy curved objects) with
 ground truth, synth_diligent (a sphere in the DiLiGenT layout), numpy_ref (numpy reference and bench baseline).
