@@ -340,8 +340,8 @@ class Cloth:
 
     @ti.kernel
     def update_normals(self):
-        """normal[i, j] = the unit grid normal at each particle (central differences; (0, 1, 0) where it is
-        degenerate)."""
+        """normal[i, j] = normal_at(i, j) for every particle: the unit grid normal of eq. 3.5 ((0, 1, 0) where it
+        is degenerate)."""
         self._normals_loop()
 
     @ti.func
