@@ -2,7 +2,8 @@
 total deviation for the thesis least squares (Taichi), the vectorised numpy baseline, the robust variants
 (trimmed, trimmed-irls = robust, ls-irls) and ring exclusion; the memory bound (one pass that only reads every
 sample); the exponent sweep; the per-texel conditioning pass (fit/confidence.py); the DiLiGenT reader
-(96 16-bit RGB images of 612x512, fit/diligent_reader.py); where each method fails (app/bench/fit/failure_map.py)."""
+(96 16-bit RGB images of 612x512, fit/diligent_reader.py); where each method fails (app/bench/fit/failure_map.py).
+`--only loops` runs app/bench/fit/loops.py alone: the block kernels' loop idioms against plain loops."""
 import numpy as np
 
 from clothlab.app.bench import common as B
