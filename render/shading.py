@@ -41,7 +41,8 @@ class LightBuffer:
     def upload(self, lights, slots, spot_vps, n_slots):
         """The lights with their first shadow slot (−1: no shadow) and spot projections. n_slots: the slots the
         shadow maps bound with them have; a light whose maps (a point light's six cube faces) do not all lie
-        below it is stored without a shadow, so the shading never indexes past the maps it reads."""
+        below it is stored without a shadow, so the shading never indexes past the maps it reads. More than
+        MAX_LIGHTS lights are refused (RenderError)."""
         from PIL import Image
 
         from .normalmap import to_field_layout

@@ -2,7 +2,8 @@
 total deviation for the thesis least squares (Taichi), the vectorised numpy baseline, the robust variants
 (trimmed, trimmed-irls = robust, ls-irls) and ring exclusion; the memory bound (one pass that only reads every
 sample); the exponent sweep; the per-texel conditioning pass (fit/confidence.py); the DiLiGenT reader
-(96 16-bit RGB images of 612x512, fit/diligent_reader.py); where each method fails (app/bench/fit/failure_map.py)."""
+(96 16-bit RGB images of 612x512, fit/diligent_reader.py); where each method fails (app/bench/fit/failure_map.py).
+`--only loops` runs app/bench/fit/loops.py alone: the block kernels' loop idioms against plain loops."""
 import numpy as np
 
 from clothlab.app.bench import common as B
@@ -13,7 +14,7 @@ DILIGENT = (96, 512, 612)  # the benchmark's objects: 96 lights, 612x512 16-bit 
 READER_RUNS = 3
 
 
-def _stack(material, N, seed=0):
+def material_stack(material, N, seed=0):
     """Synthesise once (cached next to the bundled materials) and read it back like `clothlab fit` does."""
     from clothlab.app.scene.bundled import cache_root
     from clothlab.fit.loader import load_stack
@@ -50,7 +51,7 @@ def bench_material(material, N, runs):
     from clothlab.fit.probe import angular_error_deg, unit_normals
     from clothlab.fit.specular import SpecularSweep
 
-    stack, gt = _stack(material, N)
+    stack, gt = material_stack(material, N)
     H, W = stack.size
     fr = stack.frontal_index()
     all_use = np.ones(stack.samples, bool)
@@ -120,7 +121,11 @@ def bench_material(material, N, runs):
             "total_deviation_pct": dev, "ratio_thesis_over_stream": paired, "ratio_robust_over_stream": ratio_robust}
 
 
-def run(mode, out_dir):
+def run(mode, out_dir, only=None):
+    if only == "loops":                    # fit.loop_steer's idioms against the plain loops (app/bench/fit/loops.py)
+        from clothlab.app.bench.fit import loops
+
+        return loops.run(mode, out_dir)
     from clothlab.fit.synth import MATERIALS
 
     N = mode.pick(256, 256, 32)
