@@ -81,19 +81,10 @@ def test_render_frame_matches_cpu(vulkan, tmp_path, scene):
     assert off_fraction(a, b) <= 0.01
 
 
-# open: after 0.5 s these differ from the CPU by more than 1e-3 m (tear 1.03e-3, wind 1.05e-2 measured; the same
-# with the CPU on the parallel solver too), where drape, hang and terrain agree
-SIM_OPEN = {"tear", "wind"}
-
-
-def sim_params():
-    return [pytest.param(s, marks=[pytest.mark.slow, pytest.mark.xfail(reason="differs from the CPU: open", strict=False)])
-            if s in SIM_OPEN else p for s, p in zip(SCENES, scene_params(SCENES))]
-
-
-@pytest.mark.parametrize("scene", sim_params())
+@pytest.mark.parametrize("scene", scene_params(SCENES))
 def test_simulate_matches_cpu(vulkan, tmp_path, scene):
-    """0.5 s of the scene: mean |dx| <= 1e-3 m between the backends' final positions."""
+    """0.5 s of the scene: mean |dx| <= 1e-3 m between the backends' final positions. (The windblown scenes amplify
+    a last-bit difference about tenfold a step: they agree because both backends round alike, fast math off.)"""
     c, g = run_both(("simulate", "--scene", scene, "--seconds", "0.5"), tmp_path, scene)
     x, y = np.load(c / "positions.npy"), np.load(g / "positions.npy")
     assert x.shape == y.shape and np.isfinite(y).all()
@@ -147,3 +138,46 @@ def test_loop_cap_probe_on_the_cpu():
     from clothlab.app.taichi_tuning.backend_probe import loop_cap
 
     assert loop_cap() is None
+
+
+def test_float_sums_in_the_written_order():
+    """The process's kernels add in the order written (fast math off, app/taichi_tuning/tiinit.py), as the SPIR-V
+    backends do: the squared length of a cross product (a cloth normal's, sim/cloth.py) and a dot product give
+    numpy's left-to-right float32 sums, bit for bit. (With fast math, LLVM regroups about a quarter of the former.)"""
+    import taichi as ti
+
+    rng = np.random.default_rng(3)
+    a, b = (rng.uniform(-1.5, 1.5, (64, 64, 3)).astype(np.float32) for _ in range(2))
+    fa, fb = (ti.Vector.field(3, ti.f32, shape=(64, 64)) for _ in range(2))
+    out = ti.field(ti.f32, shape=(2, 64, 64))
+    fa.from_numpy(a)
+    fb.from_numpy(b)
+
+    @ti.kernel
+    def sums():
+        for i, j in fa:
+            out[0, i, j] = fa[i, j].cross(fb[i, j]).norm_sqr()
+            out[1, i, j] = fa[i, j].dot(fb[i, j])
+
+    sums()
+    got = out.to_numpy()
+    x, y = a.transpose(2, 0, 1), b.transpose(2, 0, 1)
+    n = (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+    assert np.array_equal(got[0], (n[0] * n[0] + n[1] * n[1]) + n[2] * n[2])
+    assert np.array_equal(got[1], (x[0] * y[0] + x[1] * y[1]) + x[2] * y[2])
+
+
+def test_windblown_cloth_same_bits_on_both_plans():
+    """The wind scene on the one-thread step and on the GPU's plan (parallel loops, a chain per thread), both on the
+    CPU: the same positions bit for bit after 0.3 s, past the cloth meeting the sphere (where a last-bit difference
+    grows tenfold a step)."""
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.sim.world import World
+
+    scene = load_scene("wind")
+    serial, gpu_plan = World(scene, arch="cpu"), World(scene, arch="gpu")
+    for w in (serial, gpu_plan):
+        for _ in range(30):
+            w.step()
+    assert serial._plan.kind == "serial" and gpu_plan._plan.kind == "parallel"
+    assert np.array_equal(serial.positions(), gpu_plan.positions())

@@ -40,6 +40,12 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     kwargs.setdefault("default_fp", ti.f32)
     kwargs.setdefault("random_seed", 0)
     kwargs.setdefault("log_level", ti.WARN)
+    # Float arithmetic in the order the kernel writes it, on every backend. With Taichi's default fast math, LLVM
+    # (the CPU) may reassociate a sum of three products (a norm, a dot product) and trade a reciprocal and a
+    # product for a division, where the SPIR-V backends keep the written order; the windblown cloth amplifies
+    # such a last-bit difference about tenfold a step, so the CPU and Vulkan runs of one scene part ways within a
+    # few tenths of a second. Without it both give the same bits (docs/performance.md, "Backends").
+    kwargs.setdefault("fast_math", False)
     # Taichi's own control-flow-graph optimization (store forwarding, dead-store elimination on its IR) grows
     # faster than linearly with a kernel's size: on the staged shading kernel it was most of a cold compile, and
     # the images are identical without it. LLVM does the same work on the generated code, so warm kernels run
