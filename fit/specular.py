@@ -19,12 +19,12 @@ import math
 import numpy as np
 import taichi as ti
 
-from .kernel_types import A1, A1R, A1v, A2, A2v, A3, AP, exp64, log64, sample, vecR
+from .kernel_types import A1, A1i, A1R, A1v, A2, A2v, A3, AP, exp64, log64, sample, vecR
 
 KMAX = 1024
 NBINS = 4000
-SLICE_TEXELS = 16384  # texels a sweep launch visits per sample: short launches (Ctrl-C between them), and within
-                      # the loop length every driver runs (lavapipe ends a thread's loops near 65535 iterations)
+SLICE_TEXELS = 16384  # texels a sweep launch visits per sample: short launches (Ctrl-C between them); a driver's
+                      # cap on a thread's loop iterations cuts them further (SweepConfig)
 LMIN = 1e-7          # -log g below this: bin 0, g treated as 1 (+ moments)
 RHO = 1.0 / 200.0    # relative bin width in -log g
 LMAX = 30.0          # g < e^-30: g^n negligible for every n >= 1
@@ -34,6 +34,17 @@ INV_LOG_STEP = 1.0 / LOG_STEP
 LOG2 = math.log(2.0)
 # -log g at the bin centres (bin 0: g = 1)
 CENTERS = np.concatenate([[0.0], np.exp(LOG_LMIN + (np.arange(1, NBINS) - 0.5) * LOG_STEP)])
+
+
+
+class SweepConfig:
+    """How the sweep's launches are cut, read at every sweep.
+    loop_budget: loop iterations one thread may run in one launch (the app sets it below the driver's cap where a
+    driver ends a thread's loops after a fixed number of iterations in all, app/taichi_tuning/backend_probe.py;
+    the default is no cut). A sample's thread then goes over a slice's texels in several launches, in the same
+    order, so the sums are the same bits whatever the budget."""
+    loop_budget = 1 << 30
+
 
 D1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 D2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -53,6 +64,9 @@ class SpecularSweep:
         self.const = ti.ndarray(ti.f64, shape=(2, S))
         self.corr = ti.ndarray(ti.f64, shape=(2, S, kmax + 2))
         self.suffix = ti.ndarray(ti.f64, shape=(2, S, kmax + 2))
+        self.acc = ti.ndarray(ti.f64, shape=(4, S))          # a slice's running sums per sample, across launches
+        self.cursor = ti.ndarray(ti.i32, shape=S)            # the next texel of the slice per sample
+        self.launches = 0                                    # accumulation launches of the last sweep
         self.tot = ti.ndarray(ti.f64, shape=(2, NBINS, 4))
         self.curve = ti.ndarray(ti.f64, shape=(2, kmax + 1))
         self.err_ring = ti.ndarray(vecR, shape=(2, H, W))   # per-ring squared errors, chosen n; numpy (2, H, W, 8)
@@ -66,9 +80,23 @@ class SpecularSweep:
         f = self.fit
         H, W = f.T.shape[0], f.T.shape[1]
         rows = max(1, SLICE_TEXELS // max(W, 1))
+        for a in (self.bins, self.const, self.corr, self.suffix):
+            a.fill(0.0)
+        # the most loop iterations one texel costs a thread: its own, and the clip walks of 3 channels x 2 variants
+        worst = 1 + 6 * self.kmax
+        budget = max(int(SweepConfig.loop_budget), worst)
+        self.launches = 0
         for y0 in range(0, H, rows):        # slices of rows: a launch stays short (Ctrl-C is seen between them)
-            _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.centers, self.bins, self.const,
-                        self.corr, self.suffix, bool(robust), self.kmax, y0, min(H, y0 + rows))
+            y1 = min(H, y0 + rows)
+            self.acc.fill(0.0)
+            self.cursor.fill(0)
+            while True:                     # one launch, unless a thread's loop budget ends it before the slice's end
+                left = _accumulate(f.P, f.light, f.half, f.wuse, f.T, f.n, f.amb, f.spec, self.centers, self.bins,
+                                   self.const, self.corr, self.suffix, self.acc, self.cursor, bool(robust), self.kmax,
+                                   y0, y1, budget, worst)
+                self.launches += 1
+                if left == 0:
+                    break
         _reduce(self.bins, self.tot)
         _evaluate(self.tot, self.centers, self.curve)
         curve = self.curve.to_numpy()[:, 1:]
@@ -107,11 +135,14 @@ def _bin(bins: ti.template(), centers: ti.template(), v, i, ell, log_ell, wt):
 @ti.func
 def _clip_corr(corr: ti.template(), suffix: ti.template(), v, i, o, b, L, g, kmax):
     """Exact correction (o - clip(v))^2 - (o - v)^2 over the clipped n-range of one term.
-    b + g^n L lies between b and b + g L for every n, so both in [0, 1] means never clipped."""
+    b + g^n L lies between b and b + g L for every n, so both in [0, 1] means never clipped.
+    Returns the iterations its walk ran (the sweep's loop budget)."""
     v1 = b + g * L
+    walked = 0
     if v1 < 0.0 or v1 > 1.0 or b < 0.0 or b > 1.0:
         gk = ti.f64(1.0)
         for k in range(1, kmax + 1):
+            walked += 1
             gk *= g
             s = gk * L
             if ti.abs(s) < 1e-7:
@@ -123,14 +154,17 @@ def _clip_corr(corr: ti.template(), suffix: ti.template(), v, i, o, b, L, g, kma
             if x < 0.0 or x > 1.0:
                 cx = ti.math.clamp(x, 0.0, 1.0)
                 corr[v, i, k] = corr[v, i, k] + (o - cx) ** 2 - (o - x) ** 2
+    return walked
 
 
 @ti.func
 def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
-    """One (texel, sample): constant part, the weights on g^n and g^2n, and the clip corrections."""
+    """One (texel, sample): constant part, the weights on g^n and g^2n, and the clip corrections; and the
+    iterations of its clip walks."""
     w1 = ti.f64(0.0)
     w2 = ti.f64(0.0)
     c0 = ti.f64(0.0)
+    walked = 0
     for c in ti.static(range(3)):
         o = ti.cast(p[c], ti.f64)
         b = ti.cast(bb[c], ti.f64)
@@ -139,36 +173,37 @@ def _term(corr: ti.template(), suffix: ti.template(), v, i, p, bb, L, g, kmax):
         w1 += -2.0 * (o - b) * Lc
         w2 += Lc * Lc
         if g > 0.0:
-            _clip_corr(corr, suffix, v, i, o, b, Lc, g, kmax)
+            walked += _clip_corr(corr, suffix, v, i, o, b, Lc, g, kmax)
         elif b < 0.0 or b > 1.0:
             cb = ti.math.clamp(b, 0.0, 1.0)
             suffix[v, i, 1] = suffix[v, i, 1] + (o - cb) ** 2 - (o - b) ** 2
-    return c0, w1, w2
+    return c0, w1, w2, walked
 
 
 @ti.kernel
 def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2, Lm: A2v, centers: D1, bins: D4,
-                const: D2, corr: D3, suffix: D3, robust: ti.template(), kmax: ti.i32, y0: ti.i32, y1: ti.i32):
-    """The sweep's sums over the texel rows y0..y1-1, added to what earlier slices left (the first clears)."""
+                const: D2, corr: D3, suffix: D3, acc: D2, cursor: A1i, robust: ti.template(), kmax: ti.i32, y0: ti.i32,
+                y1: ti.i32, budget: ti.i32, worst: ti.i32) -> ti.i32:
+    """The sweep's sums over the texel rows y0..y1-1, added to what earlier slices left (the arrays start at zero).
+    Sample i's thread goes over the slice's texels in order from cursor[i], while its loop iterations stay within
+    budget (each texel costs at most `worst`); its running sums wait in acc between launches. At the slice's end
+    they join const and the bins. Returns how many samples have texels of the slice left."""
     W, S = Tm.shape[1], P.shape[3]
+    n_tex = (y1 - y0) * W
+    left = 0
     for i in range(S):
-        if y0 == 0:
-            for v, b, m in ti.ndrange(2, NBINS, 4):      # this thread's rows: clear them (no separate fill)
-                bins[v, i, b, m] = 0.0
-            for v, k in ti.ndrange(2, corr.shape[2]):
-                corr[v, i, k] = 0.0
-                suffix[v, i, k] = 0.0
-            const[0, i] = 0.0
-            const[1, i] = 0.0
-        if wuse[i] > 0.0:
+        if wuse[i] > 0.0 and cursor[i] < n_tex:
             l = light[i]
             h = half[i]
             gi = ti.cast(h[2], ti.f64)                       # improved: n_s . h = h_z (eq. 4.30)
-            ci = ti.f64(0.0)
-            w1i = ti.f64(0.0)
-            w2i = ti.f64(0.0)
-            ct = ti.f64(0.0)
-            for y, x in ti.ndrange((y0, y1), W):
+            ct = acc[0, i]
+            ci = acc[1, i]
+            w1i = acc[2, i]
+            w2i = acc[3, i]
+            t = cursor[i]
+            used = 0
+            while t < n_tex and used + worst <= budget:
+                y, x = y0 + t // W, t % W
                 T = Tm[y, x]
                 n = nm[y, x]
                 L = Lm[y, x]
@@ -182,24 +217,35 @@ def _accumulate(P: AP, light: A1v, half: A1v, wuse: A1, Tm: A2v, nm: A2v, am: A2
                 if nn > 0.0:
                     nh = n.dot(h) / nn
                 g = ti.cast(ti.max(nh, 0.0), ti.f64)         # thesis: fitted normal (eq. 4.29)
-                c0, w1, w2 = _term(corr, suffix, 0, i, p, bb, L, g, kmax)
+                c0, w1, w2, k0 = _term(corr, suffix, 0, i, p, bb, L, g, kmax)
                 ct += c0
                 if g > 0.0:
                     ell = -log64(g)
                     log_ell = log64(ti.max(ell, 1e-300))
                     _bin(bins, centers, 0, i, ell, log_ell, w1)
                     _bin(bins, centers, 0, i, 2.0 * ell, log_ell + LOG2, w2)     # (g^2)^n
-                c0, w1, w2 = _term(corr, suffix, 1, i, p, bb, L, gi, kmax)
+                c0, w1, w2, k1 = _term(corr, suffix, 1, i, p, bb, L, gi, kmax)
                 ci += c0
                 w1i += w1
                 w2i += w2
-            const[0, i] = const[0, i] + ct               # (row i is this thread's: no atomics)
-            const[1, i] = const[1, i] + ci
-            if gi > 0.0:                                     # g shared by all texels: bin once
-                ell_i = -log64(gi)
-                log_i = log64(ti.max(ell_i, 1e-300))
-                _bin(bins, centers, 1, i, ell_i, log_i, w1i)
-                _bin(bins, centers, 1, i, 2.0 * ell_i, log_i + LOG2, w2i)
+                used += 1 + k0 + k1
+                t += 1
+            cursor[i] = t
+            acc[0, i] = ct
+            acc[1, i] = ci
+            acc[2, i] = w1i
+            acc[3, i] = w2i
+            if t < n_tex:
+                left += 1
+            else:
+                const[0, i] = const[0, i] + ct               # (row i is this thread's: no atomics)
+                const[1, i] = const[1, i] + ci
+                if gi > 0.0:                                 # g shared by all texels: bin once
+                    ell_i = -log64(gi)
+                    log_i = log64(ti.max(ell_i, 1e-300))
+                    _bin(bins, centers, 1, i, ell_i, log_i, w1i)
+                    _bin(bins, centers, 1, i, 2.0 * ell_i, log_i + LOG2, w2i)
+    return left
 
 
 @ti.kernel

@@ -93,9 +93,9 @@ def test_simulate_matches_cpu(vulkan, tmp_path, scene):
 
 @pytest.mark.parametrize("method", ["thesis", pytest.param("robust", marks=pytest.mark.slow)])
 def test_fit_matches_cpu(vulkan, tmp_path, method):
-    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees. (Open: on
-    lavapipe the specular exponent sweep differs, its per-sample loop over the texels being cut at the driver's
-    loop cap; the normals do not depend on it.)"""
+    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees, and the same
+    specular exponents (the sweep's, both variants, and the robust fit's lobe exponent). Lavapipe ends a thread's
+    loops after 65535 iterations in all; the sweep's launches stay within that (fit.specular.SweepConfig)."""
     from fit_data import bonn
 
     z, _, _ = bonn(tmp_path, N=32)
@@ -105,7 +105,37 @@ def test_fit_matches_cpu(vulkan, tmp_path, method):
     ng = ng / np.linalg.norm(ng, axis=-1, keepdims=True)
     ang = np.degrees(np.arccos(np.clip((nc * ng).sum(-1), -1.0, 1.0)))
     assert float(ang.mean()) <= 0.05
-    assert json.loads((g / "report.json").read_text())       # the report is written on Vulkan too
+    rc, rg = (json.loads((d / "report.json").read_text()) for d in (c, g))
+    assert rg["exponent"] == rc["exponent"]
+    assert (rg["lobe_refit"] or {}).get("exponent") == (rc["lobe_refit"] or {}).get("exponent")
+
+
+def test_sweep_in_budgeted_launches_gives_the_same_bits(tmp_path):
+    """The specular sweep cut into launches by a small loop budget (as on lavapipe) sums in the same order: the
+    error curves are the same bits as in one launch per slice, and more than one launch ran."""
+    from clothlab.fit import specular as SP
+    from clothlab.fit.loader import load_stack
+    from clothlab.fit.lstsq import BTFFit
+    from fit_data import bonn
+
+    z, _, _ = bonn(tmp_path, N=16)
+    st = load_stack(z)[0]
+    f = BTFFit(*st.size, st.samples)
+    f.load(st)
+    f.fit_thesis(st.frontal_index())
+    f.specular_map()
+    sw = SP.SpecularSweep(f)
+    whole = sw.sweep()
+    n_whole = sw.launches
+    old = SP.SweepConfig.loop_budget
+    SP.SweepConfig.loop_budget = 1                 # (raised to one texel's worst case)
+    try:
+        cut = sw.sweep()
+    finally:
+        SP.SweepConfig.loop_budget = old
+    assert sw.launches > 4 * n_whole
+    for a, b in zip(whole, cut):
+        assert np.array_equal(a, b)
 
 
 def test_unavailable_backend_is_one_line(tmp_path):

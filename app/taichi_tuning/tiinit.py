@@ -95,7 +95,10 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
             note = f" (rasterizer in work groups of {PROBE_BLOCK}: its driver drops atomics in loops of wider ones)"
         cap = loop_cap()
         if cap is not None:
-            note += f" (its driver ends a thread's loops after {cap} iterations: large frames and fits come out cut short)"
+            from clothlab.fit.specular import SweepConfig
+
+            SweepConfig.loop_budget = cap // 2          # the specular sweep's launches end well before it
+            note += f" (its driver ends a thread's loops after {cap} iterations: large frames come out cut short)"
     print(f"clothlab: backend {backend}{note}", flush=True)     # (stdout, beside Taichi's own start line)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
