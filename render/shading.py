@@ -91,7 +91,16 @@ class LightBuffer:
             self.vp[k] = vp[k]
 
 
-BLOCK = 32            # pixels of a column (or of the list) that one task shades in its loops
+BLOCK = 32            # pixels of a column (or of the list) that one task shades in its loops (on the CPU)
+
+
+class ShadeConfig:
+    """How `shade` cuts the image into tasks, read when it compiles.
+    block: pixels one task takes through the stages. BLOCK on the CPU: the stage loops over a block are what
+    LLVM vectorizes. The app sets 1 on a GPU backend (one pixel a thread: the device's lanes are the vector),
+    where a block's local tables would only make the shader large (lavapipe took minutes to compile it)."""
+    block = BLOCK
+
 # a block's local tables, one row per value: R, what `fetch` read (triangle corners); G, what `surface` made of it
 R_P0, R_P1, R_P2, R_N0, R_N1, R_N2, R_UV0, R_UV1, R_UV2, R_FLAGS, R_COLOR, R_K, R_REFL = (0, 3, 6, 9, 12, 15, 18, 20, 22,
                                                                               24, 28, 31, 35)
@@ -124,28 +133,29 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
     n_taps (PCF taps). (W, H): the size drawn, in the corner of the fields (the render scale); pixel ids
     are x·HS + y with HS the fields' height.
 
-    A task takes BLOCK pixels (a piece of a column, or of the list) through a loop per stage: `fetch` (the
-    triangle behind each pixel, read by index: scalar), `surface` (the point, normals, uv: vectorized),
+    A task takes B = ShadeConfig.block pixels (a piece of a column, or of the list) through a loop per stage:
+    `fetch` (the triangle behind each pixel, read by index: scalar), `surface` (the point, normals, uv: vectorized),
     `material` (the cloth's maps, for the cloth's pixels: scalar), `light_pixel` (eq. 2.10: vectorized) and
     the stores. The stages pass their values on in local tables (R, G, one row per value, one column per
     pixel). The vectorized loops read and write only those, so LLVM can tell that nothing in them aliases; a
     loop that stores into a field stays scalar (after every such store the fields' addresses are reloaded).
     A block of sky only skips the surface and the lighting."""
     HS = image.shape[1]
+    B = ti.static(ShadeConfig.block)
     W = ti.cast(cst[OFFSET["W"]], ti.i32)
     H = ti.cast(cst[OFFSET["H"]], ti.i32)
-    nby = (H + BLOCK - 1) // BLOCK
+    nby = (H + B - 1) // B
     n_blocks = W * nby
     if mode == SHADE_LIST:
-        n_blocks = (todo_n[None] + BLOCK - 1) // BLOCK
+        n_blocks = (todo_n[None] + B - 1) // B
     for blk in range(n_blocks):
         listed = mode == SHADE_LIST
         static = mode == SHADE_STATIC or mode == SHADE_DARK
-        base = (blk // nby) * HS + (blk % nby) * BLOCK
-        nb = ti.min(BLOCK, H - (blk % nby) * BLOCK)
+        base = (blk // nby) * HS + (blk % nby) * B
+        nb = ti.min(B, H - (blk % nby) * B)
         if listed:
-            base = blk * BLOCK
-            nb = ti.min(BLOCK, todo_n[None] - base)
+            base = blk * B
+            nb = ti.min(B, todo_n[None] - base)
         # the frame's constants, read per block: values the loops below keep in registers (W and H from above
         # the loop would be reloaded from Taichi's global temporaries at every use)
         Wf, Hf = cst[OFFSET["W"]], cst[OFFSET["H"]]
@@ -166,15 +176,15 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
         pcf_radius, bias_c, bias_s = cst[OFFSET["pcf_radius"]], cst[OFFSET["bias_c"]], cst[OFFSET["bias_s"]]
         sky_reflect = cst[OFFSET["sky_reflect"]]
         out_mode = ti.cast(cst[OFFSET["out_mode"]], ti.i32)
-        pids = ti.Vector([0] * BLOCK)
-        tids = ti.Vector([-1] * BLOCK)       # the pixel's triangle, -1: sky
-        R = ti.Matrix.zero(ti.f32, N_R, BLOCK)
-        G = ti.Matrix.zero(ti.f32, N_G, BLOCK)
+        pids = ti.Vector([0] * B)
+        tids = ti.Vector([-1] * B)       # the pixel's triangle, -1: sky
+        R = ti.Matrix.zero(ti.f32, N_R, B)
+        G = ti.Matrix.zero(ti.f32, N_G, B)
         n_geo = 0
         # Every loop but the stores runs over the whole block (a short block repeats its last pixel): the
         # vectorized loops then never run their scalar remainder, whose rounding can differ in the last bit,
         # so a pixel gets the same bits whichever mode and block shade it.
-        for i in range(BLOCK):           # fetch: the triangle behind each pixel (scalar: loads by index)
+        for i in range(B):           # fetch: the triangle behind each pixel (scalar: loads by index)
             pid = base + ti.min(i, nb - 1)
             if listed:
                 pid = todo[base + ti.min(i, nb - 1)]
@@ -193,11 +203,11 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                     R[c, i], R[c + N_R // 2, i] = rv[c], rv[c + N_R // 2]
                 tids[i] = tid
                 n_geo += 1
-            if n_geo > BLOCK:            # never: an exit keeps LLVM from vectorizing this loop (its loads would be gathers)
+            if n_geo > B:            # never: an exit keeps LLVM from vectorizing this loop (its loads would be gathers)
                 break
         n_tex = 0
         if n_geo > 0:
-            for i in range(BLOCK):       # surface: the point, normals, uv (vectorized)
+            for i in range(B):       # surface: the point, normals, uv (vectorized)
                 pid = pids[i]
                 d = pixel_ray(pid // HS, pid % HS, Wf, Hf, right, up, fwd, sx, sy)
                 rv = ti.Vector([R[c, i] for c in ti.static(range(N_R))])       # this pixel's column of R
@@ -215,27 +225,27 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                 G[G_TRANS, i] = ti.select(rv[R_FLAGS + 2] > 0.5, translucency, 0.0)
                 n_tex += ti.select(textured & (tids[i] >= 0), 1, 0)
         if n_tex > 0:
-            for i in range(BLOCK):       # material: the cloth's maps (scalar: texture loads by index)
+            for i in range(B):       # material: the cloth's maps (scalar: texture loads by index)
                 if tids[i] >= 0 and R[R_FLAGS, i] > 0.5:
                     T_alb, T_amb, T_spec, n = material(
                         geom, tex, tids[i], G[G_B1, i], G[G_B2, i], ti.math.vec2(G[G_UV, i], G[G_UV + 1, i]),
                         vec3(G[G_N, i], G[G_N + 1, i], G[G_N + 2, i]), G[G_SGN, i], td, uv_scale, use_nmap, same_dims)
                     for c in ti.static(range(3)):
                         G[G_ALB + c, i], G[G_AMB + c, i], G[G_SPEC + c, i], G[G_N + c, i] = T_alb[c], T_amb[c], T_spec[c], n[c]
-        cr = ti.Vector([0.0] * BLOCK)
-        cgn = ti.Vector([0.0] * BLOCK)
-        cb = ti.Vector([0.0] * BLOCK)
-        fxb = ti.Vector([0] * BLOCK)
-        tapb = ti.Vector([0] * BLOCK)
-        thrb = ti.Vector([0.0] * BLOCK)
+        cr = ti.Vector([0.0] * B)
+        cgn = ti.Vector([0.0] * B)
+        cb = ti.Vector([0.0] * B)
+        fxb = ti.Vector([0] * B)
+        tapb = ti.Vector([0] * B)
+        thrb = ti.Vector([0.0] * B)
         if n_geo == 0:                   # all sky
-            for i in range(BLOCK):
+            for i in range(B):
                 pid = pids[i]
                 col = sky_color(pixel_ray(pid // HS, pid % HS, Wf, Hf, right, up, fwd, sx, sy), zenith, horizon)
                 cr[i], cgn[i], cb[i] = col[0], col[1], col[2]
                 fxb[i], tapb[i], thrb[i] = 1, -1, 0.0
         else:
-            for i in range(BLOCK):       # the lighting stage (vectorized)
+            for i in range(B):       # the lighting stage (vectorized)
                 pid = pids[i]
                 d = pixel_ray(pid // HS, pid % HS, Wf, Hf, right, up, fwd, sx, sy)
                 gv = ti.Vector([G[c, i] for c in ti.static(range(N_G))])       # this pixel's column of G

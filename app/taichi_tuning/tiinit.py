@@ -81,6 +81,10 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
         raise UserError(f"--arch {arch}: this machine has no {arch} backend (Taichi offered {backend}); "
                         "try --arch gpu or --arch cpu")
     note = ""
+    if backend not in CPU_BACKENDS:
+        from clothlab.render.shading import ShadeConfig
+
+        ShadeConfig.block = 1             # one pixel a GPU thread (render/shading.py)
     if backend not in CPU_BACKENDS + ("cuda", "amdgpu"):
         from clothlab.app.taichi_tuning.backend_probe import PROBE_BLOCK, atomics_in_loops_ok, loop_cap
 
