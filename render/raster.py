@@ -29,8 +29,12 @@ TARGET_VIS, TARGET_DEPTH, TARGET_VIS_ID = 0, 1, 2
 class RasterConfig:
     """How the rasterizer loops over triangles are launched, read when their kernels compile.
     block_dim: threads per work group (0: the backend's default; the app sets a smaller one on a driver that
-    gets atomics inside loops wrong in wider groups, app/taichi_tuning/backend_probe.py)."""
+    gets atomics inside loops wrong in wider groups, app/taichi_tuning/backend_probe.py).
+    loop_budget: loop iterations one thread may run (0: no limit; the app sets one below the cap of a driver that
+    ends a thread's loops after a fixed number in all). With a budget each triangle is rasterized by several
+    threads, one per band of columns (`column_bands`), so that none loops over more pixels than the budget."""
     block_dim = 0
+    loop_budget = 0
 
 
 vec2, vec3, vec4 = ti.math.vec2, ti.math.vec3, ti.math.vec4
@@ -223,14 +227,26 @@ def project3(vp, drow, a, b, c, n, W, H):
 
 
 @ti.func
+def column_bands(W, H):
+    """Bands of columns each triangle is cut into (RasterConfig.loop_budget): as many as keep one band's pixels of
+    a W x H target within the budget; 1 without a budget."""
+    nb = 1
+    if ti.static(RasterConfig.loop_budget):
+        cols = ti.max(1, RasterConfig.loop_budget // ti.max(H, 1))
+        nb = (W + cols - 1) // cols
+    return nb
+
+
+@ti.func
 def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
                mask: ti.template(), target: ti.template(), slot, mode: ti.template(),
-               dirty: ti.template(), dslot, track, trackf: ti.template()):
+               dirty: ti.template(), dslot, track, trackf: ti.template(), band, n_bands):
     """Rasterize a triangle whose vertices (all in front of the near plane) project to q_i = (x, y, 1/w,
     depth) (render.raster.project); e_i = barycentrics of vertex i in the original triangle (for clipped
     pieces). mode (compile-time): TARGET_VIS the visibility buffer's depth sweep, TARGET_VIS_ID its id sweep
     (after the depth sweep of the same triangles), TARGET_DEPTH a shadow depth map target[slot]. track != 0:
-    grow dirty[dslot] by the triangle's pixel box where trackf asks."""
+    grow dirty[dslot] by the triangle's pixel box where trackf asks. Only the columns of band `band` of
+    `n_bands` (column_bands) are drawn: all of them with one band."""
     s0, s1, s2 = vec2(q0[0], q0[1]), vec2(q1[0], q1[1]), vec2(q2[0], q2[1])
     iw0, iw1, iw2 = q0[2], q1[2], q2[2]
     d0, d1, d2 = q0[3], q1[3], q2[3]
@@ -254,7 +270,11 @@ def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
         # outside, rows inside: y is the contiguous index of the buffers ([x, y] and [slot, x, y]).
         a0y = (s2[0] - s1[0]) * inv_area
         a1y = (s0[0] - s2[0]) * inv_area
-        for px in range(x0, x1 + 1):
+        cx0, cx1 = x0, x1
+        if n_bands > 1:
+            cols = (W + n_bands - 1) // n_bands
+            cx0, cx1 = ti.max(x0, band * cols), ti.min(x1, band * cols + cols - 1)
+        for px in range(cx0, cx1 + 1):
             fx = px + 0.5
             fy = y0 + 0.5
             l0 = edge(s1, s2, fx, fy) * inv_area
@@ -296,8 +316,9 @@ def raster_sub(q0, q1, q2, e0, e1, e2, W, H, tid, uv0, uv1, uv2, alpha,
 @ti.func
 def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_alive: ti.template(), cloth_ny,
                     mask: ti.template(), has_mask, target: ti.template(), slot, mode: ti.template(),
-                    dirty: ti.template(), dslot, track, trackf: ti.template(), pre: ti.template()):
-    """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces.
+                    dirty: ti.template(), dslot, track, trackf: ti.template(), pre: ti.template(), band, n_bands):
+    """Cull dead cloth quads, clip against the near plane (depth ≥ near), rasterize the pieces (their columns of
+    band `band` of `n_bands`, raster_sub).
     pre (compile-time): the vertices' projections are in geom.vscr (the camera pass, project_vertices);
     otherwise each triangle projects its own (the shadow pass: one map per slot)."""
     alive = 1
@@ -362,7 +383,7 @@ def raster_triangle(geom: ti.template(), t, n_cloth, vp, drow, near, W, H, quad_
             if piece == 1:
                 S1, S2, h1, h2 = R1, R2, g1, g2
             raster_sub(qA, S1, S2, eA, h1, h2, W, H, t, uv0, uv1, uv2, alpha, mask, target, slot,
-                       mode, dirty, dslot, track, trackf)
+                       mode, dirty, dslot, track, trackf, band, n_bands)
 
 
 @ti.func

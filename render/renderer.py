@@ -38,7 +38,7 @@ from .cloth_fields import ClothFields
 from .material import Material, plain_material
 from .normalmap import PackedTextures
 from .raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, RasterConfig,
-                           VisBuffer, project_vertices, raster_triangle)
+                           VisBuffer, column_bands, project_vertices, raster_triangle)
 from .settings import RenderSettings
 from .classify import classify
 from .frame_constants import N_CONSTANTS, pack_constants
@@ -223,15 +223,22 @@ class Renderer:
                     vis.depth[x, y] = EMPTY_DEPTH
                     vis.id[x, y] = EMPTY_ID
             project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
-        if ti.static(RasterConfig.block_dim):
+        if ti.static(RasterConfig.loop_budget):          # a thread per triangle and band of columns
+            nb = column_bands(W, H)
+            ti.loop_config(block_dim=RasterConfig.block_dim)
+            for t, b in ti.ndrange((t0, t1), nb):
+                raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True,
+                                b, nb)
+        elif ti.static(RasterConfig.block_dim):
             ti.loop_config(block_dim=RasterConfig.block_dim)
             for t in range(t0, t1):
                 raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
-                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True, 0, 1)
         else:
             for t in range(t0, t1):
                 raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
-                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True, 0, 1)
 
     def _draw_vis(self, g, mask, has, alive, ny, t0, t1, track, W, H, clear, nv):
         """_raster_vis's two sweeps of triangles [t0, t1) (the id sweep tracks no dirty rectangle)."""
@@ -258,15 +265,21 @@ class Renderer:
                        has_mask: ti.i32, alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32,
                        track: ti.i32):
         S = sm.size
-        if ti.static(RasterConfig.block_dim):
+        if ti.static(RasterConfig.loop_budget):          # a thread per triangle and band of columns
+            nb = column_bands(S, S)
+            ti.loop_config(block_dim=RasterConfig.block_dim)
+            for s, t, b in ti.ndrange(n_slots, (t0, t1), nb):
+                raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, b, nb)
+        elif ti.static(RasterConfig.block_dim):
             ti.loop_config(block_dim=RasterConfig.block_dim)
             for s, t in ti.ndrange(n_slots, (t0, t1)):
                 raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
-                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, 0, 1)
         else:
             for s, t in ti.ndrange(n_slots, (t0, t1)):
                 raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
-                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, 0, 1)
 
     @ti.kernel
     def _restore(self, vis: ti.template(), vis_static: ti.template(), sm: ti.template(), n_slots: ti.i32,

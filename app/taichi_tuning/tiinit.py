@@ -101,8 +101,11 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
         if cap is not None:
             from clothlab.fit.specular import SweepConfig
 
+            from clothlab.render.raster import RasterConfig
+
             SweepConfig.loop_budget = cap // 2          # the specular sweep's launches end well before it
-            note += f" (its driver ends a thread's loops after {cap} iterations: large frames come out cut short)"
+            RasterConfig.loop_budget = cap // 2         # and a triangle's pixels are shared out in bands of columns
+            note += f" (its driver ends a thread's loops after {cap} iterations: the long loops are cut in pieces)"
     print(f"clothlab: backend {backend}{note}", flush=True)     # (stdout, beside Taichi's own start line)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
