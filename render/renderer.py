@@ -225,7 +225,7 @@ class Renderer:
             project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
         if ti.static(RasterConfig.loop_budget):          # a thread per triangle and band of columns
             nb = column_bands(W, H)
-            ti.loop_config(block_dim=RasterConfig.block_dim)
+            ti.loop_config(block_dim=RasterConfig.block_dim or 128)     # (0: Taichi's default work group)
             for t, b in ti.ndrange((t0, t1), nb):
                 raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
                                 alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True,
@@ -267,7 +267,7 @@ class Renderer:
         S = sm.size
         if ti.static(RasterConfig.loop_budget):          # a thread per triangle and band of columns
             nb = column_bands(S, S)
-            ti.loop_config(block_dim=RasterConfig.block_dim)
+            ti.loop_config(block_dim=RasterConfig.block_dim or 128)
             for s, t, b in ti.ndrange(n_slots, (t0, t1), nb):
                 raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
                                 sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, b, nb)

@@ -211,3 +211,35 @@ def test_windblown_cloth_same_bits_on_both_plans():
             w.step()
     assert serial._plan.kind == "serial" and gpu_plan._plan.kind == "parallel"
     assert np.array_equal(serial.positions(), gpu_plan.positions())
+
+
+def test_raster_in_column_bands_gives_the_same_image():
+    """Under a loop budget (a driver's loop cap, render.raster.RasterConfig) every triangle is rasterized in bands
+    of columns, a thread each, in the camera pass and the shadow pass: the drape's frame is the same bits as with
+    one thread per triangle. (On the CPU, with renderers built apart so that each compiles its own kernels.)"""
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.app.scene.scene_render import camera_for, lights_for, settings_for_scene
+    from clothlab.app.scene.world_view import bind_world
+    from clothlab.render.raster import RasterConfig
+    from clothlab.render.renderer import Renderer
+    from clothlab.render.settings import RenderSettings
+    from clothlab.sim.world import World
+
+    scene = load_scene("drape", res=16)
+    world = World(scene)
+    world.advance(20)
+    st = settings_for_scene(scene)
+    rig, cam = lights_for(scene, st), camera_for(scene, st)
+    images = []
+    old = RasterConfig.loop_budget
+    for budget in (0, 1500):         # 96 x 64 pixels in 5 bands of columns, the 256² shadow map in 52
+        RasterConfig.loop_budget = budget
+        try:
+            r = Renderer(RenderSettings(width=96, height=64, shadow_size=256).validate())
+            bind_world(r, world)
+            r.render(cam, rig)
+            images.append(r.image.to_numpy())
+        finally:
+            RasterConfig.loop_budget = old
+    assert images[0].std() > 0.01
+    assert np.array_equal(images[0], images[1])
