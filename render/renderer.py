@@ -195,15 +195,19 @@ class Renderer:
         return self.size
 
     # ------------------------------------------------------------------ kernels
+    # The shadow maps (slot, x, y) by columns, a thread each: a thread per texel of seven 4096² maps would be more
+    # work groups than a Vulkan dispatch may have (65535 along x, lavapipe's and many devices' limit).
     @ti.kernel
     def _clear_depth(self, f: ti.template()):
-        for I in ti.grouped(f):
-            f[I] = EMPTY_DEPTH
+        for s, x in ti.ndrange(f.shape[0], f.shape[1]):
+            for y in range(f.shape[2]):
+                f[s, x, y] = EMPTY_DEPTH
 
     @ti.kernel
     def _copy(self, dst: ti.template(), src: ti.template()):
-        for I in ti.grouped(dst):
-            dst[I] = src[I]
+        for s, x in ti.ndrange(dst.shape[0], dst.shape[1]):
+            for y in range(dst.shape[2]):
+                dst[s, x, y] = src[s, x, y]
 
     # One rasterizer kernel per target kind, for the static geometry (once per camera / light setup, into the
     # live buffer, then copied to the cache) and for the cloth (every frame): half the kernels to build at start.
