@@ -1,7 +1,7 @@
 """The same commands on Taichi's Vulkan backend (a GPU's SPIR-V code path; lavapipe, Mesa's CPU driver, where
 there is no GPU) against the CPU: each backend in its own `clothlab` process, compared on what it wrote.
-Skipped with a reason where no Vulkan device is present. Cold, a Vulkan process compiles every shader (slow on
-lavapipe): the default run keeps one render, one simulate and one fit; the other scenes are `slow`."""
+Skipped with a reason where no Vulkan device is present. Every scene runs by default: cold, a Vulkan process's
+compile of what a frame needs takes seconds on lavapipe (docs/performance.md, "GPU backends")."""
 import functools
 import json
 import os
@@ -17,7 +17,6 @@ pytestmark = pytest.mark.gpu
 
 VK = {"VK_ICD_FILENAMES": os.environ.get("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")}
 SCENES = ["drape", "hang", "tear", "terrain", "wind"]
-FAST_SCENES = {"drape"}
 
 
 @functools.lru_cache(maxsize=1)
@@ -52,10 +51,6 @@ def run_both(args, tmp_path, name, suffix=""):
     return outs
 
 
-def scene_params(scenes):
-    return [s if s in FAST_SCENES else pytest.param(s, marks=pytest.mark.slow) for s in scenes]
-
-
 def off_fraction(a, b, tol=16):
     """Fraction of pixels whose largest channel difference exceeds tol (8-bit)."""
     return float((np.abs(a.astype(np.int32) - b.astype(np.int32)).max(axis=2) > tol).mean())
@@ -68,7 +63,7 @@ def test_off_fraction_counts_pixels():
     assert off_fraction(a, b) == 2 / 20
 
 
-@pytest.mark.parametrize("scene", scene_params(SCENES))
+@pytest.mark.parametrize("scene", SCENES)
 def test_render_frame_matches_cpu(vulkan, tmp_path, scene):
     """One frame (the scene's lights and shadows, plain cloth): at most 1 % of the pixels off by more than 16/255."""
     from PIL import Image
@@ -81,7 +76,7 @@ def test_render_frame_matches_cpu(vulkan, tmp_path, scene):
     assert off_fraction(a, b) <= 0.01
 
 
-@pytest.mark.parametrize("scene", scene_params(SCENES))
+@pytest.mark.parametrize("scene", SCENES)
 def test_simulate_matches_cpu(vulkan, tmp_path, scene):
     """0.5 s of the scene: mean |dx| <= 1e-3 m between the backends' final positions. (The windblown scenes amplify
     a last-bit difference about tenfold a step: they agree because both backends round alike, fast math off.)"""
@@ -91,7 +86,7 @@ def test_simulate_matches_cpu(vulkan, tmp_path, scene):
     assert float(np.linalg.norm(x - y, axis=-1).mean()) <= 1e-3
 
 
-@pytest.mark.parametrize("method", ["thesis", pytest.param("robust", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("method", ["thesis", "robust"])
 def test_fit_matches_cpu(vulkan, tmp_path, method):
     """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees, and the same
     specular exponents (the sweep's, both variants, and the robust fit's lobe exponent). Lavapipe ends a thread's
