@@ -36,7 +36,6 @@ LOG2 = math.log(2.0)
 CENTERS = np.concatenate([[0.0], np.exp(LOG_LMIN + (np.arange(1, NBINS) - 0.5) * LOG_STEP)])
 
 
-
 class SweepConfig:
     """How the sweep's launches are cut, read at every sweep.
     loop_budget: loop iterations one thread may run in one launch (the app sets it below the driver's cap where a
