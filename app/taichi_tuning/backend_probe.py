@@ -9,10 +9,10 @@ answer is right; `app.taichi_tuning.tiinit` then has the rasterizer loops run in
 
 A cap on loop iterations: lavapipe also ends every invocation's loops after about 65535 iterations in all
 (a guard against endless shaders), silently: the iterations of every loop one thread runs in a launch count
-together, and past the cap each loop stops. `loop_cap()` measures it; `app.taichi_tuning.tiinit` gives the
-specular sweep a loop budget of half of it (fit.specular.SweepConfig: more, shorter launches, the same sums) and
-names it in the backend line, since other work one thread loops over beyond it (the triangles of a large
-frame) comes out cut short.
+together, and past the cap each loop stops. `loop_cap()` measures it; `app.taichi_tuning.tiinit` names it in
+the backend line and gives the long loops a budget of half of it: the fit's specular sweep
+(fit.specular.SweepConfig: more, shorter launches, the same sums) and the rasterizer (render.raster.RasterConfig:
+a thread per triangle and band of columns, the same pixels).
 """
 import numpy as np
 

@@ -44,7 +44,7 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     # (the CPU) may reassociate a sum of three products (a norm, a dot product) and trade a reciprocal and a
     # product for a division, where the SPIR-V backends keep the written order; the windblown cloth amplifies
     # such a last-bit difference about tenfold a step, so the CPU and Vulkan runs of one scene part ways within a
-    # few tenths of a second. Without it both give the same bits (docs/performance.md, "Backends").
+    # few tenths of a second. Without it both give the same bits (docs/performance.md, "GPU backends").
     kwargs.setdefault("fast_math", False)
     # Taichi's own control-flow-graph optimization (store forwarding, dead-store elimination on its IR) grows
     # faster than linearly with a kernel's size: on the staged shading kernel it was most of a cold compile, and
@@ -100,7 +100,6 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
         cap = loop_cap()
         if cap is not None:
             from clothlab.fit.specular import SweepConfig
-
             from clothlab.render.raster import RasterConfig
 
             SweepConfig.loop_budget = cap // 2          # the specular sweep's launches end well before it
