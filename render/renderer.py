@@ -38,7 +38,7 @@ from .cloth_fields import ClothFields
 from .material import Material, plain_material
 from .normalmap import PackedTextures
 from .raster import (EMPTY_DEPTH, EMPTY_ID, TARGET_DEPTH, TARGET_VIS, TARGET_VIS_ID, GeometryBuffers, RasterConfig,
-                           VisBuffer, project_vertices, raster_triangle)
+                           VisBuffer, column_bands, project_vertices, raster_triangle)
 from .settings import RenderSettings
 from .classify import classify
 from .frame_constants import N_CONSTANTS, pack_constants
@@ -195,15 +195,19 @@ class Renderer:
         return self.size
 
     # ------------------------------------------------------------------ kernels
+    # The shadow maps (slot, x, y) by columns, a thread each: a thread per texel of seven 4096² maps would be more
+    # work groups than a Vulkan dispatch may have (65535 along x, lavapipe's and many devices' limit).
     @ti.kernel
     def _clear_depth(self, f: ti.template()):
-        for I in ti.grouped(f):
-            f[I] = EMPTY_DEPTH
+        for s, x in ti.ndrange(f.shape[0], f.shape[1]):
+            for y in range(f.shape[2]):
+                f[s, x, y] = EMPTY_DEPTH
 
     @ti.kernel
     def _copy(self, dst: ti.template(), src: ti.template()):
-        for I in ti.grouped(dst):
-            dst[I] = src[I]
+        for s, x in ti.ndrange(dst.shape[0], dst.shape[1]):
+            for y in range(dst.shape[2]):
+                dst[s, x, y] = src[s, x, y]
 
     # One rasterizer kernel per target kind, for the static geometry (once per camera / light setup, into the
     # live buffer, then copied to the cache) and for the cloth (every frame): half the kernels to build at start.
@@ -223,15 +227,22 @@ class Renderer:
                     vis.depth[x, y] = EMPTY_DEPTH
                     vis.id[x, y] = EMPTY_ID
             project_vertices(geom, self.cam_vp[None], self.cam_drow[None], nv, W, H)
-        if ti.static(RasterConfig.block_dim):
+        if ti.static(RasterConfig.loop_budget):          # a thread per triangle and band of columns
+            nb = column_bands(W, H)
+            ti.loop_config(block_dim=RasterConfig.block_dim or 128)     # (0: Taichi's default work group)
+            for t, b in ti.ndrange((t0, t1), nb):
+                raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True,
+                                b, nb)
+        elif ti.static(RasterConfig.block_dim):
             ti.loop_config(block_dim=RasterConfig.block_dim)
             for t in range(t0, t1):
                 raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
-                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True, 0, 1)
         else:
             for t in range(t0, t1):
                 raster_triangle(geom, t, n_cloth, self.cam_vp[None], self.cam_drow[None], self.cam_near[None], W, H,
-                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True)
+                                alive, ny, mask, has_mask, vis, 0, sweep, self.dirty, 0, track, self.trackf, True, 0, 1)
 
     def _draw_vis(self, g, mask, has, alive, ny, t0, t1, track, W, H, clear, nv):
         """_raster_vis's two sweeps of triangles [t0, t1) (the id sweep tracks no dirty rectangle)."""
@@ -258,15 +269,21 @@ class Renderer:
                        has_mask: ti.i32, alive: ti.template(), ny: ti.i32, t0: ti.i32, t1: ti.i32, n_cloth: ti.i32,
                        track: ti.i32):
         S = sm.size
-        if ti.static(RasterConfig.block_dim):
+        if ti.static(RasterConfig.loop_budget):          # a thread per triangle and band of columns
+            nb = column_bands(S, S)
+            ti.loop_config(block_dim=RasterConfig.block_dim or 128)
+            for s, t, b in ti.ndrange(n_slots, (t0, t1), nb):
+                raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, b, nb)
+        elif ti.static(RasterConfig.block_dim):
             ti.loop_config(block_dim=RasterConfig.block_dim)
             for s, t in ti.ndrange(n_slots, (t0, t1)):
                 raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
-                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, 0, 1)
         else:
             for s, t in ti.ndrange(n_slots, (t0, t1)):
                 raster_triangle(geom, t, n_cloth, sm.vp[s], sm.drow[s], sm.par[s][2], S, S, alive, ny, mask, has_mask,
-                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False)
+                                sm.depth, s, TARGET_DEPTH, self.dirty, s + 1, track, self.trackf, False, 0, 1)
 
     @ti.kernel
     def _restore(self, vis: ti.template(), vis_static: ti.template(), sm: ti.template(), n_slots: ti.i32,

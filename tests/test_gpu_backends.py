@@ -1,7 +1,7 @@
 """The same commands on Taichi's Vulkan backend (a GPU's SPIR-V code path; lavapipe, Mesa's CPU driver, where
 there is no GPU) against the CPU: each backend in its own `clothlab` process, compared on what it wrote.
-Skipped with a reason where no Vulkan device is present. Cold, a Vulkan process compiles every shader (slow on
-lavapipe): the default run keeps one render, one simulate and one fit; the other scenes are `slow`."""
+Skipped with a reason where no Vulkan device is present. Every scene runs by default: cold, a Vulkan process's
+compile of what a frame needs takes seconds on lavapipe (docs/performance.md, "GPU backends")."""
 import functools
 import json
 import os
@@ -17,7 +17,6 @@ pytestmark = pytest.mark.gpu
 
 VK = {"VK_ICD_FILENAMES": os.environ.get("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")}
 SCENES = ["drape", "hang", "tear", "terrain", "wind", "box", "cylinder"]
-FAST_SCENES = {"drape"}
 
 
 @functools.lru_cache(maxsize=1)
@@ -52,10 +51,6 @@ def run_both(args, tmp_path, name, suffix=""):
     return outs
 
 
-def scene_params(scenes):
-    return [s if s in FAST_SCENES else pytest.param(s, marks=pytest.mark.slow) for s in scenes]
-
-
 def off_fraction(a, b, tol=16):
     """Fraction of pixels whose largest channel difference exceeds tol (8-bit)."""
     return float((np.abs(a.astype(np.int32) - b.astype(np.int32)).max(axis=2) > tol).mean())
@@ -68,7 +63,7 @@ def test_off_fraction_counts_pixels():
     assert off_fraction(a, b) == 2 / 20
 
 
-@pytest.mark.parametrize("scene", scene_params(SCENES))
+@pytest.mark.parametrize("scene", SCENES)
 def test_render_frame_matches_cpu(vulkan, tmp_path, scene):
     """One frame (the scene's lights and shadows, plain cloth): at most 1 % of the pixels off by more than 16/255."""
     from PIL import Image
@@ -81,30 +76,21 @@ def test_render_frame_matches_cpu(vulkan, tmp_path, scene):
     assert off_fraction(a, b) <= 0.01
 
 
-# open: after 0.5 s these differ from the CPU by more than 1e-3 m (tear 1.03e-3, wind 1.05e-2 measured; the same
-# with the CPU on the parallel solver too), where drape, hang and terrain agree
-SIM_OPEN = {"tear", "wind"}
-
-
-def sim_params():
-    return [pytest.param(s, marks=[pytest.mark.slow, pytest.mark.xfail(reason="differs from the CPU: open", strict=False)])
-            if s in SIM_OPEN else p for s, p in zip(SCENES, scene_params(SCENES))]
-
-
-@pytest.mark.parametrize("scene", sim_params())
+@pytest.mark.parametrize("scene", SCENES)
 def test_simulate_matches_cpu(vulkan, tmp_path, scene):
-    """0.5 s of the scene: mean |dx| <= 1e-3 m between the backends' final positions."""
+    """0.5 s of the scene: mean |dx| <= 1e-3 m between the backends' final positions. (The windblown scenes amplify
+    a last-bit difference about tenfold a step: they agree because both backends round alike, fast math off.)"""
     c, g = run_both(("simulate", "--scene", scene, "--seconds", "0.5"), tmp_path, scene)
     x, y = np.load(c / "positions.npy"), np.load(g / "positions.npy")
     assert x.shape == y.shape and np.isfinite(y).all()
     assert float(np.linalg.norm(x - y, axis=-1).mean()) <= 1e-3
 
 
-@pytest.mark.parametrize("method", ["thesis", pytest.param("robust", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("method", ["thesis", "robust"])
 def test_fit_matches_cpu(vulkan, tmp_path, method):
-    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees. (Open: on
-    lavapipe the specular exponent sweep differs, its per-sample loop over the texels being cut at the driver's
-    loop cap; the normals do not depend on it.)"""
+    """A 32² synthetic wool stack: mean angle between the backends' normal maps <= 0.05 degrees, and the same
+    specular exponents (the sweep's, both variants, and the robust fit's lobe exponent). Lavapipe ends a thread's
+    loops after 65535 iterations in all; the sweep's launches stay within that (fit.specular.SweepConfig)."""
     from fit_data import bonn
 
     z, _, _ = bonn(tmp_path, N=32)
@@ -114,7 +100,37 @@ def test_fit_matches_cpu(vulkan, tmp_path, method):
     ng = ng / np.linalg.norm(ng, axis=-1, keepdims=True)
     ang = np.degrees(np.arccos(np.clip((nc * ng).sum(-1), -1.0, 1.0)))
     assert float(ang.mean()) <= 0.05
-    assert json.loads((g / "report.json").read_text())       # the report is written on Vulkan too
+    rc, rg = (json.loads((d / "report.json").read_text()) for d in (c, g))
+    assert rg["exponent"] == rc["exponent"]
+    assert (rg["lobe_refit"] or {}).get("exponent") == (rc["lobe_refit"] or {}).get("exponent")
+
+
+def test_sweep_in_budgeted_launches_gives_the_same_bits(tmp_path):
+    """The specular sweep cut into launches by a small loop budget (as on lavapipe) sums in the same order: the
+    error curves are the same bits as in one launch per slice, and more than one launch ran."""
+    from clothlab.fit import specular as SP
+    from clothlab.fit.loader import load_stack
+    from clothlab.fit.lstsq import BTFFit
+    from fit_data import bonn
+
+    z, _, _ = bonn(tmp_path, N=16)
+    st = load_stack(z)[0]
+    f = BTFFit(*st.size, st.samples)
+    f.load(st)
+    f.fit_thesis(st.frontal_index())
+    f.specular_map()
+    sw = SP.SpecularSweep(f)
+    whole = sw.sweep()
+    n_whole = sw.launches
+    old = SP.SweepConfig.loop_budget
+    SP.SweepConfig.loop_budget = 1                 # (raised to one texel's worst case)
+    try:
+        cut = sw.sweep()
+    finally:
+        SP.SweepConfig.loop_budget = old
+    assert sw.launches > 4 * n_whole
+    for a, b in zip(whole, cut):
+        assert np.array_equal(a, b)
 
 
 def test_unavailable_backend_is_one_line(tmp_path):
@@ -147,3 +163,78 @@ def test_loop_cap_probe_on_the_cpu():
     from clothlab.app.taichi_tuning.backend_probe import loop_cap
 
     assert loop_cap() is None
+
+
+def test_float_sums_in_the_written_order():
+    """The process's kernels add in the order written (fast math off, app/taichi_tuning/tiinit.py), as the SPIR-V
+    backends do: the squared length of a cross product (a cloth normal's, sim/cloth.py) and a dot product give
+    numpy's left-to-right float32 sums, bit for bit. (With fast math, LLVM regroups about a quarter of the former.)"""
+    import taichi as ti
+
+    rng = np.random.default_rng(3)
+    a, b = (rng.uniform(-1.5, 1.5, (64, 64, 3)).astype(np.float32) for _ in range(2))
+    fa, fb = (ti.Vector.field(3, ti.f32, shape=(64, 64)) for _ in range(2))
+    out = ti.field(ti.f32, shape=(2, 64, 64))
+    fa.from_numpy(a)
+    fb.from_numpy(b)
+
+    @ti.kernel
+    def sums():
+        for i, j in fa:
+            out[0, i, j] = fa[i, j].cross(fb[i, j]).norm_sqr()
+            out[1, i, j] = fa[i, j].dot(fb[i, j])
+
+    sums()
+    got = out.to_numpy()
+    x, y = a.transpose(2, 0, 1), b.transpose(2, 0, 1)
+    n = (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+    assert np.array_equal(got[0], (n[0] * n[0] + n[1] * n[1]) + n[2] * n[2])
+    assert np.array_equal(got[1], (x[0] * y[0] + x[1] * y[1]) + x[2] * y[2])
+
+
+def test_windblown_cloth_same_bits_on_both_plans():
+    """The wind scene on the one-thread step and on the GPU's plan (parallel loops, a chain per thread), both on the
+    CPU: the same positions bit for bit after 0.3 s, past the cloth meeting the sphere (where a last-bit difference
+    grows tenfold a step)."""
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.sim.world import World
+
+    scene = load_scene("wind")
+    serial, gpu_plan = World(scene, arch="cpu"), World(scene, arch="gpu")
+    for w in (serial, gpu_plan):
+        for _ in range(30):
+            w.step()
+    assert serial._plan.kind == "serial" and gpu_plan._plan.kind == "parallel"
+    assert np.array_equal(serial.positions(), gpu_plan.positions())
+
+
+def test_raster_in_column_bands_gives_the_same_image():
+    """Under a loop budget (a driver's loop cap, render.raster.RasterConfig) every triangle is rasterized in bands
+    of columns, a thread each, in the camera pass and the shadow pass: the drape's frame is the same bits as with
+    one thread per triangle. (On the CPU, with renderers built apart so that each compiles its own kernels.)"""
+    from clothlab.app.scene.scene_file import load_scene
+    from clothlab.app.scene.scene_render import camera_for, lights_for, settings_for_scene
+    from clothlab.app.scene.world_view import bind_world
+    from clothlab.render.raster import RasterConfig
+    from clothlab.render.renderer import Renderer
+    from clothlab.render.settings import RenderSettings
+    from clothlab.sim.world import World
+
+    scene = load_scene("drape", res=16)
+    world = World(scene)
+    world.advance(20)
+    st = settings_for_scene(scene)
+    rig, cam = lights_for(scene, st), camera_for(scene, st)
+    images = []
+    old = RasterConfig.loop_budget
+    for budget in (0, 1500):         # 96 x 64 pixels in 5 bands of columns, the 256² shadow map in 52
+        RasterConfig.loop_budget = budget
+        try:
+            r = Renderer(RenderSettings(width=96, height=64, shadow_size=256).validate())
+            bind_world(r, world)
+            r.render(cam, rig)
+            images.append(r.image.to_numpy())
+        finally:
+            RasterConfig.loop_budget = old
+    assert images[0].std() > 0.01
+    assert np.array_equal(images[0], images[1])

@@ -40,6 +40,12 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
     kwargs.setdefault("default_fp", ti.f32)
     kwargs.setdefault("random_seed", 0)
     kwargs.setdefault("log_level", ti.WARN)
+    # Float arithmetic in the order the kernel writes it, on every backend. With Taichi's default fast math, LLVM
+    # (the CPU) may reassociate a sum of three products (a norm, a dot product) and trade a reciprocal and a
+    # product for a division, where the SPIR-V backends keep the written order; the windblown cloth amplifies
+    # such a last-bit difference about tenfold a step, so the CPU and Vulkan runs of one scene part ways within a
+    # few tenths of a second. Without it both give the same bits (docs/performance.md, "GPU backends").
+    kwargs.setdefault("fast_math", False)
     # Taichi's own control-flow-graph optimization (store forwarding, dead-store elimination on its IR) grows
     # faster than linearly with a kernel's size: on the staged shading kernel it was most of a cold compile, and
     # the images are identical without it. LLVM does the same work on the generated code, so warm kernels run
@@ -75,6 +81,10 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
         raise UserError(f"--arch {arch}: this machine has no {arch} backend (Taichi offered {backend}); "
                         "try --arch gpu or --arch cpu")
     note = ""
+    if backend not in CPU_BACKENDS:
+        from clothlab.render.shading import ShadeConfig
+
+        ShadeConfig.block = 1             # one pixel a GPU thread (render/shading.py)
     if backend not in CPU_BACKENDS + ("cuda", "amdgpu"):
         from clothlab.app.taichi_tuning.backend_probe import PROBE_BLOCK, atomics_in_loops_ok, loop_cap
 
@@ -89,7 +99,12 @@ def init_taichi(arch: str = "cpu", debug: bool = False, codegen: str = "lean", *
             note = f" (rasterizer in work groups of {PROBE_BLOCK}: its driver drops atomics in loops of wider ones)"
         cap = loop_cap()
         if cap is not None:
-            note += f" (its driver ends a thread's loops after {cap} iterations: large frames and fits come out cut short)"
+            from clothlab.fit.specular import SweepConfig
+            from clothlab.render.raster import RasterConfig
+
+            SweepConfig.loop_budget = cap // 2          # the specular sweep's launches end well before it
+            RasterConfig.loop_budget = cap // 2         # and a triangle's pixels are shared out in bands of columns
+            note += f" (its driver ends a thread's loops after {cap} iterations: the long loops are cut in pieces)"
     print(f"clothlab: backend {backend}{note}", flush=True)     # (stdout, beside Taichi's own start line)
     if profile:
         startup_profile.note("init_s", time.perf_counter() - t0)
