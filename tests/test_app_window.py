@@ -503,3 +503,44 @@ def test_c_key_turns_the_split_screen_on_in_a_real_window(xdisplay, tmp_path):
     assert np.abs(left - right).mean() > 2.0                          # two different cloths, not one twice
     lab = _label_pixels(img[:H // 8].astype(np.uint8))
     assert lab[:, x0:x0 + hw].any() and lab[:, x0 + hw:].any()        # each half's label drawn
+
+
+OFFSCREEN_FIRST_FRAME = """
+import sys
+from clothlab.app.taichi_tuning import apply
+apply()
+from clothlab.app.taichi_tuning.tiinit import init_taichi
+init_taichi("cpu")
+from clothlab.app.sandbox.setup import build_sandbox
+sb, _rig = build_sandbox(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), material="plain", arch="cpu")
+sb.render()
+sb.renderer.save_png(sys.argv[4])
+"""
+
+
+@needs_x
+@pytest.mark.gpu
+@pytest.mark.parametrize("arch", ["cpu", "gpu"])
+def test_the_window_shows_the_offscreen_frame(xdisplay, tmp_path, arch):
+    """`clothlab run --paused --hide-panel` (the whole window is the picture, the cloth as the scene starts) on the
+    CPU and on Vulkan: the window's screenshot matches the CPU's offscreen frame of the same sandbox, at most 1 % of
+    the pixels off by more than 16/255. The panel hidden leaves nothing of GGUI's own in the picture."""
+    from PIL import Image
+
+    w, h = 320, 180
+    shot = tmp_path / f"window_{arch}.png"
+    r = clothlab("run", "--scene", "drape", "--width", w, "--height", h, "--material", "plain", "--paused",
+                 "--hide-panel", "--exit-after-frames", 3, "--screenshot", shot, "--arch", arch,
+                 env=window_env(xdisplay), timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    off = tmp_path / "offscreen.png"
+    o = subprocess.run([sys.executable, "-c", OFFSCREEN_FIRST_FRAME, "drape", str(w), str(h), str(off)],
+                       capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "TI_SKIP_VERSION_CHECK": "ON"})
+    assert o.returncode == 0, o.stderr[-2000:]
+    a = np.asarray(Image.open(shot).convert("RGB"))
+    b = np.asarray(Image.open(off).convert("RGB"))
+    assert a.shape == b.shape == (h, w, 3)
+    off_px = (np.abs(a.astype(np.int32) - b.astype(np.int32)).max(axis=2) > 16).mean()
+    assert off_px <= 0.01, f"{off_px:.2%} of the window's pixels differ from the offscreen frame"
+    assert b.std() > 10          # a picture, not a blank frame

@@ -38,6 +38,10 @@ def add_window_options(p):
     p.add_argument("--height", type=int, default=720, help="window height in pixels (default 720)")
     p.add_argument("--max-fps", type=int, default=60, help="frame-rate cap (default 60; the simulation runs on its "
                                                            "own fixed clock regardless)")
+    p.add_argument("--paused", action="store_true",
+                   help="start with the simulation paused (space resumes, N steps once): the scene as it starts")
+    p.add_argument("--hide-panel", action="store_true",
+                   help="start with the panel (and its HUD) hidden: the whole window is the picture (H shows it)")
     p.add_argument("--exit-after-frames", type=int, default=0, metavar="N", help="testing hook: quit after N frames")
     p.add_argument("--screenshot", metavar="FILE.png", default=None, help="testing hook: save the window's image on exit")
     p.add_argument("--dump-positions", metavar="FILE.npy", default=None,
@@ -128,6 +132,9 @@ def open_sandbox_window(args, title, build, split_builder=None):
                         hold_fps=args.hold_fps,
                         max_catchup_steps=sb.world.params.max_catchup_steps, key_help=False,
                         split_builder=split_builder)
+    if getattr(args, "paused", False):
+        sb.set("paused", True)
+    win.panel_visible = not getattr(args, "hide_panel", False)
     return win, window
 
 
