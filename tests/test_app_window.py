@@ -513,28 +513,43 @@ from clothlab.app.taichi_tuning.tiinit import init_taichi
 init_taichi("cpu")
 from clothlab.app.sandbox.setup import build_sandbox
 sb, _rig = build_sandbox(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), material="plain", arch="cpu")
-sb.render()
-sb.renderer.save_png(sys.argv[4])
+scale = float(sys.argv[5])
+if scale < 1:          # drawn at the render scale, upscaled as render/upscale.py maps pixel centres
+    import numpy as np
+    import taichi as ti
+    from PIL import Image
+    from clothlab.render.upscale import upscale
+    rw, rh = sb.renderer.set_render_scale(scale)
+    img = sb.render()
+    full = ti.Vector.field(3, ti.f32, shape=(int(sys.argv[2]), int(sys.argv[3])))
+    upscale(img, full, rw, rh)
+    a = full.to_numpy().transpose(1, 0, 2)[::-1]
+    Image.fromarray(np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8)).save(sys.argv[4])
+else:
+    sb.render()
+    sb.renderer.save_png(sys.argv[4])
 """
 
 
 @needs_x
 @pytest.mark.gpu
-@pytest.mark.parametrize("arch", ["cpu", "gpu"])
-def test_the_window_shows_the_offscreen_frame(xdisplay, tmp_path, arch):
+@pytest.mark.parametrize("arch, scale", [("cpu", 1.0), ("gpu", 1.0), ("gpu", 0.5)])
+def test_the_window_shows_the_offscreen_frame(xdisplay, tmp_path, arch, scale):
     """`clothlab run --paused --hide-panel` (the whole window is the picture, the cloth as the scene starts) on the
     CPU and on Vulkan: the window's screenshot matches the CPU's offscreen frame of the same sandbox, at most 1 % of
-    the pixels off by more than 16/255. The panel hidden leaves nothing of GGUI's own in the picture."""
+    the pixels off by more than 16/255. The panel hidden leaves nothing of GGUI's own in the picture. At render
+    scale 0.5 on Vulkan the window upscales on the device (no host round trip): it matches the CPU's frame drawn
+    at that scale and upscaled by the same mapping."""
     from PIL import Image
 
     w, h = 320, 180
-    shot = tmp_path / f"window_{arch}.png"
+    shot = tmp_path / f"window_{arch}_{scale}.png"
     r = clothlab("run", "--scene", "drape", "--width", w, "--height", h, "--material", "plain", "--paused",
-                 "--hide-panel", "--exit-after-frames", 3, "--screenshot", shot, "--arch", arch,
+                 "--hide-panel", "--exit-after-frames", 3, "--screenshot", shot, "--arch", arch, "--render-scale", scale,
                  env=window_env(xdisplay), timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     off = tmp_path / "offscreen.png"
-    o = subprocess.run([sys.executable, "-c", OFFSCREEN_FIRST_FRAME, "drape", str(w), str(h), str(off)],
+    o = subprocess.run([sys.executable, "-c", OFFSCREEN_FIRST_FRAME, "drape", str(w), str(h), str(off), str(scale)],
                        capture_output=True, text=True, timeout=600,
                        env={**os.environ, "TI_SKIP_VERSION_CHECK": "ON"})
     assert o.returncode == 0, o.stderr[-2000:]

@@ -82,6 +82,7 @@ class SandboxWindow:
         # their corner, which set_image gets as an array of that size (GGUI stretches it). --hold-fps adapts s.
         self.window_res = tuple(window_res) if window_res else (sandbox.width, sandbox.height)
         self._small = {}                    # render size -> the array handed to set_image (render/upscale.py)
+        self._device_full = None            # on a GPU backend: the window-sized field a scaled frame is upscaled into
         self.render_scale = float(render_scale)    # the scale without hold-fps
         self.hold = None
         self.set_hold_fps(hold_fps)
@@ -419,11 +420,15 @@ class SandboxWindow:
                 win.destroy()     # ImGui saves imgui.ini now, while still in the cache folder
 
     def _shown(self, img):
-        """The image the window shows: the renderer's own at render scale 1, else the corner it drew as an array
-        of the render size, which GGUI's set_image samples bilinearly onto the window (no full-size pass)."""
+        """The image the window shows: the renderer's own at render scale 1. Else, on the CPU, the corner it drew
+        as an array of the render size, which GGUI's set_image samples bilinearly onto the window (no full-size
+        pass); on a GPU backend the corner upscaled into a window-sized field on the device (render/upscale.py),
+        so the frame never makes a host round trip."""
         size = self.sb.renderer.size
         if self.window_res == size:
             return img
+        if on_gpu():
+            return self._upscaled_on_device(img, size)
         from clothlab.render.upscale import corner_to_array
 
         buf = self._small.get(size)
@@ -431,6 +436,17 @@ class SandboxWindow:
             buf = self._small[size] = np.zeros((*size, 3), np.float32)
         corner_to_array(img, buf)
         return buf
+
+    def _upscaled_on_device(self, img, size):
+        """The corner `size` of img upscaled into the window-sized field (allocated once)."""
+        import taichi as ti
+
+        from clothlab.render.upscale import upscale
+
+        if self._device_full is None:
+            self._device_full = ti.Vector.field(3, ti.f32, shape=self.window_res)
+        upscale(img, self._device_full, size[0], size[1])
+        return self._device_full
 
     def _warm_up(self, win):
         """Compile what the first frames need, saying so in the window (it is open and drawn at once): the
@@ -448,7 +464,9 @@ class SandboxWindow:
         sb.world.reset()
         show_status(win, "compiling the incremental frame ...", first)
         self._shown(sb.render())     # same view again: the incremental frame's kernels
-        if self.hold:              # the scaled frame's copy kernel, before the first moving frame needs it
+        if self.hold and on_gpu():       # the scaled frame's kernel, before the first moving frame needs it
+            self._upscaled_on_device(sb.renderer.image, (16, 16))
+        elif self.hold:
             from clothlab.render.upscale import corner_to_array
 
             corner_to_array(sb.renderer.image, np.zeros((16, 16, 3), np.float32))
@@ -543,6 +561,13 @@ class SandboxWindow:
         if self.lesson is not None:
             print(self.lesson.position(), flush=True)
         return 0
+
+
+def on_gpu():
+    """Whether Taichi runs on a GPU backend (then frames stay on the device)."""
+    from clothlab.app.taichi_tuning.tiinit import current_arch
+
+    return current_arch() == "gpu"
 
 
 def _wrap(text, width):
