@@ -185,7 +185,7 @@ class BTFFit:
                                  int(iters), float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable))
 
     def fit_trimmed(self, frontal: int, trim=(0.3, 0.3), irls_iters=0, ambient=True, scale=0.01, shadow_cos=0.05,
-                    tukey_c=4.685):
+                    tukey_c=robust_trimmed.TUKEY_C):
         """Rank-trimmed least squares per texel, then `irls_iters` IRLS steps with max() restored (fit.robust_trimmed);
         ambient=False holds a at 0."""
         self._spec_of, self.spec_ready, self._sums = (int(frontal), True), False, "texels"

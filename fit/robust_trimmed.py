@@ -5,15 +5,23 @@ Per texel, with q_k = T . p_k / |T|^2 over the used, unclipped samples (T their 
 is q_k = a + max(n . l_k, 0), fit.robust):
   1. rank trimming: drop the darkest `trim_lo` and the brightest `trim_hi` fraction of the q_k (cast and attached
      shadows are the darkest, highlights the brightest, whatever the normal), fewer where that would keep fewer
-     than KEEP_SPARE samples beyond the unknowns (texels with few usable samples): the two thresholds are found by
+     than KEEP_SPARE samples beyond the unknowns (texels with few usable samples): the thresholds are found by
      searching the value, counting the samples below / above seven cuts per pass (ROUNDS passes, each narrowing
      the interval 8x, no sort);
-  2. least squares of q on (1, l) over the rest (ambient held at 0: on l alone);
+     the floor start instead (`trimmed-irls` with the ambient fitted, on texels with no black sample whose plain
+     least squares leaves an RMS residual above FLOOR_RES: their shadows show the ambient): the floor f is the q
+     with FLOOR_FRAC of the samples below it, the texel's shadow level; the start keeps the samples above
+     f + FLOOR_TAU (q_hi - f) and below q_hi (the `trim_hi` threshold), however many of the samples are shadowed
+     (a groove bottom of a knit: ~70 % of its facing lights in cast shadow, more than any rank trimming drops),
+     at least 3 + KEEP_SPARE of them;
+  2. least squares of q on (1, l) over the rest (ambient held at 0: on l alone; the floor start: on q - f, a = f);
   3. `irls_iters` IRLS steps from there: max() restored (samples predicted in attached shadow measure the
-     ambient, q_k = a), Tukey biweights with c = tukey_c sigma, sigma = 1.4826 x the median |residual| of the lit
-     samples (the same search, the first MAD_STEPS steps; at least `scale`), which take back the lit samples the
-     trimming dropped and keep out the shadowed and highlight ones. Each step solves the weighted 4x4 normal
-     equations of q on (1, l).
+     ambient, q_k = a), Tukey biweights with c = tukey_c sigma (TUKEY_C), sigma = 1.4826 x the median |residual|
+     of the lit samples (the same search, every step; at least `scale`), which take back the lit samples the
+     trimming dropped and keep out the shadowed and highlight ones. After the floor start a sample predicted lit
+     but nearer the shadow level than the lit prediction (q_k - a < VIS_SPLIT n . l_k, eq. R.1 of
+     docs/fitting.md) counts as shadowed: a cast shadow measures the ambient, not the normal. Each step solves
+     the weighted 4x4 normal equations of q on (1, l).
 The start does not depend on the thesis LS, which highlights and shadows can pull far off (docs/fitting.md).
 Texels with fewer than `min_usable` usable samples are marked unusable (n = 0, singular).
 
@@ -28,13 +36,19 @@ The per-sample light products come from one table (`light_table`): l, the six en
 import numpy as np
 import taichi as ti
 
-from .kernel_types import A1i, A2, A2R, A2i, A2v, AP, EPS_W, LANES, MAX_RINGS, clamp01, decode, vec3, vecP, vecR
+from .kernel_types import (A1i, A2, A2R, A2i, A2v, AP, CLIP_LO, EPS_W, LANES, MAX_RINGS, clamp01, decode, vec3, vecP,
+                           vecR)
 
 ARITY = 8                  # each search round cuts its interval into 8 (7 counts per pass over the samples)
 ROUNDS = 4                 # trimming thresholds: resolution (max q - min q) / 8^4 = / 4096
 ARITY_MAD = 16             # the scale's search: 15 counts per pass
 ROUNDS_MAD = 2             # IRLS scale: median |residual| to 1/16^2 = 1/256 of the largest
-MAD_STEPS = 2              # IRLS steps that re-estimate the scale (later ones only reweight)
+TUKEY_C = 2.0              # trimmed-irls: Tukey's c in units of sigma (tight: a groove texel's shadows and penumbrae
+                           # sit a few sigma below its lit samples; 4.685, the Gaussian-efficiency choice, admits them)
+FLOOR_FRAC = 0.05          # trimmed-irls, ambient fitted: the floor is the q of this fraction of the darkest samples
+FLOOR_TAU = 0.3            # ... and the start keeps the samples above floor + FLOOR_TAU (q_hi - floor)
+FLOOR_RES = 0.02           # ... where the least squares over every sample leaves an RMS residual above this
+VIS_SPLIT = 0.5            # ambient fitted: a sample predicted lit is taken as shadowed where q - a < VIS_SPLIT n . l
 FLAT_Q = 1e-4              # max q - min q below this (q has mean 1): a constant texel, singular
 DET_MIN = 1e-10            # |det M| of the 4x4 normal equations below this: no solution (the step is skipped)
 LQ_ROWS = 10               # light_table rows: l0 l1 l2, l0l0 l0l1 l0l2 l1l1 l1l2 l2l2, use
@@ -97,16 +111,23 @@ def _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, am
 
 
 @ti.func
-def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
-    """Median of |q_k - a - n . l_k| over the lit samples (q_k counts, n . l_k >= thr), 8-wide, by bisection on
-    the value: ROUNDS_MAD rounds, each keeps the sixteenth of [lo, hi] where the count crosses half."""
+def _lit(v, nl, a, thr, vis):
+    """Sample counts (v >= 0), is predicted lit (n . l >= thr) and, with vis = 1, is nearer the lit prediction a + n . l
+    than the texel's shadow level a (eq. R.1 of docs/fitting.md)."""
+    return (v >= 0.0) & (nl >= thr) & ((vis == 0.0) | (v - a > VIS_SPLIT * nl))
+
+
+@ti.func
+def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, mask):
+    """Median of |q_k - a - n . l_k| over the lit samples (_lit), 8-wide, by bisection on the value: ROUNDS_MAD
+    rounds, each keeps the sixteenth of [lo, hi] where the count crosses half."""
     S = Q.shape[2]
     rmax, cnt = vecP(0.0), vecP(0.0)
     k = 0
     while k < S:
         v = Q[i, jb, k]
         nl = _nl(LQ, k, n0, n1, n2)
-        lit = (v >= 0.0) & (nl >= thr)
+        lit = _lit(v, nl, a, thr, vis)
         rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
         cnt += ti.select(lit, 1.0, 0.0)
         k = (k + 1) & mask
@@ -119,7 +140,7 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
         while k < S:
             v = Q[i, jb, k]
             nl = _nl(LQ, k, n0, n1, n2)
-            res = ti.select((v >= 0.0) & (nl >= thr), ti.abs(v - a - nl), 1e30)
+            res = ti.select(_lit(v, nl, a, thr, vis), ti.abs(v - a - nl), 1e30)
             for c in ti.static(range(ARITY_MAD - 1)):
                 e[c] += ti.select(res <= cut[c], 1.0, 0.0)
             k = (k + 1) & mask
@@ -128,6 +149,57 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, mask):
             m += ti.select(2.0 * e[c] >= cnt, 0.0, 1.0)
         lo, hi = lo + m * d, ti.select(m < ARITY_MAD - 1, lo + (m + 1.0) * d, hi)
     return hi
+
+
+@ti.func
+def _range_ls(Q: ti.template(), LQ: ti.template(), i, jb, lo, hi, sub, pin, ambient, mask):
+    """Least squares of q - sub on (1, l) over the samples with lo <= q_k <= hi, 8-wide; lanes with pin hold the
+    ambient row at 0 (so a = sub there). -> (ok, a, n0, n1, n2)."""
+    S = Q.shape[2]
+    m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    b0, b1, b2, b3 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    k = 0
+    while k < S:
+        v = Q[i, jb, k]
+        wt = ti.select((v >= lo) & (v <= hi) & (v >= 0.0), 1.0, 0.0)
+        l0, l1, l2 = LQ[0, k], LQ[1, k], LQ[2, k]
+        wv = wt * (v - sub)
+        m00 += wt
+        m01 += wt * l0
+        m02 += wt * l1
+        m03 += wt * l2
+        m11 += wt * LQ[3, k]
+        m12 += wt * LQ[4, k]
+        m13 += wt * LQ[5, k]
+        m22 += wt * LQ[6, k]
+        m23 += wt * LQ[7, k]
+        m33 += wt * LQ[8, k]
+        b0 += wv
+        b1 += wv * l0
+        b2 += wv * l1
+        b3 += wv * l2
+        k = (k + 1) & mask
+    m00, m01, m02, m03 = ti.select(pin, 1.0, m00), ti.select(pin, 0.0, m01), ti.select(pin, 0.0, m02), \
+        ti.select(pin, 0.0, m03)
+    b0 = ti.select(pin, 0.0, b0)
+    ok, a, n0, n1, n2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
+    return ok, a + sub, n0, n1, n2
+
+
+@ti.func
+def _linear_mse(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, mask):
+    """Mean of (q_k - a - n . l_k)^2 over the samples that count (the linear model, no max()), 8-wide."""
+    S = Q.shape[2]
+    acc, cnt = vecP(0.0), vecP(0.0)
+    k = 0
+    while k < S:
+        v = Q[i, jb, k]
+        r = v - a - _nl(LQ, k, n0, n1, n2)
+        acc += ti.select(v >= 0.0, r * r, 0.0)
+        cnt += ti.select(v >= 0.0, 1.0, 0.0)
+        k = (k + 1) & mask
+    return acc * _safe_inv(cnt)
 
 
 @ti.kernel
@@ -142,12 +214,15 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
     for i, jb in ti.ndrange(P.shape[0], P.shape[1]):
         # pass 0: usable samples, clipped ones, T = mean of the usable used samples
         nu, nc, s0, s1, s2 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+        nblack = vecP(0.0)
         k = 0
         while k < S:
             x0, x1, x2 = P[i, jb, 0, k], P[i, jb, 1, k], P[i, jb, 2, k]
             fine = x0 >= 0.0
             u = ti.select(fine, LQ[9, k], 0.0)
             nc += ti.select(fine, 0.0, 1.0)
+            nblack += ti.select(~fine & (-1.0 - x0 <= CLIP_LO) & (-1.0 - x1 <= CLIP_LO) & (-1.0 - x2 <= CLIP_LO),
+                                LQ[9, k], 0.0)
             nu += u
             s0 += u * x0
             s1 += u * x1
@@ -170,20 +245,35 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
             k = (k + 1) & mask
         # 1. thresholds: at most m_lo samples below t_lo, at most m_hi above t_hi
         # ... but keep at least KEEP_SPARE more samples than unknowns: with few usable samples (a texel lit by 6 of
-        # 50 lights) a fixed fraction would leave too few to determine n (and a), or none to spare
+        # 50 lights) a fixed fraction would leave too few to determine n (and a), or none to spare.
+        # The floor start (trimmed-irls with the ambient fitted, texels without black samples, whose shadows then
+        # show the ambient): t_lo is the floor (at most FLOOR_FRAC of the samples below it), and a third threshold
+        # t_cap leaves at least 3 + KEEP_SPARE samples between it and t_hi
+        # ... and only where the least squares over every sample does not already explain the texel (RMS residual
+        # above FLOOR_RES): without shadows the floor is the dimmest lit sample, not the ambient
+        floor_mode = (nblack == 0.0) & (ambient != 0) & (irls_iters > 0)
+        if ambient != 0 and irls_iters > 0:
+            okl, al, p0, p1, p2 = _range_ls(Q, LQ, i, jb, vecP(0.0), vecP(1e30), vecP(0.0), vecP(0.0) > 1.0, 1, mask)
+            floor_mode &= ~okl | (_linear_mse(Q, LQ, i, jb, al, p0, p1, p2, mask) > FLOOR_RES * FLOOR_RES)
         m_lo, m_hi = ti.floor(trim_lo * nu), ti.floor(trim_hi * nu)
         spare = ti.max(nu - (3.0 + ti.cast(ambient != 0, ti.f32) + KEEP_SPARE), 0.0)
         excess = ti.max(m_lo + m_hi - spare, 0.0)
         m_lo = ti.max(m_lo - ti.ceil(0.5 * excess), 0.0)
         m_hi = ti.min(m_hi, spare - m_lo)
+        m_hi = ti.select(floor_mode, ti.min(ti.floor(trim_hi * nu), ti.max(nu - (3.0 + KEEP_SPARE), 0.0)), m_hi)
+        m_lo = ti.select(floor_mode, ti.floor(FLOOR_FRAC * nu), m_lo)
+        m_cap = ti.max(nu - m_hi - (3.0 + KEEP_SPARE) - 1.0, 0.0)
         lo0, hi0 = qmin, qmax + 1e-6
         lo1, hi1 = qmin - 1e-6, qmax
+        lo2, hi2 = qmin, qmax + 1e-6
         for _ in range(ROUNDS):
-            d0, d1 = (hi0 - lo0) * (1.0 / ARITY), (hi1 - lo1) * (1.0 / ARITY)
+            d0, d1, d2 = (hi0 - lo0) * (1.0 / ARITY), (hi1 - lo1) * (1.0 / ARITY), (hi2 - lo2) * (1.0 / ARITY)
             cut0 = [lo0 + (c + 1) * d0 for c in ti.static(range(ARITY - 1))]
             cut1 = [lo1 + (c + 1) * d1 for c in ti.static(range(ARITY - 1))]
+            cut2 = [lo2 + (c + 1) * d2 for c in ti.static(range(ARITY - 1))]
             nb = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
             na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
+            nc2 = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
             k = 0
             while k < S:
                 v = Q[i, jb, k]
@@ -191,51 +281,34 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 for c in ti.static(range(ARITY - 1)):
                     nb[c] += ti.select(vb < cut0[c], 1.0, 0.0)
                     na[c] += ti.select(v > cut1[c], 1.0, 0.0)
+                    nc2[c] += ti.select(vb < cut2[c], 1.0, 0.0)
                 k = (k + 1) & mask
-            # the low threshold: the last cut with at most m_lo below; the high one: the first with at most m_hi
-            # above
-            ml, mh = vecP(0.0), vecP(0.0)
+            # the low thresholds: the last cut with at most m_lo (m_cap) below; the high one: the first with at most
+            # m_hi above
+            ml, mh, mc = vecP(0.0), vecP(0.0), vecP(0.0)
             for c in ti.static(range(ARITY - 1)):
                 ml += ti.select(nb[c] <= m_lo, 1.0, 0.0)
                 mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
+                mc += ti.select(nc2[c] <= m_cap, 1.0, 0.0)
             lo0, hi0 = lo0 + ml * d0, ti.select(ml < ARITY - 1, lo0 + (ml + 1.0) * d0, hi0)
             lo1, hi1 = lo1 + mh * d1, ti.select(mh < ARITY - 1, lo1 + (mh + 1.0) * d1, hi1)
-        # 2. least squares of q on (1, l) over the kept samples
-        m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
-        m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
-        b0, b1, b2, b3 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
-        k = 0
-        while k < S:
-            v = Q[i, jb, k]
-            wt = ti.select((v >= lo0) & (v <= hi1) & (v >= 0.0), 1.0, 0.0)
-            l0, l1, l2 = LQ[0, k], LQ[1, k], LQ[2, k]
-            wv = wt * v
-            m00 += wt
-            m01 += wt * l0
-            m02 += wt * l1
-            m03 += wt * l2
-            m11 += wt * LQ[3, k]
-            m12 += wt * LQ[4, k]
-            m13 += wt * LQ[5, k]
-            m22 += wt * LQ[6, k]
-            m23 += wt * LQ[7, k]
-            m33 += wt * LQ[8, k]
-            b0 += wv
-            b1 += wv * l0
-            b2 += wv * l1
-            b3 += wv * l2
-            k = (k + 1) & mask
-        ok, a, n0, n1, n2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
+            lo2, hi2 = lo2 + mc * d2, ti.select(mc < ARITY - 1, lo2 + (mc + 1.0) * d2, hi2)
+        # the floor start keeps q in (floor + FLOOR_TAU (t_hi - floor), t_hi] (at most t_cap): the samples clearly
+        # above the texel's shadow level, whatever their share; a is held at the floor (shadows measure it)
+        floor = ti.select(floor_mode, lo0, 0.0)
+        keep_lo = ti.select(floor_mode, ti.min(lo0 + FLOOR_TAU * (hi1 - lo0), lo2), lo0)
+        # 2. least squares of q (less the floor, ambient held there) on (1, l) over the kept samples
+        ok, a, n0, n1, n2 = _range_ls(Q, LQ, i, jb, keep_lo, hi1, floor, floor_mode, ambient, mask)
         live = valid & ok & (qmax - qmin > FLAT_Q)       # samples that do not vary carry no normal: singular
         a, n0, n1, n2 = ti.select(live, a, 0.0), ti.select(live, n0, 0.0), ti.select(live, n1, 0.0), \
             ti.select(live, n2, 0.0)
         # 3. IRLS with max() restored
         sigma = vecP(scale)
         amb = ti.cast(ambient != 0, ti.f32)
+        vis = ti.select(floor_mode, 1.0, 0.0)         # shadow level a: the lit / shadowed split of eq. R.1
         for it in range(irls_iters):
             thr = shadow_cos * ti.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-            if it < MAD_STEPS:
-                sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, mask), scale)
+            sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, vis, mask), scale)
             ci = 1.0 / (tukey_c * sigma)
             m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
             m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
@@ -245,8 +318,9 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 v = Q[i, jb, k]
                 l0, l1, l2 = LQ[0, k], LQ[1, k], LQ[2, k]
                 nl = n0 * l0 + n1 * l1 + n2 * l2
-                lit = (v >= 0.0) & (nl >= thr)
-                shad = (v >= 0.0) & (nl < -thr)                 # in attached shadow: q = a (with the ambient)
+                lit = _lit(v, nl, a, thr, vis)
+                # in attached shadow, or (eq. R.1) predicted lit but nearer the shadow level: q = a (with the ambient)
+                shad = (v >= 0.0) & ~lit & ((nl < -thr) | (nl >= thr))
                 r = ti.select(lit, v - a - nl, v - a) * ci
                 tk = (1.0 - r * r) * (1.0 - r * r)
                 near = ti.abs(r) < 1.0

@@ -6,6 +6,7 @@ import pytest
 
 from clothlab.fit.loader import load_stack
 from clothlab.fit.pipeline import FitParams, fit_stack
+from clothlab.fit.synth import DEFAULTS, params_for
 from clothlab.fit.synth_diligent import write_diligent
 from clothlab.fit.synth_objects import ObjectParams, write_object_stack
 from fit_data import bonn
@@ -39,12 +40,18 @@ def test_glossy_sphere_on_black_in_the_diligent_layout(tmp_path):
     assert res.report["background_texels"] == int((~stack.mask).sum()) > 0
 
 
-@pytest.mark.parametrize("material", ["corduroy", "upholstery", "polyacryl"])
-def test_woven_btf_has_no_heavy_tail(tmp_path, material):
+@pytest.mark.parametrize("material, relief", [("corduroy", 1.0), ("upholstery", 1.0), ("polyacryl", 1.0),
+                                              ("wool", 1.0), ("wool", 2.0)])
+def test_woven_btf_has_no_heavy_tail(tmp_path, material, relief):
     """Synthetic fabrics (cast shadows of the weave, cavity occlusion, a lobe, 8-bit JPEG, 81 lights): the robust
-    mean stays within 1.5x its median."""
-    z, gt, _ = bonn(tmp_path, material, N=48)
+    mean stays within 1.5x its median. Wool's groove bottoms have most of their lights in cast shadow under an
+    ambient (at twice the relief ~70 % of the facing ones): the texel's shadow level, not a rank, decides there."""
+    p = params_for(material, relief_px=DEFAULTS[material].relief_px * relief)
+    z, gt, _ = bonn(tmp_path, material, N=48, params=p)
     stack, _ = load_stack(z)
     ae = _ae(stack, gt, "robust")
     assert ae["mean"] <= 1.5 * ae["median"], ae
     assert ae["over_90_pct"] == 0.0, ae
+    if relief > 1.0:                           # the case the rank-trimmed start failed: thesis has the heavy tail
+        th = _ae(stack, gt, "thesis")
+        assert th["mean"] > 2.0 * th["median"] and th["mean"] > 2.0 * ae["mean"], (th, ae)
