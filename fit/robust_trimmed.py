@@ -10,10 +10,10 @@ is q_k = a + max(n . l_k, 0), fit.robust):
      the interval 8x, no sort);
      the floor start instead (`trimmed-irls` with the ambient fitted, on texels with no black sample whose plain
      least squares leaves an RMS residual above FLOOR_RES: their shadows show the ambient): the floor f is the q
-     with FLOOR_FRAC of the samples below it, the texel's shadow level; the start keeps the samples above
-     f + FLOOR_TAU (q_hi - f) and below q_hi (the `trim_hi` threshold), however many of the samples are shadowed
-     (a groove bottom of a knit: ~70 % of its facing lights in cast shadow, more than any rank trimming drops),
-     at least 3 + KEEP_SPARE of them;
+     with FLOOR_FRAC of the samples below it, the texel's shadow level, q_ref the one with FLOOR_REF above it;
+     the start keeps the samples above f + FLOOR_TAU (q_ref - f) less the brightest `trim_hi` of those, however
+     many of the samples are shadowed (a groove bottom of a knit: up to ~80 % of its lights in cast or attached
+     shadow, more than any rank trimming drops), at least 3 + KEEP_SPARE of them (else the rank-trimmed start);
   2. least squares of q on (1, l) over the rest (ambient held at 0: on l alone; the floor start: on q - f, a = f);
   3. `irls_iters` IRLS steps from there: max() restored (samples predicted in attached shadow measure the
      ambient, q_k = a), Tukey biweights with c = tukey_c sigma (TUKEY_C), sigma = 1.4826 x the median |residual|
@@ -46,7 +46,8 @@ ROUNDS_MAD = 2             # IRLS scale: median |residual| to 1/16^2 = 1/256 of 
 TUKEY_C = 2.0              # trimmed-irls: Tukey's c in units of sigma (tight: a groove texel's shadows and penumbrae
                            # sit a few sigma below its lit samples; 4.685, the Gaussian-efficiency choice, admits them)
 FLOOR_FRAC = 0.05          # trimmed-irls, ambient fitted: the floor is the q of this fraction of the darkest samples
-FLOOR_TAU = 0.3            # ... and the start keeps the samples above floor + FLOOR_TAU (q_hi - floor)
+FLOOR_REF = 0.1            # ... the bright reference q_ref the q with this fraction of the samples above it
+FLOOR_TAU = 0.3            # ... and the start keeps the samples above floor + FLOOR_TAU (q_ref - floor)
 FLOOR_RES = 0.02           # ... where the least squares over every sample leaves an RMS residual above this
 VIS_SPLIT = 0.5            # ambient fitted: a sample predicted lit is taken as shadowed where q - a < VIS_SPLIT n . l
 FLAT_Q = 1e-4              # max q - min q below this (q has mean 1): a constant texel, singular
@@ -152,6 +153,28 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, ma
 
 
 @ti.func
+def _high_threshold(Q: ti.template(), i, jb, lo, hi, m_hi, mask):
+    """The first of the search's cuts of [lo, hi] with at most m_hi samples above it (ROUNDS passes of ARITY - 1
+    counts), 8-wide: the high trimming threshold of the samples that count."""
+    S = Q.shape[2]
+    for _ in range(ROUNDS):
+        d = (hi - lo) * (1.0 / ARITY)
+        cut = [lo + (c + 1) * d for c in ti.static(range(ARITY - 1))]
+        na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
+        k = 0
+        while k < S:
+            v = Q[i, jb, k]
+            for c in ti.static(range(ARITY - 1)):
+                na[c] += ti.select(v > cut[c], 1.0, 0.0)
+            k = (k + 1) & mask
+        mh = vecP(0.0)
+        for c in ti.static(range(ARITY - 1)):
+            mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
+        lo, hi = lo + mh * d, ti.select(mh < ARITY - 1, lo + (mh + 1.0) * d, hi)
+    return hi
+
+
+@ti.func
 def _range_ls(Q: ti.template(), LQ: ti.template(), i, jb, lo, hi, sub, pin, ambient, mask):
     """Least squares of q - sub on (1, l) over the samples with lo <= q_k <= hi, 8-wide; lanes with pin hold the
     ambient row at 0 (so a = sub there). -> (ok, a, n0, n1, n2)."""
@@ -247,8 +270,8 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         # ... but keep at least KEEP_SPARE more samples than unknowns: with few usable samples (a texel lit by 6 of
         # 50 lights) a fixed fraction would leave too few to determine n (and a), or none to spare.
         # The floor start (trimmed-irls with the ambient fitted, texels without black samples, whose shadows then
-        # show the ambient): t_lo is the floor (at most FLOOR_FRAC of the samples below it), and a third threshold
-        # t_cap leaves at least 3 + KEEP_SPARE samples between it and t_hi
+        # show the ambient): the floor f has at most FLOOR_FRAC of the samples below it, the bright reference q_ref
+        # at most FLOOR_REF of them above it
         # ... and only where the least squares over every sample does not already explain the texel (RMS residual
         # above FLOOR_RES): without shadows the floor is the dimmest lit sample, not the ambient
         floor_mode = (nblack == 0.0) & (ambient != 0) & (irls_iters > 0)
@@ -260,12 +283,11 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         excess = ti.max(m_lo + m_hi - spare, 0.0)
         m_lo = ti.max(m_lo - ti.ceil(0.5 * excess), 0.0)
         m_hi = ti.min(m_hi, spare - m_lo)
-        m_hi = ti.select(floor_mode, ti.min(ti.floor(trim_hi * nu), ti.max(nu - (3.0 + KEEP_SPARE), 0.0)), m_hi)
         m_lo = ti.select(floor_mode, ti.floor(FLOOR_FRAC * nu), m_lo)
-        m_cap = ti.max(nu - m_hi - (3.0 + KEEP_SPARE) - 1.0, 0.0)
+        m_ref = ti.floor(FLOOR_REF * nu)
         lo0, hi0 = qmin, qmax + 1e-6
         lo1, hi1 = qmin - 1e-6, qmax
-        lo2, hi2 = qmin, qmax + 1e-6
+        lo2, hi2 = qmin - 1e-6, qmax
         for _ in range(ROUNDS):
             d0, d1, d2 = (hi0 - lo0) * (1.0 / ARITY), (hi1 - lo1) * (1.0 / ARITY), (hi2 - lo2) * (1.0 / ARITY)
             cut0 = [lo0 + (c + 1) * d0 for c in ti.static(range(ARITY - 1))]
@@ -281,24 +303,36 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 for c in ti.static(range(ARITY - 1)):
                     nb[c] += ti.select(vb < cut0[c], 1.0, 0.0)
                     na[c] += ti.select(v > cut1[c], 1.0, 0.0)
-                    nc2[c] += ti.select(vb < cut2[c], 1.0, 0.0)
+                    nc2[c] += ti.select(v > cut2[c], 1.0, 0.0)
                 k = (k + 1) & mask
-            # the low thresholds: the last cut with at most m_lo (m_cap) below; the high one: the first with at most
-            # m_hi above
+            # the low threshold: the last cut with at most m_lo below; the high ones: the first with at most m_hi
+            # (m_ref) above
             ml, mh, mc = vecP(0.0), vecP(0.0), vecP(0.0)
             for c in ti.static(range(ARITY - 1)):
                 ml += ti.select(nb[c] <= m_lo, 1.0, 0.0)
                 mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
-                mc += ti.select(nc2[c] <= m_cap, 1.0, 0.0)
+                mc += ti.select(nc2[c] <= m_ref, 0.0, 1.0)
             lo0, hi0 = lo0 + ml * d0, ti.select(ml < ARITY - 1, lo0 + (ml + 1.0) * d0, hi0)
             lo1, hi1 = lo1 + mh * d1, ti.select(mh < ARITY - 1, lo1 + (mh + 1.0) * d1, hi1)
             lo2, hi2 = lo2 + mc * d2, ti.select(mc < ARITY - 1, lo2 + (mc + 1.0) * d2, hi2)
-        # the floor start keeps q in (floor + FLOOR_TAU (t_hi - floor), t_hi] (at most t_cap): the samples clearly
-        # above the texel's shadow level, whatever their share; a is held at the floor (shadows measure it)
+        # the floor start keeps the samples above f + FLOOR_TAU (q_ref - f), clearly above the texel's shadow level
+        # whatever their share, less the brightest trim_hi of those (at least 3 + KEEP_SPARE kept; else the texel
+        # takes the rank-trimmed start); a is held at the floor (shadows measure it)
+        keep_lo = ti.select(floor_mode, lo0 + FLOOR_TAU * (lo2 - lo0), lo0)
+        keep_hi = hi1
+        if ambient != 0 and irls_iters > 0:
+            n_above = vecP(0.0)
+            k = 0
+            while k < S:
+                n_above += ti.select(Q[i, jb, k] > keep_lo, 1.0, 0.0)
+                k = (k + 1) & mask
+            floor_mode &= n_above >= 3.0 + KEEP_SPARE
+            m_top = ti.min(ti.floor(trim_hi * n_above), ti.max(n_above - (3.0 + KEEP_SPARE), 0.0))
+            keep_hi = ti.select(floor_mode, _high_threshold(Q, i, jb, qmin - 1e-6, qmax, m_top, mask), hi1)
+            keep_lo = ti.select(floor_mode, keep_lo + 1e-6, lo0)     # strictly above
         floor = ti.select(floor_mode, lo0, 0.0)
-        keep_lo = ti.select(floor_mode, ti.min(lo0 + FLOOR_TAU * (hi1 - lo0), lo2), lo0)
         # 2. least squares of q (less the floor, ambient held there) on (1, l) over the kept samples
-        ok, a, n0, n1, n2 = _range_ls(Q, LQ, i, jb, keep_lo, hi1, floor, floor_mode, ambient, mask)
+        ok, a, n0, n1, n2 = _range_ls(Q, LQ, i, jb, keep_lo, keep_hi, floor, floor_mode, ambient, mask)
         live = valid & ok & (qmax - qmin > FLAT_Q)       # samples that do not vary carry no normal: singular
         a, n0, n1, n2 = ti.select(live, a, 0.0), ti.select(live, n0, 0.0), ti.select(live, n1, 0.0), \
             ti.select(live, n2, 0.0)
