@@ -23,12 +23,15 @@ Sums in float64: E(e) = sum q^2 - x . rhs is a difference of terms ~1e5 times la
 import numpy as np
 import taichi as ti
 
+from . import robust_lobe
 from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, sample, usable
 
 CAST_CUT = 0.3        # q_k - a - |n| c_k below -CAST_CUT (q has mean 1): a cast shadow, left out
 GRID = 24             # candidates per search round
 TARGET_TEXELS = 4096  # the exponent search uses about this many texels
 RIDGE = 1e-9          # added to the lobe's diagonal entry (a lobe that no light sees: s = 0)
+NORMAL_ROUNDS = 2     # exponent search + normal refit (fit.robust_lobe) rounds before the final refit
+NORMAL_KMAX = 512     # the normal refit's exponent search range (the sweep's kmax may be small)
 D2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 
 
@@ -116,9 +119,10 @@ def search(evaluate, kmax):
         cand = cand.astype(np.int64)
 
 
-def refit_with_lobe(fit, kmax, ambient=True):
-    """Eq. L.2's exponent on a subsample of the texels, then eq. L.1 for every texel (fit.n, fit.amb in place).
-    -> the exponent."""
+def refit_with_lobe(fit, kmax, ambient=True, normals=True):
+    """With `normals`, NORMAL_ROUNDS times: eq. L.2's exponent over 1..NORMAL_KMAX, then the normals refitted with
+    that lobe (fit.robust_lobe, eq. L.3); then eq. L.2's exponent over 1..kmax on a subsample of the texels and
+    eq. L.1 for every texel (fit.n, fit.amb in place). -> the last exponent."""
     H, W = fit.H, fit.W
     stride = max(1, int(np.floor(np.sqrt(H * W / TARGET_TEXELS))))
     amb = int(bool(ambient))
@@ -130,6 +134,9 @@ def refit_with_lobe(fit, kmax, ambient=True):
         _lobe_sse(fit.P, fit.light, fit.half, fit.wuse, fit.T, fit.n, fit.amb, ex, stride, amb, out)
         return out.to_numpy().sum(axis=1)
 
+    if normals:
+        for _ in range(NORMAL_ROUNDS):
+            robust_lobe.refine(fit, search(evaluate, NORMAL_KMAX), ambient)
     e = search(evaluate, int(kmax))
     _lobe_refit(fit.P, fit.light, fit.half, fit.wuse, fit.T, fit.n, fit.amb, float(e), amb)
     return e

@@ -35,7 +35,7 @@ class FitParams:
       shadows show no offset on the lit samples). trim, trimmed_irls_iters, robust_iters, robust_scale,
       shadow_cos: the robust methods' knobs (each commented below). min_usable: unclipped samples a texel needs.
     compare: also run the other methods for the report's side-by-side table. lobe_refit: the robust methods
-      refit a and |n| with the specular lobe modelled before the sweep.
+      refit the normals (fit.robust_lobe), then a and |n|, with the specular lobe modelled before the sweep.
     Refused by fit_stack (FitError): an unknown method or ambient mode.
     """
     method: str = "thesis"            # METHODS or an ALIASES key
@@ -52,7 +52,7 @@ class FitParams:
     shadow_cos: float = 0.05          # n.l below this (relative to |n|): attached shadow, weight 0
     min_usable: int = 6               # a texel needs this many unclipped samples (at most the number of lights)
     compare: bool = True              # also run the other methods for the side-by-side table
-    lobe_refit: bool = True           # robust methods: a, |n| refitted with the lobe modelled before the sweep
+    lobe_refit: bool = True           # robust methods: n, a, |n| refitted with the lobe modelled before the sweep
 
 
 @dataclass
@@ -233,7 +233,7 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
     lobe_e = None
     if restored and params.lobe_refit:  # the diffuse part with the lobe modelled (fit.lobe): the exponent's bias
         lobe_e = fit.refit_with_lobe(params.kmax, fit_ambient)
-        n = fit.n.to_numpy()            # same directions, |n| (the albedo) refitted
+        n = fit.n.to_numpy()            # normals refitted with the lobe, |n| (the albedo) too
     fit.specular_map()                  # eq. 4.29: the specular stage's input
     sw = SpecularSweep(fit, params.kmax)
     ns, sse_t, sse_i = sw.sweep(restored)
@@ -269,9 +269,10 @@ def fit_stack(stack, params: FitParams = None, gt=None, load_seconds=0.0) -> Fit
         "total_deviation_pct": {"none": none_pct, "thesis": th_pct, "improved": im_pct},
         "per_ring_pct": {"none": none_ring, "thesis": th_ring, "improved": im_ring},
         "exponent": {"thesis": k_t, "improved": k_i},
-        "lobe_refit": ({"exponent": lobe_e, "rule": "robust fits: a and |n| refitted per texel with the lobe "
-                        "q = a + rho max(nhat.l, 0) + s max(nhat.h, 0)^e modelled, e by least squares over the "
-                        "texels (normal directions kept); the sweep then runs on that diffuse part"}
+        "lobe_refit": ({"exponent": lobe_e, "rule": "robust fits: the normals refitted per texel with the lobe "
+                        "q = a + max(n.l, 0) + s max(nhat.h, 0)^e modelled (Gauss-Newton, kept where it lowers the "
+                        "robust cost), then a and |n| with q = a + rho max(nhat.l, 0) + s max(nhat.h, 0)^e, e by "
+                        "least squares over the texels; the sweep then runs on that diffuse part"}
                        if lobe_e is not None else None),
         "exponent_sweep": {"n": [int(x) for x in ns], "thesis": [float(x) for x in dev_t],
                            "improved": [float(x) for x in dev_i]},

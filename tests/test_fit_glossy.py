@@ -69,9 +69,10 @@ def test_where_least_squares_is_exact_robust_is_at_most_0_2_degrees_worse(tmp_pa
 
 
 def test_ls_start_irls_keeps_the_wrong_split_the_trimmed_start_does_not(tmp_path):
+    """The IRLS alone (no lobe refit of the normals, which repairs most of either start)."""
     stack, gt = _obj(tmp_path, "bumps", peak=2.0, exponent=30, ambient=0.1)
-    ls_start, _ = _ae(stack, gt, "ls-irls")
-    trimmed, _ = _ae(stack, gt, "trimmed-irls")
+    ls_start, _ = _ae(stack, gt, "ls-irls", lobe_refit=False)
+    trimmed, _ = _ae(stack, gt, "trimmed-irls", lobe_refit=False)
     assert trimmed["mean"] < 0.5 * ls_start["mean"], (trimmed, ls_start)
 
 

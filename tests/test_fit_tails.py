@@ -16,9 +16,14 @@ def _ae(stack, gt, method):
     return fit_stack(stack, FitParams(method=method, compare=False, kmax=8), gt=gt).report["angular_error_deg"]
 
 
-@pytest.mark.parametrize("name, kw", [("sphere", dict(peak=4.0, exponent=50)), ("bumps", dict(peak=4.0, exponent=50)),
-                                      ("bumps", dict(peak=2.0, exponent=100, ambient=0.1))])
+@pytest.mark.parametrize("name, kw", [("sphere", dict(peak=4.0, exponent=10)), ("sphere", dict(peak=4.0, exponent=20)),
+                                      ("sphere", dict(peak=4.0, exponent=50)), ("sphere", dict(peak=4.0, exponent=200)),
+                                      ("bumps", dict(peak=4.0, exponent=20)), ("bumps", dict(peak=4.0, exponent=50)),
+                                      ("bumps", dict(peak=2.0, exponent=100, ambient=0.1)),
+                                      ("bumps", dict(peak=4.0, exponent=20, ambient=0.1))])
 def test_glossy_with_cast_shadows_16bit_50_lights(tmp_path, name, kw):
+    """Broad lobes (exponent 10-20) included: there the highlight lifts most lit samples and is no outlier; the
+    robust fit holds the target with the lobe modelled in its normals (fit.robust_lobe)."""
     f = write_object_stack(tmp_path / name, name, N=48, p=ObjectParams(bits=16, **kw))
     stack, _ = load_stack(f.parent)
     gt = np.load(f.parent / "normal_gt.npy")
@@ -27,6 +32,10 @@ def test_glossy_with_cast_shadows_16bit_50_lights(tmp_path, name, kw):
     assert thesis["mean"] > 3.0, thesis                                   # least squares fails here
     assert robust["mean"] <= 3.0 and robust["over_90_pct"] == 0.0 and robust["max"] < 90.0, robust
     assert robust["median"] <= robust["p95"] <= robust["p99"] <= robust["max"]
+    if kw["exponent"] <= 20:               # what the lobe refit of the normals does: without it the target is missed
+        plain = fit_stack(stack, FitParams(method="robust", compare=False, kmax=8, lobe_refit=False),
+                          gt=gt).report["angular_error_deg"]
+        assert plain["mean"] > 3.0 and robust["mean"] < 0.5 * plain["mean"], (plain, robust)
 
 
 def test_glossy_sphere_on_black_in_the_diligent_layout(tmp_path):

@@ -1,0 +1,233 @@
+"""The normals of a robust fit refitted with the specular lobe modelled: what keeps a broad lobe out of the normal.
+
+Why: a robust fit of q_k = a + max(n . l_k, 0) (fit.robust_trimmed) rejects a sharp highlight (a few samples far
+above the model), but a broad lobe (Blinn exponent 10-20, up to 4x the diffuse) lifts most of the lit samples and
+is no outlier any more: the normal tilts towards the view and the mean error grows to 3-6 degrees on a glossy
+sphere. So, per texel, with e shared by all texels (eq. L.2 of fit.lobe), Gauss-Newton on
+
+    q_k = a + max(n . l_k, 0) + s max(nhat . h_k, 0)^e,     nhat = n / |n|, h_k the half vector       (eq. L.3)
+
+in the unknowns (a, n, s) (a held at 0 where the ambient is), with Tukey weights (c = TUKEY_C sigma, sigma =
+1.4826 x the median |residual| of the start, at least `scale`) and, where the ambient is fitted, a sample nearer
+the shadow level a than the lit prediction counted as shadowed (its residual q_k - a; eq. R.1 of docs/fitting.md).
+Each step solves the weighted 5x5 normal equations J^T W J dx = J^T W r, the Jacobian row of a lit sample being
+(1, l_k + s e g^(e-1) (h_k - g nhat) / |n|, g^e), g = nhat . h_k; a step is taken only where it lowers the Tukey
+cost, else halved (up to HALVINGS times). The lobe starts at s = 0, so the robust fit's cost is the one to beat.
+Two starts per texel: the robust fit's (a, n), and IRLS from the texel's thesis LS (`ls-irls`, fit.robust),
+which a broad lobe on a shadowed texel pulls less far from the basin than the rank-trimmed start; each is refined
+with its own scale, and the end with the lower cost at the tighter of the two scales is taken. It replaces the
+robust normal only where it lowers the robust fit's cost (at its scale) below GAIN of it and turns the normal by
+at most MAX_TURN_DEG from its start: on a matte texel with cast shadows a lobe fitted to penumbrae buys a little
+cost with a worse normal, a broad highlight removed buys most of it. One thread per texel; float32 (q has mean
+1; the sums have tens of terms).
+"""
+import math
+
+import taichi as ti
+
+from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, ls_texel, sample, usable, vec3
+from .robust import irls_texel
+
+TUKEY_C = 2.0          # Tukey's c in units of sigma (as fit.robust_trimmed)
+HALVINGS = 3           # step halvings tried before a step is given up
+MAX_TURN_DEG = 30.0    # a texel whose normal would turn more than this keeps the robust one
+VIS_SPLIT = 0.5        # ambient fitted: shadowed where q - a < VIS_SPLIT x the lit prediction (eq. R.1)
+LS_IRLS_ITERS = 10     # the second start: `ls-irls`'s IRLS (fit.robust) with its defaults
+LS_SHADOW_COS = 0.05
+LS_TUKEY_C = 4.685
+GAIN = 0.8             # the refit is kept where it lowers the robust fit's Tukey cost below this fraction
+MAD_ROUNDS = 12        # bisection rounds of the scale (largest |residual| / 4096)
+vec5 = ti.types.vector(5, ti.f32)
+mat5 = ti.types.matrix(5, 5, ti.f32)
+
+
+@ti.func
+def _residual(q, l, h, a, n, s, e, vis):
+    """(r, shadowed, n . l, g, g^e) of sample (q, l, h) under eq. L.3."""
+    rho = ti.max(n.norm(), 1e-12)
+    nl = n.dot(l)
+    g = ti.max(n.dot(h) / rho, 0.0)
+    ge = 0.0
+    if g > 0.0:
+        ge = ti.exp(e * ti.log(g))
+    lit = ti.max(nl, 0.0) + s * ge
+    d = q - a
+    shadowed = (vis != 0) & (d < VIS_SPLIT * lit)
+    return ti.select(shadowed, d, d - lit), shadowed, nl, g, ge
+
+
+@ti.func
+def _r(q, l, h, a, n, s, e, vis):
+    """The residual of _residual alone."""
+    r, shadowed, nl, g, ge = _residual(q, l, h, a, n, s, e, vis)
+    return r
+
+
+@ti.func
+def _cost(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w, a, n, s,
+          e, vis, c):
+    """Tukey cost sum_k rho(r_k / c) (rho = 1 - (1 - x^2)^3, capped at 1) over the usable samples."""
+    acc = 0.0
+    for k in range(P.shape[3]):
+        if wuse[k] * usable(P, i, j, k) > 0.0:
+            r = _r(T.dot(sample(P, i, j, k)) / w, light[k], half[k], a, n, s, e, vis)
+            x = ti.min((r / c) ** 2, 1.0)
+            acc += 1.0 - (1.0 - x) ** 3
+    return acc
+
+
+@ti.func
+def _mad(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w, a, n, s, e,
+         vis):
+    """Median |r_k| over the usable samples, by bisection on the value (no local arrays, no sort)."""
+    rmax, cnt = 0.0, 0
+    for k in range(P.shape[3]):
+        if wuse[k] * usable(P, i, j, k) > 0.0:
+            r = _r(T.dot(sample(P, i, j, k)) / w, light[k], half[k], a, n, s, e, vis)
+            rmax = ti.max(rmax, ti.abs(r))
+            cnt += 1
+    lo, hi = 0.0, rmax
+    for _ in range(MAD_ROUNDS):
+        mid = 0.5 * (lo + hi)
+        below = 0
+        for k in range(P.shape[3]):
+            if wuse[k] * usable(P, i, j, k) > 0.0:
+                r = _r(T.dot(sample(P, i, j, k)) / w, light[k], half[k], a, n, s, e, vis)
+                if ti.abs(r) <= mid:
+                    below += 1
+        if 2 * below >= cnt:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@ti.func
+def _solve5(M, b, ambient):
+    """M dx = b for the symmetric 5x5 normal equations (Gaussian elimination, a ridge of 1e-6 of the mean
+    diagonal); ambient = 0 pins dx[0] at 0."""
+    A = M + mat5(0.0)
+    y = b + vec5(0.0)
+    if ambient == 0:
+        for m in ti.static(range(5)):
+            A[0, m] = 0.0
+            A[m, 0] = 0.0
+        A[0, 0] = 1.0
+        y[0] = 0.0
+    ridge = 1e-6 * (A[0, 0] + A[1, 1] + A[2, 2] + A[3, 3] + A[4, 4]) / 5.0 + 1e-12
+    for m in ti.static(range(5)):
+        A[m, m] += ridge
+    for p in ti.static(range(5)):
+        inv = 1.0 / A[p, p]
+        for r in ti.static(range(p + 1, 5)):
+            f = A[r, p] * inv
+            for c in ti.static(range(p, 5)):
+                A[r, c] -= f * A[p, c]
+            y[r] -= f * y[p]
+    x = vec5(0.0)
+    for p in ti.static(range(4, -1, -1)):
+        acc = y[p]
+        for c in ti.static(range(p + 1, 5)):
+            acc -= A[p, c] * x[c]
+        x[p] = acc / A[p, p]
+    return x
+
+
+@ti.func
+def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w,
+                  a0, n0, s0, e, vis, c, iters, ambient):
+    """`iters` damped Gauss-Newton steps of eq. L.3 from (a0, n0, s0) (module doc). -> (a, n, s, Tukey cost)."""
+    an = 0.0
+    nn = vec3(0.0)
+    s = 0.0
+    cost = 0.0
+    an = a0
+    nn = n0
+    s = s0
+    cost = _cost(P, light, half, wuse, i, j, T, w, an, nn, s, e, vis, c)
+    for it in range(iters):
+        M = mat5(0.0)
+        b = vec5(0.0)
+        rho = ti.max(nn.norm(), 1e-12)
+        nh = nn / rho
+        for k in range(P.shape[3]):
+            if wuse[k] * usable(P, i, j, k) > 0.0:
+                l, h = light[k], half[k]
+                r, shadowed, nl, g, ge = _residual(T.dot(sample(P, i, j, k)) / w, l, h, an, nn, s, e, vis)
+                x = r / c
+                if ti.abs(x) < 1.0:
+                    wt = (1.0 - x * x) ** 2
+                    J = vec5(1.0, 0.0, 0.0, 0.0, 0.0)
+                    if shadowed == 0:
+                        dlobe = vec3(0.0)
+                        if g > 0.0:
+                            dlobe = s * e * ti.exp((e - 1.0) * ti.log(g)) / rho * (h - g * nh)
+                        dn = dlobe + ti.select(nl > 0.0, 1.0, 0.0) * l
+                        J = vec5(1.0, dn[0], dn[1], dn[2], ge)
+                    M += wt * J.outer_product(J)
+                    b += wt * r * J
+        dx = _solve5(M, b, ambient)
+        t = 1.0
+        done = 0
+        for hv in range(HALVINGS + 1):
+            if done == 0:
+                a2 = an + t * dx[0]
+                n2 = nn + t * vec3(dx[1], dx[2], dx[3])
+                s2 = ti.max(s + t * dx[4], 0.0)
+                c2 = _cost(P, light, half, wuse, i, j, T, w, a2, n2, s2, e, vis, c)
+                if c2 < cost and n2.norm() >= 1e-6:
+                    an = a2
+                    nn = n2
+                    s = s2
+                    cost = c2
+                    done = 1
+                t *= 0.5
+    return an, nn, s, cost
+
+
+@ti.kernel
+def refine_normals(P: AP, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v, a: A2, e: ti.f32, ambient: ti.i32,
+                   iters: ti.i32, scale: ti.f32, min_turn_cos: ti.f32, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3):
+    """Eq. L.3 by Gauss-Newton for every fitted texel from two starts, the robust fit's (a, n) and IRLS from the
+    texel's thesis LS (fit.robust), each with the lobe at 0 and its own scale; the end with the lower Tukey cost at
+    the tighter of the two scales is kept where it turns the normal by at most MAX_TURN_DEG and lowers the robust
+    fit's cost (at its scale) below GAIN of it; n and a in place (module doc)."""
+    for i, j in T:
+        Tt, nstart = T[i, j], n[i, j]
+        if Tt.dot(Tt) > EPS_W and nstart.norm() >= 1e-6:
+            w = Tt.dot(Tt)
+            a_in = ti.select(ambient != 0, a[i, j], 0.0)
+            sl = 0.0                       # the lobe starts at 0: the robust fit's cost is the one to beat
+            vis = ambient
+            c = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis), scale)
+            cost0 = _cost(P, light, half, wuse, i, j, Tt, w, a_in, nstart, 0.0, e, vis, c)   # the robust fit's
+            aa, na, sa, ca = _gauss_newton(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis, c, iters,
+                                           ambient)
+            best_a, best_n, best_from, best_c = aa, na, nstart, ca
+            # the second start: IRLS from the thesis LS of the texel (`ls-irls`), where the robust start went astray
+            _t, nl0, al0, sing = ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
+            if sing == 0:
+                nb0, ab0 = irls_texel(P, light, wuse, i, j, Tt, nl0, al0, LS_IRLS_ITERS, scale, LS_SHADOW_COS,
+                                      LS_TUKEY_C, ambient)
+                if nb0.norm() >= 1e-6:
+                    ab0 = ti.select(ambient != 0, ab0, 0.0)
+                    cB = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis),
+                                          scale)
+                    ab, nb, sb, cb = _gauss_newton(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis, cB, iters,
+                                                   ambient)
+                    cm = ti.min(c, cB)             # both ends judged with the tighter of the two scales
+                    if _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, cm) < \
+                            _cost(P, light, half, wuse, i, j, Tt, w, aa, na, sa, e, vis, cm):
+                        best_a, best_n, best_from = ab, nb, nb0
+                        best_c = _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, c)
+            if best_n.dot(best_from) >= min_turn_cos * best_n.norm() * best_from.norm() and best_c < GAIN * cost0:
+                n[i, j] = best_n
+                a[i, j] = best_a
+
+
+def refine(fit, e, ambient=True, iters=4, scale=0.01):
+    """Eq. L.3 for every fitted texel of `fit` (fit.lstsq.BTFFit after a robust fit) at the shared exponent e;
+    fit.n and fit.amb in place."""
+    refine_normals(fit.P, fit.light, fit.lightp, fit.half, fit.wuse, fit.T, fit.n, fit.amb, float(e),
+                   int(bool(ambient)), int(iters), float(scale), math.cos(math.radians(MAX_TURN_DEG)),
+                   *fit.shared_args())
