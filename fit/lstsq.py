@@ -195,7 +195,7 @@ class BTFFit:
                                           self.amb, self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
                                           float(trim[0]), float(trim[1]), int(irls_iters), int(bool(ambient)),
                                           float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable),
-                                          robust_trimmed.MASK, self.n_rings)
+                                          robust_trimmed.MASK, self.n_rings, robust_trimmed.MAD_STEPS)
 
     def refit_with_lobe(self, kmax, ambient=True):
         """After a robust fit: a and |n| refitted with the specular lobe modelled, the exponent by least squares

@@ -32,9 +32,10 @@ TUKEY_C = 2.0          # Tukey's c in units of sigma (as fit.robust_trimmed)
 HALVINGS = 3           # step halvings tried before a step is given up
 MAX_TURN_DEG = 30.0    # a texel whose normal would turn more than this keeps the robust one
 VIS_SPLIT = 0.5        # ambient fitted: shadowed where q - a < VIS_SPLIT x the lit prediction (eq. R.1)
-LS_IRLS_ITERS = 10     # the second start: `ls-irls`'s IRLS (fit.robust) with its defaults
+LS_IRLS_ITERS = 3      # the second start: `ls-irls`'s IRLS (fit.robust), its first steps (they set the split)
 LS_SHADOW_COS = 0.05
 LS_TUKEY_C = 4.685
+LOBE_MIN = 0.2         # the gate: a texel no sample of which lies this far above the robust fit is left out
 GAIN = 0.8             # the refit is kept where it lowers the robust fit's Tukey cost below this fraction
 MAD_ROUNDS = 12        # bisection rounds of the scale (largest |residual| / 4096)
 vec5 = ti.types.vector(5, ti.f32)
@@ -134,6 +135,35 @@ def _solve5(M, b, ambient):
 
 
 @ti.func
+def _normal_equations(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w,
+                      an, nn, s, e, vis, c):
+    """J^T W J and J^T W r of eq. L.3 at (an, nn, s), Tukey weights at scale c, and the largest residual."""
+    M = mat5(0.0)
+    b = vec5(0.0)
+    rmax = -1e30
+    rho = ti.max(nn.norm(), 1e-12)
+    nh = nn / rho
+    for k in range(P.shape[3]):
+        if wuse[k] * usable(P, i, j, k) > 0.0:
+            l, h = light[k], half[k]
+            r, shadowed, nl, g, ge = _residual(T.dot(sample(P, i, j, k)) / w, l, h, an, nn, s, e, vis)
+            rmax = ti.max(rmax, r)
+            x = r / c
+            if ti.abs(x) < 1.0:
+                wt = (1.0 - x * x) ** 2
+                J = vec5(1.0, 0.0, 0.0, 0.0, 0.0)
+                if shadowed == 0:
+                    dlobe = vec3(0.0)
+                    if g > 0.0:
+                        dlobe = s * e * ti.exp((e - 1.0) * ti.log(g)) / rho * (h - g * nh)
+                    dn = dlobe + ti.select(nl > 0.0, 1.0, 0.0) * l
+                    J = vec5(1.0, dn[0], dn[1], dn[2], ge)
+                M += wt * J.outer_product(J)
+                b += wt * r * J
+    return M, b, rmax
+
+
+@ti.func
 def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w,
                   a0, n0, s0, e, vis, c, iters, ambient):
     """`iters` damped Gauss-Newton steps of eq. L.3 from (a0, n0, s0) (module doc). -> (a, n, s, Tukey cost)."""
@@ -146,26 +176,7 @@ def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), w
     s = s0
     cost = _cost(P, light, half, wuse, i, j, T, w, an, nn, s, e, vis, c)
     for it in range(iters):
-        M = mat5(0.0)
-        b = vec5(0.0)
-        rho = ti.max(nn.norm(), 1e-12)
-        nh = nn / rho
-        for k in range(P.shape[3]):
-            if wuse[k] * usable(P, i, j, k) > 0.0:
-                l, h = light[k], half[k]
-                r, shadowed, nl, g, ge = _residual(T.dot(sample(P, i, j, k)) / w, l, h, an, nn, s, e, vis)
-                x = r / c
-                if ti.abs(x) < 1.0:
-                    wt = (1.0 - x * x) ** 2
-                    J = vec5(1.0, 0.0, 0.0, 0.0, 0.0)
-                    if shadowed == 0:
-                        dlobe = vec3(0.0)
-                        if g > 0.0:
-                            dlobe = s * e * ti.exp((e - 1.0) * ti.log(g)) / rho * (h - g * nh)
-                        dn = dlobe + ti.select(nl > 0.0, 1.0, 0.0) * l
-                        J = vec5(1.0, dn[0], dn[1], dn[2], ge)
-                    M += wt * J.outer_product(J)
-                    b += wt * r * J
+        M, b, rmax = _normal_equations(P, light, half, wuse, i, j, T, w, an, nn, s, e, vis, c)
         dx = _solve5(M, b, ambient)
         t = 1.0
         done = 0
@@ -201,25 +212,30 @@ def refine_normals(P: AP, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v
             vis = ambient
             c = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis), scale)
             cost0 = _cost(P, light, half, wuse, i, j, Tt, w, a_in, nstart, 0.0, e, vis, c)   # the robust fit's
-            aa, na, sa, ca = _gauss_newton(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis, c, iters,
-                                           ambient)
-            best_a, best_n, best_from, best_c = aa, na, nstart, ca
-            # the second start: IRLS from the thesis LS of the texel (`ls-irls`), where the robust start went astray
-            _t, nl0, al0, sing = ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
-            if sing == 0:
-                nb0, ab0 = irls_texel(P, light, wuse, i, j, Tt, nl0, al0, LS_IRLS_ITERS, scale, LS_SHADOW_COS,
-                                      LS_TUKEY_C, ambient)
-                if nb0.norm() >= 1e-6:
-                    ab0 = ti.select(ambient != 0, ab0, 0.0)
-                    cB = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis),
-                                          scale)
-                    ab, nb, sb, cb = _gauss_newton(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis, cB, iters,
-                                                   ambient)
-                    cm = ti.min(c, cB)             # both ends judged with the tighter of the two scales
-                    if _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, cm) < \
-                            _cost(P, light, half, wuse, i, j, Tt, w, aa, na, sa, e, vis, cm):
-                        best_a, best_n, best_from = ab, nb, nb0
-                        best_c = _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, c)
+            # the gate: a texel none of whose samples lies LOBE_MIN (q has mean 1) above the robust fit has no lobe to
+            # model and keeps the robust normal
+            M0, b0, rmax = _normal_equations(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis, c)
+            best_a, best_n, best_from, best_c = a_in, nstart, nstart, cost0
+            if rmax >= LOBE_MIN:
+                aa, na, sa, ca = _gauss_newton(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis, c, iters,
+                                               ambient)
+                best_a, best_n, best_c = aa, na, ca
+                # the second start: IRLS from the thesis LS of the texel (`ls-irls`)
+                _t, nl0, al0, sing = ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
+                if sing == 0:
+                    nb0, ab0 = irls_texel(P, light, wuse, i, j, Tt, nl0, al0, LS_IRLS_ITERS, scale, LS_SHADOW_COS,
+                                          LS_TUKEY_C, ambient)
+                    if nb0.norm() >= 1e-6:
+                        ab0 = ti.select(ambient != 0, ab0, 0.0)
+                        cB = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis),
+                                              scale)
+                        ab, nb, sb, cb = _gauss_newton(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis, cB,
+                                                       iters, ambient)
+                        cm = ti.min(c, cB)             # both ends judged with the tighter of the two scales
+                        if _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, cm) < \
+                                _cost(P, light, half, wuse, i, j, Tt, w, aa, na, sa, e, vis, cm):
+                            best_a, best_n, best_from = ab, nb, nb0
+                            best_c = _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, c)
             if best_n.dot(best_from) >= min_turn_cos * best_n.norm() * best_from.norm() and best_c < GAIN * cost0:
                 n[i, j] = best_n
                 a[i, j] = best_a

@@ -43,6 +43,7 @@ ARITY = 8                  # each search round cuts its interval into 8 (7 count
 ROUNDS = 4                 # trimming thresholds: resolution (max q - min q) / 8^4 = / 4096
 ARITY_MAD = 16             # the scale's search: 15 counts per pass
 ROUNDS_MAD = 2             # IRLS scale: median |residual| to 1/16^2 = 1/256 of the largest
+MAD_STEPS = 6              # IRLS steps that re-estimate the scale (later ones only reweight)
 TUKEY_C = 2.0              # trimmed-irls: Tukey's c in units of sigma (tight: a groove texel's shadows and penumbrae
                            # sit a few sigma below its lit samples; 4.685, the Gaussian-efficiency choice, admits them)
 FLOOR_FRAC = 0.05          # trimmed-irls, ambient fitted: the floor is the q of this fraction of the darkest samples
@@ -153,41 +154,51 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, ma
 
 
 @ti.func
-def _high_threshold(Q: ti.template(), i, jb, lo, hi, m_hi, mask):
-    """The first of the search's cuts of [lo, hi] with at most m_hi samples above it (ROUNDS passes of ARITY - 1
-    counts), 8-wide: the high trimming threshold of the samples that count."""
+def _high_threshold(Q: ti.template(), i, jb, lo, hi, keep_lo, trim_hi, mask):
+    """The floor start's high threshold, 8-wide: the first of the search's cuts of [lo, hi] with at most
+    m = min(floor(trim_hi n), n - 3 - KEEP_SPARE) samples above it, n the samples above keep_lo (counted in the
+    first of the ROUNDS passes of ARITY - 1 counts). -> (threshold, n)."""
     S = Q.shape[2]
-    for _ in range(ROUNDS):
+    n_above, m_hi = vecP(0.0), vecP(0.0)
+    for rnd in range(ROUNDS):
         d = (hi - lo) * (1.0 / ARITY)
         cut = [lo + (c + 1) * d for c in ti.static(range(ARITY - 1))]
         na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
+        nk = vecP(0.0)
         k = 0
         while k < S:
             v = Q[i, jb, k]
+            nk += ti.select(v > keep_lo, 1.0, 0.0)
             for c in ti.static(range(ARITY - 1)):
                 na[c] += ti.select(v > cut[c], 1.0, 0.0)
             k = (k + 1) & mask
+        if rnd == 0:
+            n_above = nk
+            m_hi = ti.min(ti.floor(trim_hi * n_above), ti.max(n_above - (3.0 + KEEP_SPARE), 0.0))
         mh = vecP(0.0)
         for c in ti.static(range(ARITY - 1)):
             mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
         lo, hi = lo + mh * d, ti.select(mh < ARITY - 1, lo + (mh + 1.0) * d, hi)
-    return hi
+    return hi, n_above
 
 
 @ti.func
 def _range_ls(Q: ti.template(), LQ: ti.template(), i, jb, lo, hi, sub, pin, ambient, mask):
     """Least squares of q - sub on (1, l) over the samples with lo <= q_k <= hi, 8-wide; lanes with pin hold the
-    ambient row at 0 (so a = sub there). -> (ok, a, n0, n1, n2)."""
+    ambient row at 0 (so a = sub there). -> (ok, a, n0, n1, n2, mean squared residual), the residual from the
+    normal equations' identity sum r^2 = sum y^2 - x . b."""
     S = Q.shape[2]
     m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
     m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
     b0, b1, b2, b3 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
+    yy = vecP(0.0)
     k = 0
     while k < S:
         v = Q[i, jb, k]
         wt = ti.select((v >= lo) & (v <= hi) & (v >= 0.0), 1.0, 0.0)
         l0, l1, l2 = LQ[0, k], LQ[1, k], LQ[2, k]
         wv = wt * (v - sub)
+        yy += wv * (v - sub)
         m00 += wt
         m01 += wt * l0
         m02 += wt * l1
@@ -203,33 +214,20 @@ def _range_ls(Q: ti.template(), LQ: ti.template(), i, jb, lo, hi, sub, pin, ambi
         b2 += wv * l1
         b3 += wv * l2
         k = (k + 1) & mask
+    cnt = m00
     m00, m01, m02, m03 = ti.select(pin, 1.0, m00), ti.select(pin, 0.0, m01), ti.select(pin, 0.0, m02), \
         ti.select(pin, 0.0, m03)
     b0 = ti.select(pin, 0.0, b0)
     ok, a, n0, n1, n2 = _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, ambient)
-    return ok, a + sub, n0, n1, n2
-
-
-@ti.func
-def _linear_mse(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, mask):
-    """Mean of (q_k - a - n . l_k)^2 over the samples that count (the linear model, no max()), 8-wide."""
-    S = Q.shape[2]
-    acc, cnt = vecP(0.0), vecP(0.0)
-    k = 0
-    while k < S:
-        v = Q[i, jb, k]
-        r = v - a - _nl(LQ, k, n0, n1, n2)
-        acc += ti.select(v >= 0.0, r * r, 0.0)
-        cnt += ti.select(v >= 0.0, 1.0, 0.0)
-        k = (k + 1) & mask
-    return acc * _safe_inv(cnt)
+    mse = ti.max(yy - (a * b0 + n0 * b1 + n1 * b2 + n2 * b3), 0.0) * _safe_inv(cnt)
+    return ok, a + sub, n0, n1, n2, mse
 
 
 @ti.kernel
 def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A2v, aout: A2, singular: A2i,
                        unusable: A2i, nclip: A2i, err_ring: A2R, mse: A2, trim_lo: ti.f32, trim_hi: ti.f32,
                        irls_iters: ti.i32, ambient: ti.i32, scale: ti.f32, shadow_cos: ti.f32, tukey_c: ti.f32,
-                       min_usable: ti.i32, mask: ti.i32, n_rings: ti.template()):
+                       min_usable: ti.i32, mask: ti.i32, n_rings: ti.template(), mad_steps: ti.i32):
     """Steps 1-3 of the module doc and the probe (squared error per ring of the reconstruction with max()
     restored, every sample, the clipped ones as measured) for the eight texels of a block at once."""
     S = P.shape[3]
@@ -276,8 +274,9 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         # above FLOOR_RES): without shadows the floor is the dimmest lit sample, not the ambient
         floor_mode = (nblack == 0.0) & (ambient != 0) & (irls_iters > 0)
         if ambient != 0 and irls_iters > 0:
-            okl, al, p0, p1, p2 = _range_ls(Q, LQ, i, jb, vecP(0.0), vecP(1e30), vecP(0.0), vecP(0.0) > 1.0, 1, mask)
-            floor_mode &= ~okl | (_linear_mse(Q, LQ, i, jb, al, p0, p1, p2, mask) > FLOOR_RES * FLOOR_RES)
+            okl, al, p0, p1, p2, msel = _range_ls(Q, LQ, i, jb, vecP(0.0), vecP(1e30), vecP(0.0), vecP(0.0) > 1.0, 1,
+                                                  mask)
+            floor_mode &= ~okl | (msel > FLOOR_RES * FLOOR_RES)
         m_lo, m_hi = ti.floor(trim_lo * nu), ti.floor(trim_hi * nu)
         spare = ti.max(nu - (3.0 + ti.cast(ambient != 0, ti.f32) + KEEP_SPARE), 0.0)
         excess = ti.max(m_lo + m_hi - spare, 0.0)
@@ -321,18 +320,13 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         keep_lo = ti.select(floor_mode, lo0 + FLOOR_TAU * (lo2 - lo0), lo0)
         keep_hi = hi1
         if ambient != 0 and irls_iters > 0:
-            n_above = vecP(0.0)
-            k = 0
-            while k < S:
-                n_above += ti.select(Q[i, jb, k] > keep_lo, 1.0, 0.0)
-                k = (k + 1) & mask
+            hi_f, n_above = _high_threshold(Q, i, jb, qmin - 1e-6, qmax, keep_lo, trim_hi, mask)
             floor_mode &= n_above >= 3.0 + KEEP_SPARE
-            m_top = ti.min(ti.floor(trim_hi * n_above), ti.max(n_above - (3.0 + KEEP_SPARE), 0.0))
-            keep_hi = ti.select(floor_mode, _high_threshold(Q, i, jb, qmin - 1e-6, qmax, m_top, mask), hi1)
+            keep_hi = ti.select(floor_mode, hi_f, hi1)
             keep_lo = ti.select(floor_mode, keep_lo + 1e-6, lo0)     # strictly above
         floor = ti.select(floor_mode, lo0, 0.0)
         # 2. least squares of q (less the floor, ambient held there) on (1, l) over the kept samples
-        ok, a, n0, n1, n2 = _range_ls(Q, LQ, i, jb, keep_lo, keep_hi, floor, floor_mode, ambient, mask)
+        ok, a, n0, n1, n2, mse0 = _range_ls(Q, LQ, i, jb, keep_lo, keep_hi, floor, floor_mode, ambient, mask)
         live = valid & ok & (qmax - qmin > FLAT_Q)       # samples that do not vary carry no normal: singular
         a, n0, n1, n2 = ti.select(live, a, 0.0), ti.select(live, n0, 0.0), ti.select(live, n1, 0.0), \
             ti.select(live, n2, 0.0)
@@ -342,7 +336,8 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         vis = ti.select(floor_mode, 1.0, 0.0)         # shadow level a: the lit / shadowed split of eq. R.1
         for it in range(irls_iters):
             thr = shadow_cos * ti.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-            sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, vis, mask), scale)
+            if it < mad_steps:
+                sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, vis, mask), scale)
             ci = 1.0 / (tukey_c * sigma)
             m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
             m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
