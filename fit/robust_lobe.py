@@ -9,7 +9,7 @@ sphere. So, per texel, with e shared by all texels (eq. L.2 of fit.lobe), Gauss-
 
 in the unknowns (a, n, s) (a held at 0 where the ambient is), with Tukey weights (c = TUKEY_C sigma, sigma =
 1.4826 x the median |residual| of the start, at least `scale`) and, where the ambient is fitted, a sample nearer
-the shadow level a than the lit prediction counted as shadowed (its residual q_k - a; eq. R.1 of docs/fitting.md).
+the shadow level a than the lit prediction counted as shadowed (its residual q_k - a; eq. R.1 of docs/theory.md).
 Each step solves the weighted 5x5 normal equations J^T W J dx = J^T W r, the Jacobian row of a lit sample being
 (1, l_k + s e g^(e-1) (h_k - g nhat) / |n|, g^e), g = nhat . h_k; a step is taken only where it lowers the Tukey
 cost, else halved (up to HALVINGS times). The lobe starts at s = 0, so the robust fit's cost is the one to beat.

@@ -11,16 +11,18 @@ is q_k = a + max(n . l_k, 0), fit.robust):
      the floor start instead (`trimmed-irls` with the ambient fitted, on texels with no black sample whose plain
      least squares leaves an RMS residual above FLOOR_RES: their shadows show the ambient): the floor f is the q
      with FLOOR_FRAC of the samples below it, the texel's shadow level, q_ref the one with FLOOR_REF above it;
+     a shadow level is a cluster (at least FLOOR_MIN of the samples within FLOOR_EPS (q_ref - f) of f), else the
+     texel keeps the rank start (with f as its low threshold);
      the start keeps the samples above f + FLOOR_TAU (q_ref - f) less the brightest `trim_hi` of those, however
      many of the samples are shadowed (a groove bottom of a knit: up to ~80 % of its lights in cast or attached
      shadow, more than any rank trimming drops), at least 3 + KEEP_SPARE of them (else the rank-trimmed start);
   2. least squares of q on (1, l) over the rest (ambient held at 0: on l alone; the floor start: on q - f, a = f);
   3. `irls_iters` IRLS steps from there: max() restored (samples predicted in attached shadow measure the
      ambient, q_k = a), Tukey biweights with c = tukey_c sigma (TUKEY_C), sigma = 1.4826 x the median |residual|
-     of the lit samples (the same search, every step; at least `scale`), which take back the lit samples the
+     of the lit samples (the same search, the first MAD_STEPS steps: every one by default; at least `scale`), which take back the lit samples the
      trimming dropped and keep out the shadowed and highlight ones. After the floor start a sample predicted lit
      but nearer the shadow level than the lit prediction (q_k - a < VIS_SPLIT n . l_k, eq. R.1 of
-     docs/fitting.md) counts as shadowed: a cast shadow measures the ambient, not the normal. Each step solves
+     docs/theory.md) counts as shadowed: a cast shadow measures the ambient, not the normal. Each step solves
      the weighted 4x4 normal equations of q on (1, l).
 The start does not depend on the thesis LS, which highlights and shadows can pull far off (docs/fitting.md).
 Texels with fewer than `min_usable` usable samples are marked unusable (n = 0, singular).
@@ -48,7 +50,9 @@ TUKEY_C = 2.0              # trimmed-irls: Tukey's c in units of sigma (tight: a
                            # sit a few sigma below its lit samples; 4.685, the Gaussian-efficiency choice, admits them)
 FLOOR_FRAC = 0.05          # trimmed-irls, ambient fitted: the floor is the q of this fraction of the darkest samples
 FLOOR_REF = 0.1            # ... the bright reference q_ref the q with this fraction of the samples above it
-FLOOR_TAU = 0.3            # ... and the start keeps the samples above floor + FLOOR_TAU (q_ref - floor)
+FLOOR_TAU = 0.1            # ... and the start keeps the samples above floor + FLOOR_TAU (q_ref - floor)
+FLOOR_EPS = 0.05           # ... and at least FLOOR_MIN of the samples lie within FLOOR_EPS (q_ref - floor) of it
+FLOOR_MIN = 0.1
 FLOOR_RES = 0.02           # ... where the least squares over every sample leaves an RMS residual above this
 VIS_SPLIT = 0.5            # ambient fitted: a sample predicted lit is taken as shadowed where q - a < VIS_SPLIT n . l
 FLAT_Q = 1e-4              # max q - min q below this (q has mean 1): a constant texel, singular
@@ -115,7 +119,7 @@ def _solve4(m00, m01, m02, m03, m11, m12, m13, m22, m23, m33, b0, b1, b2, b3, am
 @ti.func
 def _lit(v, nl, a, thr, vis):
     """Sample counts (v >= 0), is predicted lit (n . l >= thr) and, with vis = 1, is nearer the lit prediction a + n . l
-    than the texel's shadow level a (eq. R.1 of docs/fitting.md)."""
+    than the texel's shadow level a (eq. R.1 of docs/theory.md)."""
     return (v >= 0.0) & (nl >= thr) & ((vis == 0.0) | (v - a > VIS_SPLIT * nl))
 
 
@@ -154,32 +158,34 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, ma
 
 
 @ti.func
-def _high_threshold(Q: ti.template(), i, jb, lo, hi, keep_lo, trim_hi, mask):
+def _high_threshold(Q: ti.template(), i, jb, lo, hi, keep_lo, cluster_hi, trim_hi, mask):
     """The floor start's high threshold, 8-wide: the first of the search's cuts of [lo, hi] with at most
     m = min(floor(trim_hi n), n - 3 - KEEP_SPARE) samples above it, n the samples above keep_lo (counted in the
-    first of the ROUNDS passes of ARITY - 1 counts). -> (threshold, n)."""
+    first of the ROUNDS passes of ARITY - 1 counts, with the samples at most cluster_hi). -> (threshold, n,
+    samples at most cluster_hi)."""
     S = Q.shape[2]
-    n_above, m_hi = vecP(0.0), vecP(0.0)
+    n_above, m_hi, n_floor = vecP(0.0), vecP(0.0), vecP(0.0)
     for rnd in range(ROUNDS):
         d = (hi - lo) * (1.0 / ARITY)
         cut = [lo + (c + 1) * d for c in ti.static(range(ARITY - 1))]
         na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
-        nk = vecP(0.0)
+        nk, nf = vecP(0.0), vecP(0.0)
         k = 0
         while k < S:
             v = Q[i, jb, k]
             nk += ti.select(v > keep_lo, 1.0, 0.0)
+            nf += ti.select((v >= 0.0) & (v <= cluster_hi), 1.0, 0.0)
             for c in ti.static(range(ARITY - 1)):
                 na[c] += ti.select(v > cut[c], 1.0, 0.0)
             k = (k + 1) & mask
         if rnd == 0:
-            n_above = nk
+            n_above, n_floor = nk, nf
             m_hi = ti.min(ti.floor(trim_hi * n_above), ti.max(n_above - (3.0 + KEEP_SPARE), 0.0))
         mh = vecP(0.0)
         for c in ti.static(range(ARITY - 1)):
             mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
         lo, hi = lo + mh * d, ti.select(mh < ARITY - 1, lo + (mh + 1.0) * d, hi)
-    return hi, n_above
+    return hi, n_above, n_floor
 
 
 @ti.func
@@ -320,8 +326,11 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         keep_lo = ti.select(floor_mode, lo0 + FLOOR_TAU * (lo2 - lo0), lo0)
         keep_hi = hi1
         if ambient != 0 and irls_iters > 0:
-            hi_f, n_above = _high_threshold(Q, i, jb, qmin - 1e-6, qmax, keep_lo, trim_hi, mask)
-            floor_mode &= n_above >= 3.0 + KEEP_SPARE
+            hi_f, n_above, n_floor = _high_threshold(Q, i, jb, qmin - 1e-6, qmax, keep_lo,
+                                                     lo0 + FLOOR_EPS * (lo2 - lo0), trim_hi, mask)
+            # a shadow level is a cluster: at least FLOOR_MIN of the samples within FLOOR_EPS (q_ref - f) of f (the
+            # dimmest lit samples of an unshadowed texel spread out)
+            floor_mode &= (n_above >= 3.0 + KEEP_SPARE) & (n_floor >= FLOOR_MIN * nu)
             keep_hi = ti.select(floor_mode, hi_f, hi1)
             keep_lo = ti.select(floor_mode, keep_lo + 1e-6, lo0)     # strictly above
         floor = ti.select(floor_mode, lo0, 0.0)
