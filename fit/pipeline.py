@@ -46,7 +46,7 @@ class FitParams:
     kmax: int = 1024                  # specular exponent sweep 1..kmax (table 4.1)
     ambient: str = "auto"             # robust methods: "fit", "zero" (held at 0), "auto" (checked, see above)
     trim: tuple = (0.3, 0.3)          # trimmed: darkest and brightest fraction dropped per texel
-    trimmed_irls_iters: int = 6       # trimmed-irls: IRLS steps after the trimmed start
+    trimmed_irls_iters: int = 5       # trimmed-irls: IRLS steps after the trimmed start
     robust_iters: int = 10            # ls-irls: IRLS steps after the LS start
     robust_scale: float = 0.01        # floor of the robust residual scale (q = T.p / |T|^2 has mean 1)
     shadow_cos: float = 0.05          # n.l below this (relative to |n|): attached shadow, weight 0

@@ -43,9 +43,10 @@ from .kernel_types import (A1i, A2, A2R, A2i, A2v, AP, CLIP_LO, EPS_W, LANES, MA
 
 ARITY = 8                  # each search round cuts its interval into 8 (7 counts per pass over the samples)
 ROUNDS = 4                 # trimming thresholds: resolution (max q - min q) / 8^4 = / 4096
+ROUNDS_HIGH = 2            # the floor start's high threshold: (max q - min q) / 8^2 = / 64 (a trimming, not a fit)
 ARITY_MAD = 16             # the scale's search: 15 counts per pass
 ROUNDS_MAD = 2             # IRLS scale: median |residual| to 1/16^2 = 1/256 of the largest
-MAD_STEPS = 6              # IRLS steps that re-estimate the scale (later ones only reweight)
+MAD_STEPS = 5              # IRLS steps that re-estimate the scale (later ones only reweight)
 TUKEY_C = 2.0              # trimmed-irls: Tukey's c in units of sigma (tight: a groove texel's shadows and penumbrae
                            # sit a few sigma below its lit samples; 4.685, the Gaussian-efficiency choice, admits them)
 FLOOR_FRAC = 0.05          # trimmed-irls, ambient fitted: the floor is the q of this fraction of the darkest samples
@@ -161,11 +162,11 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, ma
 def _high_threshold(Q: ti.template(), i, jb, lo, hi, keep_lo, cluster_hi, trim_hi, mask):
     """The floor start's high threshold, 8-wide: the first of the search's cuts of [lo, hi] with at most
     m = min(floor(trim_hi n), n - 3 - KEEP_SPARE) samples above it, n the samples above keep_lo (counted in the
-    first of the ROUNDS passes of ARITY - 1 counts, with the samples at most cluster_hi). -> (threshold, n,
+    first of the ROUNDS_HIGH passes of ARITY - 1 counts, with the samples at most cluster_hi). -> (threshold, n,
     samples at most cluster_hi)."""
     S = Q.shape[2]
     n_above, m_hi, n_floor = vecP(0.0), vecP(0.0), vecP(0.0)
-    for rnd in range(ROUNDS):
+    for rnd in range(ROUNDS_HIGH):
         d = (hi - lo) * (1.0 / ARITY)
         cut = [lo + (c + 1) * d for c in ti.static(range(ARITY - 1))]
         na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
