@@ -10,10 +10,12 @@ import taichi as ti
 from .kernel_types import (A1, A1R, A1v, A2, A2R, A2i, A2v, AP, guard_singular, ls_texel, sample, store_texel,
                               solve_rows, usable, vec3)
 
+MAD_ROUNDS = 12        # the scale's bisection: rmax / 4096
+
 
 @ti.func
 def median_abs_residual(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j, T, w, n, a, nn,
-                         shadow_cos):
+                         shadow_cos, rounds: ti.template()):
     """Median of |q_k - a - n.l_k| over the lit samples, by bisection on the value (no local arrays, no sort)."""
     rmax = 0.0
     cnt = 0
@@ -23,7 +25,7 @@ def median_abs_residual(P: ti.template(), light: ti.template(), wuse: ti.templat
             rmax = ti.max(rmax, ti.abs(T.dot(sample(P, i, j, k)) / w - a - nl))
             cnt += 1
     lo, hi = 0.0, rmax
-    for _ in range(12):                   # rmax / 4096: plenty for a scale estimate
+    for _ in range(rounds):               # 12: rmax / 4096, plenty for a scale estimate
         mid = 0.5 * (lo + hi)
         below = 0
         for k in range(P.shape[3]):
@@ -40,19 +42,21 @@ def median_abs_residual(P: ti.template(), light: ti.template(), wuse: ti.templat
 
 @ti.func
 def irls_texel(P: ti.template(), light: ti.template(), wuse: ti.template(), i, j, T, n0, a0, iters, scale,
-               shadow_cos, tukey_c, ambient):
+               shadow_cos, tukey_c, ambient, mad_rounds: ti.template()):
     """Robust refit of q_k = a + max(n . l_k, 0), q = T . p / |T|^2 (mean 1; the thesis LS is exactly the plain
     regression of q on (1, l)). Samples predicted in attached shadow (n . l < shadow_cos |n|) get weight 0
     (max() restored); the rest Tukey biweights with c = tukey_c sigma, sigma = 1.4826 MAD of the residuals
     (at least `scale`), which reject cast shadows (r << 0) and highlights (r >> 0). One weighted 4x4
-    normal-equation solve per iteration; ambient = 0 holds a at 0."""
+    normal-equation solve per iteration; ambient = 0 holds a at 0. mad_rounds: bisection rounds of the scale
+    (MAD_ROUNDS for `ls-irls`)."""
     w = T.dot(T)
     n, a = n0, a0
     sigma = scale
     for it in range(iters):
         nn = n.norm()
         if it < 3:                        # the scale settles in a few steps; later steps only reweight
-            sigma = ti.max(1.4826 * median_abs_residual(P, light, wuse, i, j, T, w, n, a, nn, shadow_cos), scale)
+            sigma = ti.max(1.4826 * median_abs_residual(P, light, wuse, i, j, T, w, n, a, nn, shadow_cos, mad_rounds),
+                           scale)
         c = tukey_c * sigma
         M = ti.math.mat4(0.0)
         rhs = ti.math.vec4(0.0)
@@ -91,7 +95,7 @@ def fit_robust_kernel(P: AP, light: A1v, L: A2, wuse: A1, onehot: A1R, Tout: A2v
         if nu < min_usable:
             sing, bad = 1, 1
         if not sing:
-            n, a = irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos, tukey_c, 1)
+            n, a = irls_texel(P, light, wuse, i, j, T, n, a, iters, scale, shadow_cos, tukey_c, 1, MAD_ROUNDS)
         n, a, sing = guard_singular(n, a, sing)
         store_texel(P, light, onehot, i, j, T, n, a, sing, bad, nc, Tout, nout, aout, singular, unusable, nclip,
                     err_ring, mse)

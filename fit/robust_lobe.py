@@ -37,7 +37,7 @@ LS_SHADOW_COS = 0.05
 LS_TUKEY_C = 4.685
 LOBE_MIN = 0.2         # the gate: a texel no sample of which lies this far above the robust fit is left out
 GAIN = 0.8             # the refit is kept where it lowers the robust fit's Tukey cost below this fraction
-MAD_ROUNDS = 12        # bisection rounds of the scale (largest |residual| / 4096)
+MAD_ROUNDS = 7         # bisection rounds of the scales (largest |residual| / 128: a weight's scale)
 vec5 = ti.types.vector(5, ti.f32)
 mat5 = ti.types.matrix(5, 5, ti.f32)
 
@@ -224,7 +224,7 @@ def refine_normals(P: AP, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v
                 _t, nl0, al0, sing = ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
                 if sing == 0:
                     nb0, ab0 = irls_texel(P, light, wuse, i, j, Tt, nl0, al0, LS_IRLS_ITERS, scale, LS_SHADOW_COS,
-                                          LS_TUKEY_C, ambient)
+                                          LS_TUKEY_C, ambient, MAD_ROUNDS)
                     if nb0.norm() >= 1e-6:
                         ab0 = ti.select(ambient != 0, ab0, 0.0)
                         cB = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis),

@@ -44,8 +44,10 @@ from .kernel_types import (A1i, A2, A2R, A2i, A2v, AP, CLIP_LO, EPS_W, LANES, MA
 ARITY = 8                  # each search round cuts its interval into 8 (7 counts per pass over the samples)
 ROUNDS = 4                 # trimming thresholds: resolution (max q - min q) / 8^4 = / 4096
 ROUNDS_HIGH = 2            # the floor start's high threshold: (max q - min q) / 8^2 = / 64 (a trimming, not a fit)
-ARITY_MAD = 16             # the scale's search: 15 counts per pass
-ROUNDS_MAD = 2             # IRLS scale: median |residual| to 1/16^2 = 1/256 of the largest
+ARITY_MAD = 8              # the scale's search: 7 counts per pass
+ROUNDS_MAD_FIRST = 3       # IRLS scale, first step: median |residual| to 1/8^3 = 1/512 of the largest
+ROUNDS_MAD = 2             # later steps: to 1/64 of the bracket, MAD_BRACKET x the last median (1/8 of it)
+MAD_BRACKET = 8.0
 MAD_STEPS = 5              # IRLS steps that re-estimate the scale (later ones only reweight)
 TUKEY_C = 2.0              # trimmed-irls: Tukey's c in units of sigma (tight: a groove texel's shadows and penumbrae
                            # sit a few sigma below its lit samples; 4.685, the Gaussian-efficiency choice, admits them)
@@ -125,37 +127,47 @@ def _lit(v, nl, a, thr, vis):
 
 
 @ti.func
-def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, mask):
-    """Median of |q_k - a - n . l_k| over the lit samples (_lit), 8-wide, by bisection on the value: ROUNDS_MAD
-    rounds, each keeps the sixteenth of [lo, hi] where the count crosses half."""
+def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, top, bracketed, mask):
+    """Median of |q_k - a - n . l_k| over the lit samples (_lit), 8-wide, by bisection on the value: each round
+    keeps the eighth of [lo, hi] where the count crosses half. The interval is [0, largest residual] (one pass more,
+    ROUNDS_MAD_FIRST rounds), or with `bracketed` [0, top] (a later IRLS step: MAD_BRACKET x the last median,
+    ROUNDS_MAD rounds; a median above top comes out as top, and the next step widens again); the lit samples are
+    then counted in the first round."""
     S = Q.shape[2]
     rmax, cnt = vecP(0.0), vecP(0.0)
-    k = 0
-    while k < S:
-        v = Q[i, jb, k]
-        nl = _nl(LQ, k, n0, n1, n2)
-        lit = _lit(v, nl, a, thr, vis)
-        rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
-        cnt += ti.select(lit, 1.0, 0.0)
-        k = (k + 1) & mask
+    if bracketed == 0:
+        k = 0
+        while k < S:
+            v = Q[i, jb, k]
+            nl = _nl(LQ, k, n0, n1, n2)
+            lit = _lit(v, nl, a, thr, vis)
+            rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
+            cnt += ti.select(lit, 1.0, 0.0)
+            k = (k + 1) & mask
+    else:
+        rmax = top
     lo, hi = vecP(0.0), rmax
-    for _ in range(ROUNDS_MAD):
+    for rnd in range(ti.select(bracketed != 0, ROUNDS_MAD, ROUNDS_MAD_FIRST)):
         d = (hi - lo) * (1.0 / ARITY_MAD)
         cut = [lo + (c + 1) * d for c in ti.static(range(ARITY_MAD - 1))]
         e = [vecP(0.0) for _ in ti.static(range(ARITY_MAD - 1))]
+        nlit = vecP(0.0)
         k = 0
         while k < S:
             v = Q[i, jb, k]
             nl = _nl(LQ, k, n0, n1, n2)
             res = ti.select(_lit(v, nl, a, thr, vis), ti.abs(v - a - nl), 1e30)
+            nlit += ti.select(res < 1e29, 1.0, 0.0)
             for c in ti.static(range(ARITY_MAD - 1)):
                 e[c] += ti.select(res <= cut[c], 1.0, 0.0)
             k = (k + 1) & mask
+        if rnd == 0 and bracketed != 0:
+            cnt = nlit
         m = vecP(0.0)                                   # cuts below the median: 2 count < cnt there
         for c in ti.static(range(ARITY_MAD - 1)):
             m += ti.select(2.0 * e[c] >= cnt, 0.0, 1.0)
         lo, hi = lo + m * d, ti.select(m < ARITY_MAD - 1, lo + (m + 1.0) * d, hi)
-    return hi
+    return 0.5 * (lo + hi)                              # the middle of the last cell
 
 
 @ti.func
@@ -290,18 +302,15 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
         m_lo = ti.max(m_lo - ti.ceil(0.5 * excess), 0.0)
         m_hi = ti.min(m_hi, spare - m_lo)
         m_lo = ti.select(floor_mode, ti.floor(FLOOR_FRAC * nu), m_lo)
-        m_ref = ti.floor(FLOOR_REF * nu)
+        m_hi = ti.select(floor_mode, ti.floor(FLOOR_REF * nu), m_hi)        # the floor start: t_hi is q_ref
         lo0, hi0 = qmin, qmax + 1e-6
         lo1, hi1 = qmin - 1e-6, qmax
-        lo2, hi2 = qmin - 1e-6, qmax
         for _ in range(ROUNDS):
-            d0, d1, d2 = (hi0 - lo0) * (1.0 / ARITY), (hi1 - lo1) * (1.0 / ARITY), (hi2 - lo2) * (1.0 / ARITY)
+            d0, d1 = (hi0 - lo0) * (1.0 / ARITY), (hi1 - lo1) * (1.0 / ARITY)
             cut0 = [lo0 + (c + 1) * d0 for c in ti.static(range(ARITY - 1))]
             cut1 = [lo1 + (c + 1) * d1 for c in ti.static(range(ARITY - 1))]
-            cut2 = [lo2 + (c + 1) * d2 for c in ti.static(range(ARITY - 1))]
             nb = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
             na = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
-            nc2 = [vecP(0.0) for _ in ti.static(range(ARITY - 1))]
             k = 0
             while k < S:
                 v = Q[i, jb, k]
@@ -309,21 +318,19 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
                 for c in ti.static(range(ARITY - 1)):
                     nb[c] += ti.select(vb < cut0[c], 1.0, 0.0)
                     na[c] += ti.select(v > cut1[c], 1.0, 0.0)
-                    nc2[c] += ti.select(v > cut2[c], 1.0, 0.0)
                 k = (k + 1) & mask
-            # the low threshold: the last cut with at most m_lo below; the high ones: the first with at most m_hi
-            # (m_ref) above
-            ml, mh, mc = vecP(0.0), vecP(0.0), vecP(0.0)
+            # the low threshold: the last cut with at most m_lo below; the high one: the first with at most m_hi
+            # above
+            ml, mh = vecP(0.0), vecP(0.0)
             for c in ti.static(range(ARITY - 1)):
                 ml += ti.select(nb[c] <= m_lo, 1.0, 0.0)
                 mh += ti.select(na[c] <= m_hi, 0.0, 1.0)
-                mc += ti.select(nc2[c] <= m_ref, 0.0, 1.0)
             lo0, hi0 = lo0 + ml * d0, ti.select(ml < ARITY - 1, lo0 + (ml + 1.0) * d0, hi0)
             lo1, hi1 = lo1 + mh * d1, ti.select(mh < ARITY - 1, lo1 + (mh + 1.0) * d1, hi1)
-            lo2, hi2 = lo2 + mc * d2, ti.select(mc < ARITY - 1, lo2 + (mc + 1.0) * d2, hi2)
+        lo2 = hi1                                                            # q_ref on the floor lanes
         # the floor start keeps the samples above f + FLOOR_TAU (q_ref - f), clearly above the texel's shadow level
         # whatever their share, less the brightest trim_hi of those (at least 3 + KEEP_SPARE kept; else the texel
-        # takes the rank-trimmed start); a is held at the floor (shadows measure it)
+        # takes the rank start [f, q_ref]); a is held at the floor (shadows measure it)
         keep_lo = ti.select(floor_mode, lo0 + FLOOR_TAU * (lo2 - lo0), lo0)
         keep_hi = hi1
         if ambient != 0 and irls_iters > 0:
@@ -342,12 +349,15 @@ def fit_trimmed_blocks(P: AP, Q: AQ, LQ: A2, ring_range: A1i, Tout: A2v, nout: A
             ti.select(live, n2, 0.0)
         # 3. IRLS with max() restored
         sigma = vecP(scale)
+        med = vecP(0.0)
         amb = ti.cast(ambient != 0, ti.f32)
         vis = ti.select(floor_mode, 1.0, 0.0)         # shadow level a: the lit / shadowed split of eq. R.1
         for it in range(irls_iters):
             thr = shadow_cos * ti.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
             if it < mad_steps:
-                sigma = ti.max(1.4826 * _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, vis, mask), scale)
+                med = _mad(Q, LQ, i, jb, a, n0, n1, n2, thr, vis, ti.max(MAD_BRACKET * med, scale), ti.min(it, 1),
+                           mask)
+                sigma = ti.max(1.4826 * med, scale)
             ci = 1.0 / (tukey_c * sigma)
             m00, m01, m02, m03 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
             m11, m12, m13, m22, m23, m33 = vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0), vecP(0.0)
