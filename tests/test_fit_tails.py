@@ -38,10 +38,11 @@ def test_glossy_with_cast_shadows_16bit_50_lights(tmp_path, name, kw):
         assert plain["mean"] > 3.0 and robust["mean"] < 0.5 * plain["mean"], (plain, robust)
 
 
-def test_glossy_sphere_on_black_in_the_diligent_layout(tmp_path):
-    """The capture of the report: a glossy object (highlight 4x the diffuse) on a black background, 16-bit, with a
-    mask and per-light RGB intensities: fitted out of the box, the background not counted."""
-    d = write_diligent(tmp_path / "g", H=48, W=48, count=50, max_theta=75.0, peak=4.0, exponent=50.0)
+@pytest.mark.parametrize("exponent", [10.0, 20.0, 50.0])
+def test_glossy_sphere_on_black_in_the_diligent_layout(tmp_path, exponent):
+    """The capture of the report: a glossy object (highlight 4x the diffuse, broad to sharp) on a black background,
+    16-bit, with a mask and per-light RGB intensities: fitted out of the box, the background not counted."""
+    d = write_diligent(tmp_path / "g", H=48, W=48, count=50, max_theta=75.0, peak=4.0, exponent=exponent)
     stack, _ = load_stack(d)
     res = fit_stack(stack, FitParams(method="robust", compare=False, kmax=8))
     ae = res.report["angular_error_deg"]
