@@ -198,8 +198,8 @@ class BTFFit:
                                           robust_trimmed.MASK, self.n_rings, robust_trimmed.MAD_STEPS)
 
     def refit_with_lobe(self, kmax, ambient=True):
-        """After a robust fit: a and |n| refitted with the specular lobe modelled, the exponent by least squares
-        (fit.lobe, eq. L.1/L.2); the normal directions are kept. -> that exponent."""
+        """After a robust fit: the normals, then a and |n|, refitted with the specular lobe modelled, the exponent by
+        least squares (fit.robust_lobe, fit.lobe, eq. L.1-L.3). -> that exponent."""
         if self._spec_of is None or not self._spec_of[1]:
             raise RuntimeError("BTFFit.refit_with_lobe: run fit_trimmed() or fit_robust() first")
         self.spec_ready = False
