@@ -7,7 +7,7 @@ sphere. So, per texel, with e shared by all texels (eq. L.2 of fit.lobe), Gauss-
 
     q_k = a + max(n . l_k, 0) + s max(nhat . h_k, 0)^e,     nhat = n / |n|, h_k the half vector       (eq. L.3)
 
-in the unknowns (a, n, s) (a held at 0 where the ambient is), with Tukey weights (c = TUKEY_C sigma, sigma =
+in the unknowns (a, n, s) (a stays 0 where the ambient is held at 0), with Tukey weights (c = TUKEY_C sigma, sigma =
 1.4826 x the median |residual| of the start, at least `scale`) and, where the ambient is fitted, a sample nearer
 the shadow level a than the lit prediction counted as shadowed (its residual q_k - a; eq. R.1 of docs/theory.md).
 Each step solves the weighted 5x5 normal equations J^T W J dx = J^T W r, the Jacobian row of a lit sample being
@@ -17,7 +17,8 @@ Two starts per texel: the robust fit's (a, n), and IRLS from the texel's thesis 
 which a broad lobe on a shadowed texel pulls less far from the basin than the rank-trimmed start; each is refined
 with its own scale, and the end with the lower cost at the tighter of the two scales is taken. It replaces the
 robust normal only where it lowers the robust fit's cost (at its scale) below GAIN of it and turns the normal by
-at most MAX_TURN_DEG from its start: on a matte texel with cast shadows a lobe fitted to penumbrae buys a little
+at most MAX_TURN_DEG from its start; texels none of whose samples lies LOBE_MIN above the robust fit (no lobe to
+model) are not refitted at all: on a matte texel with cast shadows a lobe fitted to penumbrae buys a little
 cost with a worse normal, a broad highlight removed buys most of it. One thread per texel; float32 (q has mean
 1; the sums have tens of terms).
 """
