@@ -20,10 +20,10 @@ is q_k = a + max(n . l_k, 0), fit.robust):
   3. `irls_iters` IRLS steps from there: max() restored (samples predicted in attached shadow measure the
      ambient, q_k = a), Tukey biweights with c = tukey_c sigma (TUKEY_C), sigma = 1.4826 x the median |residual|
      of the lit samples (the same search, the first MAD_STEPS steps: every one by default; at least `scale`),
-     which take back the lit samples the trimming dropped and keep out the shadowed and highlight ones. After the floor start a sample predicted lit
-     but nearer the shadow level than the lit prediction (q_k - a < VIS_SPLIT n . l_k, eq. R.1 of
-     docs/theory.md) counts as shadowed: a cast shadow measures the ambient, not the normal. Each step solves
-     the weighted 4x4 normal equations of q on (1, l).
+     which take back the lit samples the trimming dropped and keep out the shadowed and highlight ones. After the
+     floor start a sample predicted lit but nearer the shadow level than the lit prediction (q_k - a <
+     VIS_SPLIT n . l_k, eq. R.1 of docs/theory.md) counts as shadowed: a cast shadow measures the ambient, not
+     the normal. Each step solves the weighted 4x4 normal equations of q on (1, l).
 The start does not depend on the thesis LS, which highlights and shadows can pull far off (docs/fitting.md).
 Texels with fewer than `min_usable` usable samples are marked unusable (n = 0, singular).
 
