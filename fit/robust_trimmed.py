@@ -135,17 +135,15 @@ def _mad(Q: ti.template(), LQ: ti.template(), i, jb, a, n0, n1, n2, thr, vis, to
     then counted in the first round."""
     S = Q.shape[2]
     rmax, cnt = vecP(0.0), vecP(0.0)
-    if bracketed == 0:
-        k = 0
-        while k < S:
-            v = Q[i, jb, k]
-            nl = _nl(LQ, k, n0, n1, n2)
-            lit = _lit(v, nl, a, thr, vis)
-            rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
-            cnt += ti.select(lit, 1.0, 0.0)
-            k = (k + 1) & mask
-    else:
-        rmax = top
+    k = ti.select(bracketed != 0, S, 0)                # bracketed: no pass for the largest residual
+    while k < S:
+        v = Q[i, jb, k]
+        nl = _nl(LQ, k, n0, n1, n2)
+        lit = _lit(v, nl, a, thr, vis)
+        rmax = ti.max(rmax, ti.select(lit, ti.abs(v - a - nl), 0.0))
+        cnt += ti.select(lit, 1.0, 0.0)
+        k = (k + 1) & mask
+    rmax = ti.select(bracketed != 0, top, rmax)
     lo, hi = vecP(0.0), rmax
     for rnd in range(ti.select(bracketed != 0, ROUNDS_MAD, ROUNDS_MAD_FIRST)):
         d = (hi - lo) * (1.0 / ARITY_MAD)
