@@ -191,7 +191,7 @@ class BTFFit:
                                  int(iters), float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable))
 
     def fit_trimmed(self, frontal: int, trim=(0.3, 0.3), irls_iters=0, ambient=True, scale=0.01, shadow_cos=0.05,
-                    tukey_c=4.685):
+                    tukey_c=robust_trimmed.TUKEY_C):
         """Rank-trimmed least squares per texel, then `irls_iters` IRLS steps with max() restored (fit.robust_trimmed);
         ambient=False holds a at 0."""
         self._spec_of, self.spec_ready, self._sums = (int(frontal), True), False, "texels"
@@ -201,11 +201,11 @@ class BTFFit:
                                           self.amb, self.singular, self.unusable, self.nclip, self.err_ring, self.mse,
                                           float(trim[0]), float(trim[1]), int(irls_iters), int(bool(ambient)),
                                           float(scale), float(shadow_cos), float(tukey_c), int(self.min_usable),
-                                          loop_steer.OPAQUE, self.n_rings, self.steer)
+                                          loop_steer.OPAQUE, self.n_rings, robust_trimmed.MAD_STEPS, self.steer)
 
     def refit_with_lobe(self, kmax, ambient=True):
-        """After a robust fit: a and |n| refitted with the specular lobe modelled, the exponent by least squares
-        (fit.lobe, eq. L.1/L.2); the normal directions are kept. -> that exponent."""
+        """After a robust fit: the normals, then a and |n|, refitted with the specular lobe modelled, the exponent by
+        least squares (fit.robust_lobe, fit.lobe, eq. L.1-L.3). -> that exponent."""
         if self._spec_of is None or not self._spec_of[1]:
             raise RuntimeError("BTFFit.refit_with_lobe: run fit_trimmed() or fit_robust() first")
         self.spec_ready = False
