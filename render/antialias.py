@@ -1,85 +1,117 @@
-"""Anti-aliasing for the deferred renderer: coverage samples at the edges of objects (docs/rendering.md
+"""Anti-aliasing for the deferred renderer: coverage samples at the edges of surfaces (docs/rendering.md
 "Anti-aliasing"), from the shaded image `src` into the output image `dst`.
 
 The visibility buffer holds one triangle per pixel, and the shading pass one colour per pixel. At a pixel on
-the border of an object (one of its 4 neighbours shows another object or the sky) the filter casts
+an edge (`is_edge`: one of its 4 neighbours shows the sky, another object, or the same object at a depth that
+jumps, as where the cloth folds over itself or a hole shows the cloth behind) the filter casts
 SAMPLES × SAMPLES rays through the pixel (a regular grid) and intersects each with the distinct triangles that
 the pixel and its 8 neighbours show, at most MAX_CAND of them (Möller–Trumbore, as render/surface.py does for the
-pixel centre; each triangle is read once per pixel, not once per ray). A sample takes the
-colour of the pixel whose triangle it meets nearest, the sky's colour along its ray if it meets none and a
-neighbour shows the sky, else the pixel's own; the pixel gets their mean. That is the coverage of a 4×4
-supersampled pixel, with the shading of the neighbours standing in for shading every sample. Pixels inside an object are copied: triangle edges within one object have the same shading on
-either side (a sampled texture or a self-occluding fold of the cloth keeps its one sample).
+pixel centre, with the hole mask's alpha test where the object is masked, as the rasterizer does; each triangle
+is read once per pixel, not once per ray). A sample takes the colour of the pixel whose triangle it meets
+nearest, the sky's colour along its ray if it meets none and a neighbour shows the sky, else the pixel's own;
+the pixel gets their mean. That is the coverage of a 4×4 supersampled pixel, with the shading of the neighbours
+standing in for shading every sample. Other pixels are copied: the normals of a mesh are interpolated across
+its triangles and its texture is continuous, so a triangle boundary without a depth jump is no edge of the
+shading (a sampled texture keeps its one sample).
 
-The triangle of every pixel comes from the shading pass (`shade` stores it in `tri_px`, the static scene's in
-`tri_static`); on an incremental frame `seed` first gives the tiles `classify` looked at their static
-triangles, which the pixels it re-shades then overwrite. The filter reaches one pixel around: an incremental
-frame filters those tiles and a ring of one pixel around each, every other pixel of `dst` keeps its colour of
-an earlier frame, and the result is the full frame's to the bit (one code path for both).
+The pixels' triangles and depths are the visibility buffer's, which holds the whole frame on an incremental
+frame too (the renderer restores it from its cache and draws the cloth). On a full frame the filter runs over
+the drawn corner, on an incremental one over the screen tiles (render/tiles.py) `classify` looked at and a ring
+of one pixel around each (the filter reads one pixel around: a pixel next to a changed tile may change). Every other pixel of `dst` keeps its colour of an earlier frame, and the result is the full
+frame's to the bit (one code path for both).
 """
 import taichi as ti
 
 from .frame_constants import OFFSET, camera
 from .lighting import sky_color
-from .surface import pixel_ray
+from .raster import EMPTY_ID, GeometryBuffers, sample_mask
 
-vec3 = ti.math.vec3
+vec2, vec3 = ti.math.vec2, ti.math.vec3
 
 SAMPLES = 4                 # per side of a pixel at an edge: 4 × 4 coverage samples
 TILE = 16                   # render/tiles.py TILE: the incremental frame's unit
-
-
 MAX_CAND = 6                # distinct triangles of the 3×3 a pixel's samples are tested against
+MAX_OBJ = GeometryBuffers.MAX_OBJ
+DEPTH_JUMP = 0.03           # within one object, neighbours whose depths differ by more than 3 % are an edge
 
 
 @ti.func
-def is_edge(tri: ti.template(), geom: ti.template(), x, y, W, H):
-    """Does a 4-neighbour of (x, y) show another object or the sky? The triangles are compared first (no
-    gather inside one triangle), and the objects only where they differ."""
-    t0 = tri[x, y]
-    tw = tri[ti.max(x - 1, 0), y]
-    te = tri[ti.min(x + 1, W - 1), y]
-    ts = tri[x, ti.max(y - 1, 0)]
-    tn = tri[x, ti.min(y + 1, H - 1)]
+def is_edge(vis: ti.template(), geom: ti.template(), starts: ti.template(), x, y, W, H):
+    """Does a 4-neighbour of (x, y) show another triangle that is the sky where (x, y) is not (or the reverse),
+    another object, or the same object more than DEPTH_JUMP nearer or farther? An object's triangles are one run
+    of ids, from starts[o] to starts[o + 1] (set_objects): one load by index per pixel, not one per neighbour."""
+    t0 = vis.id[x, y]
+    d0 = ti.bit_cast(vis.depth[x, y], ti.f32)
+    lo, hi = 0, EMPTY_ID             # the run of t0's object
+    if t0 < starts[1]:               # the cloth's (or the first object's): no load by index
+        hi = starts[1]
+    elif t0 != EMPTY_ID:
+        o0 = geom.tri_obj[t0]
+        lo, hi = starts[o0], starts[o0 + 1]
     edge = False
-    if (tw != t0) | (te != t0) | (ts != t0) | (tn != t0):
-        o0 = ti.select(t0 >= 0, geom.tri_obj[ti.max(t0, 0)], -1)
-        for tk in ti.static([tw, te, ts, tn]):
-            edge |= (tk != t0) & (ti.select(tk >= 0, geom.tri_obj[ti.max(tk, 0)], -1) != o0)
+    for k in ti.static(range(4)):
+        xi = ti.math.clamp(x + ti.static((-1, 1, 0, 0))[k], 0, W - 1)
+        yi = ti.math.clamp(y + ti.static((0, 0, -1, 1))[k], 0, H - 1)
+        tk = vis.id[xi, yi]
+        dk = ti.bit_cast(vis.depth[xi, yi], ti.f32)
+        jump = ti.abs(dk - d0) > DEPTH_JUMP * ti.min(dk, d0)
+        edge |= (tk != t0) & ((t0 == EMPTY_ID) | (tk == EMPTY_ID) | (tk < lo) | (tk >= hi) | jump)
     return edge
 
 
 @ti.func
-def coverage(src: ti.template(), tri: ti.template(), geom: ti.template(), cst: ti.template(), x, y):
-    """The mean colour of the SAMPLES² rays through edge pixel (x, y)."""
+def coverage(src: ti.template(), vis: ti.template(), geom: ti.template(), cst: ti.template(), mask: ti.template(),
+             alpha: ti.template(), x, y):
+    """The mean colour of the SAMPLES² rays through edge pixel (x, y). alpha (compile-time): the bound hole mask
+    applies to masked objects."""
     eye, right, up, fwd, sx, sy, W, H = camera(cst)
     col = src[x, y]
-    # the distinct triangles of the 3×3 (at most MAX_CAND): corner, edges and the colour of a pixel showing it
-    c_p0 = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
-    c_e1 = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
-    c_e2 = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
+    # the distinct triangles of the 3×3 (at most MAX_CAND): the parts of Möller–Trumbore that do not depend on
+    # the ray (below), the colour of a pixel showing it, and for the alpha test whether its object is masked and
+    # its corners' uv
+    c_n = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
+    c_m = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
+    c_q = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
+    c_t = ti.Vector([0.0] * MAX_CAND)
     c_col = ti.Matrix.zero(ti.f32, MAX_CAND, 3)
+    c_uv = ti.Matrix.zero(ti.f32, MAX_CAND, 6)
+    c_masked = ti.Vector([0] * MAX_CAND)
     c_id = ti.Vector([-1] * MAX_CAND)
     n_c = 0
     sky_near = False
     for k in ti.static(range(9)):
         xi = ti.math.clamp(x + k // 3 - 1, 0, W - 1)
         yi = ti.math.clamp(y + k % 3 - 1, 0, H - 1)
-        tk = tri[xi, yi]
-        sky_near |= tk < 0
-        seen = tk < 0
+        tk = vis.id[xi, yi]
+        sky_near |= tk == EMPTY_ID
+        seen = tk == EMPTY_ID
         for j in ti.static(range(MAX_CAND)):
             seen |= c_id[j] == tk
         if not seen and n_c < MAX_CAND:
             ids = geom.tri[tk]
             p0 = geom.vpos[ids[0]]
             e1, e2 = geom.vpos[ids[1]] - p0, geom.vpos[ids[2]] - p0
+            tv = eye - p0
+            qv = tv.cross(e1)
+            nv, mv, tq = e2.cross(e1), e2.cross(tv), e2.dot(qv)
             cc = src[xi, yi]
+            msk = 0
+            uv = ti.Vector([0.0] * 6)
+            if ti.static(alpha):
+                if geom.obj_flags[geom.tri_obj[tk]][1] > 0.5:
+                    msk = 1
+                    for v in ti.static(range(3)):
+                        u = geom.vuv[ids[v]]
+                        uv[2 * v], uv[2 * v + 1] = u[0], u[1]
             for j in ti.static(range(MAX_CAND)):
                 if j == n_c:
                     c_id[j] = tk
+                    c_t[j] = tq
+                    c_masked[j] = msk
                     for q in ti.static(range(3)):
-                        c_p0[j, q], c_e1[j, q], c_e2[j, q], c_col[j, q] = p0[q], e1[q], e2[q], cc[q]
+                        c_n[j, q], c_m[j, q], c_q[j, q], c_col[j, q] = nv[q], mv[q], qv[q], cc[q]
+                    for q in ti.static(range(6)):
+                        c_uv[j, q] = uv[q]
             n_c += 1
     zenith = vec3([cst[OFFSET["zenith"] + i] for i in ti.static(range(3))])
     horizon = vec3([cst[OFFSET["horizon"] + i] for i in ti.static(range(3))])
@@ -87,26 +119,31 @@ def coverage(src: ti.template(), tri: ti.template(), geom: ti.template(), cst: t
     for s in range(SAMPLES * SAMPLES):
         fx = x + ((s // SAMPLES) + 0.5) / SAMPLES - 0.5
         fy = y + ((s % SAMPLES) + 0.5) / SAMPLES - 0.5
-        d = pixel_ray(fx, fy, ti.cast(W, ti.f32), ti.cast(H, ti.f32), right, up, fwd, sx, sy)
+        d = fwd + ((fx + 0.5) / W * 2.0 - 1.0) * sx * right + ((fy + 0.5) / H * 2.0 - 1.0) * sy * up   # unnormalized
         best = 1e30
         c = col
-        for j in ti.static(range(MAX_CAND)):          # Möller–Trumbore, as render/surface.py
-            e1 = vec3(c_e1[j, 0], c_e1[j, 1], c_e1[j, 2])
-            e2 = vec3(c_e2[j, 0], c_e2[j, 1], c_e2[j, 2])
-            pv = d.cross(e2)
-            det = e1.dot(pv)
-            ok = ti.abs(det) > 1e-20
-            inv = 1.0 / ti.select(ok, det, 1.0)
-            tv = eye - vec3(c_p0[j, 0], c_p0[j, 1], c_p0[j, 2])
-            qv = tv.cross(e1)
-            b1 = tv.dot(pv) * inv
-            b2 = d.dot(qv) * inv
-            t = e2.dot(qv) * inv
-            hit = ok & (c_id[j] >= 0) & (b1 >= 0.0) & (b2 >= 0.0) & (b1 + b2 <= 1.0) & (t > 0.0) & (t < best)
-            best = ti.select(hit, t, best)
-            c = ti.select(hit, vec3(c_col[j, 0], c_col[j, 1], c_col[j, 2]), c)
+        for j in ti.static(range(MAX_CAND)):
+            # Möller–Trumbore as render/surface.py, with p0 the corner, e1, e2 the edges, T = eye − p0 and
+            # Q = T × e1: det = e1·(d × e2) = d·(e2 × e1), b1 = T·(d × e2)/det = d·(e2 × T)/det, b2 = d·Q/det,
+            # t = e2·Q/det; only the dot products with d are per ray
+            if j < n_c:
+                det = d.dot(vec3(c_n[j, 0], c_n[j, 1], c_n[j, 2]))
+                ok = ti.abs(det) > 1e-20
+                inv = 1.0 / ti.select(ok, det, 1.0)
+                b1 = d.dot(vec3(c_m[j, 0], c_m[j, 1], c_m[j, 2])) * inv
+                b2 = d.dot(vec3(c_q[j, 0], c_q[j, 1], c_q[j, 2])) * inv
+                t = c_t[j] * inv
+                hit = ok & (b1 >= 0.0) & (b2 >= 0.0) & (b1 + b2 <= 1.0) & (t > 0.0) & (t < best)
+                if ti.static(alpha):                   # a hole of the mask lets the ray through (render/raster.py)
+                    if hit and c_masked[j] != 0:
+                        b0 = 1.0 - b1 - b2
+                        uv = vec2(b0 * c_uv[j, 0] + b1 * c_uv[j, 2] + b2 * c_uv[j, 4],
+                                  b0 * c_uv[j, 1] + b1 * c_uv[j, 3] + b2 * c_uv[j, 5])
+                        hit = sample_mask(mask, uv) >= 0.5
+                best = ti.select(hit, t, best)
+                c = ti.select(hit, vec3(c_col[j, 0], c_col[j, 1], c_col[j, 2]), c)
         if best >= 1e30 and sky_near:
-            c = sky_color(d, zenith, horizon)
+            c = sky_color(d.normalized(), zenith, horizon)
         acc += c
     col = acc / (SAMPLES * SAMPLES)
     return col
@@ -119,71 +156,72 @@ class AntiAlias:
 
     def __init__(self, width, height):
         self.nx, self.ny = -(-width // TILE), -(-height // TILE)
-        self.edges = ti.field(ti.i32, shape=self.nx * self.ny * (TILE + 2) * (TILE + 2))   # x·H + y
+        n = self.nx * self.ny * (TILE + 2) * (TILE + 2)
+        self.buf = ti.field(ti.i32, shape=n)          # per column: its edge pixels (x·H + y) before compaction
+        self.edges = ti.field(ti.i32, shape=n)        # the frame's edge pixels
         self.n_edges = ti.field(ti.i32, shape=())
         self.flag = ti.field(ti.u8, shape=(width, height))     # 1: a 4-neighbour shows another triangle
+        self.starts = ti.field(ti.i32, shape=MAX_OBJ + 1)       # each object's first triangle id (set_objects)
 
-    @ti.kernel
-    def seed(self, tri: ti.template(), tri_static: ti.template(), tiles: ti.template(), tiles_n: ti.template(),
-             W: ti.i32, H: ti.i32):
-        """The static triangle into `tri` over the tiles[0:tiles_n] (before the incremental shading overwrites
-        the pixels it re-shades): what the pixels `classify` copies from the cache show."""
-        ny = ti.static(self.ny)
-        for k, i in ti.ndrange(tiles_n[None], TILE * TILE):
-            t = tiles[k]
-            x, y = (t // ny) * TILE + i // TILE, (t % ny) * TILE + i % TILE
-            if x < W and y < H:
-                tri[x, y] = tri_static[x, y]
+    def set_objects(self, counts):
+        """The number of triangles of each object, in the geometry's order (its triangle ids are one run per
+        object, render/raster.py GeometryBuffers.upload)."""
+        import numpy as np
+
+        a = np.full(MAX_OBJ + 1, EMPTY_ID, np.int64)
+        a[:len(counts)] = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self.starts.from_numpy(a.astype(np.int32))
 
     @ti.func
-    def _copy_and_flag(self, src: ti.template(), dst: ti.template(), tri: ti.template(), x, y, W, H):
+    def _copy_and_flag(self, src: ti.template(), dst: ti.template(), vis: ti.template(), x, y, W, H):
         """Copy the pixel and flag it if a 4-neighbour shows another triangle (branch-free: it vectorizes)."""
         dst[x, y] = src[x, y]
-        t0 = tri[x, y]
-        d = ((tri[ti.max(x - 1, 0), y] != t0) | (tri[ti.min(x + 1, W - 1), y] != t0)
-             | (tri[x, ti.max(y - 1, 0)] != t0) | (tri[x, ti.min(y + 1, H - 1)] != t0))
+        t0 = vis.id[x, y]
+        d = ((vis.id[ti.max(x - 1, 0), y] != t0) | (vis.id[ti.min(x + 1, W - 1), y] != t0)
+             | (vis.id[x, ti.max(y - 1, 0)] != t0) | (vis.id[x, ti.min(y + 1, H - 1)] != t0))
         self.flag[x, y] = ti.cast(ti.select(d, 1, 0), ti.u8)
 
-    @ti.func
-    def _list(self, tri: ti.template(), geom: ti.template(), x, y, W, H):
-        if self.flag[x, y] != 0:
-            if is_edge(tri, geom, x, y, W, H):
-                self.edges[ti.atomic_add(self.n_edges[None], 1)] = x * H + y
-
     @ti.kernel
-    def apply(self, src: ti.template(), dst: ti.template(), tri: ti.template(), geom: ti.template(),
-              cst: ti.template(), tiles: ti.template(), tiles_n: ti.template(), W: ti.i32, H: ti.i32, full: ti.i32):
+    def apply(self, src: ti.template(), dst: ti.template(), vis: ti.template(), geom: ti.template(),
+              cst: ti.template(), mask: ti.template(), alpha: ti.template(), tiles: ti.template(),
+              tiles_n: ti.template(), full: ti.i32):
         """dst = the filtered src over the drawn W × H corner (full != 0), or over the tiles[0:tiles_n] (tile
-        ids tx·ny + ty, render/tiles.py) and a ring of one pixel around each (the filter reads one pixel
-        around: a pixel next to a changed tile may change; a ring pixel between two listed tiles is done twice,
-        with the same result). First the pixels are copied and flagged where a neighbour shows another triangle,
-        then the flagged ones whose neighbour is another object listed (columns, each a contiguous run), then
-        the list gets its coverage samples, in one loop for both kinds of frame (reading
-        src only: the order does not matter), so a pixel gets the same bits whichever frame filters it."""
+        ids tx·ny + ty, render/tiles.py) and a ring of one pixel around each (a ring pixel between two listed
+        tiles is done twice, with the same result). In columns (each a contiguous run: the whole height on a full
+        frame, a tile's and its ring's on an incremental one), one task each: the pixels are copied and flagged
+        where a neighbour shows another triangle, then the flagged ones that are edges (`is_edge`) listed in the
+        column's own slice, one atomic reserving their place in the frame's list; then the list gets its
+        coverage samples (reading src only: the order does not matter), so a pixel gets the same bits whichever
+        frame filters it. Two parallel loops: on a loaded machine each costs a wake-up of the worker threads.
+        alpha (compile-time): apply the hole mask `mask` to masked objects' triangles."""
         ny = ti.static(self.ny)
+        W = ti.cast(cst[OFFSET["W"]], ti.i32)
+        H = ti.cast(cst[OFFSET["H"]], ti.i32)
+        n_cols = tiles_n[None] * (TILE + 2)         # a column of a tile and its ring
+        if full != 0:
+            n_cols = W
         self.n_edges[None] = 0
-        for x in range(W * full):
-            for y in range(H):
-                self._copy_and_flag(src, dst, tri, x, y, W, H)
-        for x in range(W * full):
-            for y in range(H):
-                self._list(tri, geom, x, y, W, H)
-        for c in range(tiles_n[None] * (1 - full) * (TILE + 2)):      # a column of a tile and its ring
-            t = tiles[c // (TILE + 2)]
-            x = (t // ny) * TILE - 1 + c % (TILE + 2)
-            y0 = ti.max((t % ny) * TILE - 1, 0)
-            y1 = ti.min((t % ny) * TILE + TILE + 1, H)
+        for c in range(n_cols):
+            x, y0, y1, base0 = c, 0, H, c * H
+            if full == 0:
+                t = tiles[c // (TILE + 2)]
+                x = (t // ny) * TILE - 1 + c % (TILE + 2)
+                y0 = ti.max((t % ny) * TILE - 1, 0)
+                y1 = ti.min((t % ny) * TILE + TILE + 1, H)
+                base0 = c * (TILE + 2)
+            n = 0
             if 0 <= x < W:
                 for y in range(y0, y1):
-                    self._copy_and_flag(src, dst, tri, x, y, W, H)
-        for c in range(tiles_n[None] * (1 - full) * (TILE + 2)):
-            t = tiles[c // (TILE + 2)]
-            x = (t // ny) * TILE - 1 + c % (TILE + 2)
-            y0 = ti.max((t % ny) * TILE - 1, 0)
-            y1 = ti.min((t % ny) * TILE + TILE + 1, H)
-            if 0 <= x < W:
+                    self._copy_and_flag(src, dst, vis, x, y, W, H)
                 for y in range(y0, y1):
-                    self._list(tri, geom, x, y, W, H)
+                    if self.flag[x, y] != 0:
+                        if is_edge(vis, geom, self.starts, x, y, W, H):
+                            self.buf[base0 + n] = x * H + y
+                            n += 1
+            if n > 0:
+                base = ti.atomic_add(self.n_edges[None], n)
+                for i in range(n):
+                    self.edges[base + i] = self.buf[base0 + i]
         for k in range(self.n_edges[None]):
             x, y = self.edges[k] // H, self.edges[k] % H
-            dst[x, y] = coverage(src, tri, geom, cst, x, y)
+            dst[x, y] = coverage(src, vis, geom, cst, mask, alpha, x, y)

@@ -22,8 +22,9 @@ Per frame (`render`), at most these kernel launches:
      `select_tiles` (the 16×16 tiles the cloth can change now or could last frame), `classify` over
      those tiles (cached pixels copied, the rest listed) and `shade` over the list only. Pixels of
      the other tiles keep the cached colour an earlier frame wrote.
-  7. [antialias on] coverage samples at objects' edges, `shaded` → `.image` (render/antialias.py): the whole
-     image on a full frame, the tiles of step 6 and their neighbours on an incremental one.
+  7. [antialias on] coverage samples at the edges of surfaces (objects, folds, holes), `shaded` → `.image`
+     (render/antialias.py, edges found in the visibility buffer): the whole image on a full frame, the tiles of
+     step 6 and a ring of one pixel around them on an incremental one.
 Static meshes are uploaded once (set_meshes); nothing goes through numpy per frame. A frame is drawn into the
 corner self.size of the fields (set_render_scale), so the render scale changes without reallocating anything.
 """
@@ -70,8 +71,6 @@ class Renderer:
         self.image = ti.Vector.field(3, ti.f32, shape=(W, H))
         self.shaded = ti.Vector.field(3, ti.f32, shape=(W, H))   # the shading's image before anti-aliasing
         self.aa = AntiAlias(W, H)
-        self.tri_px = ti.field(ti.i32, shape=(W, H))       # each pixel's triangle (−1: sky), from the shading
-        self.tri_static = ti.field(ti.i32, shape=(W, H))   # ... and the static scene's
         self._aa_full = True          # the next anti-aliased frame filters the whole image
         # The fields have the settings' size; a frame is drawn into the corner (w, h) = self.size of them
         # (set_render_scale): changing the render scale reallocates nothing and recompiles nothing.
@@ -127,6 +126,7 @@ class Renderer:
         if self.geom is None or not self.geom.fits(meshes, shape):
             self.geom = GeometryBuffers(*GeometryBuffers.sizes(meshes, shape))
         self.geom.upload(meshes, shape, cloth_surface)
+        self.aa.set_objects(([self.geom.n_cloth_tris] if cloth is not None else []) + [len(m.tris) for m in meshes])
         self._geom_version = getattr(self, "_geom_version", 0) + 1
         lo, hi = self.geom.bounds
         if cloth is not None:               # (its vertices reach the geometry buffers in every frame's _set_frame)
@@ -505,11 +505,10 @@ class Renderer:
                  self.todo, self.todo_n)
         same = tx.same_dims()
         cst = self.shade_cst
-        tris = (self.tri_px, self.tri_static)
         if mode == SHADE_LIST and not self._cache_ok:
-            shade(*fields, cst, *extra, SHADE_STATIC, same, lk, taps, *tris)
+            shade(*fields, cst, *extra, SHADE_STATIC, same, lk, taps)
             if n_slots == 1 and taps == 1 and shadows_on:
-                shade(*fields, cst, *extra, SHADE_DARK, same, lk, taps, *tris)
+                shade(*fields, cst, *extra, SHADE_DARK, same, lk, taps)
             build_light_boxes(self.tiles, self.shadow, self.vis_static, self.fixed, cst, n_slots)
             self.tiles.reset()
             self._cache_ok = True
@@ -518,15 +517,13 @@ class Renderer:
             classify(self.shadow, self.vis, self.vis_static, target, self.img_static, self.fixed, self.dirty,
                      self.tiles, self.todo, self.todo_n, cst, shadows_on, n_slots, margin, self.tap_static,
                      self.thr_static, self.img_dark, taps)
-            if aa:
-                self.aa.seed(self.tri_px, self.tri_static, self.tiles.list, self.tiles.n, W, H)
-        shade(*fields, cst, *extra, mode, same, lk, taps, *tris)
+        shade(*fields, cst, *extra, mode, same, lk, taps)
         if aa:
             # a full frame (or the first after a frame without the filter) filters the whole image; an
             # incremental one the tiles classify looked at and their neighbours (render/antialias.py)
             full = mode != SHADE_LIST or self._aa_full
-            self.aa.apply(self.shaded, self.image, self.tri_px, self.geom, cst, self.tiles.list, self.tiles.n, W, H,
-                          int(full))
+            self.aa.apply(self.shaded, self.image, self.vis, self.geom, cst, mask, bool(has), self.tiles.list,
+                          self.tiles.n, int(full))
         self._aa_full = not aa
         return self.image
 

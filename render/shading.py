@@ -107,17 +107,14 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
           tex: ti.template(), cst: ti.template(),
           vis_static: ti.template(), img_static: ti.template(), fixed: ti.template(), tap_static: ti.template(),
           thr_static: ti.template(), img_dark: ti.template(), todo: ti.template(), todo_n: ti.template(),
-          mode: ti.i32, same_dims: ti.template(), kinds: ti.template(), n_taps: ti.template(),
-          tri_px: ti.template(), tri_static: ti.template()):
+          mode: ti.i32, same_dims: ti.template(), kinds: ti.template(), n_taps: ti.template()):
     """mode SHADE_FULL: shade every pixel of `vis` into `image`. SHADE_STATIC: shade the static scene (`vis_static`,
     the static shadow maps) into the cache `img_static`. SHADE_LIST: shade only the pixels `classify` listed in
     `todo` (the pixel list balances the work: the cloth's pixels are few and clustered). SHADE_STATIC also records in
     `fixed` the pixels whose colour no change of the shadow maps' depth downwards can alter, and per pixel
     the texel and depth of its (last) shadow tap (`tap_static`, `thr_static`: classify's exact test with
     one map and one tap). SHADE_DARK: the static scene with every shadow lookup answering "occluded" into
-    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like). Every mode that
-    stores a colour stores the pixel's triangle too (−1: sky), into `tri_px` (SHADE_STATIC: `tri_static`), for
-    render/antialias.py.
+    `img_dark` (with one map and one tap, what a cached pixel the cloth now shadows looks like).
     cst: a 1-D f32 field of N_CONSTANTS, the frame's constants (render/frame_constants.py). Compile-time:
     same_dims (the material's four maps share one size, so one bilinear footprint serves all four,
     sample_packed4), kinds (`lighting.light_kinds_code` of the rig: the light loop is unrolled per kind) and
@@ -253,7 +250,6 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
             col = vec3(cr[i], cgn[i], cb[i])
             if mode == SHADE_STATIC:
                 img_static[x, y] = col
-                tri_static[x, y] = tids[i]
                 fixed[x, y] = ti.cast(fxb[i], ti.u8)
                 tap_static[x, y] = tapb[i]
                 thr_static[x, y] = thrb[i]
@@ -261,4 +257,3 @@ def shade(geom: ti.template(), lb: ti.template(), sm: ti.template(), vis: ti.tem
                 img_dark[x, y] = col
             else:
                 image[x, y] = col
-                tri_px[x, y] = tids[i]
