@@ -151,15 +151,10 @@ def coverage(src: ti.template(), vis: ti.template(), geom: ti.template(), cst: t
 
 @ti.data_oriented
 class AntiAlias:
-    """The filter over an image of the renderer's size, in the screen tiles of render/tiles.py, and its list of
-    edge pixels."""
+    """The filter over an image of the renderer's size, in the screen tiles of render/tiles.py."""
 
     def __init__(self, width, height):
         self.nx, self.ny = -(-width // TILE), -(-height // TILE)
-        n = self.nx * self.ny * (TILE + 2) * (TILE + 2)
-        self.buf = ti.field(ti.i32, shape=n)          # per column: its edge pixels (x·H + y) before compaction
-        self.edges = ti.field(ti.i32, shape=n)        # the frame's edge pixels
-        self.n_edges = ti.field(ti.i32, shape=())
         self.flag = ti.field(ti.u8, shape=(width, height))     # 1: a 4-neighbour shows another triangle
         self.starts = ti.field(ti.i32, shape=MAX_OBJ + 1)       # each object's first triangle id (set_objects)
 
@@ -186,13 +181,14 @@ class AntiAlias:
               cst: ti.template(), mask: ti.template(), alpha: ti.template(), tiles: ti.template(),
               tiles_n: ti.template(), full: ti.i32):
         """dst = the filtered src over the drawn W × H corner (full != 0), or over the tiles[0:tiles_n] (tile
-        ids tx·ny + ty, render/tiles.py) and a ring of one pixel around each (a ring pixel between two listed
-        tiles is done twice, with the same result). In columns (each a contiguous run: the whole height on a full
-        frame, a tile's and its ring's on an incremental one), one task each: the pixels are copied and flagged
-        where a neighbour shows another triangle, then the flagged ones that are edges (`is_edge`) listed in the
-        column's own slice, one atomic reserving their place in the frame's list; then the list gets its
-        coverage samples (reading src only: the order does not matter), so a pixel gets the same bits whichever
-        frame filters it. Two parallel loops: on a loaded machine each costs a wake-up of the worker threads.
+        ids tx·ny + ty, render/tiles.py) and a ring of one pixel around each. One parallel loop over columns
+        (each a contiguous run: the whole height on a full frame, a tile's and its ring's on an incremental one;
+        on a loaded machine every parallel loop costs a wake-up of the worker threads): the column's pixels are
+        copied and flagged where a neighbour shows another triangle, then each flagged pixel that is an edge
+        (`is_edge`) gets its coverage samples. The samples read src only, so the order does not matter and a
+        pixel gets the same bits whichever frame filters it. A ring pixel between two listed tiles is done by
+        both columns, each writing it copied and then, if it is an edge, its samples' mean: its last write is
+        the same value whichever column writes last.
         alpha (compile-time): apply the hole mask `mask` to masked objects' triangles."""
         ny = ti.static(self.ny)
         W = ti.cast(cst[OFFSET["W"]], ti.i32)
@@ -200,28 +196,17 @@ class AntiAlias:
         n_cols = tiles_n[None] * (TILE + 2)         # a column of a tile and its ring
         if full != 0:
             n_cols = W
-        self.n_edges[None] = 0
         for c in range(n_cols):
-            x, y0, y1, base0 = c, 0, H, c * H
+            x, y0, y1 = c, 0, H
             if full == 0:
                 t = tiles[c // (TILE + 2)]
                 x = (t // ny) * TILE - 1 + c % (TILE + 2)
                 y0 = ti.max((t % ny) * TILE - 1, 0)
                 y1 = ti.min((t % ny) * TILE + TILE + 1, H)
-                base0 = c * (TILE + 2)
-            n = 0
             if 0 <= x < W:
                 for y in range(y0, y1):
                     self._copy_and_flag(src, dst, vis, x, y, W, H)
                 for y in range(y0, y1):
                     if self.flag[x, y] != 0:
                         if is_edge(vis, geom, self.starts, x, y, W, H):
-                            self.buf[base0 + n] = x * H + y
-                            n += 1
-            if n > 0:
-                base = ti.atomic_add(self.n_edges[None], n)
-                for i in range(n):
-                    self.edges[base + i] = self.buf[base0 + i]
-        for k in range(self.n_edges[None]):
-            x, y = self.edges[k] // H, self.edges[k] % H
-            dst[x, y] = coverage(src, vis, geom, cst, mask, alpha, x, y)
+                            dst[x, y] = coverage(src, vis, geom, cst, mask, alpha, x, y)
