@@ -32,16 +32,18 @@ SAMPLES = 4                 # per side of a pixel at an edge: 4 × 4 coverage sa
 TILE = 16                   # render/tiles.py TILE: the incremental frame's unit
 MAX_CAND = 6                # distinct triangles of the 3×3 a pixel's samples are tested against
 MAX_OBJ = GeometryBuffers.MAX_OBJ
-DEPTH_JUMP = 0.03           # within one object, neighbours whose depths differ by more than 3 % are an edge
+DEPTH_JUMP = 0.01           # within one object, a jump of 1 % of the depth is an edge (is_edge)
 
 
 @ti.func
 def is_edge(vis: ti.template(), geom: ti.template(), starts: ti.template(), x, y, W, H):
-    """Does a 4-neighbour of (x, y) show another triangle that is the sky where (x, y) is not (or the reverse),
-    another object, or the same object more than DEPTH_JUMP nearer or farther? An object's triangles are one run
-    of ids, from starts[o] to starts[o + 1] (set_objects): one load by index per pixel, not one per neighbour."""
+    """Does a 4-neighbour of (x, y) show another triangle that is the sky where (x, y) is not (or the reverse), of
+    another object, or of the same object behind a fold? An object's triangles are one run of ids, from
+    starts[o] to starts[o + 1] (set_objects): one load by index per pixel, not one per neighbour. A fold (the
+    cloth in front of itself, a hole's rim over the cloth behind) is a jump in depth: on a plane the inverse
+    depth is affine across the screen, so its second difference along x or y is zero at any slope, and more
+    than DEPTH_JUMP of 1/d at the pixel is a jump of about that fraction of the depth."""
     t0 = vis.id[x, y]
-    d0 = ti.bit_cast(vis.depth[x, y], ti.f32)
     lo, hi = 0, EMPTY_ID             # the run of t0's object
     if t0 < starts[1]:               # the cloth's (or the first object's): no load by index
         hi = starts[1]
@@ -49,13 +51,17 @@ def is_edge(vis: ti.template(), geom: ti.template(), starts: ti.template(), x, y
         o0 = geom.tri_obj[t0]
         lo, hi = starts[o0], starts[o0 + 1]
     edge = False
+    inv = ti.Vector([0.0] * 4)
     for k in ti.static(range(4)):
         xi = ti.math.clamp(x + ti.static((-1, 1, 0, 0))[k], 0, W - 1)
         yi = ti.math.clamp(y + ti.static((0, 0, -1, 1))[k], 0, H - 1)
         tk = vis.id[xi, yi]
-        dk = ti.bit_cast(vis.depth[xi, yi], ti.f32)
-        jump = ti.abs(dk - d0) > DEPTH_JUMP * ti.min(dk, d0)
-        edge |= (tk != t0) & ((t0 == EMPTY_ID) | (tk == EMPTY_ID) | (tk < lo) | (tk >= hi) | jump)
+        inv[k] = 1.0 / ti.bit_cast(vis.depth[xi, yi], ti.f32)     # 0 for the sky (+inf)
+        edge |= (tk != t0) & ((t0 == EMPTY_ID) | (tk == EMPTY_ID) | (tk < lo) | (tk >= hi))
+    if not edge and t0 != EMPTY_ID:
+        i0 = 1.0 / ti.bit_cast(vis.depth[x, y], ti.f32)
+        fold = ti.max(ti.abs(inv[0] + inv[1] - 2.0 * i0), ti.abs(inv[2] + inv[3] - 2.0 * i0))
+        edge = fold > DEPTH_JUMP * i0
     return edge
 
 
