@@ -13,6 +13,7 @@ from clothlab.app.commands.cli import add_arch
 PARTS = ("sim", "fit", "render", "startup", "window")
 # every name bench writes in DIR: PART.json, PART_*.json, PART*.png, defaults.json, summary.md
 BENCH_NAMES = rf"^(({'|'.join(PARTS)})(_[^/]*)?\.(json|png)|defaults\.json|summary\.md)$"
+ONLY = {"resolution": "sim", "look": "render"}      # the parts `--only` runs alone, and whose they are
 PART_MODULES = {"sim": "clothlab.app.bench.sim.part", "fit": "clothlab.app.bench.fit.part",
                 "render": "clothlab.app.bench.render.part", "startup": "clothlab.app.bench.startup.part",
                 "window": "clothlab.app.bench.render.window_frame"}
@@ -31,8 +32,10 @@ def register(sub):
     p.add_argument("--quick", action="store_true", help="reduced grid (10-16 minutes on 2 cores)")
     p.add_argument("--tiny", action="store_true",
                    help="every part on tiny inputs: the code paths end to end, figures meaningless (what CI runs)")
-    p.add_argument("--only", choices=("resolution",), default=None,
-                   help="sim only: run just this part (resolution: each scene's size, the rule's pick)")
+    p.add_argument("--only", choices=("resolution", "look"), default=None,
+                   help="run just one part: sim resolution (each scene's size, the rule's pick), render look (what "
+                        "the look beyond the thesis costs: the incremental and full-redraw frames against "
+                        "RenderSettings.thesis())")
     p.add_argument("--out", default="out/bench", metavar="DIR", help="output folder (default out/bench)")
     add_arch(p)
     p.set_defaults(func=run)
@@ -43,10 +46,10 @@ def run(args):
     from clothlab.app.offscreen.atomic import check_out_place
     from clothlab.app.taichi_tuning.tiinit import init_taichi
 
-    if args.only and args.part != "sim":
+    if args.only and args.part != ONLY[args.only]:
         from clothlab.app.errors import UserError
 
-        raise UserError(f"--only {args.only}: only `clothlab bench sim` has parts to run alone")
+        raise UserError(f"--only {args.only}: a part of `clothlab bench {ONLY[args.only]}`, not of {args.part}")
     out = Path(check_out_place(args.out, "--out", "into"))   # before any work; each file is written atomically
     from clothlab.app.offscreen.out_rule import check_names, start_manifest
 

@@ -2,6 +2,7 @@
 
     clothlab render --scene NAME --out FILE.png [--frames N] [--width W --height H] [--material DIR|plain]
                     [--no-shadows] [--no-normal-map] [--pcf 1|9|16] [--shadow-size S]
+                    [--antialias edges|off] [--thesis-look]
                     [--light sun|point|spot|all] [--time-of-day H] [--arch cpu|gpu]
 
 The frame loop and the run itself are app/offscreen/frames.py (the demo shares them); this file is the command's
@@ -65,6 +66,12 @@ def register(sub):
     p.add_argument("--light", choices=["sun", "point", "spot", "all"], default=None,
                    help="which of the scene's lights to use (default all)")
     p.add_argument("--time-of-day", type=float, default=None, help="hours 0..24 for the sun and moon")
+    p.add_argument("--antialias", choices=["edges", "off"], default=None,
+                   help=f"coverage samples at edges, or one sample per pixel (default: scene [render] or "
+                        f"{d.antialias})")
+    p.add_argument("--thesis-look", action="store_true",
+                   help="the thesis's lighting model, eq. 2.10 exactly: constant ambient, opaque cloth, no "
+                        "anti-aliasing (RenderSettings.thesis())")
     p.add_argument("--res", type=int, default=None, help="cloth resolution override (N x N particles)")
     from clothlab.app.offscreen.export import FORMATS
 

@@ -89,6 +89,10 @@ def settings_from_args(scene, args):
         s.light = args.light
     if args.time_of_day is not None:
         s.time_of_day = args.time_of_day
+    if getattr(args, "antialias", None) is not None:
+        s.antialias = args.antialias
+    if getattr(args, "thesis_look", False):
+        s = s.thesis()
     return s.validate("command line")
 
 

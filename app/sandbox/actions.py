@@ -19,7 +19,8 @@ from clothlab.app.scene.settings_table import check_setting
 # settings that change the link set (World.set_params rebuilds the links; a held grab is let go)
 TOPOLOGY = ("bend_distance", "extra_ring")
 SIM_PARAMS = ("solver", "iterations", "substeps", "self_collision", "tethers")
-RENDER = ("normal_map", "shadows", "pcf", "light")
+RENDER = ("normal_map", "shadows", "pcf", "light", "antialias", "translucency", "ambient_model")
+LOOK = ("translucency", "ambient_model", "antialias")     # what RenderSettings.thesis() switches off
 BLOWN_UP_SPREAD = 2.0    # a particle this many times the start's largest distance from the cloth's centre: exploded
 
 
@@ -204,6 +205,8 @@ class Sandbox:
             return getattr(p, name)
         if name in RENDER:
             return getattr(rs, name)
+        if name == "thesis_look":
+            return all(getattr(rs, k) == getattr(rs.thesis(), k) for k in LOOK)
         if name == "wind_strength":
             return p.wind_strength
         if name == "wind_direction":
@@ -242,6 +245,12 @@ class Sandbox:
             setattr(self.renderer.settings, name, value)
             if name == "light":
                 self._refresh_lights()
+        elif name == "thesis_look":
+            from clothlab.render.settings import RenderSettings
+
+            look = self.renderer.settings.thesis() if value else RenderSettings()
+            for k in LOOK:
+                setattr(self.renderer.settings, k, getattr(look, k))
         elif name == "export_format":
             self.export_format = value
         elif name == "day_speed":

@@ -41,6 +41,13 @@ SETTINGS = {s.name: s for s in [
     Setting("tethers", "bool", "long-range attachments: free particles stay within rest distance of the pins/grab"),
     Setting("export_format", "choice", "mesh format of the export key / button", choices=("obj", "ply", "npz")),
     Setting("light", "choice", "light set", choices=LIGHTS),
+    Setting("antialias", "choice", "coverage samples at edges (render/antialias.py) or off", choices=("edges", "off")),
+    Setting("translucency", "float", "fraction of the diffuse light the cloth passes to its other side (eq. 2.10b)",
+            lo=0.0, hi=1.0),
+    Setting("ambient_model", "choice", "ambient light: sky-and-ground hemisphere (eq. 2.10a) or the thesis's constant",
+            choices=("hemisphere", "constant")),
+    Setting("thesis_look", "bool", "the thesis's model, eq. 2.10 exactly: constant ambient, opaque cloth, no "
+            "anti-aliasing (false: the defaults' look)"),
     Setting("day_speed", "float", "day-night cycle speed in hours per simulated second", lo=0.0, hi=24.0),
     Setting("time_of_day", "float", "hour of the day-night cycle", lo=0.0, hi=24.0),
     Setting("wind_strength", "float", "wind strength s (eq. 3.5)", lo=0.0, hi=100.0),

@@ -25,9 +25,11 @@ controls:
   space            pause / resume          N     single simulation step
   backspace        reset the cloth         H     hide / show the panel
   O                export the cloth mesh now (panel format; ./clothlab-export/cloth_NNNNN.obj|ply|npz)
+  T                thesis look on / off (eq. 2.10 exactly: constant ambient, opaque cloth, no anti-aliasing)
   esc              quit
 panel (left): wind, solver, iterations/substeps, bend distance/extra ring, pins, tethers, material,
-  normal mapping, shadows, PCF, holes, tearing, self-collision, light, day-night speed,
+  normal mapping, shadows, PCF, holes, tearing, self-collision, light, the look (thesis look, anti-aliasing,
+  translucency, hemisphere ambient), day-night speed,
   pause / step / reset, export, hold fps (adapts the render scale while the view moves);
   HUD: fps and ms per frame in simulation / render / present, sim steps/s, particles, mean stretch %,
   render scale (--profile FILE.csv writes the same per frame)."""
@@ -206,6 +208,8 @@ class SandboxWindow:
                 self.dragging = False
             elif key in ("h", "H"):
                 self.panel_visible = not self.panel_visible
+            elif key in ("t", "T"):
+                self.sb.set("thesis_look", not self.sb.get("thesis_look"))
             elif key in ("o", "O"):
                 self._export()
             elif key in (ti.ui.RIGHT, ti.ui.LEFT) and self.lesson is not None:
@@ -300,6 +304,7 @@ class SandboxWindow:
             if g.button(f"light: {sb.get('light')}"):
                 from clothlab.app.scene.settings_table import LIGHTS
                 sb.set("light", _cycle(LIGHTS, sb.get("light")))
+            self._look_panel(g)
             ds = g.slider_float("day speed h/s", float(sb.day_speed), 0.0, 4.0)
             if ds != sb.day_speed:
                 sb.set("day_speed", ds)
@@ -319,6 +324,17 @@ class SandboxWindow:
                 sb.set("export_format", _cycle(("obj", "ply", "npz"), sb.export_format))
             if g.button("export cloth (O)"):
                 self._export()
+
+    def _look_panel(self, g):
+        """The look beyond the thesis (docs/rendering.md): the thesis switch (key T) and its three parts."""
+        self._toggle(g, "thesis look (T)", "thesis_look")
+        if g.button(f"anti-aliasing: {self.sb.get('antialias')}"):
+            self.sb.set("antialias", _cycle(("edges", "off"), self.sb.get("antialias")))
+        if g.button(f"ambient: {self.sb.get('ambient_model')}"):
+            self.sb.set("ambient_model", _cycle(("hemisphere", "constant"), self.sb.get("ambient_model")))
+        tr = g.slider_float("translucency (eq. 2.10b)", float(self.sb.get("translucency")), 0.0, 1.0)
+        if tr != self.sb.get("translucency"):
+            self.sb.set("translucency", tr)
 
     def _export(self):
         try:

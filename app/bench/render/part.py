@@ -209,9 +209,37 @@ def choose_defaults(grid):
             "ms_per_frame": g["ms_per_frame"], "shadow_error_pct": g["shadow_error_pct"]}
 
 
-def run(mode, out_dir):
+LOOK_LIMIT = 1.15            # the look's frames may cost at most 15 % more than the thesis's model's
+
+
+def look_targets(lc):
+    return {"look_incremental_le_1.15x_thesis": {"value": lc["ratio_incremental"],
+                                                 "met": lc["ratio_incremental"] <= LOOK_LIMIT},
+            "look_full_redraw_le_1.15x_thesis": {"value": lc["ratio_full_redraw"],
+                                                 "met": lc["ratio_full_redraw"] <= LOOK_LIMIT}}
+
+
+def run_look(mode, out_dir):
+    """`clothlab bench render --only look`: look_cost alone -> DIR/render_look.json and its chart (a full run
+    has the same figures in render.json)."""
+    b = Bench(mode)
+    lc = look_cost(b, mode.pick(15, 9, 5))
+    B.log(f"render look vs thesis: incremental x{lc['ratio_incremental']:.3f}, full redraw x{lc['ratio_full_redraw']:.3f}")
+    out = {"machine": B.machine_info(), "mode": mode.name,
+           "setup": {"scene": SCENE, "cloth": f"{b.res}²", "width": b.base.width, "height": b.base.height,
+                     "light": b.base.light},
+           "look_cost": lc, "targets": look_targets(lc), "charts": ["render_look_cost.png"]}
+    look_chart(lc, out["setup"], out_dir / "render_look_cost.png")
+    out["machine"]["load_avg_1min_end"] = B.load_avg()
+    B.write_json(out_dir / "render_look.json", out)
+    return out
+
+
+def run(mode, out_dir, only=None):
     from clothlab.render.settings import RenderSettings
 
+    if only == "look":
+        return run_look(mode, out_dir)
     b = Bench(mode)
     sizes = mode.pick([512, 1024, 2048, 4096], [512, 2048, 4096], [512, 4096])
     pcfs = mode.pick([1, 9, 16], [1, 16], [1, 16])
@@ -255,9 +283,7 @@ def run(mode, out_dir):
     lc = look_cost(b, rounds)
     out["look_cost"] = lc
     B.log(f"render look vs thesis: incremental x{lc['ratio_incremental']:.3f}, full redraw x{lc['ratio_full_redraw']:.3f}")
-    t = {"render_default_le_16.7ms": {"value": default_ms, "met": default_ms <= 16.7},
-         "look_incremental_le_1.15x_thesis": {"value": lc["ratio_incremental"], "met": lc["ratio_incremental"] <= 1.15},
-         "look_full_redraw_le_1.15x_thesis": {"value": lc["ratio_full_redraw"], "met": lc["ratio_full_redraw"] <= 1.15}}
+    t = {"render_default_le_16.7ms": {"value": default_ms, "met": default_ms <= 16.7}, **look_targets(lc)}
     if gg.get("ms_per_frame"):
         r = default_ms / gg["ms_per_frame"]
         out["ratio_default_over_ggui"] = r
@@ -269,7 +295,8 @@ def run(mode, out_dir):
     out["targets"] = t
     out["defaults"] = choose_defaults(grid)
     chart(out, out_dir / "render_speed_shadow_error.png")
-    out["charts"] = ["render_speed_shadow_error.png"]
+    look_chart(lc, out["setup"], out_dir / "render_look_cost.png")
+    out["charts"] = ["render_speed_shadow_error.png", "render_look_cost.png"]
     out["machine"]["load_avg_1min_end"] = B.load_avg()
     B.write_json(out_dir / "render.json", out)
     if out["defaults"]:
@@ -302,4 +329,22 @@ def chart(out, path):
     a.set_ylabel("% receiver pixels whose shadow differs from the reference")
     a.grid(True, which="both", alpha=0.3)
     a.legend(fontsize=7, ncol=2)
+    B.save_chart(fig, path)
+
+
+def look_chart(lc, setup, path):
+    """ms per frame of the thesis's model, the thesis's with the anti-aliasing, and the defaults, for the
+    incremental and the full-redraw frame, each titled with its ratio defaults / thesis against LOOK_LIMIT."""
+    fig, ax = B.new_figure(ncols=2, size=(4.6, 3.6))
+    names = {"thesis": "thesis (eq. 2.10)", "thesis_antialiased": "thesis + anti-aliasing", "look": "defaults (look)"}
+    for a, kind, ratio, label in ((ax[0, 0], "incremental_ms", "ratio_incremental", "incremental (still camera)"),
+                                  (ax[0, 1], "full_redraw_ms", "ratio_full_redraw", "full redraw (orbiting camera)")):
+        ms = lc[kind]
+        a.bar(range(len(names)), [ms[k] for k in names], color=["C7", "C0", "C3"])
+        a.set_xticks(range(len(names)), list(names.values()), fontsize=7)
+        a.axhline(ms["thesis"] * LOOK_LIMIT, color="grey", ls="--", lw=0.8, label=f"{LOOK_LIMIT:g} x thesis")
+        r = lc[ratio]
+        a.set_title(f"{label}: {ratio} = {r:.3f} ({'met' if r <= LOOK_LIMIT else 'NOT met'})", fontsize=8)
+        a.set_ylabel(f"ms per frame ({setup['width']}x{setup['height']}, median)")
+        a.legend(fontsize=7)
     B.save_chart(fig, path)
