@@ -17,8 +17,9 @@ shading (a sampled texture keeps its one sample).
 The pixels' triangles and depths are the visibility buffer's, which holds the whole frame on an incremental
 frame too (the renderer restores it from its cache and draws the cloth). On a full frame the filter runs over
 the drawn corner, on an incremental one over the screen tiles (render/tiles.py) `classify` looked at and a ring
-of one pixel around each (the filter reads one pixel around: a pixel next to a changed tile may change). Every other pixel of `dst` keeps its colour of an earlier frame, and the result is the full
-frame's to the bit (one code path for both).
+of one pixel around each (the filter reads one pixel around: a pixel next to a changed tile may change). Every
+other pixel of `dst` keeps its colour of an earlier frame, and the result is the full frame's to the bit (one
+code path for both).
 """
 import taichi as ti
 
