@@ -48,3 +48,20 @@ def test_render_flags_antialias_and_thesis_look():
     assert settings_from_args(scene, p.parse_args(base + ["--antialias", "off"])).antialias == "off"
     t = settings_from_args(scene, p.parse_args(base + ["--thesis-look"]))
     assert t == s.thesis()
+
+
+def test_bench_render_only_look_reports_both_ratios_by_name(run_cli, tmp_path):
+    """`clothlab bench render --only look`: the two ratios by name in render_look.json (each the defaults' median
+    over the thesis's), its targets, and the chart."""
+    import json
+
+    out = tmp_path / "bench"
+    r = run_cli("bench", "render", "--only", "look", "--tiny", "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    j = json.loads((out / "render_look.json").read_text())
+    lc = j["look_cost"]
+    for kind, ratio in (("incremental_ms", "ratio_incremental"), ("full_redraw_ms", "ratio_full_redraw")):
+        assert set(lc[kind]) == {"thesis", "thesis_antialiased", "look"} and min(lc[kind].values()) > 0
+        assert lc[ratio] == pytest.approx(lc[kind]["look"] / lc[kind]["thesis"])
+    assert set(j["targets"]) == {"look_incremental_le_1.15x_thesis", "look_full_redraw_le_1.15x_thesis"}
+    assert all((out / c).stat().st_size > 1000 for c in j["charts"])
