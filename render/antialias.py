@@ -164,6 +164,7 @@ class AntiAlias:
         self.nx, self.ny = -(-width // TILE), -(-height // TILE)
         self.flag = ti.field(ti.u8, shape=(width, height))     # 1: a 4-neighbour shows another triangle
         self.starts = ti.field(ti.i32, shape=MAX_OBJ + 1)       # each object's first triangle id (set_objects)
+        self.listed = ti.field(ti.i32, shape=self.nx * self.ny)  # = stamp: the tile is listed this frame
 
     def set_objects(self, counts):
         """The number of triangles of each object, in the geometry's order (its triangle ids are one run per
@@ -186,16 +187,17 @@ class AntiAlias:
     @ti.kernel
     def apply(self, src: ti.template(), dst: ti.template(), vis: ti.template(), geom: ti.template(),
               cst: ti.template(), mask: ti.template(), alpha: ti.template(), tiles: ti.template(),
-              tiles_n: ti.template(), full: ti.i32):
+              tiles_n: ti.template(), full: ti.i32, stamp: ti.i32):
         """dst = the filtered src over the drawn W × H corner (full != 0), or over the tiles[0:tiles_n] (tile
         ids tx·ny + ty, render/tiles.py) and a ring of one pixel around each. One parallel loop over columns
         (each a contiguous run: the whole height on a full frame, a tile's and its ring's on an incremental one;
         on a loaded machine every parallel loop costs a wake-up of the worker threads): the column's pixels are
         copied and flagged where a neighbour shows another triangle, then each flagged pixel that is an edge
         (`is_edge`) gets its coverage samples. The samples read src only, so the order does not matter and a
-        pixel gets the same bits whichever frame filters it. A ring pixel between two listed tiles is done by
-        both columns, each writing it copied and then, if it is an edge, its samples' mean: its last write is
-        the same value whichever column writes last.
+        pixel gets the same bits whichever frame filters it. A ring pixel that lies in a listed tile is left to
+        that tile's columns (`listed` holds this frame's `stamp` for each listed tile); one in an unlisted tile
+        between two listed ones is done by both, each writing it copied and then, if it is an edge, its
+        samples' mean: its last write is the same value whichever column writes last.
         alpha (compile-time): apply the hole mask `mask` to masked objects' triangles."""
         ny = ti.static(self.ny)
         W = ti.cast(cst[OFFSET["W"]], ti.i32)
@@ -203,17 +205,37 @@ class AntiAlias:
         n_cols = tiles_n[None] * (TILE + 2)         # a column of a tile and its ring
         if full != 0:
             n_cols = W
+        if full == 0:                               # (not a top-level loop: serial, no wake-up)
+            for k in range(tiles_n[None]):
+                self.listed[tiles[k]] = stamp
         for c in range(n_cols):
-            x, y0, y1 = c, 0, H
+            x = c
+            ox, oy, i = 0, 0, 1
             if full == 0:
                 t = tiles[c // (TILE + 2)]
-                x = (t // ny) * TILE - 1 + c % (TILE + 2)
-                y0 = ti.max((t % ny) * TILE - 1, 0)
-                y1 = ti.min((t % ny) * TILE + TILE + 1, H)
+                i = c % (TILE + 2)
+                x = (t // ny) * TILE - 1 + i
+                ox, oy = t // ny, t % ny
             if 0 <= x < W:
-                for y in range(y0, y1):
-                    self._copy_and_flag(src, dst, vis, x, y, W, H)
-                for y in range(y0, y1):
-                    if self.flag[x, y] != 0:
-                        if is_edge(vis, geom, self.starts, x, y, W, H):
-                            dst[x, y] = coverage(src, vis, geom, cst, mask, alpha, x, y)
+                for seg in ti.static(range(3)):
+                    # a full frame: the column in one segment; an incremental one: the rows of tile (ox, oy) and
+                    # the ring's rows above and below, each left to its own tile's columns when that is listed
+                    ya, yb, mine = 0, H, seg == 0
+                    if full == 0:
+                        tx = ox + ti.select(i == 0, -1, ti.select(i == TILE + 1, 1, 0))
+                        ty = oy + ti.static(seg - 1)
+                        ya = ti.max(ty * TILE, 0)
+                        yb = ti.min(ty * TILE + TILE, H)
+                        if ti.static(seg != 1):
+                            ya = ti.max(oy * TILE - 1 if ti.static(seg == 0) else oy * TILE + TILE, 0)
+                            yb = ti.min(ya + 1, H)
+                        mine = False
+                        if 0 <= ty < ny:                  # (x is in the image, so tx is a tile)
+                            mine = (tx == ox and ty == oy) or self.listed[tx * ny + ty] != stamp
+                    if mine:
+                        for y in range(ya, yb):
+                            self._copy_and_flag(src, dst, vis, x, y, W, H)
+                        for y in range(ya, yb):
+                            if self.flag[x, y] != 0:
+                                if is_edge(vis, geom, self.starts, x, y, W, H):
+                                    dst[x, y] = coverage(src, vis, geom, cst, mask, alpha, x, y)

@@ -522,8 +522,9 @@ class Renderer:
             # a full frame (or the first after a frame without the filter) filters the whole image; an
             # incremental one the tiles classify looked at and their neighbours (render/antialias.py)
             full = mode != SHADE_LIST or self._aa_full
+            self._aa_stamp = (getattr(self, "_aa_stamp", 0) + 1) % (1 << 30)
             self.aa.apply(self.shaded, self.image, self.vis, self.geom, cst, mask, bool(has), self.tiles.list,
-                          self.tiles.n, int(full))
+                          self.tiles.n, int(full), self._aa_stamp)
         self._aa_full = not aa
         return self.image
 
