@@ -11,7 +11,7 @@ from pathlib import Path
 from clothlab.app.commands.cli import add_arch
 
 PARTS = ("sim", "fit", "render", "startup", "window")
-ONLY = {"resolution": "sim", "loops": "fit"}      # parts run alone: --only NAME -> the part it belongs to
+ONLY = {"resolution": "sim", "loops": "fit", "look": "render"}   # parts run alone: --only NAME -> its part
 # every name bench writes in DIR: PART.json, PART_*.json, PART*.png, defaults.json, summary.md
 BENCH_NAMES = rf"^(({'|'.join(PARTS)})(_[^/]*)?\.(json|png)|defaults\.json|summary\.md)$"
 PART_MODULES = {"sim": "clothlab.app.bench.sim.part", "fit": "clothlab.app.bench.fit.part",
@@ -34,7 +34,9 @@ def register(sub):
                    help="every part on tiny inputs: the code paths end to end, figures meaningless (what CI runs)")
     p.add_argument("--only", choices=tuple(ONLY), default=None,
                    help="run just this part: resolution (bench sim: each scene's size, the rule's pick), loops "
-                        "(bench fit: the fit's loop idioms against plain loops)")
+                        "(bench fit: the fit's loop idioms against plain loops), look (bench render: what the "
+                        "look beyond the thesis costs, the incremental and full-redraw frames against "
+                        "RenderSettings.thesis())")
     p.add_argument("--out", default="out/bench", metavar="DIR", help="output folder (default out/bench)")
     add_arch(p)
     p.set_defaults(func=run)
