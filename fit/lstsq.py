@@ -209,6 +209,8 @@ class BTFFit:
         if self._spec_of is None or not self._spec_of[1]:
             raise RuntimeError("BTFFit.refit_with_lobe: run fit_trimmed() or fit_robust() first")
         self.spec_ready = False
+        if self.qscratch is None:                     # per-sample scratch of the refit (fit.robust_lobe)
+            self.qscratch = ti.ndarray(vecP, shape=(self.H, self.nb, self.S))
         return lobe.refit_with_lobe(self, kmax, ambient)
 
     def specular_map(self):

@@ -26,7 +26,7 @@ import math
 
 import taichi as ti
 
-from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, ls_texel, sample, usable, vec3
+from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, ls_texel, sample, usable, vec3, vecP
 from .robust import irls_texel
 
 TUKEY_C = 2.0          # Tukey's c in units of sigma (as fit.robust_trimmed)
@@ -40,6 +40,7 @@ LOBE_MIN = 0.2         # the gate: a texel no sample of which lies this far abov
 GAIN = 0.8             # the refit is kept where it lowers the robust fit's Tukey cost below this fraction
 MAD_ROUNDS = 7         # bisection rounds of the scales (largest |residual| / 128: a weight's scale)
 vec5 = ti.types.vector(5, ti.f32)
+AQ = ti.types.ndarray(dtype=vecP, ndim=3)     # Q[i, jb, k]: q_k of the block's eight texels (_fill_q)
 mat5 = ti.types.matrix(5, 5, ti.f32)
 
 
@@ -60,41 +61,74 @@ def _residual(q, l, h, a, n, s, e, vis):
 
 @ti.func
 def _r(q, l, h, a, n, s, e, vis):
-    """The residual of _residual alone."""
-    r, shadowed, nl, g, ge = _residual(q, l, h, a, n, s, e, vis)
-    return r
+    """The residual of _residual alone; the lobe's power only where s > 0 (the starts have s = 0)."""
+    lit = ti.max(n.dot(l), 0.0)
+    if s > 0.0:
+        g = ti.max(n.dot(h) / ti.max(n.norm(), 1e-12), 0.0)
+        if g > 0.0:
+            lit += s * ti.exp(e * ti.log(g))
+    d = q - a
+    return ti.select((vis != 0) & (d < VIS_SPLIT * lit), d, d - lit)
 
 
 @ti.func
-def _cost(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w, a, n, s,
+def _q(Q: ti.template(), i, j, k):
+    """q_k of texel (i, j) from the table _fill_q wrote; below 0 where sample k does not count."""
+    return Q[i, j >> 3, k][j & 7]
+
+
+@ti.func
+def _fill_q(P: ti.template(), Q: ti.template(), wuse: ti.template(), i, j, T, w):
+    """Q[i, j >> 3, k][j & 7] = q_k = T . p_k / |T|^2 of every sample, -1 where it is clipped or not used: the
+    samples decoded once per texel, not once per pass over them."""
+    for k in range(P.shape[3]):
+        Q[i, j >> 3, k][j & 7] = ti.select(wuse[k] * usable(P, i, j, k) > 0.0, T.dot(sample(P, i, j, k)) / w, -1.0)
+
+
+@ti.func
+def _gate(Q: ti.template(), light: ti.template(), i, j, a, n, vis):
+    """The largest residual of the robust fit (a, n, no lobe) over the counted samples: the gate's test."""
+    rmax = -1e30
+    for k in range(Q.shape[2]):
+        q = _q(Q, i, j, k)
+        if q >= 0.0:
+            rmax = ti.max(rmax, _r(q, light[k], light[k], a, n, 0.0, 1.0, vis))
+    return rmax
+
+
+@ti.func
+def _cost(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, n, s,
           e, vis, c):
     """Tukey cost sum_k rho(r_k / c) (rho = 1 - (1 - x^2)^3, capped at 1) over the usable samples."""
     acc = 0.0
-    for k in range(P.shape[3]):
-        if wuse[k] * usable(P, i, j, k) > 0.0:
-            r = _r(T.dot(sample(P, i, j, k)) / w, light[k], half[k], a, n, s, e, vis)
+    for k in range(Q.shape[2]):
+        q = _q(Q, i, j, k)
+        if q >= 0.0:
+            r = _r(q, light[k], half[k], a, n, s, e, vis)
             x = ti.min((r / c) ** 2, 1.0)
             acc += 1.0 - (1.0 - x) ** 3
     return acc
 
 
 @ti.func
-def _mad(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w, a, n, s, e,
+def _mad(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, n, s, e,
          vis):
     """Median |r_k| over the usable samples, by bisection on the value (no local arrays, no sort)."""
     rmax, cnt = 0.0, 0
-    for k in range(P.shape[3]):
-        if wuse[k] * usable(P, i, j, k) > 0.0:
-            r = _r(T.dot(sample(P, i, j, k)) / w, light[k], half[k], a, n, s, e, vis)
+    for k in range(Q.shape[2]):
+        q = _q(Q, i, j, k)
+        if q >= 0.0:
+            r = _r(q, light[k], half[k], a, n, s, e, vis)
             rmax = ti.max(rmax, ti.abs(r))
             cnt += 1
     lo, hi = 0.0, rmax
     for _ in range(MAD_ROUNDS):
         mid = 0.5 * (lo + hi)
         below = 0
-        for k in range(P.shape[3]):
-            if wuse[k] * usable(P, i, j, k) > 0.0:
-                r = _r(T.dot(sample(P, i, j, k)) / w, light[k], half[k], a, n, s, e, vis)
+        for k in range(Q.shape[2]):
+            q = _q(Q, i, j, k)
+            if q >= 0.0:
+                r = _r(q, light[k], half[k], a, n, s, e, vis)
                 if ti.abs(r) <= mid:
                     below += 1
         if 2 * below >= cnt:
@@ -136,7 +170,7 @@ def _solve5(M, b, ambient):
 
 
 @ti.func
-def _normal_equations(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w,
+def _normal_equations(Q: ti.template(), light: ti.template(), half: ti.template(), i, j,
                       an, nn, s, e, vis, c):
     """J^T W J and J^T W r of eq. L.3 at (an, nn, s), Tukey weights at scale c, and the largest residual."""
     M = mat5(0.0)
@@ -144,10 +178,11 @@ def _normal_equations(P: ti.template(), light: ti.template(), half: ti.template(
     rmax = -1e30
     rho = ti.max(nn.norm(), 1e-12)
     nh = nn / rho
-    for k in range(P.shape[3]):
-        if wuse[k] * usable(P, i, j, k) > 0.0:
+    for k in range(Q.shape[2]):
+        q = _q(Q, i, j, k)
+        if q >= 0.0:
             l, h = light[k], half[k]
-            r, shadowed, nl, g, ge = _residual(T.dot(sample(P, i, j, k)) / w, l, h, an, nn, s, e, vis)
+            r, shadowed, nl, g, ge = _residual(q, l, h, an, nn, s, e, vis)
             rmax = ti.max(rmax, r)
             x = r / c
             if ti.abs(x) < 1.0:
@@ -165,7 +200,7 @@ def _normal_equations(P: ti.template(), light: ti.template(), half: ti.template(
 
 
 @ti.func
-def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), wuse: ti.template(), i, j, T, w,
+def _gauss_newton(Q: ti.template(), light: ti.template(), half: ti.template(), i, j,
                   a0, n0, s0, e, vis, c, iters, ambient):
     """`iters` damped Gauss-Newton steps of eq. L.3 from (a0, n0, s0) (module doc). -> (a, n, s, Tukey cost)."""
     an = 0.0
@@ -175,9 +210,9 @@ def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), w
     an = a0
     nn = n0
     s = s0
-    cost = _cost(P, light, half, wuse, i, j, T, w, an, nn, s, e, vis, c)
+    cost = _cost(Q, light, half, i, j, an, nn, s, e, vis, c)
     for it in range(iters):
-        M, b, rmax = _normal_equations(P, light, half, wuse, i, j, T, w, an, nn, s, e, vis, c)
+        M, b, rmax = _normal_equations(Q, light, half, i, j, an, nn, s, e, vis, c)
         dx = _solve5(M, b, ambient)
         t = 1.0
         done = 0
@@ -186,7 +221,7 @@ def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), w
                 a2 = an + t * dx[0]
                 n2 = nn + t * vec3(dx[1], dx[2], dx[3])
                 s2 = ti.max(s + t * dx[4], 0.0)
-                c2 = _cost(P, light, half, wuse, i, j, T, w, a2, n2, s2, e, vis, c)
+                c2 = _cost(Q, light, half, i, j, a2, n2, s2, e, vis, c)
                 if c2 < cost and n2.norm() >= 1e-6:
                     an = a2
                     nn = n2
@@ -198,29 +233,28 @@ def _gauss_newton(P: ti.template(), light: ti.template(), half: ti.template(), w
 
 
 @ti.kernel
-def refine_normals(P: AP, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v, a: A2, e: ti.f32, ambient: ti.i32,
-                   iters: ti.i32, scale: ti.f32, min_turn_cos: ti.f32, N: ti.f32, lbar: vec3, Cinv: ti.math.mat3):
+def refine_normals(P: AP, Q: AQ, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v, a: A2, e: ti.f32,
+                   ambient: ti.i32, iters: ti.i32, scale: ti.f32, min_turn_cos: ti.f32, N: ti.f32, lbar: vec3,
+                   Cinv: ti.math.mat3):
     """Eq. L.3 by Gauss-Newton for every fitted texel from two starts, the robust fit's (a, n) and IRLS from the
     texel's thesis LS (fit.robust), each with the lobe at 0 and its own scale; the end with the lower Tukey cost at
     the tighter of the two scales is kept where it turns the normal by at most MAX_TURN_DEG and lowers the robust
-    fit's cost (at its scale) below GAIN of it; n and a in place (module doc)."""
+    fit's cost (at its scale) below GAIN of it; n and a in place (module doc). Q: per-sample scratch (_fill_q)."""
     for i, j in T:
         Tt, nstart = T[i, j], n[i, j]
         if Tt.dot(Tt) > EPS_W and nstart.norm() >= 1e-6:
             w = Tt.dot(Tt)
+            _fill_q(P, Q, wuse, i, j, Tt, w)
             a_in = ti.select(ambient != 0, a[i, j], 0.0)
             sl = 0.0                       # the lobe starts at 0: the robust fit's cost is the one to beat
             vis = ambient
-            c = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis), scale)
-            cost0 = _cost(P, light, half, wuse, i, j, Tt, w, a_in, nstart, 0.0, e, vis, c)   # the robust fit's
-            # the gate: a texel none of whose samples lies LOBE_MIN (q has mean 1) above the robust fit has no lobe to
-            # model and keeps the robust normal
-            M0, b0, rmax = _normal_equations(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis, c)
-            best_a, best_n, best_from, best_c = a_in, nstart, nstart, cost0
-            if rmax >= LOBE_MIN:
-                aa, na, sa, ca = _gauss_newton(P, light, half, wuse, i, j, Tt, w, a_in, nstart, sl, e, vis, c, iters,
-                                               ambient)
-                best_a, best_n, best_c = aa, na, ca
+            # the gate, first: a texel none of whose samples lies LOBE_MIN (q has mean 1) above the robust fit has
+            # no lobe to model and keeps the robust normal (one pass over its samples, nothing else)
+            if _gate(Q, light, i, j, a_in, nstart, vis) >= LOBE_MIN:
+                c = TUKEY_C * ti.max(1.4826 * _mad(Q, light, half, i, j, a_in, nstart, sl, e, vis), scale)
+                cost0 = _cost(Q, light, half, i, j, a_in, nstart, 0.0, e, vis, c)   # the robust fit's
+                aa, na, sa, ca = _gauss_newton(Q, light, half, i, j, a_in, nstart, sl, e, vis, c, iters, ambient)
+                best_a, best_n, best_from, best_c = aa, na, nstart, ca
                 # the second start: IRLS from the thesis LS of the texel (`ls-irls`)
                 _t, nl0, al0, sing = ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
                 if sing == 0:
@@ -228,23 +262,22 @@ def refine_normals(P: AP, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v
                                           LS_TUKEY_C, ambient, MAD_ROUNDS)
                     if nb0.norm() >= 1e-6:
                         ab0 = ti.select(ambient != 0, ab0, 0.0)
-                        cB = TUKEY_C * ti.max(1.4826 * _mad(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis),
-                                              scale)
-                        ab, nb, sb, cb = _gauss_newton(P, light, half, wuse, i, j, Tt, w, ab0, nb0, sl, e, vis, cB,
-                                                       iters, ambient)
+                        cB = TUKEY_C * ti.max(1.4826 * _mad(Q, light, half, i, j, ab0, nb0, sl, e, vis), scale)
+                        ab, nb, sb, cb = _gauss_newton(Q, light, half, i, j, ab0, nb0, sl, e, vis, cB, iters,
+                                                       ambient)
                         cm = ti.min(c, cB)             # both ends judged with the tighter of the two scales
-                        if _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, cm) < \
-                                _cost(P, light, half, wuse, i, j, Tt, w, aa, na, sa, e, vis, cm):
+                        if _cost(Q, light, half, i, j, ab, nb, sb, e, vis, cm) < \
+                                _cost(Q, light, half, i, j, aa, na, sa, e, vis, cm):
                             best_a, best_n, best_from = ab, nb, nb0
-                            best_c = _cost(P, light, half, wuse, i, j, Tt, w, ab, nb, sb, e, vis, c)
-            if best_n.dot(best_from) >= min_turn_cos * best_n.norm() * best_from.norm() and best_c < GAIN * cost0:
-                n[i, j] = best_n
-                a[i, j] = best_a
+                            best_c = _cost(Q, light, half, i, j, ab, nb, sb, e, vis, c)
+                if best_n.dot(best_from) >= min_turn_cos * best_n.norm() * best_from.norm() and best_c < GAIN * cost0:
+                    n[i, j] = best_n
+                    a[i, j] = best_a
 
 
 def refine(fit, e, ambient=True, iters=4, scale=0.01):
     """Eq. L.3 for every fitted texel of `fit` (fit.lstsq.BTFFit after a robust fit) at the shared exponent e;
-    fit.n and fit.amb in place."""
-    refine_normals(fit.P, fit.light, fit.lightp, fit.half, fit.wuse, fit.T, fit.n, fit.amb, float(e),
+    fit.n and fit.amb in place; fit.qscratch (H, nb, S) of 8-vectors is its per-sample scratch."""
+    refine_normals(fit.P, fit.qscratch, fit.light, fit.lightp, fit.half, fit.wuse, fit.T, fit.n, fit.amb, float(e),
                    int(bool(ambient)), int(iters), float(scale), math.cos(math.radians(MAX_TURN_DEG)),
                    *fit.shared_args())
