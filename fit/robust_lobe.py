@@ -211,7 +211,10 @@ def _gauss_newton(Q: ti.template(), light: ti.template(), half: ti.template(), i
     nn = n0
     s = s0
     cost = _cost(Q, light, half, i, j, an, nn, s, e, vis, c)
+    stuck = 0
     for it in range(iters):
+        if stuck != 0:             # no step lowered the cost: the next would be the same step (nothing moved)
+            break
         M, b, rmax = _normal_equations(Q, light, half, i, j, an, nn, s, e, vis, c)
         dx = _solve5(M, b, ambient)
         t = 1.0
@@ -229,6 +232,7 @@ def _gauss_newton(Q: ti.template(), light: ti.template(), half: ti.template(), i
                     cost = c2
                     done = 1
                 t *= 0.5
+        stuck = 1 - done
     return an, nn, s, cost
 
 

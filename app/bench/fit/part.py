@@ -30,6 +30,7 @@ def material_stack(material, N, seed=0):
 
 
 ROBUST = ("trimmed", "trimmed-irls", "ls-irls")
+ROBUST_CLI = "robust_cli"  # trimmed-irls + the lobe refit: what `clothlab fit --method robust` runs
 
 
 def _errors(fit, stack, gt, use):
@@ -94,6 +95,15 @@ def bench_material(material, N, runs):
         sec[m] = t[m].median_s
         ratio_robust[m] = float(np.median(np.array(t[m].runs_s) / np.array(t["stream"].runs_s)))
         ang[m], dev[m] = _errors(fit, stack, gt, all_use)
+    # the robust fit as `clothlab fit --method robust` runs it: trimmed-irls, then the lobe refit of the normals and
+    # of a, |n| (fit.lobe, fit.robust_lobe; FitParams.lobe_refit), which the kernel's ratio above leaves out
+    t = B.time_interleaved({"stream": fit.stream_pass,
+                            ROBUST_CLI: lambda: (run_method(fit, stack, fp, "trimmed-irls", True),
+                                                 fit.refit_with_lobe(fp.kmax, True), fit.ring_sums())},
+                           runs, sync=B.ti_sync)
+    sec[ROBUST_CLI] = t[ROBUST_CLI].median_s
+    ratio_robust[ROBUST_CLI] = float(np.median(np.array(t[ROBUST_CLI].runs_s) / np.array(t["stream"].runs_s)))
+    ang[ROBUST_CLI], dev[ROBUST_CLI] = _errors(fit, stack, gt, all_use)
     # the conditioning pass every fit adds (fit.confidence: the usable lights' moment matrix per texel)
     from clothlab.fit.confidence import texel_kappa
 
@@ -132,7 +142,7 @@ def run(mode, out_dir, only=None):
     mats = list(mode.pick(MATERIALS, MATERIALS[:2], MATERIALS[:1]))
     runs = B.MIN_RUNS
     per = {m: bench_material(m, N, runs) for m in mats}
-    methods = ["thesis", "numpy", *ROBUST, "exclude_rings"]
+    methods = ["thesis", "numpy", *ROBUST, ROBUST_CLI, "exclude_rings"]
 
     def med(key, sub):
         return {k: float(np.median([per[m][key][k] for m in mats])) for k in sub}
@@ -157,8 +167,11 @@ def run(mode, out_dir, only=None):
     fit["ratio_rule"] = "median over materials of median over rounds of (thesis / stream), timed interleaved"
     fit["speedup_numpy_over_thesis"] = s["numpy"] / s["thesis"]
     fit["ratio_robust_over_stream"] = {m: float(np.median([per[k]["ratio_robust_over_stream"][m] for k in mats]))
-                                       for m in ROBUST + ("conditioning",)}
-    robust_total = fit["ratio_robust_over_stream"]["trimmed-irls"] + fit["ratio_robust_over_stream"]["conditioning"]
+                                       for m in ROBUST + (ROBUST_CLI, "conditioning")}
+    fit["robust_cli_label"] = ("trimmed-irls + the lobe refit (fit.lobe, fit.robust_lobe), as `clothlab fit --method "
+                               "robust` runs it; `trimmed-irls` alone is the robust kernel")
+    rr = fit["ratio_robust_over_stream"]
+    robust_total = rr[ROBUST_CLI] + rr["conditioning"]
     fit["diligent_reader"] = bench_diligent_reader(mode)
     fit["robust_method"] = "trimmed-irls"
     from clothlab.app.bench.fit import failure_map as fit_failure
@@ -172,8 +185,10 @@ def run(mode, out_dir, only=None):
          "fit_ge_10x_faster_than_numpy": {"value": fit["speedup_numpy_over_thesis"],
                                           "met": fit["speedup_numpy_over_thesis"] >= 10.0},
          "exponent_sweep_le_1s": {"value": s["exponent_sweep"], "met": s["exponent_sweep"] <= 1.0},
-         "robust_le_30x_stream": {"value": fit["ratio_robust_over_stream"]["trimmed-irls"],
-                                  "met": fit["ratio_robust_over_stream"]["trimmed-irls"] <= 30.0},
+         "robust_le_30x_stream": {"value": rr[ROBUST_CLI], "met": rr[ROBUST_CLI] <= 30.0,
+                                  "robust_kernel": rr["trimmed-irls"],
+                                  "rule": "the robust fit as the CLI runs it (lobe refit included) over the stream "
+                                          "pass; robust_kernel: trimmed-irls alone"},
          "robust_with_conditioning_le_30x_stream": {"value": robust_total, "met": robust_total <= 30.0},
          "diligent_reader_le_5s": {"value": fit["diligent_reader"]["seconds"],
                                    "met": fit["diligent_reader"]["seconds"] <= 5.0,
@@ -216,7 +231,8 @@ def bench_diligent_reader(mode):
 
 def chart(fit, path):
     fig, axes = B.new_figure(2, 1, size=(5.2, 4.0))
-    mk = {"thesis": "o", "numpy": "s", "trimmed": "v", "trimmed-irls": "^", "ls-irls": "P", "exclude_rings": "D"}
+    mk = {"thesis": "o", "numpy": "s", "trimmed": "v", "trimmed-irls": "^", "ls-irls": "P", ROBUST_CLI: "*",
+          "exclude_rings": "D"}
     for col, (key, label) in enumerate([("angular_error_deg", "mean angular error vs ground truth (deg)"),
                                         ("total_deviation_pct", "total deviation % (no specular)")]):
         a = axes[0, col]
