@@ -26,8 +26,7 @@ import math
 
 import taichi as ti
 
-from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, ls_texel, sample, usable, vec3, vecP
-from .robust import irls_texel
+from .kernel_types import A1, A1v, A2, A2v, AP, EPS_W, ls_texel, sample, solve_rows, usable, vec3, vecP
 
 TUKEY_C = 2.0          # Tukey's c in units of sigma (as fit.robust_trimmed)
 HALVINGS = 3           # step halvings tried before a step is given up
@@ -136,6 +135,58 @@ def _mad(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, n
         else:
             lo = mid
     return hi
+
+
+@ti.func
+def _lit_mad(Q: ti.template(), light: ti.template(), i, j, n, a, nn):
+    """fit.robust.median_abs_residual on the q table: the median of |q_k - a - n . l_k| over the samples predicted
+    lit (n . l_k >= LS_SHADOW_COS |n|), by bisection on the value in MAD_ROUNDS rounds."""
+    rmax, cnt = 0.0, 0
+    for k in range(Q.shape[2]):
+        q, nl = _q(Q, i, j, k), n.dot(light[k])
+        if q >= 0.0 and nl >= LS_SHADOW_COS * nn:
+            rmax = ti.max(rmax, ti.abs(q - a - nl))
+            cnt += 1
+    lo, hi = 0.0, rmax
+    for _ in range(MAD_ROUNDS):
+        mid = 0.5 * (lo + hi)
+        below = 0
+        for k in range(Q.shape[2]):
+            q, nl = _q(Q, i, j, k), n.dot(light[k])
+            if q >= 0.0 and nl >= LS_SHADOW_COS * nn and ti.abs(q - a - nl) <= mid:
+                below += 1
+        if 2 * below >= cnt:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@ti.func
+def _ls_irls(Q: ti.template(), light: ti.template(), i, j, n0, a0, scale, ambient):
+    """The second start: LS_IRLS_ITERS steps of `ls-irls`'s IRLS (fit.robust.irls_texel, the same step) from the
+    texel's thesis LS (n0, a0), on the q table: samples predicted in attached shadow weigh 0, the others Tukey
+    biweights (c = LS_TUKEY_C sigma, sigma = 1.4826 x _lit_mad, at least `scale`); one 4x4 solve a step."""
+    n, a = n0, a0
+    for it in range(LS_IRLS_ITERS):
+        nn = n.norm()
+        c = LS_TUKEY_C * ti.max(1.4826 * _lit_mad(Q, light, i, j, n, a, nn), scale)
+        M = ti.math.mat4(0.0)
+        rhs = ti.math.vec4(0.0)
+        for k in range(Q.shape[2]):
+            l = light[k]
+            q, nl = _q(Q, i, j, k), n.dot(l)
+            if q >= 0.0 and nl >= LS_SHADOW_COS * nn:
+                r = (q - a - nl) / c
+                if ti.abs(r) < 1.0:
+                    wt = (1.0 - r * r) ** 2
+                    x = ti.math.vec4(1.0, l[0], l[1], l[2])
+                    M += wt * x.outer_product(x)
+                    rhs += wt * q * x
+        ok, a1, n1 = solve_rows(M, rhs, ambient)
+        if ok:
+            a, n = a1, n1
+    return n, a
 
 
 @ti.func
@@ -262,8 +313,7 @@ def refine_normals(P: AP, Q: AQ, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v,
                 # the second start: IRLS from the thesis LS of the texel (`ls-irls`)
                 _t, nl0, al0, sing = ls_texel(P, L, wuse, i, j, N, lbar, Cinv)
                 if sing == 0:
-                    nb0, ab0 = irls_texel(P, light, wuse, i, j, Tt, nl0, al0, LS_IRLS_ITERS, scale, LS_SHADOW_COS,
-                                          LS_TUKEY_C, ambient, MAD_ROUNDS)
+                    nb0, ab0 = _ls_irls(Q, light, i, j, nl0, al0, scale, ambient)
                     if nb0.norm() >= 1e-6:
                         ab0 = ti.select(ambient != 0, ab0, 0.0)
                         cB = TUKEY_C * ti.max(1.4826 * _mad(Q, light, half, i, j, ab0, nb0, sl, e, vis), scale)
