@@ -242,7 +242,7 @@ def _normal_equations(Q: ti.template(), light: ti.template(), half: ti.template(
                 if shadowed == 0:
                     dlobe = vec3(0.0)
                     if g > 0.0:
-                        dlobe = s * e * ti.exp((e - 1.0) * ti.log(g)) / rho * (h - g * nh)
+                        dlobe = s * e * (ge / g) / rho * (h - g * nh)      # g^(e-1) = g^e / g
                     dn = dlobe + ti.select(nl > 0.0, 1.0, 0.0) * l
                     J = vec5(1.0, dn[0], dn[1], dn[2], ge)
                 M += wt * J.outer_product(J)
