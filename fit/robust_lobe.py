@@ -21,6 +21,10 @@ at most MAX_TURN_DEG from its start; texels none of whose samples lies LOBE_MIN 
 model) are not refitted at all: on a matte texel with cast shadows a lobe fitted to penumbrae buys a little
 cost with a worse normal, a broad highlight removed buys most of it. One thread per texel; float32 (q has mean
 1; the sums have tens of terms).
+Cost: the gate is one pass, tested before anything else; a texel's q_k are decoded once into a per-sample table
+(Q, fit.lstsq's qscratch) that every later pass reads; g^e is taken by squaring (e is an integer, fit.lobe's
+search), the lobe skipped while s = 0; a start's steps stop once a step fails every halving (the next would be the
+same step).
 """
 import math
 
@@ -37,10 +41,21 @@ LS_SHADOW_COS = 0.05
 LS_TUKEY_C = 4.685
 LOBE_MIN = 0.2         # the gate: a texel no sample of which lies this far above the robust fit is left out
 GAIN = 0.8             # the refit is kept where it lowers the robust fit's Tukey cost below this fraction
+EXP_BITS = 10          # the lobe exponent e is an integer below 2^EXP_BITS (fit.lobe's search: 1..512)
 MAD_ROUNDS = 7         # bisection rounds of the scales (largest |residual| / 128: a weight's scale)
 vec5 = ti.types.vector(5, ti.f32)
 AQ = ti.types.ndarray(dtype=vecP, ndim=3)     # Q[i, jb, k]: q_k of the block's eight texels (_fill_q)
 mat5 = ti.types.matrix(5, 5, ti.f32)
+
+
+@ti.func
+def _pow_int(g, e):
+    """g^e for an integer exponent 1 <= e < 2^EXP_BITS, by squaring (no log and exp a sample)."""
+    p, b = 1.0, g
+    for bit in ti.static(range(EXP_BITS)):
+        p = ti.select((e >> bit) & 1 != 0, p * b, p)
+        b *= b
+    return p
 
 
 @ti.func
@@ -51,7 +66,7 @@ def _residual(q, l, h, a, n, s, e, vis):
     g = ti.max(n.dot(h) / rho, 0.0)
     ge = 0.0
     if g > 0.0:
-        ge = ti.exp(e * ti.log(g))
+        ge = _pow_int(g, e)
     lit = ti.max(nl, 0.0) + s * ge
     d = q - a
     shadowed = (vis != 0) & (d < VIS_SPLIT * lit)
@@ -65,7 +80,7 @@ def _r(q, l, h, a, n, s, e, vis):
     if s > 0.0:
         g = ti.max(n.dot(h) / ti.max(n.norm(), 1e-12), 0.0)
         if g > 0.0:
-            lit += s * ti.exp(e * ti.log(g))
+            lit += s * _pow_int(g, e)
     d = q - a
     return ti.select((vis != 0) & (d < VIS_SPLIT * lit), d, d - lit)
 
@@ -91,7 +106,7 @@ def _gate(Q: ti.template(), light: ti.template(), i, j, a, n, vis):
     for k in range(Q.shape[2]):
         q = _q(Q, i, j, k)
         if q >= 0.0:
-            rmax = ti.max(rmax, _r(q, light[k], light[k], a, n, 0.0, 1.0, vis))
+            rmax = ti.max(rmax, _r(q, light[k], light[k], a, n, 0.0, 1, vis))
     return rmax
 
 
@@ -288,7 +303,7 @@ def _gauss_newton(Q: ti.template(), light: ti.template(), half: ti.template(), i
 
 
 @ti.kernel
-def refine_normals(P: AP, Q: AQ, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v, a: A2, e: ti.f32,
+def refine_normals(P: AP, Q: AQ, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v, n: A2v, a: A2, e: ti.i32,
                    ambient: ti.i32, iters: ti.i32, scale: ti.f32, min_turn_cos: ti.f32, N: ti.f32, lbar: vec3,
                    Cinv: ti.math.mat3):
     """Eq. L.3 by Gauss-Newton for every fitted texel from two starts, the robust fit's (a, n) and IRLS from the
@@ -331,7 +346,10 @@ def refine_normals(P: AP, Q: AQ, light: A1v, L: A2, half: A1v, wuse: A1, T: A2v,
 
 def refine(fit, e, ambient=True, iters=4, scale=0.01):
     """Eq. L.3 for every fitted texel of `fit` (fit.lstsq.BTFFit after a robust fit) at the shared exponent e;
-    fit.n and fit.amb in place; fit.qscratch (H, nb, S) of 8-vectors is its per-sample scratch."""
-    refine_normals(fit.P, fit.qscratch, fit.light, fit.lightp, fit.half, fit.wuse, fit.T, fit.n, fit.amb, float(e),
+    fit.n and fit.amb in place; fit.qscratch (H, nb, S) of 8-vectors is its per-sample scratch. e: an integer in
+    1 .. 2^EXP_BITS - 1 (ValueError otherwise)."""
+    if int(e) != e or not 1 <= int(e) < 2 ** EXP_BITS:
+        raise ValueError(f"robust_lobe.refine: the exponent must be an integer in 1..{2 ** EXP_BITS - 1}, got {e!r}")
+    refine_normals(fit.P, fit.qscratch, fit.light, fit.lightp, fit.half, fit.wuse, fit.T, fit.n, fit.amb, int(e),
                    int(bool(ambient)), int(iters), float(scale), math.cos(math.radians(MAX_TURN_DEG)),
                    *fit.shared_args())
