@@ -124,57 +124,81 @@ def _cost(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, 
     return acc
 
 
+def _search_passes(rounds):
+    """The passes of _median_abs for a grid of 2^rounds steps of rmax: (grid step, thresholds) each, up to seven
+    thresholds a pass (8-ary search)."""
+    passes, rem = [], 2 ** rounds
+    while rem > 1:
+        step = max(rem // 8, 1)
+        passes.append((step, rem // step - 1))
+        rem = step
+    return tuple(passes)
+
+
+MAD_PASSES = _search_passes(MAD_ROUNDS)
+
+
 @ti.func
-def _mad(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, n, s, e,
-         vis):
-    """Median |r_k| over the usable samples, by bisection on the value (no local arrays, no sort)."""
+def _abs_residual(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, k, a, n, s, e, vis, nn,
+                  lit: ti.template()):
+    """(counted, |r_k|): eq. L.3's residual over the usable samples, or with `lit` fit.robust's q_k - a - n . l_k
+    over the usable samples predicted lit (n . l_k >= LS_SHADOW_COS |n|)."""
+    q = _q(Q, i, j, k)
+    ok = q >= 0.0
+    r = 0.0
+    if ti.static(lit):
+        nl = n.dot(light[k])
+        ok = ok & (nl >= LS_SHADOW_COS * nn)
+        r = q - a - nl
+    else:
+        r = _r(q, light[k], half[k], a, n, s, e, vis)
+    return ok, ti.abs(r)
+
+
+@ti.func
+def _median_abs(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, n, s, e, vis,
+                lit: ti.template()):
+    """The median |r_k| of _abs_residual as the bisection of fit.robust.median_abs_residual finds it in MAD_ROUNDS
+    rounds: the smallest multiple g rmax / 2^MAD_ROUNDS that at least half the counted samples lie at or below.
+    Searched 8-ary (MAD_PASSES: up to seven thresholds counted in one pass over the samples), the same point in
+    fewer passes; no local arrays, no sort."""
+    nn = n.norm()
     rmax, cnt = 0.0, 0
     for k in range(Q.shape[2]):
-        q = _q(Q, i, j, k)
-        if q >= 0.0:
-            r = _r(q, light[k], half[k], a, n, s, e, vis)
-            rmax = ti.max(rmax, ti.abs(r))
+        ok, x = _abs_residual(Q, light, half, i, j, k, a, n, s, e, vis, nn, lit)
+        if ok:
+            rmax = ti.max(rmax, x)
             cnt += 1
-    lo, hi = 0.0, rmax
-    for _ in range(MAD_ROUNDS):
-        mid = 0.5 * (lo + hi)
-        below = 0
+    grid = 1.0 / (2 ** MAD_ROUNDS)
+    lo, hi = 0, 2 ** MAD_ROUNDS
+    for step, m_thr in ti.static(MAD_PASSES):
+        thr = ti.Vector([rmax * (ti.cast(lo + (m + 1) * step, ti.f32) * grid) for m in range(m_thr)])
+        below = ti.Vector.zero(ti.i32, m_thr)
         for k in range(Q.shape[2]):
-            q = _q(Q, i, j, k)
-            if q >= 0.0:
-                r = _r(q, light[k], half[k], a, n, s, e, vis)
-                if ti.abs(r) <= mid:
-                    below += 1
-        if 2 * below >= cnt:
-            hi = mid
-        else:
-            lo = mid
-    return hi
+            ok, x = _abs_residual(Q, light, half, i, j, k, a, n, s, e, vis, nn, lit)
+            if ok:
+                for m in ti.static(range(m_thr)):
+                    below[m] += ti.select(x <= thr[m], 1, 0)
+        first = m_thr + 1                  # the first threshold holding half the samples (m_thr + 1: the bracket's top)
+        for m in ti.static(range(m_thr - 1, -1, -1)):
+            if 2 * below[m] >= cnt:
+                first = m + 1
+        hi = lo + first * step
+        lo = hi - step
+    return rmax * (ti.cast(hi, ti.f32) * grid)
 
 
 @ti.func
-def _lit_mad(Q: ti.template(), light: ti.template(), i, j, n, a, nn):
+def _mad(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, n, s, e, vis):
+    """Median |r_k| of eq. L.3 over the usable samples (_median_abs)."""
+    return _median_abs(Q, light, half, i, j, a, n, s, e, vis, 0)
+
+
+@ti.func
+def _lit_mad(Q: ti.template(), light: ti.template(), i, j, n, a):
     """fit.robust.median_abs_residual on the q table: the median of |q_k - a - n . l_k| over the samples predicted
-    lit (n . l_k >= LS_SHADOW_COS |n|), by bisection on the value in MAD_ROUNDS rounds."""
-    rmax, cnt = 0.0, 0
-    for k in range(Q.shape[2]):
-        q, nl = _q(Q, i, j, k), n.dot(light[k])
-        if q >= 0.0 and nl >= LS_SHADOW_COS * nn:
-            rmax = ti.max(rmax, ti.abs(q - a - nl))
-            cnt += 1
-    lo, hi = 0.0, rmax
-    for _ in range(MAD_ROUNDS):
-        mid = 0.5 * (lo + hi)
-        below = 0
-        for k in range(Q.shape[2]):
-            q, nl = _q(Q, i, j, k), n.dot(light[k])
-            if q >= 0.0 and nl >= LS_SHADOW_COS * nn and ti.abs(q - a - nl) <= mid:
-                below += 1
-        if 2 * below >= cnt:
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    lit (n . l_k >= LS_SHADOW_COS |n|), to rmax / 2^MAD_ROUNDS (_median_abs)."""
+    return _median_abs(Q, light, light, i, j, a, n, 0.0, 1, 0, 1)
 
 
 @ti.func
@@ -185,7 +209,7 @@ def _ls_irls(Q: ti.template(), light: ti.template(), i, j, n0, a0, scale, ambien
     n, a = n0, a0
     for it in range(LS_IRLS_ITERS):
         nn = n.norm()
-        c = LS_TUKEY_C * ti.max(1.4826 * _lit_mad(Q, light, i, j, n, a, nn), scale)
+        c = LS_TUKEY_C * ti.max(1.4826 * _lit_mad(Q, light, i, j, n, a), scale)
         M = ti.math.mat4(0.0)
         rhs = ti.math.vec4(0.0)
         for k in range(Q.shape[2]):
