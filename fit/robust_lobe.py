@@ -124,20 +124,6 @@ def _cost(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, a, 
     return acc
 
 
-def _search_passes(rounds):
-    """The passes of _median_abs for a grid of 2^rounds steps of rmax: (grid step, thresholds) each, up to seven
-    thresholds a pass (8-ary search)."""
-    passes, rem = [], 2 ** rounds
-    while rem > 1:
-        step = max(rem // 8, 1)
-        passes.append((step, rem // step - 1))
-        rem = step
-    return tuple(passes)
-
-
-MAD_PASSES = _search_passes(MAD_ROUNDS)
-
-
 @ti.func
 def _abs_residual(Q: ti.template(), light: ti.template(), half: ti.template(), i, j, k, a, n, s, e, vis, nn,
                   lit: ti.template()):
@@ -160,8 +146,8 @@ def _median_abs(Q: ti.template(), light: ti.template(), half: ti.template(), i, 
                 lit: ti.template()):
     """The median |r_k| of _abs_residual as the bisection of fit.robust.median_abs_residual finds it in MAD_ROUNDS
     rounds: the smallest multiple g rmax / 2^MAD_ROUNDS that at least half the counted samples lie at or below.
-    Searched 8-ary (MAD_PASSES: up to seven thresholds counted in one pass over the samples), the same point in
-    fewer passes; no local arrays, no sort."""
+    Searched 8-ary (seven thresholds counted in one pass over the samples: 3 passes for 7 rounds), the same point
+    in fewer passes; no local arrays, no sort."""
     nn = n.norm()
     rmax, cnt = 0.0, 0
     for k in range(Q.shape[2]):
@@ -171,17 +157,18 @@ def _median_abs(Q: ti.template(), light: ti.template(), half: ti.template(), i, 
             cnt += 1
     grid = 1.0 / (2 ** MAD_ROUNDS)
     lo, hi = 0, 2 ** MAD_ROUNDS
-    for step, m_thr in ti.static(MAD_PASSES):
-        thr = ti.Vector([rmax * (ti.cast(lo + (m + 1) * step, ti.f32) * grid) for m in range(m_thr)])
-        below = ti.Vector.zero(ti.i32, m_thr)
+    while hi - lo > 1:                     # the bracket [lo, hi] in grid steps, cut into (up to) eight each pass
+        step = ti.max((hi - lo) // 8, 1)
+        m_thr = (hi - lo) // step - 1      # thresholds lo + step, ..., hi - step
+        thr = ti.Vector([rmax * (ti.cast(lo + (m + 1) * step, ti.f32) * grid) for m in range(7)])
+        below = ti.Vector.zero(ti.i32, 7)
         for k in range(Q.shape[2]):
             ok, x = _abs_residual(Q, light, half, i, j, k, a, n, s, e, vis, nn, lit)
             if ok:
-                for m in ti.static(range(m_thr)):
-                    below[m] += ti.select(x <= thr[m], 1, 0)
+                below += ti.select(x <= thr, 1, 0)
         first = m_thr + 1                  # the first threshold holding half the samples (m_thr + 1: the bracket's top)
-        for m in ti.static(range(m_thr - 1, -1, -1)):
-            if 2 * below[m] >= cnt:
+        for m in ti.static(range(6, -1, -1)):
+            if m < m_thr and 2 * below[m] >= cnt:
                 first = m + 1
         hi = lo + first * step
         lo = hi - step
